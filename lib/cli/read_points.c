@@ -1,0 +1,208 @@
+#include "read_points.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int ends_with(const char *s, const char *suffix)
+{
+    size_t a = strlen(s), b = strlen(suffix);
+    return a >= b && strcmp(s + a - b, suffix) == 0;
+}
+
+static int read_all(const char *path, char **buf, size_t *len, char *error, size_t cap)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f) {
+        snprintf(error, cap, "cannot open %s: %s", path, strerror(errno));
+        return 1;
+    }
+    size_t size = 0, capacity = 1 << 20;
+    char *data = malloc(capacity + 1);
+    while (data) {
+        size_t got = fread(data + size, 1, capacity - size, f);
+        size += got;
+        if (got == 0) break;
+        if (size == capacity) {
+            char *bigger = capacity > SIZE_MAX / 4 ? NULL : realloc(data, capacity * 2 + 1);
+            if (!bigger) {
+                free(data);
+                data = NULL;
+                break;
+            }
+            data = bigger;
+            capacity *= 2;
+        }
+    }
+    int failed = ferror(f);
+    if (f != stdin) fclose(f);
+    if (!data) {
+        snprintf(error, cap, "out of memory reading %s", path);
+        return 1;
+    }
+    if (failed) {
+        free(data);
+        snprintf(error, cap, "cannot read %s", path);
+        return 1;
+    }
+    data[size] = '\0';
+    *buf = data;
+    *len = size;
+    return 0;
+}
+
+static int is_little_endian(void)
+{
+    const uint16_t one = 1;
+    return *(const uint8_t *)&one == 1;
+}
+
+static void swap_bytes(unsigned char *p, size_t count, size_t width)
+{
+    for (size_t i = 0; i < count; i++, p += width)
+        for (size_t k = 0; k < width / 2; k++) {
+            unsigned char t = p[k];
+            p[k] = p[width - 1 - k];
+            p[width - 1 - k] = t;
+        }
+}
+
+/* Parses text with three numeric columns; separators: comma, semicolon,
+ * whitespace. One leading non-numeric line is taken as a header. Columns
+ * named x, y, z in the header are used wherever they are. */
+static int parse_text(const char *path, char *text, points *out, char *error, size_t cap)
+{
+    size_t capacity = 1024, n = 0;
+    double *xyz = malloc(capacity * 3 * sizeof *xyz);
+    if (!xyz) {
+        snprintf(error, cap, "out of memory reading %s", path);
+        return 1;
+    }
+    int col[3] = {0, 1, 2};
+    size_t line_no = 0;
+    char *line = text;
+    while (line && *line) {
+        char *next = strchr(line, '\n');
+        if (next) *next++ = '\0';
+        line_no++;
+        char *p = line;
+        while (*p == ' ' || *p == '\t' || *p == '\r') p++;
+        if (*p == '\0' || *p == '#') {
+            line = next;
+            continue;
+        }
+        double v[64];
+        int fields = 0, numeric = 1;
+        char *field_start[64];
+        while (*p && fields < 64) {
+            field_start[fields] = p;
+            char *end;
+            errno = 0;
+            v[fields] = strtod(p, &end);
+            if (end == p) numeric = 0;
+            while (*end && *end != ',' && *end != ';' && *end != ' ' && *end != '\t' &&
+                   *end != '\r') {
+                numeric = 0;
+                end++;
+            }
+            fields++;
+            p = end;
+            while (*p == ',' || *p == ';' || *p == ' ' || *p == '\t' || *p == '\r') p++;
+        }
+        if (!numeric) {
+            if (n == 0 && line_no == 1) { /* header: look for x, y, z */
+                for (int f = 0; f < fields; f++) {
+                    char name[8] = {0};
+                    const char *s = field_start[f];
+                    if (*s == '"') s++;
+                    int k = 0;
+                    while (k < 7 && s[k] && s[k] != ',' && s[k] != ';' && s[k] != ' ' &&
+                           s[k] != '\t' && s[k] != '"' && s[k] != '\r') {
+                        name[k] = s[k];
+                        k++;
+                    }
+                    for (int a = 0; a < 3; a++)
+                        if ((name[0] == "xyz"[a] || name[0] == "XYZ"[a]) && name[1] == '\0')
+                            col[a] = f;
+                }
+                line = next;
+                continue;
+            }
+            snprintf(error, cap, "%s:%zu: not a line of numbers", path, line_no);
+            free(xyz);
+            return 1;
+        }
+        if (fields <= col[0] || fields <= col[1] || fields <= col[2]) {
+            snprintf(error, cap, "%s:%zu: expected x y z columns, found %d field%s", path,
+                     line_no, fields, fields == 1 ? "" : "s");
+            free(xyz);
+            return 1;
+        }
+        if (n == capacity) {
+            double *bigger = realloc(xyz, capacity * 2 * 3 * sizeof *xyz);
+            if (!bigger) {
+                free(xyz);
+                snprintf(error, cap, "out of memory reading %s", path);
+                return 1;
+            }
+            xyz = bigger;
+            capacity *= 2;
+        }
+        for (int a = 0; a < 3; a++) xyz[3 * n + a] = v[col[a]];
+        n++;
+        line = next;
+    }
+    out->data = xyz;
+    out->n = n;
+    out->format = POINTS_F64;
+    return 0;
+}
+
+int read_points(const char *path, points_format format, points *out, char *error, size_t cap)
+{
+    memset(out, 0, sizeof *out);
+    if (format == POINTS_AUTO) {
+        if (ends_with(path, ".f32"))
+            format = POINTS_F32;
+        else if (ends_with(path, ".f64"))
+            format = POINTS_F64;
+        else
+            format = POINTS_TEXT;
+    }
+    char *buf;
+    size_t len;
+    if (read_all(path, &buf, &len, error, cap)) return 1;
+    if (format == POINTS_TEXT) {
+        if (memchr(buf, '\0', len)) {
+            free(buf);
+            snprintf(error, cap, "%s looks binary; name it .f32 / .f64 or pass --format", path);
+            return 1;
+        }
+        int rc = parse_text(path, buf, out, error, cap);
+        free(buf);
+        return rc;
+    }
+    size_t width = format == POINTS_F32 ? 4 : 8;
+    if (len % (3 * width) != 0) {
+        free(buf);
+        snprintf(error, cap,
+                 "%s is truncated: %zu bytes is not a whole number of %zu-byte xyz triples",
+                 path, len, 3 * width);
+        return 1;
+    }
+    if (!is_little_endian()) swap_bytes((unsigned char *)buf, len / width, width);
+    out->data = buf;
+    out->n = len / (3 * width);
+    out->format = format;
+    return 0;
+}
+
+void free_points(points *p)
+{
+    free(p->data);
+    p->data = NULL;
+    p->n = 0;
+}

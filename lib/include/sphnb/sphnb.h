@@ -1,0 +1,289 @@
+/*
+ * sphnb -- fixed-radius neighbour search for particle-based fluids (SPH).
+ *
+ * The one public header of the library. Everything here carries the
+ * sphnb_ / SPHNB_ prefix; handles are opaque.
+ *
+ * Neighbour definition (the same for every backend):
+ *
+ *   particles i and j (i != j) are neighbours when
+ *
+ *       dx*dx + dy*dy + dz*dz <= r*r
+ *
+ *   with dx = (double)x[i] - (double)x[j] (likewise dy, dz) and every
+ *   operation evaluated in IEEE-754 double precision, left to right, without
+ *   fused multiply-add. That is exactly the decision of a double-precision
+ *   brute force on the coordinates the caller gave: no pair at the radius is
+ *   lost to float rounding, whatever the magnitude of the coordinates.
+ *   A particle is never its own neighbour; coincident particles (distance 0)
+ *   are neighbours of each other.
+ *
+ * Output order (deterministic, identical for every thread count and backend):
+ *   - pairs are unordered pairs written once as (i, j) with i < j, sorted by
+ *     i, then by j;
+ *   - the neighbour list of particle i holds its neighbours in ascending
+ *     index order.
+ *
+ * Typical use:
+ *
+ *   sphnb_config cfg;
+ *   sphnb_config_init(&cfg);
+ *   sphnb_context *ctx;
+ *   if (sphnb_create(&cfg, &ctx) != SPHNB_OK) ...;
+ *   sphnb_positions pos = { xyz, n, SPHNB_FLOAT64, 0 };
+ *   const sphnb_result *res;
+ *   if (sphnb_search(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS, &res) != SPHNB_OK)
+ *       fprintf(stderr, "%s\n", sphnb_last_error(ctx));
+ *   ... res->counts[i], res->pairs[2*k], res->pairs[2*k+1] ...
+ *   sphnb_destroy(ctx);
+ */
+#ifndef SPHNB_SPHNB_H
+#define SPHNB_SPHNB_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "sphnb/sphnb_export.h"
+#include "sphnb/sphnb_version.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** An opaque search context: backend, threads, scratch memory and the last
+ *  result. Create with sphnb_create(), free with sphnb_destroy(). */
+typedef struct sphnb_context sphnb_context;
+
+/** Status codes. The values are fixed and will not change between versions. */
+typedef enum sphnb_status {
+    SPHNB_OK = 0,
+    /** A parameter is invalid (NULL where a pointer is required, unknown
+     *  flag or enum value, stride smaller than one point). */
+    SPHNB_ERR_INVALID_ARGUMENT = 1,
+    /** A position is NaN or infinite; the message names the first one. */
+    SPHNB_ERR_NONFINITE_POSITION = 2,
+    /** The radius is zero, negative, NaN or infinite. */
+    SPHNB_ERR_INVALID_RADIUS = 3,
+    /** More particles than the 32-bit particle index can address. */
+    SPHNB_ERR_TOO_MANY_POINTS = 4,
+    /** The requested output would exceed the memory limit (or size_t); the
+     *  message gives the size it would have needed. Nothing was allocated
+     *  for it. Counts alone can still be asked for. */
+    SPHNB_ERR_OUTPUT_TOO_LARGE = 5,
+    /** An allocation failed. The context stays usable. */
+    SPHNB_ERR_OUT_OF_MEMORY = 6,
+    /** The requested backend cannot run here (not compiled in, no EGL
+     *  display, no usable OpenGL context); the message says which. */
+    SPHNB_ERR_BACKEND_UNAVAILABLE = 7,
+    /** The backend failed while running (e.g. a GL error); message says how. */
+    SPHNB_ERR_BACKEND_FAILURE = 8,
+    /** The progress callback asked to stop. */
+    SPHNB_ERR_ABORTED = 9
+} sphnb_status;
+
+/** Backends. AUTO picks the fastest available one for each search. */
+typedef enum sphnb_backend {
+    SPHNB_BACKEND_AUTO = 0,
+    /** Uniform grid, radix sort by cell, half-stencil search, threaded.
+     *  Always compiled. */
+    SPHNB_BACKEND_CPU = 1,
+    /** Fragment-shader passes through headless EGL (Zhao et al. 2010).
+     *  Only when the library was built with SPHNB_WITH_GLSL. */
+    SPHNB_BACKEND_GLSL = 2
+} sphnb_backend;
+
+/** Scalar type of the caller's position array. */
+typedef enum sphnb_scalar {
+    SPHNB_FLOAT32 = 1,
+    SPHNB_FLOAT64 = 2
+} sphnb_scalar;
+
+/** What a search produces (bit flags, combine with |). Only what is asked
+ *  for is computed: SPHNB_COUNTS alone never builds a pair list. */
+enum {
+    /** result->counts: number of neighbours of every particle. */
+    SPHNB_COUNTS = 1u << 0,
+    /** result->pairs: every unordered pair once, (i, j) with i < j. */
+    SPHNB_PAIRS = 1u << 1,
+    /** result->list_offsets / list_indices: CSR neighbour lists. */
+    SPHNB_LISTS = 1u << 2
+};
+
+/** Phases of a search, reported to the progress callback and timed in
+ *  sphnb_result::phase_seconds. */
+typedef enum sphnb_phase {
+    SPHNB_PHASE_VALIDATE = 0, /**< check positions, find bounds */
+    SPHNB_PHASE_GRID = 1,     /**< cell key per particle */
+    SPHNB_PHASE_SORT = 2,     /**< sort particles into cell order */
+    SPHNB_PHASE_COUNT = 3,    /**< count neighbours */
+    SPHNB_PHASE_EMIT = 4,     /**< write pairs / lists */
+    SPHNB_PHASE_COUNT_OF = 5  /**< number of phases, not a phase */
+} sphnb_phase;
+
+/** Memory allocator, like GLFW's GLFWallocator and zstd's ZSTD_customMem.
+ *  Both functions are called only from the thread that called the sphnb_
+ *  function, never from worker threads. `free` must accept NULL. */
+typedef struct sphnb_allocator {
+    void *(*allocate)(size_t size, void *user);
+    void (*deallocate)(void *block, void *user);
+    void *user;
+} sphnb_allocator;
+
+/** Progress callback: called at phase boundaries (fraction 0 and 1) and from
+ *  the calling thread only. Return non-zero to abort the search, which then
+ *  returns SPHNB_ERR_ABORTED. */
+typedef int (*sphnb_progress_fn)(sphnb_phase phase, double fraction, void *user);
+
+/** Context configuration. Always fill it with sphnb_config_init() first, then
+ *  change the fields you need; that keeps code working when fields are added. */
+typedef struct sphnb_config {
+    /** Backend to use. Default SPHNB_BACKEND_AUTO. */
+    sphnb_backend backend;
+    /** Worker threads, 0 = one per online processor (the default). The result
+     *  does not depend on it. */
+    int threads;
+    /** Upper bound in bytes for the outputs of one search (pairs, lists);
+     *  0 = the machine's physical memory (the default). A search whose output
+     *  would exceed it fails with SPHNB_ERR_OUTPUT_TOO_LARGE before
+     *  allocating it. */
+    uint64_t output_limit_bytes;
+    /** Allocator; all members NULL (the default) means malloc / free. */
+    sphnb_allocator allocator;
+    /** Optional progress callback and its user pointer. Default NULL. */
+    sphnb_progress_fn progress;
+    void *progress_user;
+    /** GLSL backend: EGL device index to use, -1 = prefer a hardware device
+     *  (default). The environment variable SPHNB_EGL_DEVICE overrides it;
+     *  SPHNB_EGL_DEVICE=software forces Mesa's llvmpipe. */
+    int glsl_device;
+    /** GLSL backend: width K of a particle's row in the neighbour map. More
+     *  neighbours than K are completed exactly (default 64). */
+    int glsl_row_width;
+} sphnb_config;
+
+/** Caller's positions: `count` points, x y z contiguous within a point, one
+ *  point every `stride` bytes (0 means 3 * sizeof(scalar), i.e. packed).
+ *  A VTK float or double point array, or an array of particle structs, is
+ *  used in place without copying. */
+typedef struct sphnb_positions {
+    const void *data;
+    size_t count;
+    sphnb_scalar type;
+    size_t stride;
+} sphnb_positions;
+
+/** The result of a search. Owned by the context: valid until the next
+ *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy(). */
+typedef struct sphnb_result {
+    /** Number of particles searched. */
+    size_t n;
+    /** Number of unordered pairs (always filled, also for counts alone). */
+    uint64_t pair_count;
+    /** Largest and mean neighbour count (always filled). */
+    uint32_t max_count;
+    double mean_count;
+    /** [n] neighbour counts if SPHNB_COUNTS was asked for, else NULL. */
+    const uint32_t *counts;
+    /** [2 * pair_count] pairs i0 j0 i1 j1 ... if SPHNB_PAIRS, else NULL. */
+    const uint32_t *pairs;
+    /** [n + 1] offsets into list_indices if SPHNB_LISTS, else NULL; the
+     *  neighbours of i are list_indices[list_offsets[i] .. list_offsets[i+1]). */
+    const uint64_t *list_offsets;
+    /** [list_offsets[n]] neighbour indices if SPHNB_LISTS, else NULL. */
+    const uint32_t *list_indices;
+    /** Backend that ran (never AUTO) and why it was chosen (static string). */
+    sphnb_backend backend;
+    const char *backend_reason;
+    /** Worker threads used. */
+    int threads;
+    /** Wall time of the whole search and of each phase, in seconds. */
+    double seconds;
+    double phase_seconds[SPHNB_PHASE_COUNT_OF];
+    /** Number of non-degenerate axes found (3, 2 for a sheet, 1 for a line,
+     *  0 when all particles coincide). */
+    int dimensions;
+    /** Edge length of the grid cells used (>= radius). */
+    double cell_size;
+} sphnb_result;
+
+/** Fills `cfg` with the defaults documented on each field.
+ *  @thread_safety Any thread. */
+SPHNB_API void sphnb_config_init(sphnb_config *cfg);
+
+/** Creates a context from `cfg` (copied; `cfg` may be freed afterwards).
+ *  @param cfg  configuration, NULL for the defaults.
+ *  @param out  receives the new context, or NULL on failure.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (out NULL, unknown backend, half an
+ *          allocator, threads < 0), SPHNB_ERR_OUT_OF_MEMORY,
+ *          SPHNB_ERR_BACKEND_UNAVAILABLE (GLSL asked for and not usable; the
+ *          reason is in sphnb_create_error()).
+ *  @thread_safety Any thread. */
+SPHNB_API sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out);
+
+/** Frees a context and everything it owns, its last result included.
+ *  NULL is accepted and does nothing.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API void sphnb_destroy(sphnb_context *ctx);
+
+/** Frees the last result and scratch memory; the context stays usable.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API void sphnb_reset(sphnb_context *ctx);
+
+/** Finds the neighbours of every particle within `radius`.
+ *  @param ctx     the context.
+ *  @param pos     the positions; read during the call only, never kept.
+ *  @param radius  the search radius r, finite and > 0.
+ *  @param what    SPHNB_COUNTS, SPHNB_PAIRS and/or SPHNB_LISTS (at least one).
+ *  @param result  receives a pointer to the result (owned by the context).
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT, SPHNB_ERR_NONFINITE_POSITION,
+ *          SPHNB_ERR_INVALID_RADIUS, SPHNB_ERR_TOO_MANY_POINTS (count above
+ *          SPHNB_MAX_POINTS), SPHNB_ERR_OUTPUT_TOO_LARGE,
+ *          SPHNB_ERR_OUT_OF_MEMORY, SPHNB_ERR_BACKEND_UNAVAILABLE,
+ *          SPHNB_ERR_BACKEND_FAILURE, SPHNB_ERR_ABORTED. On error *result is
+ *          NULL, the previous result is gone and sphnb_last_error() says what
+ *          was wrong. count == 0 is valid and gives an empty result.
+ *  @pointer_lifetime *result and every array in it stay valid until the next
+ *          sphnb_search(), sphnb_reset() or sphnb_destroy() on `ctx`.
+ *  @thread_safety A context is used by one thread at a time; different
+ *          contexts may search concurrently. */
+SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos,
+                                    double radius, unsigned what,
+                                    const sphnb_result **result);
+
+/** The most particles one search accepts (indices are 32-bit; the largest
+ *  value is reserved). */
+#define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
+
+/** Message for the last failed call on `ctx` ("positions[1042].y is NaN"),
+ *  or "" when the last call succeeded.
+ *  @pointer_lifetime Valid until the next call on `ctx`.
+ *  @thread_safety As for the context. */
+SPHNB_API const char *sphnb_last_error(const sphnb_context *ctx);
+
+/** Message for the last failed sphnb_create() on this thread, "" if none.
+ *  @pointer_lifetime Valid until the next sphnb_create() on this thread.
+ *  @thread_safety Any thread (thread-local storage). */
+SPHNB_API const char *sphnb_create_error(void);
+
+/** Name of a status code ("SPHNB_ERR_INVALID_RADIUS"); "unknown status" for
+ *  values outside the enum. The string is static.
+ *  @thread_safety Any thread. */
+SPHNB_API const char *sphnb_status_string(sphnb_status status);
+
+/** Name of a backend: "auto", "cpu" or "glsl" (static string).
+ *  @thread_safety Any thread. */
+SPHNB_API const char *sphnb_backend_name(sphnb_backend backend);
+
+/** Whether a backend was compiled into this library (1) or not (0). CPU
+ *  and AUTO always are. It does not probe for a GPU.
+ *  @thread_safety Any thread. */
+SPHNB_API int sphnb_backend_compiled(sphnb_backend backend);
+
+/** Version string, e.g. "0.1.0". @thread_safety Any thread. */
+SPHNB_API const char *sphnb_version(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* SPHNB_SPHNB_H */

@@ -1,0 +1,375 @@
+/*
+ * The public front end: configuration, context lifecycle, error strings and
+ * sphnb_search(), which validates the input, picks the backend and times the
+ * search. The search itself lives in the backends (cpu_backend.c, glsl/).
+ */
+#include "internal.h"
+
+#include <assert.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+static _Thread_local char create_error[SPHNB_ERROR_CAPACITY];
+
+sphnb_status sphnb__fail(sphnb_context *ctx, sphnb_status code, const char *fmt, ...)
+{
+    char *buffer = ctx ? ctx->error : create_error;
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(buffer, SPHNB_ERROR_CAPACITY, fmt, args);
+    va_end(args);
+    return code;
+}
+
+double sphnb__now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ---- allocation ---- */
+
+void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size)
+{
+    if (size != 0 && count > SIZE_MAX / size) return NULL;
+    size_t bytes = count * size;
+    if (bytes == 0) bytes = 1; /* a valid, freeable pointer for empty arrays */
+    const sphnb_allocator *a = &ctx->config.allocator;
+    return a->allocate ? a->allocate(bytes, a->user) : malloc(bytes);
+}
+
+void sphnb__free(sphnb_context *ctx, void *block)
+{
+    if (!block) return;
+    const sphnb_allocator *a = &ctx->config.allocator;
+    if (a->deallocate)
+        a->deallocate(block, a->user);
+    else
+        free(block);
+}
+
+sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count, size_t size,
+                                  const char *what)
+{
+    *out = sphnb__alloc(ctx, count, size);
+    RETURN_ERROR_IF(!*out, ctx, SPHNB_ERR_OUT_OF_MEMORY,
+                    "out of memory allocating %s (%zu x %zu bytes)", what, count, size);
+    return SPHNB_OK;
+}
+
+static void format_bytes(char *buf, size_t cap, double bytes)
+{
+    const char *units[] = {"bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"};
+    int u = 0;
+    while (bytes >= 1024.0 && u < 6) {
+        bytes /= 1024.0;
+        u++;
+    }
+    snprintf(buf, cap, u ? "%.1f %s" : "%.0f %s", bytes, units[u]);
+}
+
+sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
+                                      const char *what)
+{
+    double need = (double)items * (double)item_size;
+    if (items <= SIZE_MAX / item_size && need <= (double)ctx->output_limit) return SPHNB_OK;
+    char need_text[32], limit_text[32];
+    format_bytes(need_text, sizeof need_text, need);
+    format_bytes(limit_text, sizeof limit_text, (double)ctx->output_limit);
+    return sphnb__fail(ctx, SPHNB_ERR_OUTPUT_TOO_LARGE,
+                       "%s would need %s (%llu entries) but the output limit is %s; "
+                       "ask for counts only, or raise sphnb_config.output_limit_bytes",
+                       what, need_text, (unsigned long long)items, limit_text);
+}
+
+sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction)
+{
+    if (!ctx->config.progress) return SPHNB_OK;
+    RETURN_ERROR_IF(ctx->config.progress(phase, fraction, ctx->config.progress_user), ctx,
+                    SPHNB_ERR_ABORTED, "search aborted by the progress callback");
+    return SPHNB_OK;
+}
+
+/* ---- configuration and lifecycle ---- */
+
+void sphnb_config_init(sphnb_config *cfg)
+{
+    assert(cfg);
+    memset(cfg, 0, sizeof *cfg);
+    cfg->backend = SPHNB_BACKEND_AUTO;
+    cfg->threads = 0;
+    cfg->output_limit_bytes = 0;
+    cfg->glsl_device = -1;
+    cfg->glsl_row_width = 64;
+}
+
+static uint64_t physical_memory(void)
+{
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    if (pages <= 0 || page <= 0) return UINT64_MAX;
+    return (uint64_t)pages * (uint64_t)page;
+}
+
+static int online_processors(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : (n > 1024 ? 1024 : (int)n);
+}
+
+static const sphnb_backend_ops *backend_ops(sphnb_backend id)
+{
+    switch (id) {
+    case SPHNB_BACKEND_CPU: return &sphnb__cpu_backend;
+#if SPHNB_HAS_GLSL
+    case SPHNB_BACKEND_GLSL: return &sphnb__glsl_backend;
+#endif
+    default: return NULL;
+    }
+}
+
+sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
+{
+    create_error[0] = '\0';
+    RETURN_ERROR_IF(!out, NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: out is NULL");
+    *out = NULL;
+    sphnb_config defaults;
+    if (!cfg) {
+        sphnb_config_init(&defaults);
+        cfg = &defaults;
+    }
+    RETURN_ERROR_IF(cfg->backend != SPHNB_BACKEND_AUTO && cfg->backend != SPHNB_BACKEND_CPU &&
+                        cfg->backend != SPHNB_BACKEND_GLSL,
+                    NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: unknown backend %d",
+                    (int)cfg->backend);
+    RETURN_ERROR_IF(cfg->backend == SPHNB_BACKEND_GLSL && !sphnb_backend_compiled(cfg->backend),
+                    NULL, SPHNB_ERR_BACKEND_UNAVAILABLE,
+                    "GLSL: this sphnb was built without the GLSL backend (SPHNB_WITH_GLSL=OFF)");
+    RETURN_ERROR_IF(cfg->threads < 0, NULL, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_create: threads is %d, must be >= 0 (0 = all processors)",
+                    cfg->threads);
+    RETURN_ERROR_IF(!cfg->allocator.allocate != !cfg->allocator.deallocate, NULL,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_create: the allocator needs both allocate and deallocate, or neither");
+    RETURN_ERROR_IF(cfg->glsl_row_width < 1, NULL, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_create: glsl_row_width is %d, must be >= 1", cfg->glsl_row_width);
+
+    const sphnb_allocator *a = &cfg->allocator;
+    sphnb_context *ctx = a->allocate ? a->allocate(sizeof *ctx, a->user) : malloc(sizeof *ctx);
+    RETURN_ERROR_IF(!ctx, NULL, SPHNB_ERR_OUT_OF_MEMORY, "sphnb_create: out of memory");
+    memset(ctx, 0, sizeof *ctx);
+    ctx->config = *cfg;
+    ctx->threads = cfg->threads ? cfg->threads : online_processors();
+    ctx->output_limit = cfg->output_limit_bytes ? cfg->output_limit_bytes : physical_memory();
+    ctx->backend = backend_ops(cfg->backend);
+    if (ctx->backend && ctx->backend->init) {
+        sphnb_status st = ctx->backend->init(ctx);
+        if (st != SPHNB_OK) {
+            sphnb__fail(NULL, st, "%s", ctx->error);
+            if (a->deallocate)
+                a->deallocate(ctx, a->user);
+            else
+                free(ctx);
+            return st;
+        }
+    }
+    *out = ctx;
+    return SPHNB_OK;
+}
+
+void sphnb__release_result(sphnb_context *ctx)
+{
+    sphnb__free(ctx, ctx->counts);
+    sphnb__free(ctx, ctx->pairs);
+    sphnb__free(ctx, ctx->list_offsets);
+    sphnb__free(ctx, ctx->list_indices);
+    ctx->counts = NULL;
+    ctx->pairs = NULL;
+    ctx->list_offsets = NULL;
+    ctx->list_indices = NULL;
+    memset(&ctx->result, 0, sizeof ctx->result);
+}
+
+void sphnb_reset(sphnb_context *ctx)
+{
+    assert(ctx);
+    sphnb__release_result(ctx);
+    ctx->error[0] = '\0';
+}
+
+void sphnb_destroy(sphnb_context *ctx)
+{
+    if (!ctx) return;
+    sphnb__release_result(ctx);
+    if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
+    sphnb_allocator a = ctx->config.allocator;
+    if (a.deallocate)
+        a.deallocate(ctx, a.user);
+    else
+        free(ctx);
+}
+
+/* ---- search ---- */
+
+#if SPHNB_HAS_GLSL
+/* glsl/glsl_backend.c: 1 if AUTO should run GLSL for this input; sets *reason. */
+int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
+                            const char **reason);
+#endif
+
+static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_search_input *in,
+                                               const char **reason)
+{
+    if (ctx->backend) {
+        *reason = "requested";
+        return ctx->backend;
+    }
+#if SPHNB_HAS_GLSL
+    if (sphnb__glsl_auto_choice(ctx, in, reason)) return &sphnb__glsl_backend;
+#else
+    (void)in;
+    *reason = "auto: built without the GLSL backend";
+#endif
+    return &sphnb__cpu_backend;
+}
+
+sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double radius,
+                          unsigned what, const sphnb_result **result)
+{
+    assert(ctx && "sphnb_search: ctx is NULL");
+    ctx->error[0] = '\0';
+    if (result) *result = NULL;
+    sphnb__release_result(ctx);
+    RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
+    RETURN_ERROR_IF(!pos, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: pos is NULL");
+    RETURN_ERROR_IF(what == 0 || (what & ~(unsigned)(SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)),
+                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
+                    "SPHNB_LISTS",
+                    what);
+    RETURN_ERROR_IF(pos->type != SPHNB_FLOAT32 && pos->type != SPHNB_FLOAT64, ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: positions type is %d, must be SPHNB_FLOAT32 or "
+                    "SPHNB_FLOAT64",
+                    (int)pos->type);
+    size_t scalar = pos->type == SPHNB_FLOAT32 ? sizeof(float) : sizeof(double);
+    size_t stride = pos->stride ? pos->stride : 3 * scalar;
+    RETURN_ERROR_IF(stride < 3 * scalar, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: stride %zu is smaller than one point (%zu bytes)", stride,
+                    3 * scalar);
+    RETURN_ERROR_IF(stride % scalar != 0, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: stride %zu is not a multiple of the scalar size %zu", stride,
+                    scalar);
+    RETURN_ERROR_IF(pos->count > 0 && !pos->data, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: positions data is NULL for %zu points", pos->count);
+    RETURN_ERROR_IF(pos->count > 0 && (uintptr_t)pos->data % scalar != 0, ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: positions are not aligned to their scalar type");
+    RETURN_ERROR_IF(!(radius > 0.0) || radius > 1.7976931348623157e308, ctx,
+                    SPHNB_ERR_INVALID_RADIUS,
+                    "radius is %g; it must be a finite number greater than 0", radius);
+    RETURN_ERROR_IF(pos->count > SPHNB_MAX_POINTS, ctx, SPHNB_ERR_TOO_MANY_POINTS,
+                    "%zu particles is more than the %zu a search can index (32-bit indices)",
+                    pos->count, (size_t)SPHNB_MAX_POINTS);
+
+    sphnb_search_input in;
+    memset(&in, 0, sizeof in);
+    in.data = (const char *)pos->data;
+    in.n = pos->count;
+    in.type = pos->type;
+    in.stride = stride;
+    in.radius = radius;
+    in.what = what;
+
+    sphnb_result *res = &ctx->result;
+    double start = sphnb__now();
+    const char *reason = "requested";
+    const sphnb_backend_ops *ops = NULL;
+    sphnb_status st = SPHNB_OK;
+    if (in.n == 0) {
+        ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
+        reason = "empty input";
+        st = sphnb__finish_counts(ctx, res, NULL, what);
+        if (st == SPHNB_OK && (what & SPHNB_PAIRS)) st = SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs");
+        if (st == SPHNB_OK && (what & SPHNB_LISTS)) {
+            st = SPHNB_ALLOC(ctx, ctx->list_offsets, 1, "list offsets");
+            if (st == SPHNB_OK) ctx->list_offsets[0] = 0;
+            if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices");
+        }
+    } else {
+        st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
+        if (st == SPHNB_OK) st = sphnb__validate(ctx, &in);
+        res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
+        if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
+        if (st == SPHNB_OK) {
+            ops = choose_backend(ctx, &in, &reason);
+            st = ops->search(ctx, &in, res);
+        }
+    }
+    if (st != SPHNB_OK) {
+        char saved[SPHNB_ERROR_CAPACITY];
+        memcpy(saved, ctx->error, sizeof saved);
+        sphnb__release_result(ctx);
+        memcpy(ctx->error, saved, sizeof saved);
+        return st;
+    }
+    res->n = in.n;
+    res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
+    res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
+    res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
+    res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
+    res->backend = ops->id;
+    res->backend_reason = reason;
+    res->seconds = sphnb__now() - start;
+    *result = res;
+    return SPHNB_OK;
+}
+
+/* ---- names ---- */
+
+const char *sphnb_last_error(const sphnb_context *ctx)
+{
+    assert(ctx);
+    return ctx->error;
+}
+
+const char *sphnb_create_error(void) { return create_error; }
+
+const char *sphnb_status_string(sphnb_status status)
+{
+    switch (status) {
+    case SPHNB_OK: return "SPHNB_OK";
+    case SPHNB_ERR_INVALID_ARGUMENT: return "SPHNB_ERR_INVALID_ARGUMENT";
+    case SPHNB_ERR_NONFINITE_POSITION: return "SPHNB_ERR_NONFINITE_POSITION";
+    case SPHNB_ERR_INVALID_RADIUS: return "SPHNB_ERR_INVALID_RADIUS";
+    case SPHNB_ERR_TOO_MANY_POINTS: return "SPHNB_ERR_TOO_MANY_POINTS";
+    case SPHNB_ERR_OUTPUT_TOO_LARGE: return "SPHNB_ERR_OUTPUT_TOO_LARGE";
+    case SPHNB_ERR_OUT_OF_MEMORY: return "SPHNB_ERR_OUT_OF_MEMORY";
+    case SPHNB_ERR_BACKEND_UNAVAILABLE: return "SPHNB_ERR_BACKEND_UNAVAILABLE";
+    case SPHNB_ERR_BACKEND_FAILURE: return "SPHNB_ERR_BACKEND_FAILURE";
+    case SPHNB_ERR_ABORTED: return "SPHNB_ERR_ABORTED";
+    }
+    return "unknown status";
+}
+
+const char *sphnb_backend_name(sphnb_backend backend)
+{
+    switch (backend) {
+    case SPHNB_BACKEND_AUTO: return "auto";
+    case SPHNB_BACKEND_CPU: return "cpu";
+    case SPHNB_BACKEND_GLSL: return "glsl";
+    }
+    return "unknown";
+}
+
+int sphnb_backend_compiled(sphnb_backend backend)
+{
+    if (backend == SPHNB_BACKEND_AUTO || backend == SPHNB_BACKEND_CPU) return 1;
+    return backend == SPHNB_BACKEND_GLSL && SPHNB_HAS_GLSL;
+}
+
+const char *sphnb_version(void) { return SPHNB_VERSION_STRING; }

@@ -1,0 +1,751 @@
+/*
+ * CPU backend: exact fixed-radius neighbour search on a uniform grid.
+ *
+ * Phases:
+ *   1. grid  - cell edge h >= r, inflated just enough that rounding in the
+ *              cell computation can never put two particles within r more
+ *              than one cell apart; axes along which all particles share one
+ *              cell layer are dropped (2D sheets get a 9-cell stencil, lines
+ *              a 3-cell one); one 64-bit key per particle packs its integer
+ *              cell coordinates. When the domain is too large for 63 key bits
+ *              the coordinates are rank-compressed per axis (gaps kept), so
+ *              memory follows N, never the domain volume / r^3.
+ *   2. sort  - stable radix sort of (key, index); positions gathered into cell
+ *              order as doubles (structure of arrays); unique cells found.
+ *   3. count - half stencil: for each cell, the particles after the current
+ *              one in the same cell, the +x cell, and the rows of three cells
+ *              ahead of it. Three cells along x are contiguous in sorted
+ *              order, so each row is one range, found by a moving pointer.
+ *              Every pair is tested once, in double, exactly as the neighbour
+ *              definition says; each thread counts into its own array.
+ *   4. emit  - only when pairs or lists are asked for, into outputs sized
+ *              from the counts (the size is checked before allocating): a full
+ *              stencil per particle writes its neighbours to its own output
+ *              segment, sorted ascending. No two threads write one segment.
+ *
+ * Results are identical for every thread count: work is split by position in
+ * the sorted order, counts are integer sums, and every segment is sorted.
+ */
+#include "internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+#define MAX_ROWS 9
+#define KEY_BITS_MAX 63
+
+/* ---- grid ---- */
+
+typedef struct grid {
+    int dims;          /* number of axes in the key */
+    int axis[3];       /* key field f holds cell coordinate of axis[f] (f=0 fastest) */
+    int shift[3];      /* bit position of field f */
+    int key_bits;
+    double h;          /* cell edge */
+    int64_t full_rows[MAX_ROWS]; /* key offsets of the centre cell of each stencil row */
+    int full_row_count;
+    int64_t half_rows[MAX_ROWS]; /* rows strictly ahead (count phase) */
+    int half_row_count;
+} grid;
+
+static int bits_for(uint64_t max_value)
+{
+    int b = 0;
+    while (b < 64 && (max_value >> b) != 0) b++;
+    return b;
+}
+
+/* Cell size. The computed cell coordinate u = (x - lo) * (1/h) carries a
+ * relative error of a few units in the last place of u; h exceeds r by
+ * enough that two particles within r always land at most one cell apart
+ * (see README "Precision"). For ordinary scenes h = r * (1 + ~1e-9). */
+static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_long_double)
+{
+    double r = in->radius, extent = 0.0;
+    for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
+    double cells = extent / r; /* may be +Inf for absurd ratios: handled below */
+    *use_long_double = !(cells <= 0x1p36);
+    double delta = *use_long_double ? 0x1p-30 + 8.0 * fmin(cells, DBL_MAX) * (double)LDBL_EPSILON
+                                    : 0x1p-30 + cells * 0x1p-48;
+    *h = r * (1.0 + delta);
+    if (!isfinite(*h)) *h = DBL_MAX;
+}
+
+static inline int64_t cell_coord_d(double x, double lo, double inv_h)
+{
+    return (int64_t)((x - lo) * inv_h) + 1; /* >= 1: a margin cell below */
+}
+
+static inline int64_t cell_coord_ld(double x, double lo, long double inv_h)
+{
+    return (int64_t)(((long double)x - (long double)lo) * inv_h) + 1;
+}
+
+static void make_rows(grid *g)
+{
+    g->full_row_count = 0;
+    g->half_row_count = 0;
+    int64_t s1 = g->dims > 1 ? (int64_t)1 << g->shift[1] : 0;
+    int64_t s2 = g->dims > 2 ? (int64_t)1 << g->shift[2] : 0;
+    int r1 = g->dims > 1 ? 1 : 0, r2 = g->dims > 2 ? 1 : 0;
+    for (int d2 = -r2; d2 <= r2; d2++)
+        for (int d1 = -r1; d1 <= r1; d1++) {
+            int64_t off = d1 * s1 + d2 * s2;
+            g->full_rows[g->full_row_count++] = off;
+            if (d2 > 0 || (d2 == 0 && d1 > 0)) g->half_rows[g->half_row_count++] = off;
+        }
+}
+
+/* ---- the search state ---- */
+
+typedef struct cpu_search {
+    sphnb_context *ctx;
+    const sphnb_search_input *in;
+    grid g;
+    size_t n;
+    double r2;
+    int threads;
+    /* sorted order */
+    uint64_t *keys;     /* per sorted slot */
+    uint32_t *perm;     /* sorted slot -> original index */
+    double *x, *y, *z;  /* positions in sorted order */
+    size_t cells;
+    uint64_t *cell_key;   /* [cells] */
+    uint32_t *cell_start; /* [cells + 1] */
+    /* per-thread work: cells [chunk_cell[t], chunk_cell[t+1]) */
+    size_t chunk_cell[1025];
+    /* count phase */
+    int want_low;
+    uint32_t *priv_count, *priv_low; /* per-thread windows, concatenated */
+    size_t priv_begin[1025], priv_end[1025], priv_offset[1025];
+    uint32_t *count_sorted, *low_sorted;
+    uint32_t *counts, *low; /* original order */
+    /* emit phase */
+    int emit_lists, emit_pairs;
+    const uint64_t *pair_offsets; /* [n+1], original order */
+    uint64_t *list_offsets;
+    uint32_t *list_indices, *pairs;
+    uint32_t *emit_buffers; /* 2 * (max_count + 1) per thread */
+    size_t emit_buffer_size;
+    int emit_failed;
+} cpu_search;
+
+/* First cell whose key is >= key, starting at `from` (moving pointer). */
+static inline size_t advance_to(const uint64_t *cell_key, size_t cells, size_t from, uint64_t key)
+{
+    while (from < cells && cell_key[from] < key) from++;
+    return from;
+}
+
+static size_t lower_bound(const uint64_t *cell_key, size_t cells, uint64_t key)
+{
+    size_t lo = 0, hi = cells;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (cell_key[mid] < key)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* Row pointers of one thread: for each stencil row, the first cell at or
+ * after the row's low key and the first cell after its high key. */
+typedef struct row_cursor {
+    size_t first[MAX_ROWS], last[MAX_ROWS];
+} row_cursor;
+
+static inline void row_keys(const grid *g, uint64_t key, int64_t off, uint64_t *lo, uint64_t *hi)
+{
+    uint64_t centre = key + (uint64_t)off;
+    if (g->dims == 0) {
+        *lo = *hi = centre;
+    } else {
+        *lo = centre - 1;
+        *hi = centre + 1;
+    }
+}
+
+static void init_cursor(const cpu_search *s, const int64_t *rows, int row_count, size_t cell,
+                        row_cursor *cur)
+{
+    if (cell >= s->cells) cell = s->cells - 1;
+    for (int r = 0; r < row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, s->cell_key[cell], rows[r], &lo, &hi);
+        cur->first[r] = lower_bound(s->cell_key, s->cells, lo);
+        cur->last[r] = lower_bound(s->cell_key, s->cells, hi + 1);
+    }
+}
+
+/* Moves the cursor to `cell` and returns the sorted-slot range of each row. */
+static inline void row_ranges(const cpu_search *s, const int64_t *rows, int row_count,
+                              size_t cell, row_cursor *cur, size_t *begin, size_t *end)
+{
+    for (int r = 0; r < row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, s->cell_key[cell], rows[r], &lo, &hi);
+        cur->first[r] = advance_to(s->cell_key, s->cells, cur->first[r], lo);
+        cur->last[r] = advance_to(s->cell_key, s->cells, cur->last[r], hi + 1);
+        begin[r] = s->cell_start[cur->first[r]];
+        end[r] = s->cell_start[cur->last[r]];
+    }
+}
+
+/* ---- phase 1 + 2: grid and sort ---- */
+
+typedef struct key_job {
+    cpu_search *s;
+    double lo[3];
+    double inv_h;
+    long double inv_h_ld;
+    int use_long_double;
+    int64_t *coord[3]; /* compression path: per-axis coordinates, or NULL */
+} key_job;
+
+static void compute_keys(void *arg, int t, int threads)
+{
+    key_job *job = arg;
+    cpu_search *s = job->s;
+    const grid *g = &s->g;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t i = b; i < e; i++) {
+        uint64_t key = 0;
+        for (int f = 0; f < g->dims; f++) {
+            int a = g->axis[f];
+            int64_t c;
+            if (job->coord[a])
+                c = job->coord[a][i];
+            else if (job->use_long_double)
+                c = cell_coord_ld(sphnb__coord(s->in, i, a), job->lo[a], job->inv_h_ld);
+            else
+                c = cell_coord_d(sphnb__coord(s->in, i, a), job->lo[a], job->inv_h);
+            key |= (uint64_t)c << g->shift[f];
+        }
+        s->keys[i] = key;
+        s->perm[i] = (uint32_t)i;
+    }
+}
+
+static void compute_axis_coords(void *arg, int t, int threads)
+{
+    key_job *job = arg;
+    cpu_search *s = job->s;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (int a = 0; a < 3; a++) {
+        if (!job->coord[a]) continue;
+        for (size_t i = b; i < e; i++)
+            job->coord[a][i] = job->use_long_double
+                                   ? cell_coord_ld(sphnb__coord(s->in, i, a), job->lo[a],
+                                                   job->inv_h_ld)
+                                   : cell_coord_d(sphnb__coord(s->in, i, a), job->lo[a],
+                                                  job->inv_h);
+    }
+}
+
+/* Replaces the coordinates of one axis by ranks 1, 2, ... in which cells
+ * that were adjacent stay adjacent and any gap becomes a gap of one empty
+ * cell: neighbour relations are kept, the range shrinks to <= 2N. */
+static sphnb_status compress_axis(cpu_search *s, int64_t *coord, uint64_t max_coord,
+                                  int64_t *max_rank)
+{
+    sphnb_context *ctx = s->ctx;
+    uint64_t *k = NULL, *k2 = NULL;
+    uint32_t *v = NULL, *v2 = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, k, s->n, "axis compression keys");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, k2, s->n, "axis compression keys");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, v, s->n, "axis compression indices");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, v2, s->n, "axis compression indices");
+    if (st == SPHNB_OK) {
+        for (size_t i = 0; i < s->n; i++) {
+            k[i] = (uint64_t)coord[i];
+            v[i] = (uint32_t)i;
+        }
+        sphnb__radix_sort(&k, &v, &k2, &v2, s->n, bits_for(max_coord), s->threads);
+        int64_t rank = 0;
+        uint64_t prev = 0;
+        for (size_t i = 0; i < s->n; i++) {
+            if (i == 0)
+                rank = 1;
+            else if (k[i] != prev)
+                rank += (k[i] - prev == 1) ? 1 : 2;
+            prev = k[i];
+            coord[v[i]] = rank;
+        }
+        *max_rank = rank;
+    }
+    sphnb__free(ctx, k);
+    sphnb__free(ctx, k2);
+    sphnb__free(ctx, v);
+    sphnb__free(ctx, v2);
+    return st;
+}
+
+static sphnb_status build_grid(cpu_search *s, key_job *job, int64_t **coord_storage)
+{
+    const sphnb_search_input *in = s->in;
+    grid *g = &s->g;
+    int use_ld;
+    choose_cell_size(in, &g->h, &use_ld);
+    job->s = s;
+    job->use_long_double = use_ld;
+    job->inv_h = 1.0 / g->h;
+    job->inv_h_ld = 1.0L / (long double)g->h;
+    /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
+    uint64_t max_c[3];
+    for (int a = 0; a < 3; a++) {
+        job->lo[a] = in->lo[a];
+        job->coord[a] = NULL;
+        max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], in->lo[a], job->inv_h_ld)
+                                     : cell_coord_d(in->hi[a], in->lo[a], job->inv_h));
+    }
+    /* Axes along which everything lies in one cell layer carry no key bits. */
+    int order[3] = {0, 1, 2};
+    for (int i = 0; i < 3; i++) /* fastest field = smallest extent: small slabs */
+        for (int j = i + 1; j < 3; j++)
+            if (max_c[order[j]] < max_c[order[i]]) {
+                int t = order[i];
+                order[i] = order[j];
+                order[j] = t;
+            }
+    g->dims = 0;
+    for (int i = 0; i < 3; i++)
+        if (max_c[order[i]] > 1) g->axis[g->dims++] = order[i];
+    int total = 0;
+    for (int f = 0; f < g->dims; f++) total += bits_for(max_c[g->axis[f]] + 1);
+
+    if (total > KEY_BITS_MAX) {
+        /* Sparse over a huge domain: compress each axis to ranks. */
+        int64_t max_rank[3] = {0, 0, 0};
+        for (int f = 0; f < g->dims; f++) {
+            int a = g->axis[f];
+            FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, coord_storage[a], s->n, "cell coordinates"));
+            job->coord[a] = coord_storage[a];
+        }
+        int used = s->threads;
+        sphnb__parallel(&used, compute_axis_coords, job);
+        for (int f = 0; f < g->dims; f++) {
+            int a = g->axis[f];
+            FORWARD_IF_ERROR(compress_axis(s, job->coord[a], max_c[a] + 1, &max_rank[a]));
+        }
+        /* Still too wide (millions of distinct layers on every axis): merge
+         * neighbouring layers pairwise, which keeps adjacency. */
+        for (;;) {
+            total = 0;
+            for (int f = 0; f < g->dims; f++) total += bits_for((uint64_t)max_rank[g->axis[f]] + 1);
+            if (total <= KEY_BITS_MAX) break;
+            int widest = g->axis[0];
+            for (int f = 1; f < g->dims; f++)
+                if (max_rank[g->axis[f]] > max_rank[widest]) widest = g->axis[f];
+            for (size_t i = 0; i < s->n; i++)
+                job->coord[widest][i] = ((job->coord[widest][i] - 1) >> 1) + 1;
+            max_rank[widest] = ((max_rank[widest] - 1) >> 1) + 1;
+        }
+        for (int f = 0; f < g->dims; f++) max_c[g->axis[f]] = (uint64_t)max_rank[g->axis[f]];
+    }
+    int shift = 0;
+    for (int f = 0; f < g->dims; f++) {
+        g->shift[f] = shift;
+        shift += bits_for(max_c[g->axis[f]] + 1);
+    }
+    g->key_bits = shift;
+    make_rows(g);
+    return SPHNB_OK;
+}
+
+static void gather_positions(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) {
+        size_t i = s->perm[k];
+        s->x[k] = sphnb__coord(s->in, i, 0);
+        s->y[k] = sphnb__coord(s->in, i, 1);
+        s->z[k] = sphnb__coord(s->in, i, 2);
+    }
+}
+
+static sphnb_status find_cells(cpu_search *s)
+{
+    size_t cells = 0;
+    for (size_t k = 0; k < s->n; k++) cells += (k == 0 || s->keys[k] != s->keys[k - 1]);
+    s->cells = cells;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->cell_key, cells, "cell keys"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->cell_start, cells + 1, "cell starts"));
+    size_t c = 0;
+    for (size_t k = 0; k < s->n; k++)
+        if (k == 0 || s->keys[k] != s->keys[k - 1]) {
+            s->cell_key[c] = s->keys[k];
+            s->cell_start[c] = (uint32_t)k;
+            c++;
+        }
+    s->cell_start[cells] = (uint32_t)s->n;
+    /* Split the cells between threads by particle count. */
+    for (int t = 0; t <= s->threads; t++) {
+        size_t target = (size_t)((unsigned long long)s->n * (unsigned)t / (unsigned)s->threads);
+        size_t lo = 0, hi = cells;
+        while (lo < hi) { /* first cell starting at or after target */
+            size_t mid = lo + (hi - lo) / 2;
+            if (s->cell_start[mid] < target)
+                lo = mid + 1;
+            else
+                hi = mid;
+        }
+        s->chunk_cell[t] = t == s->threads ? cells : lo;
+    }
+    return SPHNB_OK;
+}
+
+/* ---- phase 3: count (half stencil) ---- */
+
+/* Tests slot a against slots [b, e); adds 1 to cnt[j - base] for each
+ * neighbour j and returns how many there were. */
+static inline uint32_t count_range(const cpu_search *s, double xi, double yi, double zi,
+                                   size_t b, size_t e, uint32_t *cnt)
+{
+    const double *X = s->x, *Y = s->y, *Z = s->z;
+    const double r2 = s->r2;
+    uint32_t found = 0;
+    for (size_t j = b; j < e; j++) {
+        double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
+        uint32_t hit = (dx * dx + dy * dy + dz * dz) <= r2;
+        cnt[j] += hit;
+        found += hit;
+    }
+    return found;
+}
+
+/* As count_range, and also counts each pair for the particle with the lower
+ * original index (the length of its pair segment). */
+static inline uint32_t count_range_low(const cpu_search *s, double xi, double yi, double zi,
+                                       uint32_t pi, size_t b, size_t e, uint32_t *cnt,
+                                       uint32_t *low, uint32_t *low_i)
+{
+    const double *X = s->x, *Y = s->y, *Z = s->z;
+    const uint32_t *P = s->perm;
+    const double r2 = s->r2;
+    uint32_t found = 0, mine = 0;
+    for (size_t j = b; j < e; j++) {
+        double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
+        uint32_t hit = (dx * dx + dy * dy + dz * dz) <= r2;
+        uint32_t i_lower = P[j] > pi;
+        cnt[j] += hit;
+        low[j] += hit & (i_lower ^ 1u);
+        found += hit;
+        mine += hit & i_lower;
+    }
+    *low_i += mine;
+    return found;
+}
+
+static void count_chunk(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    if (c0 >= c1) return;
+    /* This thread's window of slots: cnt[j - base] for j in [base, end). */
+    size_t base = s->priv_begin[t];
+    uint32_t *cnt = s->priv_count + s->priv_offset[t] - base;
+    uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] - base : NULL;
+    const int64_t own_row[1] = {0};
+    row_cursor own, ahead;
+    init_cursor(s, own_row, 1, c0, &own);
+    init_cursor(s, s->g.half_rows, s->g.half_row_count, c0, &ahead);
+    size_t own_b[1], own_e[1], rb[MAX_ROWS], re[MAX_ROWS];
+    for (size_t c = c0; c < c1; c++) {
+        row_ranges(s, own_row, 1, c, &own, own_b, own_e);
+        row_ranges(s, s->g.half_rows, s->g.half_row_count, c, &ahead, rb, re);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            double xi = s->x[a], yi = s->y[a], zi = s->z[a];
+            uint32_t found;
+            if (!low) {
+                found = count_range(s, xi, yi, zi, a + 1, own_e[0], cnt);
+                for (int r = 0; r < s->g.half_row_count; r++)
+                    found += count_range(s, xi, yi, zi, rb[r], re[r], cnt);
+            } else {
+                uint32_t pi = s->perm[a], low_a = 0;
+                found = count_range_low(s, xi, yi, zi, pi, a + 1, own_e[0], cnt, low, &low_a);
+                for (int r = 0; r < s->g.half_row_count; r++)
+                    found += count_range_low(s, xi, yi, zi, pi, rb[r], re[r], cnt, low, &low_a);
+                low[a] += low_a;
+            }
+            cnt[a] += found;
+        }
+    }
+}
+
+/* Sums the per-thread windows into count_sorted / low_sorted, then scatters
+ * them to original order. */
+static void reduce_counts(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) {
+        uint32_t c = 0, l = 0;
+        for (int w = 0; w < s->threads; w++) {
+            if (k < s->priv_begin[w] || k >= s->priv_end[w]) continue;
+            size_t at = s->priv_offset[w] + (k - s->priv_begin[w]);
+            c += s->priv_count[at];
+            if (s->want_low) l += s->priv_low[at];
+        }
+        s->counts[s->perm[k]] = c;
+        if (s->want_low) s->low[s->perm[k]] = l;
+    }
+}
+
+static sphnb_status count_neighbours(cpu_search *s)
+{
+    sphnb_context *ctx = s->ctx;
+    /* Window of thread t: from its first slot to the end of the furthest row
+     * ahead of its last cell. */
+    size_t total = 0;
+    for (int t = 0; t < s->threads; t++) {
+        size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+        s->priv_offset[t] = total;
+        if (c0 >= c1) {
+            s->priv_begin[t] = s->priv_end[t] = 0;
+            continue;
+        }
+        uint64_t last_key = s->cell_key[c1 - 1], reach = last_key + (s->g.dims ? 1 : 0);
+        for (int r = 0; r < s->g.half_row_count; r++) {
+            uint64_t lo, hi;
+            row_keys(&s->g, last_key, s->g.half_rows[r], &lo, &hi);
+            if (hi > reach) reach = hi;
+        }
+        s->priv_begin[t] = s->cell_start[c0];
+        s->priv_end[t] = s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+        total += s->priv_end[t] - s->priv_begin[t];
+    }
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_count, total, "per-thread counts"));
+    memset(s->priv_count, 0, total * sizeof *s->priv_count);
+    if (s->want_low) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_low, total, "per-thread pair counts"));
+        memset(s->priv_low, 0, total * sizeof *s->priv_low);
+    }
+    int used = s->threads;
+    sphnb__parallel(&used, count_chunk, s);
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
+    if (s->want_low) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
+    used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, reduce_counts, s);
+    sphnb__free(ctx, s->priv_count);
+    sphnb__free(ctx, s->priv_low);
+    s->priv_count = s->priv_low = NULL;
+    return SPHNB_OK;
+}
+
+/* ---- phase 4: emit (full stencil, one segment per particle) ---- */
+
+static void emit_chunk(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    if (c0 >= c1) return;
+    uint32_t *buf = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
+    uint32_t *scratch = buf + s->emit_buffer_size;
+    const double *X = s->x, *Y = s->y, *Z = s->z;
+    const uint32_t *P = s->perm;
+    const double r2 = s->r2;
+    const int all = s->emit_lists; /* lists need every neighbour, pairs only j > i */
+    row_cursor cur;
+    init_cursor(s, s->g.full_rows, s->g.full_row_count, c0, &cur);
+    size_t rb[MAX_ROWS], re[MAX_ROWS];
+    for (size_t c = c0; c < c1; c++) {
+        row_ranges(s, s->g.full_rows, s->g.full_row_count, c, &cur, rb, re);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            double xi = X[a], yi = Y[a], zi = Z[a];
+            uint32_t pi = P[a];
+            size_t w = 0;
+            for (int r = 0; r < s->g.full_row_count; r++)
+                for (size_t j = rb[r]; j < re[r]; j++) {
+                    double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
+                    int keep = (dx * dx + dy * dy + dz * dz) <= r2 && (all ? j != a : P[j] > pi);
+                    buf[w] = P[j]; /* branch-free: the slot is overwritten unless kept */
+                    w += (size_t)keep;
+                }
+            size_t expect = all ? s->counts[pi] : s->low[pi];
+            if (w != expect) { /* cannot happen: same expression as the count */
+                s->emit_failed = 1;
+                return;
+            }
+            sphnb__sort_u32(buf, w, scratch);
+            if (s->emit_lists) memcpy(s->list_indices + s->list_offsets[pi], buf, w * sizeof *buf);
+            if (s->emit_pairs) {
+                size_t k = 0;
+                if (all)
+                    while (k < w && buf[k] < pi) k++;
+                uint32_t *out = s->pairs + 2 * s->pair_offsets[pi];
+                for (; k < w; k++) {
+                    *out++ = pi;
+                    *out++ = buf[k];
+                }
+            }
+        }
+    }
+}
+
+static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
+{
+    sphnb_context *ctx = s->ctx;
+    uint64_t pair_total = 0;
+    if (s->emit_pairs) {
+        uint64_t *off;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, off, s->n + 1, "pair offsets"));
+        s->pair_offsets = off;
+        for (size_t i = 0; i < s->n; i++) {
+            off[i] = pair_total;
+            pair_total += s->low[i];
+        }
+        off[s->n] = pair_total;
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
+                                                  "the pair list"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
+    }
+    if (s->emit_lists) {
+        uint64_t entries = 0;
+        for (size_t i = 0; i < s->n; i++) entries += s->counts[i];
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, entries, sizeof(uint32_t),
+                                                  "the neighbour lists"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+        uint64_t at = 0;
+        for (size_t i = 0; i < s->n; i++) {
+            ctx->list_offsets[i] = at;
+            at += s->counts[i];
+        }
+        ctx->list_offsets[s->n] = at;
+    }
+    s->pairs = ctx->pairs;
+    s->list_offsets = ctx->list_offsets;
+    s->list_indices = ctx->list_indices;
+    s->emit_buffer_size = (size_t)max_count + 1;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
+                                 (size_t)s->threads * 2 * s->emit_buffer_size,
+                                 "neighbour buffers"));
+    int used = s->threads;
+    sphnb__parallel(&used, emit_chunk, s);
+    RETURN_ERROR_IF(s->emit_failed, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                    "CPU: emitted neighbours disagree with the counts (internal error)");
+    return SPHNB_OK;
+}
+
+/* ---- the whole search ---- */
+
+static void free_search(cpu_search *s, int64_t **coords)
+{
+    sphnb_context *ctx = s->ctx;
+    sphnb__free(ctx, s->keys);
+    sphnb__free(ctx, s->perm);
+    sphnb__free(ctx, s->x);
+    sphnb__free(ctx, s->y);
+    sphnb__free(ctx, s->z);
+    sphnb__free(ctx, s->cell_key);
+    sphnb__free(ctx, s->cell_start);
+    sphnb__free(ctx, s->priv_count);
+    sphnb__free(ctx, s->priv_low);
+    sphnb__free(ctx, s->counts);
+    sphnb__free(ctx, s->low);
+    sphnb__free(ctx, (void *)s->pair_offsets);
+    sphnb__free(ctx, s->emit_buffers);
+    for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
+}
+
+static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coords)
+{
+    sphnb_context *ctx = s->ctx;
+    const sphnb_search_input *in = s->in;
+    double t0 = sphnb__now();
+
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_GRID, 0.0));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->keys, s->n, "cell keys"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->perm, s->n, "sort order"));
+    key_job job;
+    FORWARD_IF_ERROR(build_grid(s, &job, coords));
+    int used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, compute_keys, &job);
+    for (int a = 0; a < 3; a++) {
+        sphnb__free(ctx, coords[a]);
+        coords[a] = NULL;
+    }
+    double t1 = sphnb__now();
+    res->phase_seconds[SPHNB_PHASE_GRID] = t1 - t0;
+
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_SORT, 0.0));
+    {
+        uint64_t *k2;
+        uint32_t *v2;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k2, s->n, "sort scratch"));
+        sphnb_status st = SPHNB_ALLOC(ctx, v2, s->n, "sort scratch");
+        if (st != SPHNB_OK) {
+            sphnb__free(ctx, k2);
+            return st;
+        }
+        sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
+        sphnb__free(ctx, k2);
+        sphnb__free(ctx, v2);
+    }
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->x, s->n, "sorted positions"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->y, s->n, "sorted positions"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->z, s->n, "sorted positions"));
+    used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, gather_positions, s);
+    FORWARD_IF_ERROR(find_cells(s));
+    sphnb__free(ctx, s->keys);
+    s->keys = NULL;
+    double t2 = sphnb__now();
+    res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
+
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
+    s->want_low = (in->what & SPHNB_PAIRS) != 0;
+    FORWARD_IF_ERROR(count_neighbours(s));
+    double t3 = sphnb__now();
+    res->phase_seconds[SPHNB_PHASE_COUNT] = t3 - t2;
+
+    uint32_t max_count = 0;
+    for (size_t i = 0; i < s->n; i++) max_count = s->counts[i] > max_count ? s->counts[i] : max_count;
+    s->emit_pairs = (in->what & SPHNB_PAIRS) != 0;
+    s->emit_lists = (in->what & SPHNB_LISTS) != 0;
+    if (s->emit_pairs || s->emit_lists) {
+        FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
+        FORWARD_IF_ERROR(emit_neighbours(s, max_count));
+        res->phase_seconds[SPHNB_PHASE_EMIT] = sphnb__now() - t3;
+    }
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0));
+
+    res->n = s->n;
+    res->dimensions = s->g.dims;
+    res->cell_size = s->g.h;
+    res->threads = s->threads;
+    uint32_t *counts = s->counts;
+    s->counts = NULL; /* ownership moves to the result */
+    return sphnb__finish_counts(ctx, res, counts, in->what);
+}
+
+static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input *in,
+                                   sphnb_result *res)
+{
+    cpu_search s;
+    memset(&s, 0, sizeof s);
+    s.ctx = ctx;
+    s.in = in;
+    s.n = in->n;
+    s.r2 = in->radius * in->radius;
+    s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
+    if (s.n < 4096) s.threads = 1; /* thread start-up would dominate */
+    int64_t *coords[3] = {NULL, NULL, NULL};
+    sphnb_status st = run_search(&s, res, coords);
+    free_search(&s, coords);
+    return st;
+}
+
+const sphnb_backend_ops sphnb__cpu_backend = {
+    SPHNB_BACKEND_CPU, "cpu", NULL, NULL, cpu_search_run,
+};

@@ -1,0 +1,156 @@
+/*
+ * Private declarations shared by the library's translation units: the
+ * context, the backend table, error macros and allocation helpers.
+ * Nothing here is installed.
+ */
+#ifndef SPHNB_INTERNAL_H
+#define SPHNB_INTERNAL_H
+
+#include "sphnb/sphnb.h"
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* ---- Errors, in the manner of zstd's RETURN_ERROR_IF / FORWARD_IF_ERROR ---- */
+
+/* Records a formatted message on the context and returns `code`. */
+sphnb_status sphnb__fail(sphnb_context *ctx, sphnb_status code, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+#define RETURN_ERROR_IF(cond, ctx, code, ...)                                    \
+    do {                                                                         \
+        if (cond) return sphnb__fail((ctx), (code), __VA_ARGS__);                \
+    } while (0)
+
+#define FORWARD_IF_ERROR(expr)                                                   \
+    do {                                                                         \
+        sphnb_status forward_status_ = (expr);                                   \
+        if (forward_status_ != SPHNB_OK) return forward_status_;                 \
+    } while (0)
+
+/* ---- The search as the backends see it (validated by the front end) ---- */
+
+typedef struct sphnb_search_input {
+    const char *data;     /* first x coordinate */
+    size_t n;             /* 1 .. SPHNB_MAX_POINTS */
+    sphnb_scalar type;
+    size_t stride;        /* bytes, >= 3 * scalar size */
+    double radius;        /* finite, > 0 */
+    unsigned what;        /* SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, non-zero */
+    double lo[3], hi[3];  /* bounding box of the positions (as doubles) */
+} sphnb_search_input;
+
+/* Reads coordinate `axis` of point `i` as a double (exact for both types). */
+static inline double sphnb__coord(const sphnb_search_input *in, size_t i, int axis)
+{
+    const char *p = in->data + i * in->stride;
+    if (in->type == SPHNB_FLOAT32) return (double)((const float *)p)[axis];
+    return ((const double *)p)[axis];
+}
+
+/* ---- Backend table, selected at create time like GLFW's platforms ---- */
+
+typedef struct sphnb_backend_ops {
+    sphnb_backend id;
+    const char *name;
+    /* Creates backend state on ctx->backend_state; may fail with
+     * SPHNB_ERR_BACKEND_UNAVAILABLE and a message. NULL = nothing to do. */
+    sphnb_status (*init)(sphnb_context *ctx);
+    /* Frees backend state. NULL = nothing to do. */
+    void (*shutdown)(sphnb_context *ctx);
+    /* Runs one search and fills the result through the output helpers in
+     * output.c. It may not keep pointers into `in`. */
+    sphnb_status (*search)(sphnb_context *ctx, const sphnb_search_input *in,
+                           sphnb_result *res);
+} sphnb_backend_ops;
+
+extern const sphnb_backend_ops sphnb__cpu_backend;
+#if SPHNB_HAS_GLSL
+extern const sphnb_backend_ops sphnb__glsl_backend;
+#endif
+
+/* ---- The context ---- */
+
+#define SPHNB_ERROR_CAPACITY 512
+
+struct sphnb_context {
+    sphnb_config config;
+    int threads;                       /* resolved worker count, >= 1 */
+    uint64_t output_limit;             /* resolved, bytes */
+    const sphnb_backend_ops *backend;  /* what was asked for (AUTO: NULL) */
+    void *backend_state;               /* owned by `backend` */
+    sphnb_result result;               /* last result; arrays below own it */
+    uint32_t *counts;
+    uint32_t *pairs;
+    uint64_t *list_offsets;
+    uint32_t *list_indices;
+    char error[SPHNB_ERROR_CAPACITY];
+};
+
+/* ---- Allocation through the configured allocator ---- */
+
+/* Returns NULL on failure or when `count * size` overflows size_t. */
+void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size);
+void sphnb__free(sphnb_context *ctx, void *block);
+
+/* Allocates or fails with SPHNB_ERR_OUT_OF_MEMORY naming `what`. */
+sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,
+                                  size_t size, const char *what);
+#define SPHNB_ALLOC(ctx, ptr, count, what)                                      \
+    sphnb__alloc_or_fail((ctx), (void **)&(ptr), (count), sizeof(*(ptr)), (what))
+
+/* Frees the arrays of the last result. */
+void sphnb__release_result(sphnb_context *ctx);
+
+/* Checks that `bytes` of output fit the limit before anything is allocated. */
+sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
+                                      const char *what);
+
+/* Calls the progress callback; returns SPHNB_ERR_ABORTED if it asks to stop. */
+sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction);
+
+/* Monotonic wall clock in seconds. */
+double sphnb__now(void);
+
+/* Validates positions and radius, fills in->lo / in->hi (validate.c). */
+sphnb_status sphnb__validate(sphnb_context *ctx, sphnb_search_input *in);
+
+/* ---- Threads (parallel.c) ---- */
+
+/* Runs fn(arg, t, threads) for t = 0 .. threads-1, t = 0 on the calling
+ * thread, and waits for all (*threads is clamped to 1 .. 1024 first). A
+ * share whose thread cannot be started runs on the calling thread. Work must
+ * be split by `t` and the count, never by timing, so results stay
+ * deterministic. */
+void sphnb__parallel(int *threads, void (*fn)(void *arg, int t, int threads), void *arg);
+
+/* Splits [0, n) into `parts` near-equal ranges; range `k` is [*b, *e). */
+static inline void sphnb__split(size_t n, int parts, int k, size_t *b, size_t *e)
+{
+    *b = (size_t)((unsigned long long)n * (unsigned)k / (unsigned)parts);
+    *e = (size_t)((unsigned long long)n * (unsigned)(k + 1) / (unsigned)parts);
+}
+
+/* ---- Radix sort (radix_sort.c) ---- */
+
+/* Stable LSD radix sort of `n` (key, value) pairs by the low `key_bits` bits
+ * of key, using scratch arrays of the same size. The sorted data ends in
+ * keys / values (swapped with the scratch pointers when needed). */
+void sphnb__radix_sort(uint64_t **keys, uint32_t **values, uint64_t **scratch_keys,
+                       uint32_t **scratch_values, size_t n, int key_bits, int threads);
+
+/* ---- Canonical output (output.c) ---- */
+
+/* Given per-particle neighbour counts, fills res->counts / max / mean /
+ * pair_count from `counts` (which the result then owns if asked for). */
+sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_t *counts,
+                                  unsigned what);
+
+/* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
+ * and on arrays made of a few ascending runs. */
+void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch);
+
+#endif /* SPHNB_INTERNAL_H */

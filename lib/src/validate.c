@@ -1,0 +1,68 @@
+/*
+ * Input validation: every coordinate finite, and the bounding box, in one
+ * threaded pass. The first non-finite coordinate (lowest index, then axis) is
+ * reported whatever the thread count.
+ */
+#include "internal.h"
+
+#include <math.h>
+
+typedef struct validate_job {
+    const sphnb_search_input *in;
+    double lo[64][3], hi[64][3];
+    size_t bad_index[64];
+    int bad_axis[64];
+} validate_job;
+
+static void validate_range(void *arg, int t, int threads)
+{
+    validate_job *job = arg;
+    const sphnb_search_input *in = job->in;
+    size_t b, e;
+    sphnb__split(in->n, threads, t, &b, &e);
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    job->bad_index[t] = SIZE_MAX;
+    for (size_t i = b; i < e; i++) {
+        for (int a = 0; a < 3; a++) {
+            double v = sphnb__coord(in, i, a);
+            if (!isfinite(v)) {
+                job->bad_index[t] = i;
+                job->bad_axis[t] = a;
+                return;
+            }
+            lo[a] = v < lo[a] ? v : lo[a];
+            hi[a] = v > hi[a] ? v : hi[a];
+        }
+    }
+    for (int a = 0; a < 3; a++) {
+        job->lo[t][a] = lo[a];
+        job->hi[t][a] = hi[a];
+    }
+}
+
+sphnb_status sphnb__validate(sphnb_context *ctx, sphnb_search_input *in)
+{
+    validate_job job;
+    job.in = in;
+    int threads = ctx->threads < 64 ? ctx->threads : 64;
+    if (in->n < 65536) threads = 1; /* not worth starting threads */
+    sphnb__parallel(&threads, validate_range, &job);
+    for (int a = 0; a < 3; a++) {
+        in->lo[a] = INFINITY;
+        in->hi[a] = -INFINITY;
+    }
+    for (int t = 0; t < threads; t++) {
+        if (job.bad_index[t] != SIZE_MAX) {
+            size_t i = job.bad_index[t];
+            double v = sphnb__coord(in, i, job.bad_axis[t]);
+            return sphnb__fail(ctx, SPHNB_ERR_NONFINITE_POSITION, "positions[%zu].%c is %s", i,
+                               "xyz"[job.bad_axis[t]],
+                               isnan(v) ? "NaN" : (v > 0 ? "+Inf" : "-Inf"));
+        }
+        for (int a = 0; a < 3; a++) {
+            if (job.lo[t][a] < in->lo[a]) in->lo[a] = job.lo[t][a];
+            if (job.hi[t][a] > in->hi[a]) in->hi[a] = job.hi[t][a];
+        }
+    }
+    return SPHNB_OK;
+}

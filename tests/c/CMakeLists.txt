@@ -1,0 +1,1 @@
+# C tests: see tests/c/*.c

@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.16)
+project(sphnb_consumer LANGUAGES C)
+find_package(sphnb 0.1 REQUIRED)
+add_executable(consumer main.c)
+target_link_libraries(consumer PRIVATE sphnb::sphnb)
+set_target_properties(consumer PROPERTIES BUILD_RPATH "${sphnb_DIR}/../..")
