@@ -10,6 +10,7 @@ set(sphnb_sources
   src/parallel.c
   src/radix_sort.c
   src/cpu_backend.c
+  src/cpu_kernels.c
   src/output.c)
 
 if(SPHNB_WITH_GLSL)

@@ -27,6 +27,7 @@
  * the sorted order, counts are integer sums, and every segment is sorted.
  */
 #include "internal.h"
+#include "cpu_kernels.h"
 
 #include <float.h>
 #include <math.h>
@@ -118,7 +119,7 @@ typedef struct cpu_search {
     /* count phase */
     int want_low;
     uint32_t *priv_count, *priv_low; /* per-thread windows, concatenated */
-    size_t priv_begin[1025], priv_end[1025], priv_offset[1025];
+    size_t priv_begin[1025], priv_end[1025], priv_offset[1025], priv_total;
     uint32_t *count_sorted, *low_sorted;
     uint32_t *counts, *low; /* original order */
     /* emit phase */
@@ -126,9 +127,10 @@ typedef struct cpu_search {
     const uint64_t *pair_offsets; /* [n+1], original order */
     uint64_t *list_offsets;
     uint32_t *list_indices, *pairs;
-    uint32_t *emit_buffers; /* 2 * (max_count + 1) per thread */
+    uint64_t *list_cursor, *pair_cursor; /* per window slot: next output slot */
+    uint32_t *emit_buffers;              /* sort scratch, 2 * (max_count + 1) per thread */
     size_t emit_buffer_size;
-    int emit_failed;
+    const sphnb_kernels *kernels;
 } cpu_search;
 
 /* First cell whose key is >= key, starting at `from` (moving pointer). */
@@ -403,44 +405,29 @@ static sphnb_status find_cells(cpu_search *s)
 
 /* ---- phase 3: count (half stencil) ---- */
 
-/* Tests slot a against slots [b, e); adds 1 to cnt[j - base] for each
- * neighbour j and returns how many there were. */
-static inline uint32_t count_range(const cpu_search *s, double xi, double yi, double zi,
-                                   size_t b, size_t e, uint32_t *cnt)
+/* Each thread owns a window of sorted slots, [priv_begin, priv_end): its
+ * first particle to the end of the furthest row ahead of its last cell. It
+ * counts into its own window, so no two threads write one counter; the
+ * windows are summed afterwards. */
+
+typedef struct half_rows {
+    row_cursor own, ahead;
+    size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
+} half_rows;
+
+static void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
 {
-    const double *X = s->x, *Y = s->y, *Z = s->z;
-    const double r2 = s->r2;
-    uint32_t found = 0;
-    for (size_t j = b; j < e; j++) {
-        double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
-        uint32_t hit = (dx * dx + dy * dy + dz * dz) <= r2;
-        cnt[j] += hit;
-        found += hit;
-    }
-    return found;
+    static const int64_t own_row[1] = {0};
+    init_cursor(s, own_row, 1, cell, &h->own);
+    init_cursor(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead);
 }
 
-/* As count_range, and also counts each pair for the particle with the lower
- * original index (the length of its pair segment). */
-static inline uint32_t count_range_low(const cpu_search *s, double xi, double yi, double zi,
-                                       uint32_t pi, size_t b, size_t e, uint32_t *cnt,
-                                       uint32_t *low, uint32_t *low_i)
+static void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
 {
-    const double *X = s->x, *Y = s->y, *Z = s->z;
-    const uint32_t *P = s->perm;
-    const double r2 = s->r2;
-    uint32_t found = 0, mine = 0;
-    for (size_t j = b; j < e; j++) {
-        double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
-        uint32_t hit = (dx * dx + dy * dy + dz * dz) <= r2;
-        uint32_t i_lower = P[j] > pi;
-        cnt[j] += hit;
-        low[j] += hit & (i_lower ^ 1u);
-        found += hit;
-        mine += hit & i_lower;
-    }
-    *low_i += mine;
-    return found;
+    static const int64_t own_row[1] = {0};
+    size_t own_begin;
+    row_ranges(s, own_row, 1, cell, &h->own, &own_begin, &h->own_end);
+    row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
 }
 
 static void count_chunk(void *arg, int t, int threads)
@@ -449,39 +436,35 @@ static void count_chunk(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
     if (c0 >= c1) return;
-    /* This thread's window of slots: cnt[j - base] for j in [base, end). */
-    size_t base = s->priv_begin[t];
-    uint32_t *cnt = s->priv_count + s->priv_offset[t] - base;
-    uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] - base : NULL;
-    const int64_t own_row[1] = {0};
-    row_cursor own, ahead;
-    init_cursor(s, own_row, 1, c0, &own);
-    init_cursor(s, s->g.half_rows, s->g.half_row_count, c0, &ahead);
-    size_t own_b[1], own_e[1], rb[MAX_ROWS], re[MAX_ROWS];
+    const sphnb_kernels *K = s->kernels;
+    const size_t base = s->priv_begin[t];
+    uint32_t *cnt = s->priv_count + s->priv_offset[t];
+    uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
+    const double *X = s->x, *Y = s->y, *Z = s->z;
+    const uint32_t *P = s->perm;
+    half_rows h;
+    half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
-        row_ranges(s, own_row, 1, c, &own, own_b, own_e);
-        row_ranges(s, s->g.half_rows, s->g.half_row_count, c, &ahead, rb, re);
+        half_rows_at(s, c, &h);
         for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            double xi = s->x[a], yi = s->y[a], zi = s->z[a];
-            uint32_t found;
-            if (!low) {
-                found = count_range(s, xi, yi, zi, a + 1, own_e[0], cnt);
-                for (int r = 0; r < s->g.half_row_count; r++)
-                    found += count_range(s, xi, yi, zi, rb[r], re[r], cnt);
-            } else {
-                uint32_t pi = s->perm[a], low_a = 0;
-                found = count_range_low(s, xi, yi, zi, pi, a + 1, own_e[0], cnt, low, &low_a);
-                for (int r = 0; r < s->g.half_row_count; r++)
-                    found += count_range_low(s, xi, yi, zi, pi, rb[r], re[r], cnt, low, &low_a);
-                low[a] += low_a;
+            sphnb_query q = {X[a], Y[a], Z[a], s->r2, P[a]};
+            uint32_t found = 0, low_a = 0;
+            for (int r = -1; r < s->g.half_row_count; r++) {
+                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
+                if (b >= e) continue;
+                if (low)
+                    found += K->count_low(&q, X + b, Y + b, Z + b, P + b, e - b, cnt + (b - base),
+                                          low + (b - base), &low_a);
+                else
+                    found += K->count(&q, X + b, Y + b, Z + b, e - b, cnt + (b - base));
             }
-            cnt[a] += found;
+            cnt[a - base] += found;
+            if (low) low[a - base] += low_a;
         }
     }
 }
 
-/* Sums the per-thread windows into count_sorted / low_sorted, then scatters
- * them to original order. */
+/* Sums the windows into counts / low, in original order. */
 static void reduce_counts(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
@@ -503,8 +486,6 @@ static void reduce_counts(void *arg, int t, int threads)
 static sphnb_status count_neighbours(cpu_search *s)
 {
     sphnb_context *ctx = s->ctx;
-    /* Window of thread t: from its first slot to the end of the furthest row
-     * ahead of its last cell. */
     size_t total = 0;
     for (int t = 0; t < s->threads; t++) {
         size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
@@ -523,6 +504,7 @@ static sphnb_status count_neighbours(cpu_search *s)
         s->priv_end[t] = s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
         total += s->priv_end[t] - s->priv_begin[t];
     }
+    s->priv_total = total;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_count, total, "per-thread counts"));
     memset(s->priv_count, 0, total * sizeof *s->priv_count);
     if (s->want_low) {
@@ -535,13 +517,41 @@ static sphnb_status count_neighbours(cpu_search *s)
     if (s->want_low) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, reduce_counts, s);
-    sphnb__free(ctx, s->priv_count);
-    sphnb__free(ctx, s->priv_low);
-    s->priv_count = s->priv_low = NULL;
     return SPHNB_OK;
 }
 
-/* ---- phase 4: emit (full stencil, one segment per particle) ---- */
+/* ---- phase 4: emit (half stencil again, into reserved slots) ---- */
+
+/* Output segments are indexed by original index: particle i's list, and
+ * the pairs (i, j > i). Within a segment, each thread writes only to the
+ * sub-range reserved for it from its window's counts, so the writes never
+ * collide; sorting each segment afterwards makes the content canonical. */
+
+static void make_cursors(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) {
+        uint32_t i = s->perm[k];
+        uint64_t list_at = s->emit_lists ? s->list_offsets[i] : 0;
+        uint64_t pair_at = s->emit_pairs ? s->pair_offsets[i] : 0;
+        for (int w = 0; w < s->threads; w++) {
+            if (k < s->priv_begin[w] || k >= s->priv_end[w]) continue;
+            size_t at = s->priv_offset[w] + (k - s->priv_begin[w]);
+            if (s->emit_lists) {
+                s->list_cursor[at] = list_at;
+                list_at += s->priv_count[at];
+            }
+            if (s->emit_pairs) {
+                s->pair_cursor[at] = pair_at;
+                pair_at += s->priv_low[at];
+            }
+        }
+    }
+}
+
+#define HIT_BLOCK 1024
 
 static void emit_chunk(void *arg, int t, int threads)
 {
@@ -549,45 +559,79 @@ static void emit_chunk(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
     if (c0 >= c1) return;
-    uint32_t *buf = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
-    uint32_t *scratch = buf + s->emit_buffer_size;
+    const sphnb_kernels *K = s->kernels;
+    const size_t base = s->priv_begin[t];
+    uint64_t *lc = s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL;
+    uint64_t *pc = s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL;
+    uint32_t *L = s->list_indices, *pairs = s->pairs;
     const double *X = s->x, *Y = s->y, *Z = s->z;
     const uint32_t *P = s->perm;
-    const double r2 = s->r2;
-    const int all = s->emit_lists; /* lists need every neighbour, pairs only j > i */
-    row_cursor cur;
-    init_cursor(s, s->g.full_rows, s->g.full_row_count, c0, &cur);
-    size_t rb[MAX_ROWS], re[MAX_ROWS];
+    uint32_t hits[HIT_BLOCK];
+    half_rows h;
+    half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
-        row_ranges(s, s->g.full_rows, s->g.full_row_count, c, &cur, rb, re);
+        half_rows_at(s, c, &h);
         for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            double xi = X[a], yi = Y[a], zi = Z[a];
-            uint32_t pi = P[a];
-            size_t w = 0;
-            for (int r = 0; r < s->g.full_row_count; r++)
-                for (size_t j = rb[r]; j < re[r]; j++) {
-                    double dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
-                    int keep = (dx * dx + dy * dy + dz * dz) <= r2 && (all ? j != a : P[j] > pi);
-                    buf[w] = P[j]; /* branch-free: the slot is overwritten unless kept */
-                    w += (size_t)keep;
-                }
-            size_t expect = all ? s->counts[pi] : s->low[pi];
-            if (w != expect) { /* cannot happen: same expression as the count */
-                s->emit_failed = 1;
-                return;
-            }
-            sphnb__sort_u32(buf, w, scratch);
-            if (s->emit_lists) memcpy(s->list_indices + s->list_offsets[pi], buf, w * sizeof *buf);
-            if (s->emit_pairs) {
-                size_t k = 0;
-                if (all)
-                    while (k < w && buf[k] < pi) k++;
-                uint32_t *out = s->pairs + 2 * s->pair_offsets[pi];
-                for (; k < w; k++) {
-                    *out++ = pi;
-                    *out++ = buf[k];
+            const uint32_t pa = P[a];
+            sphnb_query q = {X[a], Y[a], Z[a], s->r2, pa};
+            for (int r = -1; r < s->g.half_row_count; r++) {
+                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
+                for (; b < e; b += HIT_BLOCK) {
+                    size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
+                    size_t found = K->find(&q, X + b, Y + b, Z + b, len, hits);
+                    for (size_t k = 0; k < found; k++) {
+                        size_t j = b + hits[k];
+                        uint32_t pj = P[j];
+                        if (lc) {
+                            L[lc[a - base]++] = pj;
+                            L[lc[j - base]++] = pa;
+                        }
+                        if (pc) {
+                            uint64_t at = pa < pj ? pc[a - base]++ : pc[j - base]++;
+                            pairs[2 * at] = pa < pj ? pa : pj;
+                            pairs[2 * at + 1] = pa < pj ? pj : pa;
+                        }
+                    }
                 }
             }
+        }
+    }
+}
+
+/* Sorts the j of the pairs (i, j) of one segment. */
+static void sort_pair_segment(uint32_t *pairs, size_t m, uint32_t *scratch)
+{
+    if (m <= 32) {
+        for (size_t a = 1; a < m; a++) {
+            uint32_t v = pairs[2 * a + 1];
+            size_t b = a;
+            while (b > 0 && pairs[2 * (b - 1) + 1] > v) {
+                pairs[2 * b + 1] = pairs[2 * (b - 1) + 1];
+                b--;
+            }
+            pairs[2 * b + 1] = v;
+        }
+        return;
+    }
+    for (size_t a = 0; a < m; a++) scratch[a] = pairs[2 * a + 1];
+    sphnb__sort_u32(scratch, m, scratch + m);
+    for (size_t a = 0; a < m; a++) pairs[2 * a + 1] = scratch[a];
+}
+
+static void sort_segments(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    uint32_t *scratch = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
+    for (size_t i = b; i < e; i++) {
+        if (s->emit_lists) {
+            uint64_t o = s->list_offsets[i];
+            sphnb__sort_u32(s->list_indices + o, (size_t)(s->list_offsets[i + 1] - o), scratch);
+        }
+        if (s->emit_pairs) {
+            uint64_t o = s->pair_offsets[i];
+            sort_pair_segment(s->pairs + 2 * o, (size_t)(s->pair_offsets[i + 1] - o), scratch);
         }
     }
 }
@@ -595,45 +639,47 @@ static void emit_chunk(void *arg, int t, int threads)
 static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
 {
     sphnb_context *ctx = s->ctx;
-    uint64_t pair_total = 0;
     if (s->emit_pairs) {
-        uint64_t *off;
+        uint64_t *off, total = 0;
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, off, s->n + 1, "pair offsets"));
         s->pair_offsets = off;
         for (size_t i = 0; i < s->n; i++) {
-            off[i] = pair_total;
-            pair_total += s->low[i];
+            off[i] = total;
+            total += s->low[i];
         }
-        off[s->n] = pair_total;
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
-                                                  "the pair list"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
+        off[s->n] = total;
+        FORWARD_IF_ERROR(
+            sphnb__check_output_size(ctx, 2 * total, sizeof(uint32_t), "the pair list"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * total, "pairs"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_cursor, s->priv_total, "pair cursors"));
     }
     if (s->emit_lists) {
-        uint64_t entries = 0;
-        for (size_t i = 0; i < s->n; i++) entries += s->counts[i];
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, entries, sizeof(uint32_t),
-                                                  "the neighbour lists"));
+        uint64_t total = 0;
+        for (size_t i = 0; i < s->n; i++) total += s->counts[i];
+        FORWARD_IF_ERROR(
+            sphnb__check_output_size(ctx, total, sizeof(uint32_t), "the neighbour lists"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, total, "list indices"));
         uint64_t at = 0;
         for (size_t i = 0; i < s->n; i++) {
             ctx->list_offsets[i] = at;
             at += s->counts[i];
         }
         ctx->list_offsets[s->n] = at;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->list_cursor, s->priv_total, "list cursors"));
     }
     s->pairs = ctx->pairs;
     s->list_offsets = ctx->list_offsets;
     s->list_indices = ctx->list_indices;
     s->emit_buffer_size = (size_t)max_count + 1;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
-                                 (size_t)s->threads * 2 * s->emit_buffer_size,
-                                 "neighbour buffers"));
-    int used = s->threads;
+                                 (size_t)s->threads * 2 * s->emit_buffer_size, "sort scratch"));
+    int used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, make_cursors, s);
+    used = s->threads;
     sphnb__parallel(&used, emit_chunk, s);
-    RETURN_ERROR_IF(s->emit_failed, ctx, SPHNB_ERR_BACKEND_FAILURE,
-                    "CPU: emitted neighbours disagree with the counts (internal error)");
+    used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, sort_segments, s);
     return SPHNB_OK;
 }
 
@@ -655,6 +701,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->low);
     sphnb__free(ctx, (void *)s->pair_offsets);
     sphnb__free(ctx, s->emit_buffers);
+    sphnb__free(ctx, s->list_cursor);
+    sphnb__free(ctx, s->pair_cursor);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
 
@@ -739,6 +787,7 @@ static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input 
     s.n = in->n;
     s.r2 = in->radius * in->radius;
     s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
+    s.kernels = sphnb__cpu_kernels();
     if (s.n < 4096) s.threads = 1; /* thread start-up would dominate */
     int64_t *coords[3] = {NULL, NULL, NULL};
     sphnb_status st = run_search(&s, res, coords);
