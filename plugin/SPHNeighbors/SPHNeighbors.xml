@@ -1,0 +1,171 @@
+<ServerManagerConfiguration>
+  <ProxyGroup name="filters">
+    <!-- ================================================================== -->
+    <SourceProxy name="SPHNeighbors"
+                 class="vtkSPHNeighbors"
+                 label="SPH Neighbors">
+      <Documentation
+        short_help="Neighbour count and neighbour-pair lines of SPH particles within a radius."
+        long_help="Finds, for every particle, the other particles within a fixed radius (|xi - xj| &lt;= r, exact in double precision) with the sphnb library.">
+        SPH Neighbors searches all points of its input (any point set, or all
+        point-set blocks of a multiblock data set together) for the pairs of
+        particles closer than or at the search radius. The output has the
+        input points in their order, every input point and field array, the
+        point array NeighborCount (colouring by it marks free surfaces,
+        splashes and kernel deficiency), one vertex per particle and, with
+        Generate Lines, one line per neighbour pair. Radius 0 chooses the
+        radius from the data: Support Factor times the largest smoothing
+        length when the input has a smoothing-length array (h, hsml, FLUID_h,
+        SmoothingLength, ...), else twice the median nearest-neighbour
+        distance; the choice is written to the Output window and to the field
+        data (SPHNeighborsRadius, SPHNeighborsRadiusSource), together with the
+        backend that ran and the search time. The Points representation shows
+        the particles; Surface or Wireframe shows the pair lines too.
+      </Documentation>
+
+      <InputProperty name="Input" command="SetInputConnection">
+        <ProxyGroupDomain name="groups">
+          <Group name="sources"/>
+          <Group name="filters"/>
+        </ProxyGroupDomain>
+        <DataTypeDomain name="input_type">
+          <DataType value="vtkPointSet"/>
+          <DataType value="vtkCompositeDataSet"/>
+        </DataTypeDomain>
+        <InputArrayDomain name="input_array"
+                          attribute_type="point"
+                          number_of_components="1"
+                          optional="1"/>
+        <Documentation>
+          The particles: a point set (polydata, unstructured grid, the output
+          of Table To Points) or a multiblock data set of point sets.
+        </Documentation>
+      </InputProperty>
+
+      <DoubleVectorProperty name="Radius"
+                            command="SetRadius"
+                            number_of_elements="1"
+                            default_values="0">
+        <DoubleRangeDomain name="range" min="0"/>
+        <Documentation>
+          Search radius r: particles i and j are neighbours when their distance
+          is at most r. 0 chooses the radius from the data (Support Factor x
+          max smoothing length, else 2 x typical particle spacing).
+        </Documentation>
+      </DoubleVectorProperty>
+
+      <IntVectorProperty name="GenerateLines"
+                         command="SetGenerateLines"
+                         number_of_elements="1"
+                         default_values="1">
+        <BooleanDomain name="bool"/>
+        <Documentation>
+          Make one line cell per unordered neighbour pair. Off computes the
+          neighbour counts only and never stores the pairs (much less memory).
+        </Documentation>
+      </IntVectorProperty>
+
+      <IntVectorProperty name="Backend"
+                         command="SetBackend"
+                         number_of_elements="1"
+                         default_values="0">
+        <EnumerationDomain name="enum">
+          <Entry value="0" text="Auto"/>
+          <Entry value="1" text="CPU"/>
+          <Entry value="2" text="GLSL"/>
+        </EnumerationDomain>
+        <Documentation>
+          Search backend. Auto picks the fastest available one; CPU is the
+          threaded uniform-grid search; GLSL runs fragment-shader passes on the
+          GPU through headless EGL (only when the library was built with it).
+          The backend that ran is in the field data (SPHNeighborsBackend).
+        </Documentation>
+      </IntVectorProperty>
+
+      <StringVectorProperty name="SmoothingLengthArray"
+                            command="SetSmoothingLengthArray"
+                            number_of_elements="1"
+                            default_values="None"
+                            panel_visibility="advanced">
+        <ArrayListDomain name="array_list"
+                         input_domain_name="input_array"
+                         none_string="None">
+          <RequiredProperties>
+            <Property name="Input" function="Input"/>
+          </RequiredProperties>
+        </ArrayListDomain>
+        <Documentation>
+          Point array with the smoothing length h, used when Radius is 0
+          (radius = Support Factor x max h). None looks for the usual names:
+          h, H, hsml, FLUID_h, SmoothingLength, smoothing_length, ...
+        </Documentation>
+      </StringVectorProperty>
+
+      <DoubleVectorProperty name="SupportFactor"
+                            command="SetSupportFactor"
+                            number_of_elements="1"
+                            default_values="2"
+                            panel_visibility="advanced">
+        <DoubleRangeDomain name="range" min="0.000001" max="1000000"/>
+        <Documentation>
+          Kernel support in units of h: radius = Support Factor x max h when
+          Radius is 0 and a smoothing-length array exists (2 for the cubic
+          spline and Wendland kernels' 2h support).
+        </Documentation>
+      </DoubleVectorProperty>
+
+      <IntVectorProperty name="GenerateVertices"
+                         command="SetGenerateVertices"
+                         number_of_elements="1"
+                         default_values="1"
+                         panel_visibility="advanced">
+        <BooleanDomain name="bool"/>
+        <Documentation>
+          Make one vertex cell per particle so that every particle is drawn.
+        </Documentation>
+      </IntVectorProperty>
+
+      <IntVectorProperty name="NumberOfThreads"
+                         command="SetNumberOfThreads"
+                         number_of_elements="1"
+                         default_values="0"
+                         panel_visibility="advanced">
+        <IntRangeDomain name="range" min="0" max="4096"/>
+        <Documentation>
+          Worker threads of the CPU search; 0 uses one per processor. The
+          result does not depend on it.
+        </Documentation>
+      </IntVectorProperty>
+
+      <IntVectorProperty name="SpacingSampleSize"
+                         command="SetSpacingSampleSize"
+                         number_of_elements="1"
+                         default_values="2000"
+                         panel_visibility="advanced">
+        <IntRangeDomain name="range" min="1"/>
+        <Documentation>
+          Particles sampled to measure the typical spacing (median nearest-
+          neighbour distance) when Radius is 0 and no smoothing length exists.
+        </Documentation>
+      </IntVectorProperty>
+
+      <PropertyGroup label="Search">
+        <Property name="Radius"/>
+        <Property name="SmoothingLengthArray"/>
+        <Property name="SupportFactor"/>
+        <Property name="SpacingSampleSize"/>
+        <Property name="Backend"/>
+        <Property name="NumberOfThreads"/>
+      </PropertyGroup>
+      <PropertyGroup label="Output">
+        <Property name="GenerateLines"/>
+        <Property name="GenerateVertices"/>
+      </PropertyGroup>
+
+      <Hints>
+        <ShowInMenu category="SPH"/>
+        <RepresentationType view="RenderView" type="Points"/>
+      </Hints>
+    </SourceProxy>
+  </ProxyGroup>
+</ServerManagerConfiguration>
