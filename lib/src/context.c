@@ -32,25 +32,87 @@ double sphnb__now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* ---- allocation ---- */
+/* ---- allocation ----
+ *
+ * Every block carries a small header with its capacity. A freed block goes
+ * to a per-context cache instead of back to the allocator, and a later
+ * request of about its size takes it again: a solver searching every step,
+ * or a benchmark repeating a search, then pays neither the allocator nor the
+ * kernel's zeroing of fresh pages (15% of a 1M-particle pair search).
+ * sphnb_reset() and sphnb_destroy() empty the cache.
+ */
+
+typedef struct block_header {
+    size_t capacity;
+    size_t pad[7]; /* keeps the payload 64-byte aligned relative to the block */
+} block_header;
+
+static void *raw_alloc(sphnb_context *ctx, size_t bytes)
+{
+    const sphnb_allocator *a = &ctx->config.allocator;
+    return a->allocate ? a->allocate(bytes, a->user) : malloc(bytes);
+}
+
+static void raw_free(sphnb_context *ctx, void *block)
+{
+    const sphnb_allocator *a = &ctx->config.allocator;
+    if (a->deallocate)
+        a->deallocate(block, a->user);
+    else
+        free(block);
+}
 
 void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size)
 {
     if (size != 0 && count > SIZE_MAX / size) return NULL;
     size_t bytes = count * size;
     if (bytes == 0) bytes = 1; /* a valid, freeable pointer for empty arrays */
-    const sphnb_allocator *a = &ctx->config.allocator;
-    return a->allocate ? a->allocate(bytes, a->user) : malloc(bytes);
+    /* Best fit among cached blocks no more than twice the size needed. */
+    int best = -1;
+    for (int k = 0; k < ctx->cached; k++) {
+        size_t cap = ctx->cache[k]->capacity;
+        if (cap >= bytes && cap / 2 <= bytes &&
+            (best < 0 || cap < ctx->cache[best]->capacity))
+            best = k;
+    }
+    if (best >= 0) {
+        block_header *h = ctx->cache[best];
+        ctx->cache[best] = ctx->cache[--ctx->cached];
+        return h + 1;
+    }
+    if (bytes > SIZE_MAX - sizeof(block_header)) return NULL;
+    block_header *h = raw_alloc(ctx, sizeof(block_header) + bytes);
+    if (!h) {
+        sphnb__drop_cache(ctx); /* give the cached memory back and try once more */
+        h = raw_alloc(ctx, sizeof(block_header) + bytes);
+        if (!h) return NULL;
+    }
+    h->capacity = bytes;
+    return h + 1;
 }
 
 void sphnb__free(sphnb_context *ctx, void *block)
 {
     if (!block) return;
-    const sphnb_allocator *a = &ctx->config.allocator;
-    if (a->deallocate)
-        a->deallocate(block, a->user);
-    else
-        free(block);
+    block_header *h = (block_header *)block - 1;
+    if (ctx->cached == SPHNB_CACHE_BLOCKS) { /* full: let the smallest go */
+        int smallest = 0;
+        for (int k = 1; k < ctx->cached; k++)
+            if (ctx->cache[k]->capacity < ctx->cache[smallest]->capacity) smallest = k;
+        if (ctx->cache[smallest]->capacity >= h->capacity) {
+            raw_free(ctx, h);
+            return;
+        }
+        raw_free(ctx, ctx->cache[smallest]);
+        ctx->cache[smallest] = ctx->cache[--ctx->cached];
+    }
+    ctx->cache[ctx->cached++] = h;
+}
+
+void sphnb__drop_cache(sphnb_context *ctx)
+{
+    for (int k = 0; k < ctx->cached; k++) raw_free(ctx, ctx->cache[k]);
+    ctx->cached = 0;
 }
 
 sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count, size_t size,
@@ -198,6 +260,7 @@ void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
     sphnb__release_result(ctx);
+    sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
 }
 
@@ -205,6 +268,7 @@ void sphnb_destroy(sphnb_context *ctx)
 {
     if (!ctx) return;
     sphnb__release_result(ctx);
+    sphnb__drop_cache(ctx);
     if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
     sphnb_allocator a = ctx->config.allocator;
     if (a.deallocate)

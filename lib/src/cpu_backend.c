@@ -131,6 +131,10 @@ typedef struct cpu_search {
     uint32_t *emit_buffers;              /* sort scratch, 2 * (max_count + 1) per thread */
     size_t emit_buffer_size;
     const sphnb_kernels *kernels;
+    /* hit-mask streams recorded by the count phase (one per thread) */
+    int use_bits;
+    uint64_t *bits;
+    size_t bits_offset[1025]; /* in words */
 } cpu_search;
 
 /* First cell whose key is >= key, starting at `from` (moving pointer). */
@@ -442,6 +446,8 @@ static void count_chunk(void *arg, int t, int threads)
     uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
     const double *X = s->x, *Y = s->y, *Z = s->z;
     const uint32_t *P = s->perm;
+    sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
+    sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
     half_rows h;
     half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
@@ -452,7 +458,12 @@ static void count_chunk(void *arg, int t, int threads)
             for (int r = -1; r < s->g.half_row_count; r++) {
                 size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
                 if (b >= e) continue;
-                if (low)
+                if (bits && low)
+                    found += K->count_low_bits(&q, X + b, Y + b, Z + b, P + b, e - b,
+                                               cnt + (b - base), low + (b - base), &low_a, bits);
+                else if (bits)
+                    found += K->count_bits(&q, X + b, Y + b, Z + b, e - b, cnt + (b - base), bits);
+                else if (low)
                     found += K->count_low(&q, X + b, Y + b, Z + b, P + b, e - b, cnt + (b - base),
                                           low + (b - base), &low_a);
                 else
@@ -462,7 +473,87 @@ static void count_chunk(void *arg, int t, int threads)
             if (low) low[a - base] += low_a;
         }
     }
+    if (bits) sphnb__flush_bits(bits);
 }
+
+/* Nibbles of hit masks the count phase of thread t will record. */
+static void measure_bits(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1], nibbles = 0;
+    if (c0 < c1) {
+        half_rows h;
+        half_rows_init(s, c0, &h);
+        for (size_t c = c0; c < c1; c++) {
+            half_rows_at(s, c, &h);
+            size_t ahead = 0;
+            for (int r = 0; r < s->g.half_row_count; r++)
+                ahead += sphnb__nibbles(h.end[r] - h.begin[r]);
+            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++)
+                nibbles += ahead + sphnb__nibbles(h.own_end - a - 1);
+        }
+    }
+    s->bits_offset[t + 1] = (nibbles + 15) / 16; /* words; turned into offsets later */
+}
+
+/* Bits [pos, pos + count) of the stream, count in 1..64. */
+static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t count)
+{
+    size_t w = (size_t)(pos >> 6);
+    unsigned shift = (unsigned)(pos & 63);
+    uint64_t v = stream[w] >> shift;
+    if (shift && shift + count > 64) v |= stream[w + 1] << (64 - shift);
+    return count == 64 ? v : v & ((UINT64_C(1) << count) - 1);
+}
+
+/* Replays the hits thread t recorded and writes them to the outputs. */
+static void replay_emit(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    if (c0 >= c1) return;
+    const size_t base = s->priv_begin[t];
+    uint64_t *lc = s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL;
+    uint64_t *pc = s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL;
+    uint32_t *L = s->list_indices, *pairs = s->pairs;
+    const uint32_t *P = s->perm;
+    const uint64_t *stream = s->bits + s->bits_offset[t];
+    uint64_t pos = 0; /* bit position in the stream */
+    half_rows h;
+    half_rows_init(s, c0, &h);
+    for (size_t c = c0; c < c1; c++) {
+        half_rows_at(s, c, &h);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            const uint32_t pa = P[a];
+            for (int r = -1; r < s->g.half_row_count; r++) {
+                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
+                /* The range's masks are contiguous bits: walk them a word at a time. */
+                const uint64_t span = 4 * (uint64_t)sphnb__nibbles(e > b ? e - b : 0);
+                for (uint64_t off = 0; off < span; off += 64) {
+                    uint64_t word = take_bits(stream, pos + off, span - off < 64 ? span - off : 64);
+                    while (word) {
+                        size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
+                        word &= word - 1;
+                        uint32_t pj = P[j];
+                        if (lc) {
+                            L[lc[a - base]++] = pj;
+                            L[lc[j - base]++] = pa;
+                        }
+                        if (pc) {
+                            uint64_t at = pa < pj ? pc[a - base]++ : pc[j - base]++;
+                            pairs[2 * at] = pa < pj ? pa : pj;
+                            pairs[2 * at + 1] = pa < pj ? pj : pa;
+                        }
+                    }
+                }
+                pos += span;
+            }
+        }
+    }
+}
+
 
 /* Sums the windows into counts / low, in original order. */
 static void reduce_counts(void *arg, int t, int threads)
@@ -512,6 +603,17 @@ static sphnb_status count_neighbours(cpu_search *s)
         memset(s->priv_low, 0, total * sizeof *s->priv_low);
     }
     int used = s->threads;
+    if (s->use_bits) {
+        /* Record hit masks for the emit phase when they fit a modest budget
+         * (~15 MB for 1M particles of a fluid block); dense clusters, where
+         * the candidates grow as N^2, test twice instead. */
+        sphnb__parallel(&used, measure_bits, s);
+        s->bits_offset[0] = 0;
+        for (int t = 0; t < s->threads; t++) s->bits_offset[t + 1] += s->bits_offset[t];
+        size_t words = s->bits_offset[s->threads];
+        s->use_bits = words <= (size_t)8 << 20 || words <= 4 * s->n;
+        if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
+    }
     sphnb__parallel(&used, count_chunk, s);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
     if (s->want_low) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
@@ -677,7 +779,7 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     int used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, make_cursors, s);
     used = s->threads;
-    sphnb__parallel(&used, emit_chunk, s);
+    sphnb__parallel(&used, s->use_bits ? replay_emit : emit_chunk, s);
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, sort_segments, s);
     return SPHNB_OK;
@@ -702,6 +804,7 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, (void *)s->pair_offsets);
     sphnb__free(ctx, s->emit_buffers);
     sphnb__free(ctx, s->list_cursor);
+    sphnb__free(ctx, s->bits);
     sphnb__free(ctx, s->pair_cursor);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
@@ -753,6 +856,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
     s->want_low = (in->what & SPHNB_PAIRS) != 0;
+    s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_COUNT] = t3 - t2;

@@ -44,6 +44,47 @@ static uint32_t count_low_scalar(const sphnb_query *q, const double *x, const do
     return found;
 }
 
+static uint32_t count_bits_scalar(const sphnb_query *q, const double *x, const double *y,
+                                  const double *z, size_t len, uint32_t *cnt,
+                                  sphnb_bitwriter *bits)
+{
+    uint32_t found = 0;
+    for (size_t k = 0; k < len; k += 4) {
+        unsigned nibble = 0;
+        for (size_t m = 0; m < 4 && k + m < len; m++) {
+            uint32_t hit = (uint32_t)is_neighbour(q, x[k + m], y[k + m], z[k + m]);
+            cnt[k + m] += hit;
+            found += hit;
+            nibble |= hit << m;
+        }
+        sphnb__put_nibble(bits, nibble);
+    }
+    return found;
+}
+
+static uint32_t count_low_bits_scalar(const sphnb_query *q, const double *x, const double *y,
+                                      const double *z, const uint32_t *perm, size_t len,
+                                      uint32_t *cnt, uint32_t *low, uint32_t *low_query,
+                                      sphnb_bitwriter *bits)
+{
+    uint32_t found = 0, mine = 0;
+    for (size_t k = 0; k < len; k += 4) {
+        unsigned nibble = 0;
+        for (size_t m = k; m < k + 4 && m < len; m++) {
+            uint32_t hit = (uint32_t)is_neighbour(q, x[m], y[m], z[m]);
+            uint32_t query_lower = perm[m] > q->index;
+            cnt[m] += hit;
+            low[m] += hit & (query_lower ^ 1u);
+            found += hit;
+            mine += hit & query_lower;
+            nibble |= hit << (m - k);
+        }
+        sphnb__put_nibble(bits, nibble);
+    }
+    *low_query += mine;
+    return found;
+}
+
 static size_t find_scalar(const sphnb_query *q, const double *x, const double *y,
                           const double *z, size_t len, uint32_t *hits)
 {
@@ -56,6 +97,7 @@ static size_t find_scalar(const sphnb_query *q, const double *x, const double *y
 }
 
 static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, count_low_scalar,
+                                             count_bits_scalar, count_low_bits_scalar,
                                              find_scalar};
 
 const sphnb_kernels *sphnb__cpu_kernels_scalar(void) { return &scalar_kernels; }
@@ -132,6 +174,60 @@ AVX2 static uint32_t count_low_avx2(const sphnb_query *q, const double *x, const
                                     low_query);
 }
 
+AVX2 static uint32_t count_bits_avx2(const sphnb_query *q, const double *x, const double *y,
+                                     const double *z, size_t len, uint32_t *cnt,
+                                     sphnb_bitwriter *bits)
+{
+    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
+                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
+    uint32_t found = 0;
+    size_t k = 0;
+    for (; k + 4 <= len; k += 4) {
+        int mask = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
+        sphnb__put_nibble(bits, (unsigned)mask);
+        if (!mask) continue;
+        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
+        c = _mm_sub_epi32(c, _mm_loadu_si128((const __m128i *)lane_mask[mask]));
+        _mm_storeu_si128((__m128i *)(cnt + k), c);
+        found += (uint32_t)__builtin_popcount((unsigned)mask);
+    }
+    if (k < len) found += count_bits_scalar(q, x + k, y + k, z + k, len - k, cnt + k, bits);
+    return found;
+}
+
+AVX2 static uint32_t count_low_bits_avx2(const sphnb_query *q, const double *x,
+                                         const double *y, const double *z, const uint32_t *perm,
+                                         size_t len, uint32_t *cnt, uint32_t *low,
+                                         uint32_t *low_query, sphnb_bitwriter *bits)
+{
+    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
+                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
+    const __m128i sign = _mm_set1_epi32(INT32_MIN);
+    const __m128i query = _mm_xor_si128(_mm_set1_epi32((int32_t)q->index), sign);
+    uint32_t found = 0, mine = 0;
+    size_t k = 0;
+    for (; k + 4 <= len; k += 4) {
+        int mask = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
+        sphnb__put_nibble(bits, (unsigned)mask);
+        if (!mask) continue;
+        __m128i hit = _mm_loadu_si128((const __m128i *)lane_mask[mask]);
+        __m128i p = _mm_xor_si128(_mm_loadu_si128((const __m128i *)(perm + k)), sign);
+        __m128i query_lower = _mm_cmpgt_epi32(p, query);
+        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
+        _mm_storeu_si128((__m128i *)(cnt + k), _mm_sub_epi32(c, hit));
+        __m128i l = _mm_loadu_si128((const __m128i *)(low + k));
+        _mm_storeu_si128((__m128i *)(low + k), _mm_sub_epi32(l, _mm_andnot_si128(query_lower, hit)));
+        found += (uint32_t)__builtin_popcount((unsigned)mask);
+        mine += (uint32_t)__builtin_popcount(
+            (unsigned)_mm_movemask_ps(_mm_castsi128_ps(_mm_and_si128(hit, query_lower))));
+    }
+    *low_query += mine;
+    if (k < len)
+        found += count_low_bits_scalar(q, x + k, y + k, z + k, perm + k, len - k, cnt + k,
+                                       low + k, low_query, bits);
+    return found;
+}
+
 AVX2 static size_t find_avx2(const sphnb_query *q, const double *x, const double *y,
                              const double *z, size_t len, uint32_t *hits)
 {
@@ -150,7 +246,8 @@ AVX2 static size_t find_avx2(const sphnb_query *q, const double *x, const double
     return found + tail;
 }
 
-static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, count_low_avx2, find_avx2};
+static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, count_low_avx2, count_bits_avx2,
+                                           count_low_bits_avx2, find_avx2};
 
 const sphnb_kernels *sphnb__cpu_kernels(void)
 {

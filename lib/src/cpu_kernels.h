@@ -16,6 +16,54 @@ typedef struct sphnb_query {
     uint32_t index; /* original index of the query particle */
 } sphnb_query;
 
+/* A stream of 4-bit hit masks, one per block of four candidates: the count
+ * phase records which candidates were neighbours, so the emit phase replays
+ * them instead of testing every distance again. */
+typedef struct sphnb_bitwriter {
+    uint64_t *word;
+    uint64_t acc;
+    unsigned fill;
+} sphnb_bitwriter;
+
+static inline void sphnb__put_nibble(sphnb_bitwriter *w, unsigned nibble)
+{
+    w->acc |= (uint64_t)nibble << w->fill;
+    w->fill += 4;
+    if (w->fill == 64) {
+        *w->word++ = w->acc;
+        w->acc = 0;
+        w->fill = 0;
+    }
+}
+
+static inline void sphnb__flush_bits(sphnb_bitwriter *w)
+{
+    if (w->fill) *w->word++ = w->acc;
+    w->acc = 0;
+    w->fill = 0;
+}
+
+typedef struct sphnb_bitreader {
+    const uint64_t *word;
+    uint64_t current;
+    unsigned left;
+} sphnb_bitreader;
+
+static inline unsigned sphnb__get_nibble(sphnb_bitreader *r)
+{
+    if (!r->left) {
+        r->current = *r->word++;
+        r->left = 64;
+    }
+    unsigned v = (unsigned)(r->current & 15u);
+    r->current >>= 4;
+    r->left -= 4;
+    return v;
+}
+
+/* Nibbles that a range of len candidates takes in the stream. */
+static inline size_t sphnb__nibbles(size_t len) { return (len + 3) / 4; }
+
 typedef struct sphnb_kernels {
     const char *name;
     /* For each neighbour k in [0, len): cnt[k] += 1. Returns their number. */
@@ -27,6 +75,13 @@ typedef struct sphnb_kernels {
     uint32_t (*count_low)(const sphnb_query *q, const double *x, const double *y,
                           const double *z, const uint32_t *perm, size_t len, uint32_t *cnt,
                           uint32_t *low, uint32_t *low_query);
+    /* As count, and appends the hit masks of the range to the stream. */
+    uint32_t (*count_bits)(const sphnb_query *q, const double *x, const double *y,
+                           const double *z, size_t len, uint32_t *cnt, sphnb_bitwriter *bits);
+    /* As count_low, and appends the hit masks of the range to the stream. */
+    uint32_t (*count_low_bits)(const sphnb_query *q, const double *x, const double *y,
+                               const double *z, const uint32_t *perm, size_t len, uint32_t *cnt,
+                               uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits);
     /* Writes the positions k of the neighbours in [0, len) to hits, ascending,
      * and returns their number (hits holds len entries). */
     size_t (*find)(const sphnb_query *q, const double *x, const double *y, const double *z,

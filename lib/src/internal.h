@@ -75,6 +75,9 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 /* ---- The context ---- */
 
 #define SPHNB_ERROR_CAPACITY 512
+#define SPHNB_CACHE_BLOCKS 32
+
+struct block_header;
 
 struct sphnb_context {
     sphnb_config config;
@@ -88,13 +91,18 @@ struct sphnb_context {
     uint64_t *list_offsets;
     uint32_t *list_indices;
     char error[SPHNB_ERROR_CAPACITY];
+    struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
+    int cached;
 };
 
 /* ---- Allocation through the configured allocator ---- */
 
-/* Returns NULL on failure or when `count * size` overflows size_t. */
+/* Returns NULL on failure or when `count * size` overflows size_t. Blocks
+ * freed with sphnb__free() are cached in the context and reused. */
 void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size);
 void sphnb__free(sphnb_context *ctx, void *block);
+/* Returns every cached block to the allocator. */
+void sphnb__drop_cache(sphnb_context *ctx);
 
 /* Allocates or fails with SPHNB_ERR_OUT_OF_MEMORY naming `what`. */
 sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,

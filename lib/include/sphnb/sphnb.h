@@ -225,7 +225,9 @@ SPHNB_API sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_destroy(sphnb_context *ctx);
 
-/** Frees the last result and scratch memory; the context stays usable.
+/** Frees the last result and the memory the context keeps between searches
+ *  (a context reuses its buffers, so a solver searching every step pays for
+ *  allocation once); the context stays usable.
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_reset(sphnb_context *ctx);
 
