@@ -1,1 +1,65 @@
-# C tests: see tests/c/*.c
+# C tests of the library and the CLI. Every search result is compared with the
+# double-precision brute force in test_reference.c; a mismatch fails the test.
+#
+#   test_search     correctness cases, every flag combination (CMocka)
+#   test_threads    N >= 70000, threads 1 / 2 / 3 give identical, exact results
+#   test_api        misuse, error codes and messages, output limit, injected
+#                   allocation failure (counting allocator), progress abort
+#   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
+#   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
+
+find_package(Threads REQUIRED)
+
+add_library(sphnb_test_common STATIC test_common.c test_reference.c)
+target_link_libraries(sphnb_test_common PUBLIC sphnb cmocka_lib Threads::Threads m)
+target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
+# The reference must make the plain double decision: no fused multiply-add.
+target_compile_options(sphnb_test_common PRIVATE
+  $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+
+set(_sphnb_c_tests test_search test_threads test_api test_real_data)
+foreach(t IN LISTS _sphnb_c_tests)
+  add_executable(${t} ${t}.c)
+  target_link_libraries(${t} PRIVATE sphnb_test_common)
+  target_compile_options(${t} PRIVATE $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+  add_test(NAME c_${t} COMMAND ${t})
+  set_tests_properties(c_${t} PROPERTIES
+    TIMEOUT 120
+    LABELS "c"
+    # CMocka prints this for a skip() (e.g. no shared data); ctest shows it.
+    SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+endforeach()
+
+# The real frames: VTU appended data is zlib-compressed; without zlib that
+# frame is skipped with a message.
+find_package(ZLIB QUIET)
+if(ZLIB_FOUND)
+  target_link_libraries(test_real_data PRIVATE ZLIB::ZLIB)
+  target_compile_definitions(test_real_data PRIVATE SPHNB_TEST_HAVE_ZLIB=1)
+endif()
+# The folder is passed as an argument; SPHNB_SHARED_DATA in the environment
+# at run time takes precedence.
+set_property(TEST c_test_real_data PROPERTY
+  ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}")
+
+# ---- CLI tests (Python 3 standard library only) ----
+if(TARGET sphnb-search AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py)
+  find_program(SPHNB_TEST_PYTHON NAMES python3
+    HINTS /usr/bin NO_DEFAULT_PATH)
+  if(NOT SPHNB_TEST_PYTHON)
+    find_program(SPHNB_TEST_PYTHON NAMES python3)
+  endif()
+  if(SPHNB_TEST_PYTHON)
+    set(_cli_cases text_input raw_input outputs json errors)
+    foreach(c IN LISTS _cli_cases)
+      add_test(NAME cli_${c}
+        COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
+          --cli $<TARGET_FILE:sphnb-search>
+          --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/${c}
+          ${c})
+      set_tests_properties(cli_${c} PROPERTIES TIMEOUT 120 LABELS "cli")
+    endforeach()
+  else()
+    message(STATUS "sphnb tests: no python3, CLI tests not added")
+  endif()
+endif()

@@ -1,0 +1,312 @@
+/* Helpers shared by the C tests; see test_common.h. */
+#include "test_common.h"
+
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+const unsigned all_flag_sets[7] = {
+    SPHNB_COUNTS,
+    SPHNB_PAIRS,
+    SPHNB_LISTS,
+    SPHNB_COUNTS | SPHNB_PAIRS,
+    SPHNB_COUNTS | SPHNB_LISTS,
+    SPHNB_PAIRS | SPHNB_LISTS,
+    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
+};
+
+/* ---- result checks ---- */
+
+#define MAX_REPORTS 5
+
+static size_t report(size_t problems, const char *label, const char *fmt, ...)
+{
+    if (problems < MAX_REPORTS) {
+        char msg[512];
+        va_list args;
+        va_start(args, fmt);
+        vsnprintf(msg, sizeof msg, fmt, args);
+        va_end(args);
+        print_error("[%s] %s\n", label, msg);
+    }
+    return problems + 1;
+}
+
+static const char *flag_text(unsigned what)
+{
+    static char buf[64];
+    snprintf(buf, sizeof buf, "%s%s%s", (what & SPHNB_COUNTS) ? "C" : "",
+             (what & SPHNB_PAIRS) ? "P" : "", (what & SPHNB_LISTS) ? "L" : "");
+    return buf;
+}
+
+size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned what,
+                    const char *label)
+{
+    size_t p = 0;
+    char where[160];
+    snprintf(where, sizeof where, "%s, what=%s", label, flag_text(what));
+    if (!res) return report(p, where, "result is NULL");
+    if (res->n != ref->n) p = report(p, where, "n is %zu, expected %zu", res->n, ref->n);
+    if (res->pair_count != ref->pair_count)
+        p = report(p, where, "pair_count is %llu, brute force %llu",
+                   (unsigned long long)res->pair_count, (unsigned long long)ref->pair_count);
+    if (res->max_count != ref->max_count)
+        p = report(p, where, "max_count is %u, brute force %u", res->max_count, ref->max_count);
+    if (!(fabs(res->mean_count - ref->mean_count) <= 1e-12 * fmax(1.0, ref->mean_count)))
+        p = report(p, where, "mean_count is %.17g, brute force %.17g", res->mean_count,
+                   ref->mean_count);
+    if (p) return p; /* the arrays would only repeat it */
+    size_t n = ref->n;
+
+    if (what & SPHNB_COUNTS) {
+        if (!res->counts && n)
+            p = report(p, where, "counts is NULL though asked for");
+        else
+            for (size_t i = 0; i < n; i++)
+                if (res->counts[i] != ref->counts[i])
+                    p = report(p, where, "counts[%zu] is %u, brute force %u", i, res->counts[i],
+                               ref->counts[i]);
+    } else if (res->counts) {
+        p = report(p, where, "counts is not NULL though not asked for");
+    }
+
+    if (what & SPHNB_PAIRS) {
+        if (!res->pairs && ref->pair_count) {
+            p = report(p, where, "pairs is NULL though asked for");
+        } else {
+            uint64_t k = 0;
+            for (size_t i = 0; i < n && p < MAX_REPORTS; i++)
+                for (uint64_t e = ref->offsets[i]; e < ref->offsets[i + 1]; e++) {
+                    uint32_t j = ref->indices[e];
+                    if (j <= i) continue;
+                    /* k < pair_count here: the totals agree */
+                    if (res->pairs[2 * k] != i || res->pairs[2 * k + 1] != j)
+                        p = report(p, where, "pairs[%llu] is (%u, %u), brute force (%zu, %u)",
+                                   (unsigned long long)k, res->pairs[2 * k],
+                                   res->pairs[2 * k + 1], i, j);
+                    k++;
+                }
+        }
+    } else if (res->pairs) {
+        p = report(p, where, "pairs is not NULL though not asked for");
+    }
+
+    if (what & SPHNB_LISTS) {
+        if (!res->list_offsets) {
+            p = report(p, where, "list_offsets is NULL though asked for");
+        } else if (!res->list_indices && ref->offsets[n]) {
+            p = report(p, where, "list_indices is NULL though asked for");
+        } else {
+            for (size_t i = 0; i <= n; i++)
+                if (res->list_offsets[i] != ref->offsets[i]) {
+                    p = report(p, where, "list_offsets[%zu] is %llu, brute force %llu", i,
+                               (unsigned long long)res->list_offsets[i],
+                               (unsigned long long)ref->offsets[i]);
+                    break; /* indices would be shifted: compare no further */
+                }
+            if (!p)
+                for (size_t i = 0; i < n; i++)
+                    for (uint64_t e = ref->offsets[i]; e < ref->offsets[i + 1]; e++)
+                        if (res->list_indices[e] != ref->indices[e]) {
+                            p = report(p, where,
+                                       "neighbour %llu of particle %zu is %u, brute force %u",
+                                       (unsigned long long)(e - ref->offsets[i]), i,
+                                       res->list_indices[e], ref->indices[e]);
+                            break;
+                        }
+        }
+    } else if (res->list_offsets || res->list_indices) {
+        p = report(p, where, "lists are not NULL though not asked for");
+    }
+    return p;
+}
+
+size_t compare_results(const sphnb_result *a, const sphnb_result *b, unsigned what,
+                       const char *label)
+{
+    size_t p = 0;
+    if (a->n != b->n || a->pair_count != b->pair_count || a->max_count != b->max_count ||
+        a->mean_count != b->mean_count)
+        return report(p, label, "statistics differ: n %zu/%zu pairs %llu/%llu max %u/%u", a->n,
+                      b->n, (unsigned long long)a->pair_count,
+                      (unsigned long long)b->pair_count, a->max_count, b->max_count);
+    if ((what & SPHNB_COUNTS) && memcmp(a->counts, b->counts, a->n * sizeof *a->counts))
+        p = report(p, label, "counts differ");
+    if ((what & SPHNB_PAIRS) &&
+        memcmp(a->pairs, b->pairs, 2 * (size_t)a->pair_count * sizeof *a->pairs))
+        p = report(p, label, "pairs differ");
+    if ((what & SPHNB_LISTS) &&
+        (memcmp(a->list_offsets, b->list_offsets, (a->n + 1) * sizeof *a->list_offsets) ||
+         memcmp(a->list_indices, b->list_indices,
+                (size_t)a->list_offsets[a->n] * sizeof *a->list_indices)))
+        p = report(p, label, "lists differ");
+    return p;
+}
+
+void search_all_flags_ref(sphnb_context *ctx, const sphnb_positions *pos, double r,
+                          const ref_result *ref, const char *label)
+{
+    size_t problems = 0;
+    for (int f = 0; f < 7; f++) {
+        const sphnb_result *res = NULL;
+        sphnb_status st = sphnb_search(ctx, pos, r, all_flag_sets[f], &res);
+        if (st != SPHNB_OK) {
+            print_error("[%s, what=%s] sphnb_search: %s: %s\n", label,
+                        flag_text(all_flag_sets[f]), sphnb_status_string(st),
+                        sphnb_last_error(ctx));
+            problems++;
+            continue;
+        }
+        problems += check_result(res, ref, all_flag_sets[f], label);
+    }
+    if (problems) fail_msg("%s: %zu mismatch(es) against the brute force", label, problems);
+}
+
+uint64_t search_all_flags(sphnb_context *ctx, const sphnb_positions *pos, double r,
+                          const char *label)
+{
+    ref_result ref;
+    assert_int_equal(ref_search(pos, r, &ref), 0);
+    search_all_flags_ref(ctx, pos, r, &ref, label);
+    uint64_t pairs = ref.pair_count;
+    ref_free(&ref);
+    return pairs;
+}
+
+/* ---- point sets ---- */
+
+void ps_init(point_set *ps) { memset(ps, 0, sizeof *ps); }
+
+void ps_free(point_set *ps)
+{
+    free(ps->xyz);
+    free(ps->xyz32);
+    memset(ps, 0, sizeof *ps);
+}
+
+void ps_add(point_set *ps, double x, double y, double z)
+{
+    if (ps->n == ps->capacity) {
+        size_t cap = ps->capacity ? 2 * ps->capacity : 256;
+        double *v = realloc(ps->xyz, 3 * cap * sizeof *v);
+        assert_non_null(v);
+        ps->xyz = v;
+        ps->capacity = cap;
+    }
+    ps->xyz[3 * ps->n] = x;
+    ps->xyz[3 * ps->n + 1] = y;
+    ps->xyz[3 * ps->n + 2] = z;
+    ps->n++;
+}
+
+sphnb_positions ps_positions(point_set *ps, sphnb_scalar type)
+{
+    sphnb_positions pos = {ps->xyz, ps->n, SPHNB_FLOAT64, 0};
+    if (type == SPHNB_FLOAT32) {
+        free(ps->xyz32);
+        ps->xyz32 = malloc((3 * ps->n + 1) * sizeof(float));
+        assert_non_null(ps->xyz32);
+        for (size_t k = 0; k < 3 * ps->n; k++) ps->xyz32[k] = (float)ps->xyz[k];
+        pos.data = ps->xyz32;
+        pos.type = SPHNB_FLOAT32;
+    }
+    return pos;
+}
+
+uint64_t rng_next(rng *g)
+{
+    uint64_t z = (g->s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+double rng_uniform(rng *g) { return (double)(rng_next(g) >> 11) * 0x1p-53; }
+
+double rng_range(rng *g, double a, double b) { return a + (b - a) * rng_uniform(g); }
+
+double rng_gauss(rng *g)
+{
+    double u = rng_uniform(g), v = rng_uniform(g);
+    return sqrt(-2.0 * log(1.0 - u)) * cos(6.283185307179586 * v);
+}
+
+/* ---- counting allocator ---- */
+
+#define BLOCK_MAGIC 0x5350484e42u /* "SPHNB" */
+typedef struct block_header {
+    uint64_t magic;
+    size_t size;
+    max_align_t pad[1];
+} block_header;
+
+static void *ca_allocate(size_t size, void *user)
+{
+    counting_allocator *ca = user;
+    if (!pthread_equal(pthread_self(), ca->owner)) ca->wrong_thread++;
+    ca->calls++;
+    if (ca->fail_at && ca->calls == ca->fail_at) {
+        ca->failures++;
+        return NULL;
+    }
+    if (size > SIZE_MAX - sizeof(block_header)) return NULL;
+    block_header *h = malloc(sizeof(block_header) + size);
+    if (!h) return NULL;
+    h->magic = BLOCK_MAGIC;
+    h->size = size;
+    ca->live++;
+    ca->live_bytes += size;
+    if (ca->live_bytes > ca->peak_bytes) ca->peak_bytes = ca->live_bytes;
+    return h + 1;
+}
+
+static void ca_deallocate(void *block, void *user)
+{
+    counting_allocator *ca = user;
+    if (!pthread_equal(pthread_self(), ca->owner)) ca->wrong_thread++;
+    if (!block) return;
+    block_header *h = (block_header *)block - 1;
+    if (h->magic != BLOCK_MAGIC) {
+        ca->bad_frees++;
+        return;
+    }
+    h->magic = 0;
+    ca->live--;
+    ca->live_bytes -= h->size;
+    free(h);
+}
+
+void counting_allocator_init(counting_allocator *ca, long fail_at)
+{
+    memset(ca, 0, sizeof *ca);
+    ca->fail_at = fail_at;
+    ca->owner = pthread_self();
+}
+
+sphnb_allocator counting_allocator_get(counting_allocator *ca)
+{
+    sphnb_allocator a = {ca_allocate, ca_deallocate, ca};
+    return a;
+}
+
+sphnb_context *make_context(int threads, counting_allocator *ca)
+{
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    cfg.threads = threads;
+    if (ca) cfg.allocator = counting_allocator_get(ca);
+    sphnb_context *ctx = NULL;
+    sphnb_status st = sphnb_create(&cfg, &ctx);
+    if (st != SPHNB_OK)
+        fail_msg("sphnb_create: %s: %s", sphnb_status_string(st), sphnb_create_error());
+    assert_non_null(ctx);
+    return ctx;
+}
