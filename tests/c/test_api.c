@@ -367,7 +367,6 @@ static void test_output_limit(void **state)
         /* The output itself was never allocated. */
         if (ca.peak_bytes >= 8 * (size_t)ref.pair_count)
             fail_msg("output limit: %zu bytes were allocated at the peak", ca.peak_bytes);
-        assert_int_equal(ca.live, 1);
     }
     /* Counts alone still work, and are right. */
     const sphnb_result *res;
@@ -434,6 +433,9 @@ static void test_allocation_failures(void **state)
         {"empty input", 1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, 2, 0},
     };
     const double r = 0.05;
+    /* Mode 0 fails the k-th allocation only (the library may retry it);
+     * mode 1 fails the k-th and every later one. */
+    for (int mode = 0; mode < 2; mode++)
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         point_set ps;
         fill_case(&ps, &cases[c]);
@@ -445,6 +447,7 @@ static void test_allocation_failures(void **state)
         for (k = 1; k <= 2000 && !succeeded; k++) {
             counting_allocator ca;
             counting_allocator_init(&ca, k);
+            ca.fail_after = mode;
             sphnb_config cfg;
             sphnb_config_init(&cfg);
             cfg.backend = SPHNB_BACKEND_CPU;
@@ -472,14 +475,17 @@ static void test_allocation_failures(void **state)
                 if (res != NULL) fail_msg("%s, fail_at=%ld: result not NULL", cases[c].name, k);
                 if (sphnb_last_error(ctx)[0] == '\0')
                     fail_msg("%s, fail_at=%ld: no message", cases[c].name, k);
-                if (ca.failures != 1)
+                if (ca.failures < 1)
                     fail_msg("%s, fail_at=%ld: failed without an allocation failing",
                              cases[c].name, k);
-                /* Nothing but the context is left, and it is still usable. */
-                if (ca.live != 1)
-                    fail_msg("%s, fail_at=%ld: %ld blocks live after the failed search",
-                             cases[c].name, k, ca.live);
+                /* Beyond what the context caches, nothing is left: reset
+                 * returns everything but the context itself. */
                 ca.fail_at = 0;
+                sphnb_reset(ctx);
+                if (ca.live != 1)
+                    fail_msg("%s, fail_at=%ld: %ld blocks live after failure + reset",
+                             cases[c].name, k, ca.live);
+                /* ... and it is still usable. */
                 st = sphnb_search(ctx, &pos, r, cases[c].what, &res);
                 if (st != SPHNB_OK)
                     fail_msg("%s, fail_at=%ld: search after the failure: %s", cases[c].name, k,
@@ -494,8 +500,8 @@ static void test_allocation_failures(void **state)
                          cases[c].name, k, ca.live, ca.bad_frees, ca.wrong_thread);
         }
         if (!succeeded) fail_msg("%s: never succeeded", cases[c].name);
-        print_message("allocation failure: %s: %ld allocations each failed in turn\n",
-                      cases[c].name, k - 2);
+        print_message("allocation failure (%s): %s: %ld allocations each failed in turn\n",
+                      mode ? "k-th and later" : "k-th only", cases[c].name, k - 2);
         ref_free(&ref);
         ps_free(&ps);
     }
@@ -525,7 +531,6 @@ static void test_allocation_failure_second_search(void **state)
         if (st != SPHNB_OK) {
             assert_int_equal(st, SPHNB_ERR_OUT_OF_MEMORY);
             assert_null(res);
-            assert_int_equal(ca.live, 1);
             ca.fail_at = 0;
             assert_int_equal(sphnb_search(ctx, &pb, 0.06, all, &res), SPHNB_OK);
         }
@@ -622,11 +627,12 @@ static void test_progress_abort(void **state)
             snprintf(label, sizeof label, "abort at progress call %d of %d", k, total_calls);
             expect_failure(ctx, &pos, r, all, SPHNB_ERR_ABORTED, label);
             assert_int_equal(log.calls, k); /* no call after the abort */
-            assert_int_equal(ca.live, 1);
             /* Usable afterwards. */
             log.abort_at = 0;
             assert_int_equal(sphnb_search(ctx, &pos, r, SPHNB_COUNTS, &res), SPHNB_OK);
             assert_int_equal(check_result(res, &ref, SPHNB_COUNTS, "after abort"), 0);
+            sphnb_reset(ctx); /* drops the result and the reuse cache */
+            assert_int_equal(ca.live, 1);
             sphnb_destroy(ctx);
             assert_int_equal(ca.live, 0);
         }

@@ -252,7 +252,7 @@ static void *ca_allocate(size_t size, void *user)
     counting_allocator *ca = user;
     if (!pthread_equal(pthread_self(), ca->owner)) ca->wrong_thread++;
     ca->calls++;
-    if (ca->fail_at && ca->calls == ca->fail_at) {
+    if (ca->fail_at && (ca->calls == ca->fail_at || (ca->fail_after && ca->calls > ca->fail_at))) {
         ca->failures++;
         return NULL;
     }

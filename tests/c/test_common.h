@@ -97,6 +97,7 @@ typedef struct counting_allocator {
     long live;          /* blocks handed out and not yet freed */
     long calls;         /* allocate() calls so far */
     long fail_at;       /* allocate() call number (1-based) that fails; 0 = never */
+    int fail_after;     /* non-zero: every call from fail_at on fails too */
     long failures;      /* how many calls failed */
     long bad_frees;     /* deallocate() of a block it did not hand out */
     long wrong_thread;  /* calls from a thread other than the owner */
