@@ -25,9 +25,7 @@ foreach(t IN LISTS _sphnb_c_tests)
   add_test(NAME c_${t} COMMAND ${t})
   set_tests_properties(c_${t} PROPERTIES
     TIMEOUT 120
-    LABELS "c"
-    # CMocka prints this for a skip() (e.g. no shared data); ctest shows it.
-    SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+    LABELS "c")
 endforeach()
 
 # The real frames: VTU appended data is zlib-compressed; without zlib that
@@ -39,8 +37,9 @@ if(ZLIB_FOUND)
 endif()
 # The folder is passed as an argument; SPHNB_SHARED_DATA in the environment
 # at run time takes precedence.
-set_property(TEST c_test_real_data PROPERTY
-  ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}")
+set_tests_properties(c_test_real_data PROPERTIES
+  ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
+  SKIP_RETURN_CODE 77)
 
 # ---- CLI tests (Python 3 standard library only) ----
 if(TARGET sphnb-search AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py)
