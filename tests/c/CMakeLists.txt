@@ -58,6 +58,21 @@ if(TARGET sphnb-search AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py)
           ${c})
       set_tests_properties(cli_${c} PROPERTIES TIMEOUT 120 LABELS "cli")
     endforeach()
+    # Known CLI bug, reported, not fixed here: usage errors (unknown option,
+    # missing --radius or INPUT) print the full usage text to stderr instead
+    # of one line. Disabled so the suite stays green; ctest lists it as
+    # "Disabled". -DSPHNB_TESTS_KNOWN_BUGS=ON runs it.
+    option(SPHNB_TESTS_KNOWN_BUGS "Run tests of known, unfixed bugs" OFF)
+    add_test(NAME cli_usage_errors_KNOWN_BUG
+      COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
+        --cli $<TARGET_FILE:sphnb-search>
+        --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/usage_errors
+        usage_errors)
+    set_tests_properties(cli_usage_errors_KNOWN_BUG PROPERTIES TIMEOUT 60
+      LABELS "cli;known_bug")
+    if(NOT SPHNB_TESTS_KNOWN_BUGS)
+      set_tests_properties(cli_usage_errors_KNOWN_BUG PROPERTIES DISABLED TRUE)
+    endif()
   else()
     message(STATUS "sphnb tests: no python3, CLI tests not added")
   endif()

@@ -1,0 +1,316 @@
+#!/usr/bin/env python3
+"""Tests of the sphnb-search CLI, driven by ctest (Python 3 standard library only).
+
+    test_cli.py --cli PATH/sphnb-search --work DIR CASE
+
+CASE is one of: text_input raw_input outputs json errors usage_errors.
+Every output is compared with a brute force in Python floats (IEEE double,
+no fused multiply-add): dx = xi - xj ..., d2 = dx*dx + dy*dy + dz*dz,
+neighbour iff d2 <= r*r, i != j. Exit status 0 = pass, 1 = fail.
+"""
+import argparse
+import json
+import math
+import os
+import random
+import struct
+import subprocess
+import sys
+
+CLI = None
+WORK = None
+
+
+class Failure(Exception):
+    pass
+
+
+def check(cond, msg):
+    if not cond:
+        raise Failure(msg)
+
+
+# ---- brute force ----
+
+def brute_force(points, r):
+    """Counts and sorted pairs (i < j) of the neighbour definition."""
+    n = len(points)
+    r2 = r * r
+    counts = [0] * n
+    pairs = []
+    for i in range(n):
+        xi, yi, zi = points[i]
+        for j in range(i + 1, n):
+            xj, yj, zj = points[j]
+            dx = xi - xj
+            dy = yi - yj
+            dz = zi - zj
+            if dx * dx + dy * dy + dz * dz <= r2:
+                counts[i] += 1
+                counts[j] += 1
+                pairs.append((i, j))
+    return counts, pairs
+
+
+def to_f32(v):
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+def sample_points(seed, n_random=300):
+    """A 6^3 lattice of spacing 0.1 (ties at r = 0.1), random points, a
+    coincident pair, an outlier."""
+    rng = random.Random(seed)
+    pts = [(0.1 * i, 0.1 * j, 0.1 * k) for i in range(6) for j in range(6) for k in range(6)]
+    pts += [(rng.random() * 0.6, rng.random() * 0.6, rng.random() * 0.6) for _ in range(n_random)]
+    pts += [(0.25, 0.25, 0.25), (0.25, 0.25, 0.25), (1e6, -3.0, 2.0)]
+    return pts
+
+
+# ---- running the CLI ----
+
+def run(args, stdin=None):
+    p = subprocess.run([CLI] + args, input=stdin, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                       timeout=60)
+    return p.returncode, p.stdout.decode("utf-8", "replace"), p.stderr.decode("utf-8", "replace")
+
+
+def path(name):
+    return os.path.join(WORK, name)
+
+
+def write_text(name, text):
+    with open(path(name), "w") as f:
+        f.write(text)
+    return path(name)
+
+
+def write_raw(name, points, fmt):
+    with open(path(name), "wb") as f:
+        for p in points:
+            f.write(struct.pack("<3" + fmt, *p))
+    return path(name)
+
+
+def read_u32(name):
+    with open(name, "rb") as f:
+        data = f.read()
+    check(len(data) % 4 == 0, "%s: %d bytes is not a whole number of uint32" % (name, len(data)))
+    return list(struct.unpack("<%dI" % (len(data) // 4), data))
+
+
+def search_ok(input_path, r, points, extra=(), label=""):
+    """Runs with --counts and --pairs; checks files and JSON against brute force."""
+    counts_path = path("counts.u32")
+    pairs_path = path("pairs.u32")
+    for p in (counts_path, pairs_path):
+        if os.path.exists(p):
+            os.remove(p)
+    rc, out, err = run(["--radius", repr(r), "--counts", counts_path, "--pairs", pairs_path]
+                       + list(extra) + [input_path])
+    check(rc == 0, "%s: exit %d, stderr: %s" % (label, rc, err.strip()))
+    counts, pairs = brute_force(points, r)
+    got_counts = read_u32(counts_path)
+    check(got_counts == counts, "%s: counts differ from brute force (first at %s)" % (
+        label, next((i for i, (a, b) in enumerate(zip(got_counts, counts)) if a != b),
+                    "length %d vs %d" % (len(got_counts), len(counts)))))
+    flat = read_u32(pairs_path)
+    got_pairs = list(zip(flat[0::2], flat[1::2]))
+    check(got_pairs == pairs, "%s: pairs differ from brute force (%d vs %d pairs)" % (
+        label, len(got_pairs), len(pairs)))
+    stats = parse_json(out, label)
+    check(stats["n"] == len(points), "%s: JSON n %s" % (label, stats["n"]))
+    check(stats["pairs"] == len(pairs), "%s: JSON pairs %s, brute force %d" % (
+        label, stats["pairs"], len(pairs)))
+    check(stats["max_count"] == max(counts, default=0), "%s: JSON max_count" % label)
+    mean = sum(counts) / len(points) if points else 0.0
+    check(abs(stats["mean_count"] - mean) <= 5e-7 + 1e-12 * mean, "%s: JSON mean_count %s vs %s" % (
+        label, stats["mean_count"], mean))
+    check(stats["radius"] == r, "%s: JSON radius %r vs %r" % (label, stats["radius"], r))
+    return stats
+
+
+def parse_json(out, label):
+    lines = [l for l in out.splitlines() if l.strip()]
+    check(len(lines) == 1, "%s: stdout should be one JSON line, got %d lines" % (label, len(lines)))
+    try:
+        stats = json.loads(lines[0])
+    except ValueError as e:
+        raise Failure("%s: stdout is not JSON (%s): %s" % (label, e, lines[0]))
+    for key in ("n", "radius", "pairs", "max_count", "mean_count", "backend", "threads", "seconds"):
+        check(key in stats, "%s: JSON has no key %r: %s" % (label, key, lines[0]))
+    return stats
+
+
+# ---- cases ----
+
+def case_text_input():
+    pts = sample_points(1)
+    r = 0.1
+    # CSV with a header.
+    text = "x,y,z\n" + "".join("%r,%r,%r\n" % p for p in pts)
+    search_ok(write_text("points.csv", text), r, pts, label="CSV with header")
+    # CSV with more columns, named, in another order.
+    text = "id,z,rho,x,y\n" + "".join(
+        "%d,%r,1000.0,%r,%r\n" % (i, p[2], p[0], p[1]) for i, p in enumerate(pts))
+    search_ok(write_text("named.csv", text), r, pts, label="CSV with named columns")
+    # Whitespace separated, no header, comment and blank lines, CRLF.
+    text = "# particles\n\n" + "".join("  %r\t%r   %r\r\n" % p for p in pts)
+    search_ok(write_text("points.txt", text), r, pts, label="whitespace text")
+    # From standard input.
+    text = "".join("%r %r %r\n" % p for p in pts)
+    counts, pairs = brute_force(pts, r)
+    rc, out, err = run(["--radius", "0.1", "-"], stdin=text.encode())
+    check(rc == 0, "stdin: exit %d: %s" % (rc, err.strip()))
+    check(parse_json(out, "stdin")["pairs"] == len(pairs), "stdin: pair count")
+    # Ties at sqrt(2) * spacing in an exact integer lattice.
+    grid = [(float(i), float(j), 0.0) for i in range(15) for j in range(15)]
+    text = "x y z\n" + "".join("%r %r %r\n" % p for p in grid)
+    search_ok(write_text("grid.txt", text), math.sqrt(2.0), grid, label="integer grid r=sqrt2")
+
+
+def case_raw_input():
+    pts = sample_points(2)
+    r = 0.1
+    pts32 = [tuple(to_f32(v) for v in p) for p in pts]
+    search_ok(write_raw("points.f32", pts, "f"), r, pts32, label=".f32")
+    search_ok(write_raw("points.f64", pts, "d"), r, pts, label=".f64")
+    search_ok(write_raw("points.bin", pts, "f"), r, pts32, extra=["--format", "f32"],
+              label="--format f32")
+    search_ok(write_raw("points64.bin", pts, "d"), r, pts, extra=["--format", "f64"],
+              label="--format f64")
+    # float32 lattice with spacing 0.1: pairs near r decided on the float values.
+    lat = [(to_f32(0.1 * i), to_f32(0.1 * j), to_f32(0.1 * k))
+           for i in range(7) for j in range(7) for k in range(7)]
+    for rr in (0.1, to_f32(0.1), 0.1 * math.sqrt(2.0)):
+        search_ok(write_raw("lattice.f32", lat, "f"), rr, lat, label=".f32 lattice r=%r" % rr)
+    # Empty and single-point files.
+    search_ok(write_raw("empty.f64", [], "d"), 1.0, [], label="empty .f64")
+    search_ok(write_raw("one.f32", [(1.0, 2.0, 3.0)], "f"), 1.0, [(1.0, 2.0, 3.0)], label="N=1")
+
+
+def case_outputs():
+    pts = sample_points(3, 400)
+    r = 0.12
+    inp = write_raw("points.f64", pts, "d")
+    counts, pairs = brute_force(pts, r)
+    # --counts alone.
+    cp = path("only_counts.u32")
+    rc, out, err = run(["--radius", repr(r), "--counts", cp, inp])
+    check(rc == 0, "--counts alone: exit %d: %s" % (rc, err.strip()))
+    check(read_u32(cp) == counts, "--counts alone: counts differ")
+    check(parse_json(out, "--counts")["pairs"] == len(pairs), "--counts alone: pairs in JSON")
+    # --pairs alone.
+    pp = path("only_pairs.u32")
+    rc, out, err = run(["--radius", repr(r), "--pairs", pp, inp])
+    check(rc == 0, "--pairs alone: exit %d: %s" % (rc, err.strip()))
+    flat = read_u32(pp)
+    check(list(zip(flat[0::2], flat[1::2])) == pairs, "--pairs alone: pairs differ")
+    # Neither: statistics only.
+    rc, out, err = run(["--radius", repr(r), inp])
+    check(rc == 0, "no outputs: exit %d: %s" % (rc, err.strip()))
+    check(parse_json(out, "no outputs")["pairs"] == len(pairs), "no outputs: JSON pairs")
+    # --pairs /dev/null.
+    rc, out, err = run(["--radius", repr(r), "--pairs", "/dev/null", inp])
+    check(rc == 0, "--pairs /dev/null: exit %d: %s" % (rc, err.strip()))
+    check(parse_json(out, "/dev/null")["pairs"] == len(pairs), "--pairs /dev/null: JSON pairs")
+    # Thread counts and backends do not change the files.
+    for extra in (["--threads", "1"], ["--threads", "3"], ["--backend", "cpu"]):
+        search_ok(inp, r, pts, extra=extra, label=" ".join(extra))
+
+
+def case_json():
+    pts = sample_points(4)
+    inp = write_raw("points.f64", pts, "d")
+    stats = search_ok(inp, 0.1, pts, label="json")
+    check(stats["backend"] in ("cpu", "glsl"), "backend %r" % stats["backend"])
+    check(isinstance(stats["threads"], int) and stats["threads"] >= 1, "threads %r" % stats["threads"])
+    check(isinstance(stats["seconds"], (int, float)) and stats["seconds"] >= 0, "seconds")
+    rc, out, err = run(["--radius", "0.1", "--backend", "cpu", "--threads", "2", inp])
+    check(rc == 0, "cpu backend: %s" % err.strip())
+    check(parse_json(out, "--backend cpu")["backend"] == "cpu", "--backend cpu not reported")
+    # A radius given with many digits comes back exactly.
+    r = 0.1 * math.sqrt(3.0)
+    check(search_ok(inp, r, pts, label="json radius")["radius"] == r, "radius round trip")
+
+
+def expect_error(args, label, stdin=None):
+    rc, out, err = run(args, stdin=stdin)
+    check(rc > 0, "%s: exit status %d (expected a non-zero exit, not a crash)" % (label, rc))
+    lines = err.splitlines()
+    check(len(lines) == 1 and lines[0].strip(),
+          "%s: stderr should be one line, got %d:\n%s" % (label, len(lines), err))
+
+
+def case_errors():
+    pts = sample_points(5, 50)
+    good = write_raw("good.f32", pts, "f")
+    expect_error(["--radius", "0.1", path("does_not_exist.f32")], "missing file")
+    expect_error(["--radius", "0.1", path("does_not_exist.csv")], "missing text file")
+    with open(path("truncated.f32"), "wb") as f:
+        f.write(struct.pack("<7f", *range(7)))
+    expect_error(["--radius", "0.1", path("truncated.f32")], "truncated .f32")
+    with open(path("truncated.f64"), "wb") as f:
+        f.write(struct.pack("<4d", *range(4)))
+    expect_error(["--radius", "0.1", path("truncated.f64")], "truncated .f64")
+    expect_error(["--radius", "0.1", write_text("nan.csv", "x,y,z\n0,0,0\n1,nan,0\n")], "NaN in CSV")
+    expect_error(["--radius", "0.1", write_text("inf.csv", "0 0 0\n1 0 inf\n")], "Inf in text")
+    expect_error(["--radius", "0.1", write_text("bad.csv", "x,y,z\n0,0,0\n1,abc,0\n")],
+                 "non-numeric CSV field")
+    expect_error(["--radius", "0.1", write_text("short.csv", "0,0,0\n1,2\n")], "two columns")
+    for bad in ("abc", "-1", "0", "nan", "inf", "-inf", "1e400", "", "0.1x"):
+        expect_error(["--radius", bad, good], "bad radius %r" % bad)
+    expect_error(["--radius", "0.1", "--threads", "-2", good], "bad --threads")
+    expect_error(["--radius", "0.1", "--format", "xyz", good], "unknown format")
+    expect_error(["--radius", "0.1", "--backend", "gpu", good], "unknown backend")
+    expect_error(["--radius", "0.1", "--counts", path("no_dir/counts.u32"), good],
+                 "unwritable --counts")
+
+
+def case_usage_errors():
+    # KNOWN BUG (sphnb-search, lib/cli/sphnb_search.c): usage errors print the
+    # whole usage text after the message, so stderr is ~22 lines, not one.
+    pts = sample_points(6, 20)
+    good = write_raw("good.f64", pts, "d")
+    problems = []
+    for args, label in ((["--radius", "0.1", "--bogus", good], "unknown option"),
+                        (["--radius"], "--radius without a value"),
+                        ([good], "no --radius"),
+                        (["--radius", "0.1"], "no INPUT")):
+        try:
+            expect_error(args, label)
+        except Failure as e:
+            problems.append(str(e).splitlines()[0])
+    check(not problems, "; ".join(problems))
+
+
+CASES = {
+    "text_input": case_text_input,
+    "raw_input": case_raw_input,
+    "outputs": case_outputs,
+    "json": case_json,
+    "errors": case_errors,
+    "usage_errors": case_usage_errors,
+}
+
+
+def main():
+    global CLI, WORK
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cli", required=True)
+    ap.add_argument("--work", required=True)
+    ap.add_argument("case", choices=sorted(CASES))
+    a = ap.parse_args()
+    CLI = a.cli
+    WORK = a.work
+    os.makedirs(WORK, exist_ok=True)
+    try:
+        CASES[a.case]()
+    except Failure as e:
+        print("FAIL %s: %s" % (a.case, e))
+        return 1
+    print("PASS %s" % a.case)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
