@@ -270,6 +270,10 @@ void sphnb_destroy(sphnb_context *ctx)
     sphnb__release_result(ctx);
     sphnb__drop_cache(ctx);
     if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
+#if SPHNB_HAS_GLSL
+    else if (!ctx->backend && ctx->backend_state) /* AUTO started GLSL lazily */
+        sphnb__glsl_backend.shutdown(ctx);
+#endif
     sphnb_allocator a = ctx->config.allocator;
     if (a.deallocate)
         a.deallocate(ctx, a.user);

@@ -120,6 +120,19 @@ typedef enum sphnb_phase {
     SPHNB_PHASE_COUNT_OF = 5  /**< number of phases, not a phase */
 } sphnb_phase;
 
+/** Timed stages of a GLSL search, indexing sphnb_result::glsl_pass_seconds. */
+typedef enum sphnb_glsl_pass {
+    SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
+    SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
+    SPHNB_GLSL_SORT = 2,          /**< bitonic sort of (key, index) */
+    SPHNB_GLSL_CELL_RANGES = 3,   /**< sorted-slot ranges of each cell's stencil rows */
+    SPHNB_GLSL_REORDER = 4,       /**< positions gathered into cell order */
+    SPHNB_GLSL_NEIGHBOUR_MAP = 5, /**< neighbour rows and exact counts (all draws) */
+    SPHNB_GLSL_READBACK = 6,      /**< neighbour map read back to the CPU */
+    SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
+    SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
+} sphnb_glsl_pass;
+
 /** Memory allocator, like GLFW's GLFWallocator and zstd's ZSTD_customMem.
  *  Both functions are called only from the thread that called the sphnb_
  *  function, never from worker threads. `free` must accept NULL. */
@@ -204,6 +217,17 @@ typedef struct sphnb_result {
     int dimensions;
     /** Edge length of the grid cells used (>= radius). */
     double cell_size;
+    /** GLSL backend only (0 otherwise): candidate pairs, each (i, j) seen from
+     *  i, whose float squared distance fell within the rounding band around
+     *  r*r and that were re-decided in double on the CPU. */
+    uint64_t glsl_redecided;
+    /** GLSL backend only: particles whose neighbours the CPU found exactly:
+     *  those with more than sphnb_config::glsl_row_width candidates, or all n
+     *  when the domain is too wide for the GPU's 63-bit cell keys. */
+    uint64_t glsl_cpu_particles;
+    /** GLSL backend only: seconds of each stage (sphnb_glsl_pass), GPU stages
+     *  measured up to glFinish. */
+    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];
 } sphnb_result;
 
 /** Fills `cfg` with the defaults documented on each field.

@@ -1,0 +1,597 @@
+/*
+ * GLSL backend: Zhao, Li and Zhan's (2010) GPU neighbour search as a chain of
+ * fragment passes (glsl_passes.c, shaders/), made exact.
+ *
+ * Phases:
+ *   1. grid (host, double) - the CPU backend's cell edge h >= r and key
+ *              layout (degenerate axes dropped, fastest field = smallest
+ *              extent). Each particle's position becomes its integer cell
+ *              coordinates plus its position inside the cell in units of h,
+ *              both relative to the bounding box corner: the float positions
+ *              the GPU sees are accurate to ~2^-24 h wherever the data sits.
+ *   2. GPU     - grid map, bitonic sort of (key, index), cell ranges,
+ *              reorder into cell order, neighbour map: per particle up to
+ *              K = glsl_row_width candidate indices (28 per draw) and the
+ *              exact number of candidates.
+ *   3. complete (host) - candidates whose float squared distance lies
+ *              within a band around r^2 far wider than the float error are
+ *              re-decided in double with the caller's coordinates, exactly as
+ *              the neighbour definition says; every other float decision is
+ *              already the exact one. Particles with more than K candidates
+ *              are searched again on the CPU over the GPU's sorted cells.
+ *   4. emit    - counts, then per particle its neighbours sorted ascending
+ *              (lists), and the pairs (i, j), i < j, in order of i.
+ * The result is therefore the CPU backend's, bit for bit.
+ */
+#include "glsl_internal.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+/* AUTO runs GLSL from this many particles on, on a hardware GPU only. */
+#define GLSL_AUTO_MIN_PARTICLES 131072u
+/* Widest texture used for slot-indexed data unless N needs more. */
+#define GLSL_WIDTH_LOG2 12
+
+/* ---- lifecycle ---- */
+
+static sphnb_status glsl_init(sphnb_context *ctx)
+{
+    char message[256];
+    sphnb_gl_worker *w = NULL;
+    sphnb_status st = sphnb__gl_worker_start(ctx->config.glsl_device, &w, message,
+                                             sizeof message);
+    RETURN_ERROR_IF(st != SPHNB_OK, ctx, st, "%s", message);
+    ctx->backend_state = w;
+    return SPHNB_OK;
+}
+
+static void glsl_shutdown(sphnb_context *ctx)
+{
+    sphnb__gl_worker_stop(ctx->backend_state);
+    ctx->backend_state = NULL;
+}
+
+int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
+                            const char **reason)
+{
+    int probe = sphnb__gl_probe(); /* once per process, no context created */
+    if (probe == 0) {
+        *reason = "auto: GLSL unavailable (no EGL device could be found), using CPU";
+        return 0;
+    }
+    if (probe == 1) {
+        *reason = "auto: only a software EGL device (llvmpipe), CPU is faster";
+        return 0;
+    }
+    if (in->n < GLSL_AUTO_MIN_PARTICLES) {
+        *reason = "auto: fewer than 131072 particles, CPU is faster";
+        return 0;
+    }
+    if (!ctx->backend_state && glsl_init(ctx) != SPHNB_OK) {
+        ctx->error[0] = '\0';
+        *reason = "auto: GLSL could not start on the GPU, using CPU";
+        return 0;
+    }
+    if (sphnb__gl_worker_is_software(ctx->backend_state)) {
+        *reason = "auto: the GL context is a software renderer, CPU is faster";
+        return 0;
+    }
+    *reason = "auto: hardware GPU and at least 131072 particles";
+    return 1;
+}
+
+/* ---- grid ---- */
+
+typedef struct glsl_grid {
+    int dims;
+    int axis[3];    /* key field f -> axis */
+    int channel[3]; /* texture channel c -> axis (key fields first) */
+    int shift[3];
+    double lo[3];
+    double h, inv_h;
+    double max_cells;
+    int row_count;
+    uint64_t row_low[SPHNB_GLSL_MAX_ROWS], row_high[SPHNB_GLSL_MAX_ROWS];
+    int row_cell[SPHNB_GLSL_MAX_ROWS][2];
+} glsl_grid;
+
+static int bits_for(uint64_t v)
+{
+    int b = 0;
+    while (b < 64 && (v >> b) != 0) b++;
+    return b;
+}
+
+static inline int64_t cell_coord(double x, double lo, double inv_h)
+{
+    return (int64_t)((x - lo) * inv_h) + 1; /* >= 1: a margin cell below */
+}
+
+/* 0 when the domain is too wide for 63-bit keys of 32-bit coordinates. */
+static int setup_grid(const sphnb_search_input *in, glsl_grid *g)
+{
+    double r = in->radius, extent = 0.0;
+    for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
+    double cells = extent / r;
+    if (!(cells <= 0x1p30)) return 0;
+    /* As the CPU backend: h exceeds r by more than the rounding of the cell
+     * computation, so two particles within r are at most one cell apart. */
+    g->h = r * (1.0 + (0x1p-30 + cells * 0x1p-48));
+    g->inv_h = 1.0 / g->h;
+    g->max_cells = cells + 2.0;
+    uint64_t max_c[3];
+    for (int a = 0; a < 3; a++) {
+        g->lo[a] = in->lo[a];
+        max_c[a] = (uint64_t)cell_coord(in->hi[a], in->lo[a], g->inv_h);
+    }
+    int order[3] = {0, 1, 2};
+    for (int i = 0; i < 3; i++)
+        for (int j = i + 1; j < 3; j++)
+            if (max_c[order[j]] < max_c[order[i]]) {
+                int t = order[i];
+                order[i] = order[j];
+                order[j] = t;
+            }
+    g->dims = 0;
+    for (int i = 0; i < 3; i++)
+        if (max_c[order[i]] > 1) g->axis[g->dims++] = order[i];
+    int c = 0, bits = 0;
+    for (int f = 0; f < g->dims; f++) {
+        g->channel[c++] = g->axis[f];
+        g->shift[f] = bits;
+        bits += bits_for(max_c[g->axis[f]] + 1);
+    }
+    if (bits > 63) return 0;
+    for (int a = 0; a < 3; a++) {
+        int used = 0;
+        for (int f = 0; f < g->dims; f++) used |= g->axis[f] == a;
+        if (!used) g->channel[c++] = a;
+    }
+    for (int f = g->dims; f < 3; f++) g->shift[f] = 0;
+    /* Stencil rows: cells (d1, d2) along fields 1 and 2; each row spans
+     * field 0 from -1 to +1, one contiguous key range. */
+    int e0 = g->dims > 0, e1 = g->dims > 1, e2 = g->dims > 2;
+    uint64_t s1 = e1 ? (uint64_t)1 << g->shift[1] : 0, s2 = e2 ? (uint64_t)1 << g->shift[2] : 0;
+    g->row_count = 0;
+    for (int d2 = -e2; d2 <= e2; d2++)
+        for (int d1 = -e1; d1 <= e1; d1++) {
+            uint64_t off = (uint64_t)(int64_t)d1 * s1 + (uint64_t)(int64_t)d2 * s2;
+            g->row_low[g->row_count] = off - (uint64_t)e0;
+            g->row_high[g->row_count] = off + (uint64_t)e0 + 1u;
+            g->row_cell[g->row_count][0] = d1;
+            g->row_cell[g->row_count][1] = d2;
+            g->row_count++;
+        }
+    return 1;
+}
+
+/* ---- the search ---- */
+
+typedef struct glsl_search {
+    sphnb_context *ctx;
+    const sphnb_search_input *in;
+    sphnb_gl_worker *worker;
+    glsl_grid g;
+    sphnb_gl_job job;
+    size_t texels;    /* used_rows * width */
+    double r2;
+    uint32_t k;       /* row width */
+    uint32_t *cells;  /* upload */
+    float *offsets;   /* upload */
+    uint32_t *readback[8];
+    /* completion, by sorted slot */
+    uint32_t *total;    /* candidates */
+    uint32_t *order;    /* slot -> original index */
+    uint64_t *kept_at;  /* [n + 1] */
+    uint32_t *kept_n;
+    uint32_t *kept;
+    uint32_t *slot_of;  /* original index -> slot */
+    uint32_t *long_rows; /* slots with more than K candidates */
+    size_t long_count;
+    uint64_t *long_at;   /* [long_count + 1] */
+    uint32_t *long_list;
+    uint64_t *sorted_keys;
+    uint32_t *counts;
+    uint64_t redecided;
+} glsl_search;
+
+typedef struct job_call {
+    sphnb_gl_worker *worker;
+    sphnb_gl_job *job;
+} job_call;
+
+static void run_on_gl_thread(void *arg)
+{
+    job_call *c = arg;
+    sphnb__gl_run_job(sphnb__gl_worker_state(c->worker), c->job);
+}
+
+static sphnb_status gl_job(glsl_search *s, int op, uint32_t chunk)
+{
+    s->job.op = op;
+    s->job.chunk = chunk;
+    job_call call = {s->worker, &s->job};
+    sphnb__gl_worker_run(s->worker, run_on_gl_thread, &call);
+    RETURN_ERROR_IF(s->job.failed, s->ctx, SPHNB_ERR_BACKEND_FAILURE, "%s", s->job.message);
+    return SPHNB_OK;
+}
+
+static inline int exact_neighbour(const sphnb_search_input *in, size_t i, size_t j, double r2)
+{
+    double dx = sphnb__coord(in, i, 0) - sphnb__coord(in, j, 0);
+    double dy = sphnb__coord(in, i, 1) - sphnb__coord(in, j, 1);
+    double dz = sphnb__coord(in, i, 2) - sphnb__coord(in, j, 2);
+    return dx * dx + dy * dy + dz * dz <= r2;
+}
+
+static void fill_uploads(glsl_search *s)
+{
+    const glsl_grid *g = &s->g;
+    const sphnb_search_input *in = s->in;
+    for (size_t i = 0; i < in->n; i++) {
+        uint32_t *c = s->cells + 4 * i;
+        float *o = s->offsets + 4 * i;
+        for (int ch = 0; ch < 3; ch++) {
+            int a = g->channel[ch];
+            double u = (sphnb__coord(in, i, a) - g->lo[a]) * g->inv_h;
+            int64_t cell = (int64_t)u;
+            double f = u - (double)cell; /* exact: position inside the cell, [0, 1) */
+            if (ch < g->dims) c[ch] = (uint32_t)(cell + 1);
+            if (ch == 0 && g->dims > 0) f += (double)((cell + 1) & 3); /* field-0 cell mod 4 */
+            o[ch] = (float)f;
+        }
+        for (int ch = g->dims; ch < 3; ch++) c[ch] = 0;
+        c[3] = 0;
+        o[3] = 0.0f;
+    }
+}
+
+/* Entries [from, to) of the rows in the last read-back draw (chunk c). */
+static void take_chunk(glsl_search *s, uint32_t chunk)
+{
+    const uint32_t *meta = s->readback[7];
+    uint32_t first = chunk * SPHNB_GLSL_CHUNK;
+    for (size_t slot = 0; slot < s->in->n; slot++) {
+        uint32_t cap = s->total[slot] <= s->k ? s->total[slot] : 0;
+        if (cap <= first) continue;
+        uint32_t last = cap - first < SPHNB_GLSL_CHUNK ? cap - first : SPHNB_GLSL_CHUNK;
+        uint32_t mask = meta[4 * slot + 2], i = s->order[slot];
+        uint32_t *out = s->kept + s->kept_at[slot];
+        uint32_t w = s->kept_n[slot];
+        for (uint32_t q = 0; q < last; q++) {
+            uint32_t j = s->readback[q >> 2][4 * slot + (q & 3)];
+            if ((mask >> q) & 1u) {
+                s->redecided++;
+                if (!exact_neighbour(s->in, i, j, s->r2)) continue;
+            }
+            out[w++] = j;
+        }
+        s->kept_n[slot] = w;
+    }
+}
+
+static size_t lower_bound64(const uint64_t *keys, size_t n, uint64_t key)
+{
+    size_t lo = 0, hi = n;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (keys[mid] < key)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* Neighbours of the particle in `slot`, found on the CPU over the GPU's sorted
+ * cells and decided in double; written to out (if not NULL), counted. */
+static uint64_t search_long_row(const glsl_search *s, size_t slot, uint32_t *out)
+{
+    uint64_t key = s->sorted_keys[slot], found = 0;
+    uint32_t i = s->order[slot];
+    for (int r = 0; r < s->g.row_count; r++) {
+        size_t b = lower_bound64(s->sorted_keys, s->in->n, key + s->g.row_low[r]);
+        size_t e = lower_bound64(s->sorted_keys, s->in->n, key + s->g.row_high[r]);
+        for (size_t j = b; j < e; j++) {
+            if (j == slot || !exact_neighbour(s->in, i, s->order[j], s->r2)) continue;
+            if (out) out[found] = s->order[j];
+            found++;
+        }
+    }
+    return found;
+}
+
+static sphnb_status complete_long_rows(glsl_search *s)
+{
+    sphnb_context *ctx = s->ctx;
+    size_t n = s->in->n;
+    s->job.sorted = s->readback[0]; /* free again after the last draw */
+    FORWARD_IF_ERROR(gl_job(s, 2, 0));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->sorted_keys, n, "sorted keys"));
+    for (size_t k = 0; k < n; k++) {
+        const uint32_t *e = s->readback[0] + 4 * k;
+        s->sorted_keys[k] = (uint64_t)e[0] << 32 | e[1];
+        RETURN_ERROR_IF(e[2] != s->order[k], ctx, SPHNB_ERR_BACKEND_FAILURE,
+                        "GLSL: sorted entries disagree between read-backs (internal error)");
+    }
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_at, s->long_count + 1, "long row offsets"));
+    uint64_t total = 0;
+    for (size_t q = 0; q < s->long_count; q++) {
+        s->long_at[q] = total;
+        total += search_long_row(s, s->long_rows[q], NULL);
+    }
+    s->long_at[s->long_count] = total;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_list, total, "long rows"));
+    for (size_t q = 0; q < s->long_count; q++)
+        search_long_row(s, s->long_rows[q], s->long_list + s->long_at[q]);
+    return SPHNB_OK;
+}
+
+/* The neighbours of original particle i (unsorted) and how many. */
+static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m,
+                                     size_t *long_cursor)
+{
+    uint32_t slot = s->slot_of[i];
+    if (s->total[slot] <= s->k) {
+        *m = s->kept_n[slot];
+        return s->kept + s->kept_at[slot];
+    }
+    /* long rows are listed by slot: find this one */
+    size_t lo = 0, hi = s->long_count;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (s->long_rows[mid] < slot)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    (void)long_cursor;
+    *m = (size_t)(s->long_at[lo + 1] - s->long_at[lo]);
+    return s->long_list + s->long_at[lo];
+}
+
+static sphnb_status emit(glsl_search *s, sphnb_result *res)
+{
+    sphnb_context *ctx = s->ctx;
+    size_t n = s->in->n;
+    unsigned what = s->in->what;
+    uint64_t entries = 0;
+    uint32_t max_count = 0;
+    for (size_t i = 0; i < n; i++) {
+        entries += s->counts[i];
+        if (s->counts[i] > max_count) max_count = s->counts[i];
+    }
+    RETURN_ERROR_IF(entries % 2 != 0, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                    "GLSL: neighbour relation is not symmetric (internal error)");
+    uint64_t pair_total = entries / 2;
+    if (what & SPHNB_PAIRS) {
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
+                                                  "the pair list"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
+    }
+    if (what & SPHNB_LISTS) {
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, entries, sizeof(uint32_t),
+                                                  "the neighbour lists"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+    }
+    if (!(what & (SPHNB_PAIRS | SPHNB_LISTS))) return SPHNB_OK;
+    uint32_t *buf = NULL;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, buf, 2 * ((size_t)max_count + 1), "neighbour buffer"));
+    uint32_t *scratch = buf + max_count + 1;
+    uint64_t at = 0, pairs = 0;
+    size_t cursor = 0;
+    for (size_t i = 0; i < n; i++) {
+        size_t m;
+        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m, &cursor);
+        memcpy(buf, list, m * sizeof *buf);
+        sphnb__sort_u32(buf, m, scratch);
+        if (what & SPHNB_LISTS) {
+            ctx->list_offsets[i] = at;
+            memcpy(ctx->list_indices + at, buf, m * sizeof *buf);
+            at += m;
+        }
+        if (what & SPHNB_PAIRS) {
+            size_t q = 0;
+            while (q < m && buf[q] < i) q++;
+            for (; q < m && pairs < pair_total; q++) {
+                ctx->pairs[2 * pairs] = (uint32_t)i;
+                ctx->pairs[2 * pairs + 1] = buf[q];
+                pairs++;
+            }
+        }
+    }
+    if (what & SPHNB_LISTS) ctx->list_offsets[n] = at;
+    sphnb__free(ctx, buf);
+    (void)res;
+    return SPHNB_OK;
+}
+
+static sphnb_status run(glsl_search *s, sphnb_result *res)
+{
+    sphnb_context *ctx = s->ctx;
+    const sphnb_search_input *in = s->in;
+    size_t n = in->n;
+    double t0 = sphnb__now();
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_GRID, 0.0));
+
+    /* geometry of the textures */
+    int max_log2 = 0;
+    while ((1 << (max_log2 + 1)) <= sphnb__gl_worker_max_texture(s->worker) && max_log2 < 14)
+        max_log2++;
+    int size_log2 = 0;
+    while (((size_t)1 << size_log2) < n) size_log2++;
+    int width_log2 = size_log2 < GLSL_WIDTH_LOG2 ? size_log2 : GLSL_WIDTH_LOG2;
+    if (size_log2 - width_log2 > max_log2) width_log2 = max_log2;
+    RETURN_ERROR_IF(width_log2 > max_log2 || size_log2 - width_log2 > max_log2, ctx,
+                    SPHNB_ERR_BACKEND_FAILURE,
+                    "GLSL: %zu particles do not fit in %d x %d textures; use the CPU backend",
+                    n, 1 << max_log2, 1 << max_log2);
+    sphnb_gl_job *job = &s->job;
+    job->n = (uint32_t)n;
+    job->size = (uint32_t)1 << size_log2;
+    job->width_log2 = width_log2;
+    job->height = job->size >> width_log2;
+    size_t width = (size_t)1 << width_log2;
+    job->used_rows = (uint32_t)((n + width - 1) / width);
+    s->texels = (size_t)job->used_rows * width;
+    for (int f = 0; f < 3; f++) job->field_shift[f] = (uint32_t)s->g.shift[f];
+    job->row_count = s->g.row_count;
+    for (int r = 0; r < s->g.row_count; r++) {
+        job->row_low[r][0] = (uint32_t)(s->g.row_low[r] >> 32);
+        job->row_low[r][1] = (uint32_t)s->g.row_low[r];
+        job->row_high[r][0] = (uint32_t)(s->g.row_high[r] >> 32);
+        job->row_high[r][1] = (uint32_t)s->g.row_high[r];
+        job->row_cell[r][0] = s->g.row_cell[r][0];
+        job->row_cell[r][1] = s->g.row_cell[r][1];
+    }
+    /* Rounding band, in cell units squared: much wider than the float error
+     * of the GPU's distance (a few 2^-23 per axis) plus the double error of
+     * the in-cell positions (max_cells * 2^-51 per axis). */
+    double R = (in->radius * s->g.inv_h) * (in->radius * s->g.inv_h);
+    double tol = 0x1p-14 + s->g.max_cells * 0x1p-46;
+    job->band_low = (float)(R - tol);
+    job->band_high = (float)(R + tol);
+
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cells, 4 * s->texels, "cell coordinates"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->offsets, 4 * s->texels, "in-cell positions"));
+    for (int a = 0; a < 8; a++)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->readback[a], 4 * s->texels, "neighbour map"));
+    for (int a = 0; a < 7; a++) job->indices[a] = s->readback[a];
+    job->meta = s->readback[7];
+    job->cell_coords = s->cells;
+    job->offsets = s->offsets;
+    fill_uploads(s);
+    double t1 = sphnb__now();
+    res->phase_seconds[SPHNB_PHASE_GRID] = t1 - t0;
+
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_SORT, 0.0));
+    FORWARD_IF_ERROR(gl_job(s, 0, 0));
+    sphnb__free(ctx, s->cells);
+    sphnb__free(ctx, s->offsets);
+    s->cells = NULL;
+    s->offsets = NULL;
+    double t2 = sphnb__now();
+    const double *js = job->seconds;
+    res->phase_seconds[SPHNB_PHASE_GRID] += js[SPHNB_GLSL_UPLOAD] + js[SPHNB_GLSL_GRID_MAP];
+    res->phase_seconds[SPHNB_PHASE_SORT] = js[SPHNB_GLSL_SORT] + js[SPHNB_GLSL_CELL_RANGES] +
+                                           js[SPHNB_GLSL_REORDER];
+    double first_map = js[SPHNB_GLSL_NEIGHBOUR_MAP] + js[SPHNB_GLSL_READBACK];
+
+    /* counts, then the rows, draw by draw */
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->total, n, "candidate counts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->order, n, "sorted order"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->kept_at, n + 1, "row offsets"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->kept_n, n, "row lengths"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_of, n, "slot of particle"));
+    uint64_t at = 0;
+    uint32_t widest = 0;
+    const uint32_t *meta = s->readback[7];
+    for (size_t slot = 0; slot < n; slot++) {
+        uint32_t i = meta[4 * slot], total = meta[4 * slot + 1];
+        RETURN_ERROR_IF(i >= n, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                        "GLSL: the neighbour map names particle %u of %zu (internal error)", i,
+                        n);
+        s->order[slot] = i;
+        s->slot_of[i] = (uint32_t)slot;
+        s->total[slot] = total;
+        s->kept_at[slot] = at;
+        s->kept_n[slot] = 0;
+        if (total <= s->k) {
+            at += total;
+            if (total > widest) widest = total;
+        } else {
+            s->long_count++;
+        }
+    }
+    s->kept_at[n] = at;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->kept, at, "neighbour rows"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_rows, s->long_count, "long rows"));
+    s->long_count = 0;
+    for (size_t slot = 0; slot < n; slot++)
+        if (s->total[slot] > s->k) s->long_rows[s->long_count++] = (uint32_t)slot;
+    double tc = sphnb__now();
+    take_chunk(s, 0);
+    uint32_t draws = (widest + SPHNB_GLSL_CHUNK - 1) / SPHNB_GLSL_CHUNK;
+    double gpu = 0.0;
+    for (uint32_t c = 1; c < draws; c++) {
+        double g0 = sphnb__now();
+        FORWARD_IF_ERROR(gl_job(s, 1, c));
+        gpu += sphnb__now() - g0;
+        take_chunk(s, c);
+    }
+    if (s->long_count) FORWARD_IF_ERROR(complete_long_rows(s));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, n, "counts"));
+    for (size_t q = 0, slot = 0; slot < n; slot++) {
+        uint32_t i = s->order[slot];
+        if (s->total[slot] <= s->k) {
+            s->counts[i] = s->kept_n[slot];
+        } else {
+            s->counts[i] = (uint32_t)(s->long_at[q + 1] - s->long_at[q]);
+            q++;
+        }
+    }
+    double t3 = sphnb__now();
+    res->glsl_pass_seconds[SPHNB_GLSL_COMPLETE] = t3 - tc - gpu;
+    res->phase_seconds[SPHNB_PHASE_COUNT] = first_map + (t3 - t2);
+    for (int p = 0; p < SPHNB_GLSL_COMPLETE; p++) res->glsl_pass_seconds[p] = js[p];
+    res->glsl_redecided = s->redecided;
+    res->glsl_cpu_particles = s->long_count;
+
+    if (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) {
+        FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
+        FORWARD_IF_ERROR(emit(s, res));
+        res->phase_seconds[SPHNB_PHASE_EMIT] = sphnb__now() - t3;
+    }
+    FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0));
+    res->n = n;
+    res->dimensions = s->g.dims;
+    res->cell_size = s->g.h;
+    res->threads = 1;
+    uint32_t *counts = s->counts;
+    s->counts = NULL;
+    return sphnb__finish_counts(ctx, res, counts, in->what);
+}
+
+static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
+                                    sphnb_result *res)
+{
+    if (!ctx->backend_state) FORWARD_IF_ERROR(glsl_init(ctx));
+    glsl_search s;
+    memset(&s, 0, sizeof s);
+    s.ctx = ctx;
+    s.in = in;
+    s.worker = ctx->backend_state;
+    s.r2 = in->radius * in->radius;
+    s.k = (uint32_t)ctx->config.glsl_row_width;
+    if (!setup_grid(in, &s.g) || in->n > ((size_t)1 << 31)) {
+        /* Too wide a domain for 63-bit keys of 32-bit coordinates (the CPU
+         * backend compresses such axes): the CPU does the whole search. */
+        sphnb_status st = sphnb__cpu_backend.search(ctx, in, res);
+        res->glsl_cpu_particles = in->n;
+        return st;
+    }
+    sphnb_status st = run(&s, res);
+    sphnb__free(ctx, s.cells);
+    sphnb__free(ctx, s.offsets);
+    for (int a = 0; a < 8; a++) sphnb__free(ctx, s.readback[a]);
+    sphnb__free(ctx, s.total);
+    sphnb__free(ctx, s.order);
+    sphnb__free(ctx, s.kept_at);
+    sphnb__free(ctx, s.kept_n);
+    sphnb__free(ctx, s.kept);
+    sphnb__free(ctx, s.slot_of);
+    sphnb__free(ctx, s.long_rows);
+    sphnb__free(ctx, s.long_at);
+    sphnb__free(ctx, s.long_list);
+    sphnb__free(ctx, s.sorted_keys);
+    sphnb__free(ctx, s.counts);
+    return st;
+}
+
+const sphnb_backend_ops sphnb__glsl_backend = {
+    SPHNB_BACKEND_GLSL, "glsl", glsl_init, glsl_shutdown, glsl_search_run,
+};

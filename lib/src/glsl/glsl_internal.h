@@ -1,0 +1,95 @@
+/*
+ * Private declarations of the GLSL backend (lib/src/glsl/):
+ *   glsl_egl.c     the library's GL thread, EGL device choice, context, GLEW,
+ *                  and the cheap once-per-process probe that AUTO uses;
+ *   glsl_passes.c  the GL side of a search (textures, programs, the passes),
+ *                  run on the GL thread;
+ *   glsl_backend.c the backend table entry: grid set-up, the exact completion
+ *                  of the GPU's neighbour map on the calling thread, output.
+ */
+#ifndef SPHNB_GLSL_INTERNAL_H
+#define SPHNB_GLSL_INTERNAL_H
+
+#include "internal.h"
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* Neighbour ranks one neighbour-map draw writes (7 RGBA32UI attachments). */
+#define SPHNB_GLSL_CHUNK 28
+/* Stencil rows at most (3 x 3 for a 3D grid). */
+#define SPHNB_GLSL_MAX_ROWS 9
+
+/* ---- the GL thread (glsl_egl.c) ---- */
+
+typedef struct sphnb_gl_worker sphnb_gl_worker;
+
+/* Starts the thread, makes an EGL context current on it and builds the
+ * programs. On failure returns SPHNB_ERR_BACKEND_UNAVAILABLE with the reason
+ * in `message` and *out NULL. `device` is sphnb_config.glsl_device. Uses
+ * malloc (the worker is not part of any search's memory). */
+sphnb_status sphnb__gl_worker_start(int device, sphnb_gl_worker **out, char *message,
+                                    size_t message_size);
+/* Runs fn(arg) on the GL thread and waits for it. */
+void sphnb__gl_worker_run(sphnb_gl_worker *w, void (*fn)(void *arg), void *arg);
+/* Stops the thread and frees everything it owns. NULL is accepted. */
+void sphnb__gl_worker_stop(sphnb_gl_worker *w);
+/* GL-side state of the worker (glsl_passes.c), valid on the GL thread. */
+struct sphnb_gl_state *sphnb__gl_worker_state(sphnb_gl_worker *w);
+/* Human-readable description of the device and context ("llvmpipe ..."). */
+const char *sphnb__gl_worker_description(const sphnb_gl_worker *w);
+int sphnb__gl_worker_is_software(const sphnb_gl_worker *w);
+int sphnb__gl_worker_max_texture(const sphnb_gl_worker *w);
+
+/* Process-wide EGL probe for AUTO, done once, lazily, without creating a
+ * context: 0 no EGL device at all, 1 only software devices, 2 a hardware
+ * device exists. */
+int sphnb__gl_probe(void);
+
+/* ---- the passes (glsl_passes.c, run on the GL thread) ---- */
+
+typedef struct sphnb_gl_state sphnb_gl_state;
+
+/* Builds the programs and the empty vertex array; NULL and a message on
+ * failure. */
+sphnb_gl_state *sphnb__gl_state_create(const char *version_line, char *message,
+                                       size_t message_size);
+void sphnb__gl_state_destroy(sphnb_gl_state *gs);
+
+/* One search as the GL thread sees it. Every buffer is allocated by the
+ * calling thread (the configured allocator is never called from the GL
+ * thread). */
+typedef struct sphnb_gl_job {
+    /* geometry */
+    uint32_t n;           /* particles */
+    uint32_t size;        /* power-of-two sort size >= n */
+    int width_log2;       /* textures are 2^width_log2 wide ... */
+    uint32_t height;      /* ... and height rows (width * height == size) */
+    uint32_t used_rows;   /* rows holding the first n slots */
+    /* grid */
+    uint32_t field_shift[3];
+    int row_count;
+    uint32_t row_low[SPHNB_GLSL_MAX_ROWS][2], row_high[SPHNB_GLSL_MAX_ROWS][2]; /* hi, lo */
+    int32_t row_cell[SPHNB_GLSL_MAX_ROWS][2];
+    float band_low, band_high;
+    /* uploads, [used_rows * width * 4] each (slots >= n may hold anything) */
+    const uint32_t *cell_coords;
+    const float *offsets;
+    /* read back: [used_rows * width * 4] per attachment */
+    uint32_t *indices[7];
+    uint32_t *meta;
+    uint32_t *sorted; /* for overflow completion */
+    /* what to do: 0 = all passes up to neighbour-map draw 0, 1 = draw `chunk`,
+     * 2 = read back the sorted entries */
+    int op;
+    uint32_t chunk;
+    /* results */
+    int failed;
+    char message[256];
+    double seconds[SPHNB_GLSL_PASS_COUNT_OF];
+} sphnb_gl_job;
+
+/* Runs job->op on the GL thread (through sphnb__gl_worker_run). */
+void sphnb__gl_run_job(sphnb_gl_state *gs, sphnb_gl_job *job);
+
+#endif /* SPHNB_GLSL_INTERNAL_H */

@@ -1,0 +1,32 @@
+// Pass 4, reorder: gathers every particle's in-cell position into sorted
+// (cell) order, so the neighbour map reads neighbouring particles from
+// neighbouring texels (about 3x faster on llvmpipe than reading them in the
+// caller's order).
+//
+// The host stored each particle's position relative to its own cell, in
+// units of the cell edge, field by field: (f0 + (c0 mod 4), f1, f2) where
+// f in [0, 1) and c0 is the cell coordinate of key field 0. Precision thus
+// depends on the cell size only, not on where the data sits.
+//
+// Output (RGBA32UI): the three floats' bits and the particle index.
+
+uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
+uniform sampler2D offsets;  // RGBA32F in the caller's order
+uniform int widthLog2;
+uniform uint particleCount;
+
+layout(location = 0) out uvec4 particle;
+
+void main()
+{
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    if (slot >= particleCount) {
+        particle = uvec4(0u);
+        return;
+    }
+    uint index = texelFetch(entries, texel, 0).z;
+    ivec2 from = ivec2(index & ((1u << uint(widthLog2)) - 1u), index >> uint(widthLog2));
+    vec3 f = texelFetch(offsets, from, 0).xyz;
+    particle = uvec4(floatBitsToUint(f), index);
+}

@@ -1,0 +1,25 @@
+# GLSL backend tests (CMocka): every case is run on the GLSL backend and on
+# the CPU backend and the results must be identical, bit for bit. They run on
+# whatever EGL device the machine has (llvmpipe in CI) and skip with a reason
+# when no EGL display can be initialised.
+
+find_package(OpenGL REQUIRED COMPONENTS EGL)
+
+add_executable(test_glsl test_glsl.c)
+target_link_libraries(test_glsl PRIVATE sphnb cmocka_lib OpenGL::EGL m)
+target_compile_definitions(test_glsl PRIVATE _POSIX_C_SOURCE=200809L)
+add_test(NAME glsl.backend COMMAND test_glsl)
+set_tests_properties(glsl.backend PROPERTIES TIMEOUT 300)
+
+# A machine without any EGL vendor: the GLSL backend reports
+# SPHNB_ERR_BACKEND_UNAVAILABLE and AUTO falls back to the CPU.
+add_executable(test_glsl_no_egl test_glsl_no_egl.c)
+target_link_libraries(test_glsl_no_egl PRIVATE sphnb cmocka_lib)
+add_test(NAME glsl.no_egl COMMAND test_glsl_no_egl)
+set_tests_properties(glsl.no_egl PROPERTIES TIMEOUT 60
+  ENVIRONMENT "__EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent")
+
+# Per-pass timings on llvmpipe (bench/GLSL_TIMINGS.md); built, not run by ctest.
+add_executable(sphnb_glsl_timings ${PROJECT_SOURCE_DIR}/bench/glsl_timings.c)
+target_link_libraries(sphnb_glsl_timings PRIVATE sphnb m)
+target_compile_definitions(sphnb_glsl_timings PRIVATE _POSIX_C_SOURCE=200809L)

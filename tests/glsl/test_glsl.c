@@ -1,0 +1,474 @@
+/*
+ * GLSL backend against the CPU backend: every case is searched by both and
+ * the counts, pairs and lists must be identical, bit for bit. Cases: uniform,
+ * clustered, lattices with pairs at exactly r, 2D sheets, lines, coincident
+ * points, offsets of 1e6 and 1e9, N = 1 and N not a power of two, rows longer
+ * than K, a caller with its own GL context current, device selection.
+ * Without an EGL display every test skips with the reason.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include <EGL/egl.h>
+#include <EGL/eglext.h>
+
+#include "sphnb/sphnb.h"
+
+/* ---- data ---- */
+
+static uint64_t rng_state;
+static double uniform01(void)
+{
+    rng_state = rng_state * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(rng_state >> 11) * 0x1p-53;
+}
+static double gauss(void)
+{
+    double s = 0.0; /* sum of uniforms: bell-shaped enough for clusters */
+    for (int k = 0; k < 6; k++) s += uniform01();
+    return s - 3.0;
+}
+
+typedef struct cloud {
+    size_t n;
+    double *xyz;
+} cloud;
+
+static cloud make_cloud(size_t n)
+{
+    cloud c = {n, calloc(3 * (n ? n : 1), sizeof(double))};
+    assert_non_null(c.xyz);
+    return c;
+}
+
+static cloud uniform_cloud(size_t n, double side, uint64_t seed)
+{
+    rng_state = seed;
+    cloud c = make_cloud(n);
+    for (size_t i = 0; i < 3 * n; i++) c.xyz[i] = side * uniform01();
+    return c;
+}
+
+/* ---- comparison ---- */
+
+static sphnb_context *glsl_ctx;
+static char skip_reason[512];
+
+static int setup(void **state)
+{
+    (void)state;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    if (sphnb_create(&cfg, &glsl_ctx) != SPHNB_OK) {
+        snprintf(skip_reason, sizeof skip_reason, "%s", sphnb_create_error());
+        glsl_ctx = NULL;
+    }
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    sphnb_destroy(glsl_ctx);
+    return 0;
+}
+
+#define REQUIRE_GLSL()                                                             \
+    do {                                                                           \
+        if (!glsl_ctx) {                                                           \
+            print_message("skipped: no EGL display (%s)\n", skip_reason);          \
+            skip();                                                                \
+        }                                                                          \
+    } while (0)
+
+static void check_equal(const sphnb_result *a, const sphnb_result *b, unsigned what)
+{
+    assert_int_equal(a->n, b->n);
+    assert_int_equal(a->pair_count, b->pair_count);
+    assert_int_equal(a->max_count, b->max_count);
+    assert_true(a->mean_count == b->mean_count);
+    if (what & SPHNB_COUNTS) {
+        assert_non_null(a->counts);
+        assert_non_null(b->counts);
+        assert_memory_equal(a->counts, b->counts, a->n * sizeof *a->counts);
+    }
+    if (what & SPHNB_PAIRS) {
+        assert_non_null(b->pairs);
+        if (a->pair_count)
+            assert_memory_equal(a->pairs, b->pairs, 2 * a->pair_count * sizeof *a->pairs);
+    }
+    if (what & SPHNB_LISTS) {
+        assert_memory_equal(a->list_offsets, b->list_offsets,
+                            (a->n + 1) * sizeof *a->list_offsets);
+        if (a->list_offsets[a->n])
+            assert_memory_equal(a->list_indices, b->list_indices,
+                                a->list_offsets[a->n] * sizeof *a->list_indices);
+    }
+}
+
+/* Searches `pos` with the CPU and with `ctx` (GLSL) and compares. */
+static const sphnb_result *compare_with(sphnb_context *ctx, const sphnb_positions *pos,
+                                        double r, unsigned what)
+{
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    const sphnb_result *want = NULL, *got = NULL;
+    assert_int_equal(sphnb_search(cpu, pos, r, what, &want), SPHNB_OK);
+    sphnb_status st = sphnb_search(ctx, pos, r, what, &got);
+    if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(ctx));
+    assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+    check_equal(want, got, what);
+    sphnb_destroy(cpu);
+    return got;
+}
+
+static const sphnb_result *compare(const cloud *c, double r)
+{
+    sphnb_positions pos = {c->xyz, c->n, SPHNB_FLOAT64, 0};
+    return compare_with(glsl_ctx, &pos, r, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+}
+
+/* ---- cases ---- */
+
+static void uniform_cases(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const size_t sizes[] = {2, 3, 17, 1000, 4097, 12345};
+    for (size_t k = 0; k < sizeof sizes / sizeof *sizes; k++) {
+        cloud c = uniform_cloud(sizes[k], 1.0, 42 + k);
+        double r = 0.6 / cbrt((double)sizes[k]); /* ~20 neighbours */
+        compare(&c, r);
+        free(c.xyz);
+    }
+}
+
+static void single_particle(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    double p[3] = {1.5, -2.0, 3.25};
+    cloud c = {1, p};
+    const sphnb_result *res = compare(&c, 1.0);
+    assert_int_equal(res->counts[0], 0);
+    assert_int_equal(res->pair_count, 0);
+}
+
+static void clustered(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    size_t n = 20000;
+    cloud c = make_cloud(n);
+    rng_state = 7;
+    for (size_t i = 0; i < n; i++) {
+        int blob = (int)(i % 5);
+        double w = blob == 4 ? 1.0 : 0.01 * (blob + 1);
+        for (int a = 0; a < 3; a++)
+            c.xyz[3 * i + a] =
+                blob == 4 ? uniform01() : 0.2 * (blob + 1) + w * gauss();
+    }
+    const sphnb_result *res = compare(&c, 0.02); /* dense blobs: rows longer than K */
+    print_message("clustered: max %u, completed on CPU %llu, re-decided %llu\n",
+                  res->max_count, (unsigned long long)res->glsl_cpu_particles,
+                  (unsigned long long)res->glsl_redecided);
+    free(c.xyz);
+}
+
+/* Lattices whose spacing equals r: every axis neighbour sits at exactly r in
+ * exact arithmetic, so the double decision at the boundary decides. */
+static void lattice_at_radius(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const double spacing[] = {1.0, 0.1, 0.01, 1.0 / 3.0};
+    for (int s = 0; s < 4; s++) {
+        int m = 24;
+        cloud c = make_cloud((size_t)m * m * m);
+        size_t i = 0;
+        for (int z = 0; z < m; z++)
+            for (int y = 0; y < m; y++)
+                for (int x = 0; x < m; x++, i++) {
+                    c.xyz[3 * i] = x * spacing[s];
+                    c.xyz[3 * i + 1] = y * spacing[s];
+                    c.xyz[3 * i + 2] = z * spacing[s];
+                }
+        const sphnb_result *res = compare(&c, spacing[s]);
+        assert_true(res->glsl_redecided > 0);
+        /* and at the face diagonal, sqrt(2) spacing */
+        compare(&c, spacing[s] * 1.4142135623730951);
+        free(c.xyz);
+    }
+}
+
+static void sheet_and_line(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud c = uniform_cloud(9000, 1.0, 3);
+    for (size_t i = 0; i < c.n; i++) c.xyz[3 * i + 2] = 0.0; /* z = 0: 2D */
+    const sphnb_result *res = compare(&c, 0.02);
+    assert_int_equal(res->dimensions, 2);
+    for (size_t i = 0; i < c.n; i++) c.xyz[3 * i + 2] = 5.0 + 1e-4 * uniform01(); /* thin slab */
+    compare(&c, 0.02);
+    for (size_t i = 0; i < c.n; i++) c.xyz[3 * i] = -1.0; /* x and z flat: a line in y */
+    for (size_t i = 0; i < c.n; i++) c.xyz[3 * i + 2] = 0.0;
+    res = compare(&c, 0.0005);
+    assert_int_equal(res->dimensions, 1);
+    free(c.xyz);
+}
+
+static void identical_points(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud c = make_cloud(150); /* 149 neighbours each: longer than K = 64 */
+    for (size_t i = 0; i < c.n; i++) {
+        c.xyz[3 * i] = 0.25;
+        c.xyz[3 * i + 1] = -7.0;
+        c.xyz[3 * i + 2] = 1e9;
+    }
+    const sphnb_result *res = compare(&c, 1e-3);
+    assert_int_equal(res->dimensions, 0);
+    assert_int_equal(res->max_count, 149);
+    assert_int_equal(res->glsl_cpu_particles, 150);
+    /* two coincident groups and a few loose points */
+    for (size_t i = 0; i < 40; i++) c.xyz[3 * i] = 0.5;
+    for (size_t i = 140; i < 150; i++) c.xyz[3 * i + 1] = -7.0 + 1e-3 * (double)(i - 140);
+    compare(&c, 1e-3);
+    free(c.xyz);
+}
+
+static void far_from_origin(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const double offsets[] = {1e6, -1e6, 1e9};
+    for (int k = 0; k < 3; k++) {
+        cloud c = uniform_cloud(8000, 1.0, 11 + (uint64_t)k);
+        for (size_t i = 0; i < 3 * c.n; i++) c.xyz[i] += offsets[k];
+        compare(&c, 0.04);
+        /* a lattice at exactly r far from the origin */
+        for (size_t i = 0; i < c.n; i++) {
+            c.xyz[3 * i] = offsets[k] + 0.125 * (double)(i % 20);
+            c.xyz[3 * i + 1] = offsets[k] + 0.125 * (double)((i / 20) % 20);
+            c.xyz[3 * i + 2] = offsets[k] + 0.125 * (double)(i / 400);
+        }
+        compare(&c, 0.125);
+        free(c.xyz);
+    }
+}
+
+static void float32_input(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    size_t n = 30000;
+    float *p = malloc(4 * n * sizeof *p); /* strided: x y z w */
+    assert_non_null(p);
+    rng_state = 99;
+    for (size_t i = 0; i < n; i++) {
+        for (int a = 0; a < 3; a++) p[4 * i + a] = (float)(1000.0 + uniform01());
+        p[4 * i + 3] = -1.0f;
+    }
+    sphnb_positions pos = {p, n, SPHNB_FLOAT32, 4 * sizeof(float)};
+    compare_with(glsl_ctx, &pos, 0.03, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+    free(p);
+}
+
+/* 2^16 particles of a jittered block (dam-break like), and one more. */
+static void dam_break_block(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const size_t sizes[] = {65536, 65537 - 1000};
+    for (int k = 0; k < 2; k++) {
+        size_t n = sizes[k];
+        cloud c = make_cloud(n);
+        rng_state = 5;
+        int nx = 32, ny = 64;
+        for (size_t i = 0; i < n; i++) {
+            size_t ix = i % (size_t)nx, iy = (i / (size_t)nx) % (size_t)ny,
+                   iz = i / ((size_t)nx * (size_t)ny);
+            c.xyz[3 * i] = 0.01 * ((double)ix + 0.2 * (uniform01() - 0.5));
+            c.xyz[3 * i + 1] = 0.01 * ((double)iy + 0.2 * (uniform01() - 0.5));
+            c.xyz[3 * i + 2] = 0.01 * ((double)iz + 0.2 * (uniform01() - 0.5));
+        }
+        const sphnb_result *res = compare(&c, 0.02);
+        print_message("n %zu: %.3f s, upload %.3f grid %.3f sort %.3f ranges %.3f reorder %.3f "
+                      "map %.3f readback %.3f complete %.3f\n",
+                      n, res->seconds, res->glsl_pass_seconds[SPHNB_GLSL_UPLOAD],
+                      res->glsl_pass_seconds[SPHNB_GLSL_GRID_MAP],
+                      res->glsl_pass_seconds[SPHNB_GLSL_SORT],
+                      res->glsl_pass_seconds[SPHNB_GLSL_CELL_RANGES],
+                      res->glsl_pass_seconds[SPHNB_GLSL_REORDER],
+                      res->glsl_pass_seconds[SPHNB_GLSL_NEIGHBOUR_MAP],
+                      res->glsl_pass_seconds[SPHNB_GLSL_READBACK],
+                      res->glsl_pass_seconds[SPHNB_GLSL_COMPLETE]);
+        free(c.xyz);
+    }
+}
+
+/* Rows longer than K: K below, at and above the 28-entry draw width. */
+static void row_width(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud c = uniform_cloud(6000, 1.0, 21);
+    const int widths[] = {1, 8, 27, 28, 29, 56, 57, 200};
+    for (int k = 0; k < 8; k++) {
+        sphnb_config cfg;
+        sphnb_config_init(&cfg);
+        cfg.backend = SPHNB_BACKEND_GLSL;
+        cfg.glsl_row_width = widths[k];
+        sphnb_context *ctx = NULL;
+        assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+        sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+        const sphnb_result *res =
+            compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+        if (widths[k] < 20) assert_true(res->glsl_cpu_particles > 0);
+        if (widths[k] == 200) assert_int_equal(res->glsl_cpu_particles, 0);
+        /* each output alone */
+        compare_with(ctx, &pos, 0.1, SPHNB_COUNTS);
+        compare_with(ctx, &pos, 0.1, SPHNB_PAIRS);
+        compare_with(ctx, &pos, 0.1, SPHNB_LISTS);
+        sphnb_destroy(ctx);
+    }
+    free(c.xyz);
+}
+
+static void repeated_searches(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const size_t sizes[] = {5000, 300, 5000, 1, 20000};
+    for (int k = 0; k < 5; k++) {
+        cloud c = uniform_cloud(sizes[k], 2.0, 100 + (uint64_t)k);
+        compare(&c, 0.1);
+        free(c.xyz);
+    }
+    sphnb_reset(glsl_ctx);
+    cloud c = uniform_cloud(100, 1.0, 1);
+    compare(&c, 0.3);
+    free(c.xyz);
+}
+
+/* The caller's thread has its own EGL/GL context current: the search runs on
+ * the library's thread and leaves the caller's context current. */
+static void foreign_context(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    PFNEGLQUERYDEVICESEXTPROC query =
+        (PFNEGLQUERYDEVICESEXTPROC)eglGetProcAddress("eglQueryDevicesEXT");
+    PFNEGLGETPLATFORMDISPLAYEXTPROC get_display =
+        (PFNEGLGETPLATFORMDISPLAYEXTPROC)eglGetProcAddress("eglGetPlatformDisplayEXT");
+    EGLDeviceEXT dev[8];
+    EGLint count = 0;
+    if (!query || !get_display || !query(8, dev, &count) || count < 1) {
+        print_message("skipped: cannot enumerate EGL devices for the caller's context\n");
+        skip();
+    }
+    EGLDisplay d = get_display(EGL_PLATFORM_DEVICE_EXT, dev[count - 1], NULL);
+    assert_true(eglInitialize(d, NULL, NULL));
+    assert_true(eglBindAPI(EGL_OPENGL_API));
+    const EGLint attribs[] = {EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_SURFACE_TYPE,
+                              EGL_PBUFFER_BIT, EGL_NONE};
+    EGLConfig config;
+    EGLint configs = 0;
+    assert_true(eglChooseConfig(d, attribs, &config, 1, &configs) && configs == 1);
+    EGLContext mine = eglCreateContext(d, config, EGL_NO_CONTEXT, NULL);
+    assert_true(mine != EGL_NO_CONTEXT);
+    assert_true(eglMakeCurrent(d, EGL_NO_SURFACE, EGL_NO_SURFACE, mine));
+
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud c = uniform_cloud(10000, 1.0, 77);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    compare_with(ctx, &pos, 0.04, SPHNB_COUNTS | SPHNB_PAIRS);
+    assert_true(eglGetCurrentContext() == mine);
+    sphnb_destroy(ctx);
+    assert_true(eglGetCurrentContext() == mine);
+    free(c.xyz);
+    eglMakeCurrent(d, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+    eglDestroyContext(d, mine);
+}
+
+static void device_selection(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    sphnb_context *ctx = NULL;
+    cfg.glsl_device = 31;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_ERR_BACKEND_UNAVAILABLE);
+    print_message("device 31: %s\n", sphnb_create_error());
+    assert_non_null(strstr(sphnb_create_error(), "device 31"));
+    cfg.glsl_device = -1;
+    setenv("SPHNB_EGL_DEVICE", "bogus", 1);
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_ERR_BACKEND_UNAVAILABLE);
+    assert_non_null(strstr(sphnb_create_error(), "SPHNB_EGL_DEVICE"));
+    setenv("SPHNB_EGL_DEVICE", "software", 1);
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud c = uniform_cloud(3000, 1.0, 8);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    compare_with(ctx, &pos, 0.08, SPHNB_COUNTS | SPHNB_LISTS);
+    sphnb_destroy(ctx);
+    setenv("SPHNB_EGL_DEVICE", "0", 1);
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    sphnb_destroy(ctx);
+    unsetenv("SPHNB_EGL_DEVICE");
+    free(c.xyz);
+}
+
+/* AUTO picks GLSL only on a hardware GPU; on llvmpipe it runs the CPU. */
+static void auto_choice(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud c = uniform_cloud(2000, 1.0, 9);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    const sphnb_result *res = NULL;
+    assert_int_equal(sphnb_search(ctx, &pos, 0.1, SPHNB_COUNTS, &res), SPHNB_OK);
+    print_message("auto: %s (%s)\n", sphnb_backend_name(res->backend), res->backend_reason);
+    assert_non_null(strstr(res->backend_reason, "auto"));
+    if (strstr(res->backend_reason, "software") || strstr(res->backend_reason, "fewer"))
+        assert_int_equal(res->backend, SPHNB_BACKEND_CPU);
+    sphnb_destroy(ctx);
+    free(c.xyz);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(single_particle),   cmocka_unit_test(uniform_cases),
+        cmocka_unit_test(clustered),         cmocka_unit_test(lattice_at_radius),
+        cmocka_unit_test(sheet_and_line),    cmocka_unit_test(identical_points),
+        cmocka_unit_test(far_from_origin),   cmocka_unit_test(float32_input),
+        cmocka_unit_test(dam_break_block),   cmocka_unit_test(row_width),
+        cmocka_unit_test(repeated_searches), cmocka_unit_test(foreign_context),
+        cmocka_unit_test(device_selection),  cmocka_unit_test(auto_choice),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
