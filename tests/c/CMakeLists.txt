@@ -7,8 +7,13 @@
 #                   allocation failure (counting allocator), progress abort
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
+#   *_KNOWN_BUG     reproducers of reported, unfixed bugs (disabled by default)
 
 find_package(Threads REQUIRED)
+
+# Tests of known, reported and unfixed bugs are registered but disabled, so
+# the suite stays green and ctest lists them as "Disabled"; ON runs them.
+option(SPHNB_TESTS_KNOWN_BUGS "Run the tests of known, unfixed bugs" OFF)
 
 add_library(sphnb_test_common STATIC test_common.c test_reference.c)
 target_link_libraries(sphnb_test_common PUBLIC sphnb cmocka_lib Threads::Threads m)
@@ -35,14 +40,24 @@ if(ZLIB_FOUND)
   target_link_libraries(test_real_data PRIVATE ZLIB::ZLIB)
   target_compile_definitions(test_real_data PRIVATE SPHNB_TEST_HAVE_ZLIB=1)
 endif()
-# The folder is passed as an argument; SPHNB_SHARED_DATA in the environment
-# at run time takes precedence.
+# The configured folder reaches the test as SPHNB_SHARED_DATA_CONFIGURED;
+# SPHNB_SHARED_DATA in the environment at run time takes precedence. Exit
+# code 77 (every frame skipped: no data) shows as "Skipped" in ctest.
 set_tests_properties(c_test_real_data PROPERTIES
   ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
   SKIP_RETURN_CODE 77)
 
+# Library bugs found by the tests (see test_known_bugs.c).
+add_executable(test_known_bugs test_known_bugs.c)
+target_link_libraries(test_known_bugs PRIVATE sphnb_test_common)
+add_test(NAME c_test_known_bugs_KNOWN_BUG COMMAND test_known_bugs)
+set_tests_properties(c_test_known_bugs_KNOWN_BUG PROPERTIES TIMEOUT 60 LABELS "c;known_bug")
+if(NOT SPHNB_TESTS_KNOWN_BUGS)
+  set_tests_properties(c_test_known_bugs_KNOWN_BUG PROPERTIES DISABLED TRUE)
+endif()
+
 # ---- CLI tests (Python 3 standard library only) ----
-if(TARGET sphnb-search AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py)
+if(TARGET sphnb-search)
   find_program(SPHNB_TEST_PYTHON NAMES python3
     HINTS /usr/bin NO_DEFAULT_PATH)
   if(NOT SPHNB_TEST_PYTHON)
@@ -62,7 +77,6 @@ if(TARGET sphnb-search AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py)
     # missing --radius or INPUT) print the full usage text to stderr instead
     # of one line. Disabled so the suite stays green; ctest lists it as
     # "Disabled". -DSPHNB_TESTS_KNOWN_BUGS=ON runs it.
-    option(SPHNB_TESTS_KNOWN_BUGS "Run tests of known, unfixed bugs" OFF)
     add_test(NAME cli_usage_errors_KNOWN_BUG
       COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
         --cli $<TARGET_FILE:sphnb-search>

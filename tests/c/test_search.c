@@ -575,6 +575,61 @@ static void test_reference_sweep_matches_quadratic(void **state)
     ps_free(&ps);
 }
 
+static void test_pairs_near_radius(void **state)
+{
+    /* Partners placed at r * (1 +- ~1e-14) from a base point in random
+     * directions (every fifth exactly along x), at offsets up to 3e15 where
+     * the spacing of doubles approaches r: every decision sits on the edge,
+     * and the grid must not lose a pair to rounding in its cell computation. */
+    const double offsets[] = {0, 1e3, 1e6, 1e9, 1e12, -1e14, 3e15};
+    const double radii[] = {1e-3, 0.1, 1, 7.3, 1e4};
+    for (int seed = 1; seed <= 3; seed++)
+        for (size_t o = 0; o < sizeof offsets / sizeof offsets[0]; o++)
+            for (size_t ri = 0; ri < sizeof radii / sizeof radii[0]; ri++) {
+                double r = radii[ri], off = offsets[o];
+                if (off != 0 && r / fabs(off) < 1e-15) continue;
+                rng g = {(uint64_t)(seed * 1000 + o * 10 + ri)};
+                point_set ps;
+                ps_init(&ps);
+                int planar = seed == 3;
+                for (int i = 0; i < 250; i++) {
+                    double x = off + 30 * r * rng_uniform(&g), y = off + 30 * r * rng_uniform(&g);
+                    double z = planar ? off : off + 30 * r * rng_uniform(&g);
+                    ps_add(&ps, x, y, z);
+                    double ux = rng_gauss(&g), uy = rng_gauss(&g), uz = planar ? 0 : rng_gauss(&g);
+                    double len = sqrt(ux * ux + uy * uy + uz * uz);
+                    double f = 1 + (rng_uniform(&g) - 0.5) * 1e-14;
+                    if (i % 5 == 0) ux = len, uy = uz = 0, f = 1;
+                    ps_add(&ps, x + r * f * ux / len, y + r * f * uy / len, z + r * f * uz / len);
+                }
+                char name[96];
+                snprintf(name, sizeof name, "near-r pairs, seed %d, offset %g", seed, off);
+                check_both_types(*state, &ps, r, name);
+                ps_free(&ps);
+            }
+}
+
+static void test_dimensions_reported(void **state)
+{
+    /* sphnb_result::dimensions for sets that are exactly degenerate. */
+    sphnb_context *ctx = *state;
+    point_set ps;
+    ps_init(&ps);
+    rng g = {12};
+    const sphnb_result *res;
+    for (int i = 0; i < 500; i++) ps_add(&ps, rng_uniform(&g), rng_uniform(&g), rng_uniform(&g));
+    sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
+    assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->dimensions, 3);
+    for (size_t i = 0; i < ps.n; i++) ps.xyz[3 * i + 2] = 0.0;
+    assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->dimensions, 2);
+    for (size_t i = 0; i < ps.n; i++) ps.xyz[3 * i] = 1.0;
+    assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->dimensions, 1);
+    ps_free(&ps);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -592,6 +647,8 @@ int main(void)
         cmocka_unit_test(test_one_far_particle),
         cmocka_unit_test(test_small_n),
         cmocka_unit_test(test_interleaved_structs),
+        cmocka_unit_test(test_pairs_near_radius),
+        cmocka_unit_test(test_dimensions_reported),
         cmocka_unit_test(test_repeated_searches),
         cmocka_unit_test(test_auto_backend),
     };
