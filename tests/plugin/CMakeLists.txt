@@ -1,0 +1,80 @@
+# Tests of the VTK filter (C++) and the ParaView plugin (pvbatch scripts).
+#
+#   plugin_filter            TestSPHNeighbors.cxx: filter vs brute force
+#   plugin_pv_<reader>       sph_readers.py: a file through a ParaView reader,
+#                            NeighborCount sums and line counts vs references
+#   plugin_pv_composite      DualSPHysics fluid + boundary as one multiblock
+#   plugin_pv_timeseries     a 3-step .vtp series, each step recomputed
+#   plugin_pv_plugin_path    auto-load through PV_PLUGIN_PATH
+#   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
+#
+# Frames in SPHNB_SHARED_DATA are optional: those tests exit 77 (skipped).
+
+find_package(ParaView 5.11 QUIET
+  COMPONENTS RemotingCore RemotingServerManager VTKExtensionsCore)
+if(NOT ParaView_FOUND)
+  message(STATUS "tests/plugin: ParaView not found, plugin tests not added")
+  return()
+endif()
+enable_language(CXX)
+
+# C++ test, VTK style: int TestSPHNeighbors(int, char*[]) in a test driver.
+create_test_sourcelist(sphnb_plugin_test_sources SPHNeighborsTestDriver.cxx
+  TestSPHNeighbors.cxx)
+add_executable(SPHNeighborsTestDriver ${sphnb_plugin_test_sources})
+set_target_properties(SPHNeighborsTestDriver PROPERTIES
+  CXX_STANDARD 11 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
+target_compile_options(SPHNeighborsTestDriver PRIVATE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+target_link_libraries(SPHNeighborsTestDriver PRIVATE
+  SPHNB::SPHNeighborsFilters VTK::CommonCore VTK::CommonDataModel VTK::CommonExecutionModel)
+add_test(NAME plugin_filter COMMAND SPHNeighborsTestDriver TestSPHNeighbors)
+set_tests_properties(plugin_filter PROPERTIES TIMEOUT 120 LABELS plugin)
+
+find_program(SPHNB_PVBATCH pvbatch)
+if(NOT SPHNB_PVBATCH)
+  message(STATUS "tests/plugin: pvbatch not found, ParaView tests not added")
+  return()
+endif()
+find_program(SPHNB_XVFB_RUN xvfb-run)
+
+set(plugin_so "$<TARGET_FILE:SPHNeighbors>")
+set(here "${CMAKE_CURRENT_SOURCE_DIR}")
+set(work "${CMAKE_CURRENT_BINARY_DIR}")
+
+function(sphnb_pv_test name)
+  add_test(NAME plugin_pv_${name}
+    COMMAND ${SPHNB_PVBATCH} ${ARGN})
+  set_tests_properties(plugin_pv_${name} PROPERTIES
+    TIMEOUT 120 LABELS plugin SKIP_RETURN_CODE 77
+    # Headless pvbatch: no X server needed (and none wanted) where nothing renders.
+    ENVIRONMENT "DISPLAY=;PYTHONDONTWRITEBYTECODE=1")
+endfunction()
+
+foreach(case splishsplash dualsphysics trixiparticles)
+  sphnb_pv_test(${case} ${here}/sph_readers.py --plugin ${plugin_so}
+    --case ${case} --shared-data ${SPHNB_SHARED_DATA} --project-data ${PROJECT_SOURCE_DIR}/data
+    --work ${work})
+endforeach()
+foreach(case csv vtp composite)
+  sphnb_pv_test(${case} ${here}/sph_readers.py --plugin ${plugin_so}
+    --case ${case} --shared-data ${SPHNB_SHARED_DATA} --project-data ${PROJECT_SOURCE_DIR}/data
+    --work ${work})
+endforeach()
+sphnb_pv_test(timeseries ${here}/sph_timeseries.py --plugin ${plugin_so} --work ${work})
+
+# Auto-load through PV_PLUGIN_PATH: no LoadPlugin in the script.
+add_test(NAME plugin_pv_plugin_path COMMAND ${SPHNB_PVBATCH} ${here}/sph_plugin_path.py)
+set_tests_properties(plugin_pv_plugin_path PROPERTIES
+  TIMEOUT 120 LABELS plugin
+  ENVIRONMENT "DISPLAY=;PV_PLUGIN_PATH=$<TARGET_FILE_DIR:SPHNeighbors>")
+
+if(SPHNB_XVFB_RUN)
+  # xvfb-run -a -s "-screen 0 1280x1024x24" pvbatch ..., race-proofed.
+  add_test(NAME plugin_pv_screenshot
+    COMMAND ${here}/xvfb_pvbatch.sh ${here}/sph_screenshot.py --plugin ${plugin_so}
+      --project-data ${PROJECT_SOURCE_DIR}/data --out ${work}/sph_screenshot.png)
+  set_tests_properties(plugin_pv_screenshot PROPERTIES TIMEOUT 120 LABELS plugin)
+else()
+  message(STATUS "tests/plugin: xvfb-run not found, screenshot test not added")
+endif()

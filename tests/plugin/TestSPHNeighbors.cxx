@@ -1,0 +1,447 @@
+// TestSPHNeighbors: vtkSPHNeighbors against a double-precision brute force.
+//
+// Every check failing makes the test fail. Cases:
+//   1. double polydata: counts, pairs (= lines, same order), arrays passed
+//      through, input points shared, field data, active scalars;
+//   2. GenerateLines off: the same counts and no lines;
+//   3. float unstructured grid (SPlisHSPlasH-like input);
+//   4. multiblock of two point sets: one search over all points, common
+//      arrays passed, arrays of one block only dropped;
+//   5. Radius 0 with an "h" array: radius = SupportFactor x max h;
+//   6. Radius 0 without h: 2 x median nearest-neighbour distance (lattice);
+//   7. a NaN position and a multiblock with an image block: an error with
+//      the library's message, an empty output, no crash;
+//   8. abort from a progress observer: empty output, a later run works.
+#include "vtkSPHNeighbors.h"
+
+#include "vtkCellArray.h"
+#include "vtkCommand.h"
+#include "vtkDoubleArray.h"
+#include "vtkExecutive.h"
+#include "vtkFieldData.h"
+#include "vtkFloatArray.h"
+#include "vtkIdList.h"
+#include "vtkImageData.h"
+#include "vtkIntArray.h"
+#include "vtkMultiBlockDataSet.h"
+#include "vtkNew.h"
+#include "vtkPointData.h"
+#include "vtkPoints.h"
+#include "vtkPolyData.h"
+#include "vtkSmartPointer.h"
+#include "vtkStringArray.h"
+#include "vtkUnstructuredGrid.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <sstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace
+{
+int failures = 0;
+
+#define CHECK(cond, ...)                                                                           \
+  do                                                                                               \
+  {                                                                                                \
+    if (!(cond))                                                                                   \
+    {                                                                                              \
+      std::fprintf(stderr, "FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                         \
+      std::fprintf(stderr, __VA_ARGS__);                                                           \
+      std::fprintf(stderr, "\n");                                                                  \
+      ++failures;                                                                                  \
+    }                                                                                              \
+  } while (0)
+
+struct Reference
+{
+  std::vector<long long> counts;
+  std::vector<std::pair<vtkIdType, vtkIdType>> pairs; // i < j, sorted by i then j
+};
+
+// The neighbour definition of sphnb.h, literally: double, left to right.
+Reference BruteForce(vtkPoints* points, double r)
+{
+  Reference ref;
+  const vtkIdType n = points->GetNumberOfPoints();
+  ref.counts.assign(static_cast<size_t>(n), 0);
+  std::vector<double> x(static_cast<size_t>(3 * n));
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    points->GetPoint(i, &x[static_cast<size_t>(3 * i)]);
+  }
+  const double r2 = r * r;
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    for (vtkIdType j = i + 1; j < n; ++j)
+    {
+      volatile double dx = x[3 * i] - x[3 * j];
+      volatile double dy = x[3 * i + 1] - x[3 * j + 1];
+      volatile double dz = x[3 * i + 2] - x[3 * j + 2];
+      volatile double dxx = dx * dx;
+      volatile double dyy = dy * dy;
+      volatile double dzz = dz * dz;
+      volatile double s = dxx + dyy;
+      volatile double d2 = s + dzz;
+      if (d2 <= r2)
+      {
+        ++ref.counts[i];
+        ++ref.counts[j];
+        ref.pairs.emplace_back(i, j);
+      }
+    }
+  }
+  return ref;
+}
+
+class ErrorCatcher : public vtkCommand
+{
+public:
+  static ErrorCatcher* New() { return new ErrorCatcher; }
+  void Execute(vtkObject*, unsigned long, void* data) override
+  {
+    ++this->Count;
+    this->Message = data ? static_cast<const char*>(data) : "";
+  }
+  int Count = 0;
+  std::string Message;
+};
+
+class Aborter : public vtkCommand
+{
+public:
+  static Aborter* New() { return new Aborter; }
+  void Execute(vtkObject* caller, unsigned long, void*) override
+  {
+    if (this->Armed)
+    {
+      static_cast<vtkAlgorithm*>(caller)->SetAbortExecute(1);
+    }
+  }
+  bool Armed = true;
+};
+
+// Jittered lattice with spacing s, plus one duplicate of point 0.
+vtkSmartPointer<vtkPoints> Cloud(int nx, int ny, int nz, double s, double jitter, int type)
+{
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-jitter * s, jitter * s);
+  auto pts = vtkSmartPointer<vtkPoints>::New();
+  pts->SetDataType(type);
+  for (int k = 0; k < nz; ++k)
+  {
+    for (int j = 0; j < ny; ++j)
+    {
+      for (int i = 0; i < nx; ++i)
+      {
+        pts->InsertNextPoint(i * s + u(rng), j * s + u(rng), k * s + u(rng));
+      }
+    }
+  }
+  pts->InsertNextPoint(pts->GetPoint(0));
+  return pts;
+}
+
+vtkDataArray* Counts(vtkPolyData* out)
+{
+  return out->GetPointData()->GetArray("NeighborCount");
+}
+
+void CompareCounts(vtkPolyData* out, const Reference& ref, const char* what)
+{
+  vtkDataArray* c = Counts(out);
+  CHECK(c != nullptr, "%s: no NeighborCount", what);
+  if (!c)
+  {
+    return;
+  }
+  CHECK(c->GetNumberOfTuples() == static_cast<vtkIdType>(ref.counts.size()),
+    "%s: %lld counts for %zu points", what, static_cast<long long>(c->GetNumberOfTuples()),
+    ref.counts.size());
+  int bad = 0;
+  for (vtkIdType i = 0; i < c->GetNumberOfTuples() && i < static_cast<vtkIdType>(ref.counts.size());
+       ++i)
+  {
+    if (static_cast<long long>(c->GetTuple1(i)) != ref.counts[static_cast<size_t>(i)] && bad++ < 5)
+    {
+      CHECK(false, "%s: count[%lld] = %g, brute force %lld", what, static_cast<long long>(i),
+        c->GetTuple1(i), ref.counts[static_cast<size_t>(i)]);
+    }
+  }
+  CHECK(bad == 0, "%s: %d counts differ", what, bad);
+}
+
+void CompareLines(vtkPolyData* out, const Reference& ref, const char* what)
+{
+  CHECK(out->GetNumberOfLines() == static_cast<vtkIdType>(ref.pairs.size()),
+    "%s: %lld lines, %zu pairs", what, static_cast<long long>(out->GetNumberOfLines()),
+    ref.pairs.size());
+  vtkCellArray* lines = out->GetLines();
+  vtkNew<vtkIdList> ids;
+  int bad = 0;
+  for (vtkIdType k = 0; k < lines->GetNumberOfCells() && k < static_cast<vtkIdType>(ref.pairs.size());
+       ++k)
+  {
+    lines->GetCellAtId(k, ids);
+    const auto& p = ref.pairs[static_cast<size_t>(k)];
+    if ((ids->GetNumberOfIds() != 2 || ids->GetId(0) != p.first || ids->GetId(1) != p.second) &&
+      bad++ < 5)
+    {
+      CHECK(false, "%s: line %lld differs from pair (%lld, %lld)", what, static_cast<long long>(k),
+        static_cast<long long>(p.first), static_cast<long long>(p.second));
+    }
+  }
+  CHECK(bad == 0, "%s: %d lines differ", what, bad);
+}
+
+std::string FieldString(vtkPolyData* out, const char* name)
+{
+  vtkStringArray* a = vtkStringArray::SafeDownCast(out->GetFieldData()->GetAbstractArray(name));
+  return a && a->GetNumberOfValues() > 0 ? a->GetValue(0) : std::string();
+}
+
+double FieldDouble(vtkPolyData* out, const char* name)
+{
+  vtkDataArray* a = out->GetFieldData()->GetArray(name);
+  return a && a->GetNumberOfTuples() > 0 ? a->GetTuple1(0) : std::nan("");
+}
+} // namespace
+
+int TestSPHNeighbors(int, char*[])
+{
+  const double r = 0.09;
+  vtkSmartPointer<vtkPoints> pts = Cloud(14, 12, 10, 0.05, 0.3, VTK_DOUBLE);
+  const vtkIdType n = pts->GetNumberOfPoints();
+  const Reference ref = BruteForce(pts, r);
+
+  vtkNew<vtkPolyData> pd;
+  pd->SetPoints(pts);
+  vtkNew<vtkFloatArray> vel;
+  vel->SetName("velocity");
+  vel->SetNumberOfComponents(3);
+  vel->SetNumberOfTuples(n);
+  vtkNew<vtkIntArray> idArray;
+  idArray->SetName("id");
+  idArray->SetNumberOfTuples(n);
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    vel->SetTuple3(i, i, -i, 0.5 * i);
+    idArray->SetValue(i, static_cast<int>(1000 + i));
+  }
+  pd->GetPointData()->AddArray(vel);
+  pd->GetPointData()->SetScalars(idArray);
+  vtkNew<vtkDoubleArray> timeValue;
+  timeValue->SetName("TimeValue");
+  timeValue->InsertNextValue(1.25);
+  pd->GetFieldData()->AddArray(timeValue);
+
+  // 1. Double polydata.
+  vtkNew<vtkSPHNeighbors> f;
+  f->SetInputData(pd);
+  f->SetRadius(r);
+  f->SetBackendToCPU();
+  f->Update();
+  vtkPolyData* out = f->GetOutput();
+  CHECK(out->GetNumberOfPoints() == n, "%lld points", static_cast<long long>(out->GetNumberOfPoints()));
+  CHECK(out->GetPoints() == pts.GetPointer(), "input points not shared");
+  CompareCounts(out, ref, "double");
+  CompareLines(out, ref, "double");
+  CHECK(out->GetNumberOfVerts() == n, "%lld verts", static_cast<long long>(out->GetNumberOfVerts()));
+  CHECK(out->GetPointData()->GetScalars() == Counts(out), "NeighborCount is not the active scalars");
+  vtkDataArray* v2 = out->GetPointData()->GetArray("velocity");
+  CHECK(v2 && v2->GetNumberOfComponents() == 3 && v2->GetTuple3(7)[1] == -7.0, "velocity not passed");
+  vtkDataArray* id2 = out->GetPointData()->GetArray("id");
+  CHECK(id2 && id2->GetTuple1(n - 1) == 1000.0 + (n - 1), "id not passed");
+  CHECK(FieldDouble(out, "TimeValue") == 1.25, "field data TimeValue not passed");
+  CHECK(FieldDouble(out, "SPHNeighborsRadius") == r, "radius %g", FieldDouble(out, "SPHNeighborsRadius"));
+  CHECK(FieldString(out, "SPHNeighborsBackend") == "cpu", "backend '%s'",
+    FieldString(out, "SPHNeighborsBackend").c_str());
+  CHECK(FieldDouble(out, "SPHNeighborsSearchSeconds") >= 0.0, "no search time");
+  CHECK(f->GetPairCount() == static_cast<vtkIdType>(ref.pairs.size()), "pair count");
+  CHECK(ref.counts[0] >= 1 && ref.pairs.size() > 1000, "degenerate test cloud");
+  std::printf("double: %lld points, %zu pairs, search %.6f s, filter %.6f s\n",
+    static_cast<long long>(n), ref.pairs.size(), f->GetSearchSeconds(), f->GetFilterSeconds());
+
+  // 2. Counts only.
+  f->GenerateLinesOff();
+  f->Update();
+  out = f->GetOutput();
+  CompareCounts(out, ref, "counts only");
+  CHECK(out->GetNumberOfLines() == 0, "%lld lines with GenerateLines off",
+    static_cast<long long>(out->GetNumberOfLines()));
+  f->GenerateLinesOn();
+
+  // 3. Float unstructured grid.
+  vtkSmartPointer<vtkPoints> fpts = Cloud(9, 8, 7, 0.05, 0.3, VTK_FLOAT);
+  const Reference fref = BruteForce(fpts, r);
+  vtkNew<vtkUnstructuredGrid> ug;
+  ug->SetPoints(fpts);
+  vtkNew<vtkSPHNeighbors> fu;
+  fu->SetInputData(ug);
+  fu->SetRadius(r);
+  fu->Update();
+  CompareCounts(fu->GetOutput(), fref, "float grid");
+  CompareLines(fu->GetOutput(), fref, "float grid");
+  CHECK(fu->GetOutput()->GetPoints() == fpts.GetPointer(), "float points not shared");
+
+  // 4. Multiblock: pd split in two blocks; both carry "velocity", only the
+  // first carries "id".
+  const vtkIdType half = n / 2;
+  vtkNew<vtkPolyData> b0, b1;
+  vtkNew<vtkPoints> p0, p1;
+  vtkNew<vtkFloatArray> v0, v1;
+  vtkNew<vtkIntArray> i0;
+  for (vtkFloatArray* a : { v0.GetPointer(), v1.GetPointer() })
+  {
+    a->SetName("velocity");
+    a->SetNumberOfComponents(3);
+  }
+  i0->SetName("id");
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    (i < half ? p0 : p1)->InsertNextPoint(pts->GetPoint(i));
+    (i < half ? v0 : v1)->InsertNextTuple(vel->GetTuple3(i));
+    if (i < half)
+    {
+      i0->InsertNextValue(static_cast<int>(i));
+    }
+  }
+  b0->SetPoints(p0);
+  b0->GetPointData()->AddArray(v0);
+  b0->GetPointData()->AddArray(i0);
+  b1->SetPoints(p1);
+  b1->GetPointData()->AddArray(v1);
+  vtkNew<vtkMultiBlockDataSet> mb;
+  mb->SetNumberOfBlocks(3);
+  mb->SetBlock(0, b0);
+  mb->SetBlock(2, b1); // block 1 stays empty
+  vtkNew<vtkSPHNeighbors> fm;
+  fm->SetInputData(mb);
+  fm->SetRadius(r);
+  fm->Update();
+  out = fm->GetOutput();
+  CHECK(out->GetNumberOfPoints() == n, "multiblock: %lld points",
+    static_cast<long long>(out->GetNumberOfPoints()));
+  CompareCounts(out, ref, "multiblock");
+  CompareLines(out, ref, "multiblock");
+  vtkDataArray* mv = out->GetPointData()->GetArray("velocity");
+  CHECK(mv && mv->GetNumberOfTuples() == n && mv->GetTuple3(n - 1)[0] == n - 1.0,
+    "multiblock: velocity not appended");
+  CHECK(out->GetPointData()->GetArray("id") == nullptr, "multiblock: one-block array passed");
+
+  // 5. Radius 0 and an "h" array (varying; max 0.045 -> radius 0.09).
+  vtkNew<vtkFloatArray> h;
+  h->SetName("h");
+  h->SetNumberOfTuples(n);
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    h->SetValue(i, i == n / 3 ? 0.045f : 0.03f);
+  }
+  vtkNew<vtkPolyData> ph;
+  ph->ShallowCopy(pd);
+  ph->GetPointData()->AddArray(h);
+  vtkNew<vtkSPHNeighbors> fh;
+  fh->SetInputData(ph);
+  fh->Update();
+  const double rh = 2.0 * static_cast<double>(0.045f);
+  CHECK(fh->GetUsedRadius() == rh, "h: radius %.17g, expected %.17g", fh->GetUsedRadius(), rh);
+  CHECK(FieldString(fh->GetOutput(), "SPHNeighborsRadiusSource").find("max(h)") != std::string::npos,
+    "h: source '%s'", FieldString(fh->GetOutput(), "SPHNeighborsRadiusSource").c_str());
+  CompareCounts(fh->GetOutput(), BruteForce(pts, rh), "radius from h");
+  fh->SetSupportFactor(3.0);
+  fh->Update();
+  CHECK(fh->GetUsedRadius() == 3.0 * static_cast<double>(0.045f), "SupportFactor 3: %g",
+    fh->GetUsedRadius());
+  // An explicit Radius wins over h.
+  fh->SetRadius(0.07);
+  fh->Update();
+  CHECK(fh->GetUsedRadius() == 0.07, "explicit radius %g", fh->GetUsedRadius());
+
+  // 6. Radius 0, no h: a plain lattice of spacing 0.05 gives 2 x 0.05.
+  vtkSmartPointer<vtkPoints> lattice = Cloud(10, 10, 10, 0.05, 0.0, VTK_DOUBLE);
+  vtkNew<vtkPolyData> pl;
+  pl->SetPoints(lattice);
+  vtkNew<vtkSPHNeighbors> fl;
+  fl->SetInputData(pl);
+  fl->Update();
+  CHECK(std::fabs(fl->GetUsedRadius() - 0.1) < 1e-9, "spacing: radius %.17g", fl->GetUsedRadius());
+  CHECK(FieldString(fl->GetOutput(), "SPHNeighborsRadiusSource").find("median") != std::string::npos,
+    "spacing: source '%s'", FieldString(fl->GetOutput(), "SPHNeighborsRadiusSource").c_str());
+  CompareCounts(fl->GetOutput(), BruteForce(lattice, fl->GetUsedRadius()), "radius from spacing");
+
+  // 7. Errors: NaN position (explicit and automatic radius), image block.
+  vtkNew<vtkPoints> bad;
+  bad->DeepCopy(pts);
+  bad->SetPoint(42, 0.1, std::nan(""), 0.2);
+  vtkNew<vtkPolyData> pbad;
+  pbad->SetPoints(bad);
+  for (double radius : { r, 0.0 })
+  {
+    vtkNew<vtkSPHNeighbors> fe;
+    vtkNew<ErrorCatcher> errors, executive;
+    fe->AddObserver(vtkCommand::ErrorEvent, errors);
+    fe->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+    fe->SetInputData(pbad);
+    fe->SetRadius(radius);
+    CHECK(fe->GetExecutive()->Update() == 0, "NaN (radius %g): Update() succeeded", radius);
+    CHECK(errors->Count == 1, "NaN (radius %g): %d errors", radius, errors->Count);
+    CHECK(errors->Message.find("positions[42]") != std::string::npos &&
+        errors->Message.find("NaN") != std::string::npos,
+      "NaN (radius %g): message '%s' does not name the particle", radius, errors->Message.c_str());
+    CHECK(fe->GetOutput()->GetNumberOfPoints() == 0, "NaN: output not empty");
+    std::printf("expected error (NaN, radius %g): %s\n", radius, errors->Message.c_str());
+  }
+  {
+    vtkNew<vtkImageData> img;
+    img->SetDimensions(3, 3, 3);
+    vtkNew<vtkMultiBlockDataSet> mbi;
+    mbi->SetNumberOfBlocks(2);
+    mbi->SetBlock(0, b0);
+    mbi->SetBlock(1, img);
+    vtkNew<vtkSPHNeighbors> fe;
+    vtkNew<ErrorCatcher> errors, executive;
+    fe->AddObserver(vtkCommand::ErrorEvent, errors);
+    fe->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+    fe->SetInputData(mbi);
+    fe->SetRadius(r);
+    fe->Update();
+    CHECK(errors->Count == 1 && errors->Message.find("vtkImageData") != std::string::npos,
+      "image block: %d errors, '%s'", errors->Count, errors->Message.c_str());
+    CHECK(fe->GetOutput()->GetNumberOfPoints() == 0, "image block: output not empty");
+    std::printf("expected error (image block): %s\n", errors->Message.c_str());
+  }
+
+  // 8. Abort during the search, then a normal run.
+  {
+    vtkNew<vtkSPHNeighbors> fa;
+    vtkNew<Aborter> aborter;
+    fa->AddObserver(vtkCommand::ProgressEvent, aborter);
+    fa->SetInputData(pd);
+    fa->SetRadius(r);
+    fa->Update();
+    CHECK(fa->GetOutput()->GetNumberOfPoints() == 0 && fa->GetOutput()->GetNumberOfLines() == 0,
+      "abort: output has %lld points", static_cast<long long>(fa->GetOutput()->GetNumberOfPoints()));
+    aborter->Armed = false;
+    fa->SetAbortExecute(0);
+    fa->Modified();
+    fa->Update();
+    CompareCounts(fa->GetOutput(), ref, "after abort");
+  }
+
+  // PrintSelf prints every member without crashing.
+  std::ostringstream os;
+  f->Print(os);
+  CHECK(os.str().find("SupportFactor") != std::string::npos, "PrintSelf");
+
+  if (failures)
+  {
+    std::fprintf(stderr, "%d check(s) failed\n", failures);
+    return EXIT_FAILURE;
+  }
+  std::printf("TestSPHNeighbors: all checks passed\n");
+  return EXIT_SUCCESS;
+}
