@@ -629,8 +629,11 @@ int vtkSPHNeighbors::RequestData(
       hint << "; choose Backend CPU";
     }
     vtkErrorMacro(<< "neighbour search failed (" << sphnb_status_string(st)
-                  << "): " << sphnb_last_error(in.Context) << " [radius " << radius << ", "
-                  << source << "]" << hint.str());
+                  << "): " << sphnb_last_error(in.Context)
+                  << (st == SPHNB_ERR_NONFINITE_POSITION ? std::string()
+                                                          : " [radius " + std::to_string(radius) +
+                         " from " + source + "]")
+                  << hint.str());
     sphnb_reset(in.Context);
     output->Initialize();
     return 0;
