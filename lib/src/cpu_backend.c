@@ -31,6 +31,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define MAX_ROWS 9
@@ -110,7 +111,8 @@ typedef struct cpu_search {
     /* sorted order */
     uint64_t *keys;     /* per sorted slot */
     uint32_t *perm;     /* sorted slot -> original index */
-    double *x, *y, *z;  /* positions in sorted order */
+    void *x, *y, *z;    /* positions in sorted order: see soa.precision */
+    sphnb_soa soa;
     size_t cells;
     uint64_t *cell_key;   /* [cells] */
     uint32_t *cell_start; /* [cells + 1] */
@@ -124,10 +126,14 @@ typedef struct cpu_search {
     uint32_t *counts, *low; /* original order */
     /* emit phase */
     int emit_lists, emit_pairs;
-    const uint64_t *pair_offsets; /* [n+1], original order */
+    uint64_t *pair_offsets; /* [n+1], original order */
     uint64_t *list_offsets;
     uint32_t *list_indices, *pairs;
-    uint64_t *list_cursor, *pair_cursor; /* per window slot: next output slot */
+    uint64_t *list_cursor, *pair_cursor; /* per window slot: next staging slot */
+    uint32_t *slot_count, *slot_low;     /* counts in sorted order */
+    uint32_t *rank;                      /* original index -> sorted slot */
+    uint32_t *stage_lists, *stage_pairs; /* hits in sorted order */
+    uint64_t *stage_list_offsets, *stage_pair_offsets;
     uint32_t *emit_buffers;              /* sort scratch, 2 * (max_count + 1) per thread */
     size_t emit_buffer_size;
     const sphnb_kernels *kernels;
@@ -368,12 +374,56 @@ static void gather_positions(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
-    for (size_t k = b; k < e; k++) {
-        size_t i = s->perm[k];
-        s->x[k] = sphnb__coord(s->in, i, 0);
-        s->y[k] = sphnb__coord(s->in, i, 1);
-        s->z[k] = sphnb__coord(s->in, i, 2);
+    if (s->soa.precision == SPHNB_SOA_DOUBLE) {
+        double *x = s->x, *y = s->y, *z = s->z;
+        for (size_t k = b; k < e; k++) {
+            size_t i = s->perm[k];
+            x[k] = sphnb__coord(s->in, i, 0);
+            y[k] = sphnb__coord(s->in, i, 1);
+            z[k] = sphnb__coord(s->in, i, 2);
+        }
+    } else {
+        float *x = s->x, *y = s->y, *z = s->z;
+        const double *lo = s->in->lo;
+        for (size_t k = b; k < e; k++) {
+            size_t i = s->perm[k];
+            x[k] = (float)(sphnb__coord(s->in, i, 0) - lo[0]);
+            y[k] = (float)(sphnb__coord(s->in, i, 1) - lo[1]);
+            z[k] = (float)(sphnb__coord(s->in, i, 2) - lo[2]);
+        }
     }
+}
+
+/* Float positions with a rounding band, or doubles.
+ *
+ * Stored floats are fl32(x - lo), off from the true offsets by at most
+ * ex = M * 2^-24 (M: largest extent; doubled below for margin). For a pair
+ * that matters (|dx| <= r' ~ r), the float difference is off by at most
+ * e = 2 ex + r' 2^-24, each square by (2 r' + e) e + (r' + e)^2 2^-24, and the
+ * two sums add at most 3 r'^2 2^-23 more. The band B is twice the total.
+ * Float distance <= r2 - B then implies the double one is <= r2, > r2 + B
+ * that it is > r2; in between, the kernel decides in double. Floats are
+ * used while B stays under 1% of r2 (extent up to ~2000 r) and r2 is well
+ * inside float range; otherwise the kernels test doubles directly. */
+static void choose_precision(cpu_search *s)
+{
+    const sphnb_search_input *in = s->in;
+    double r = in->radius, M = 0.0;
+    for (int a = 0; a < 3; a++) M = fmax(M, in->hi[a] - in->lo[a]);
+    double ex = 2.0 * M * 0x1p-24;
+    double rp = r * 1.01 + 2.0 * ex;
+    double e = 2.0 * ex + rp * 0x1p-24;
+    double per_axis = (2.0 * rp + e) * e + (rp + e) * (rp + e) * 0x1p-24;
+    double band = 2.0 * (3.0 * per_axis + 3.0 * rp * rp * 0x1p-23 + s->r2 * 0x1p-40);
+    s->soa.r2 = s->r2;
+    s->soa.precision = SPHNB_SOA_DOUBLE;
+    if (getenv("SPHNB_CPU_PRECISION") && strcmp(getenv("SPHNB_CPU_PRECISION"), "double") == 0)
+        return;
+    if (!(band <= 0.01 * s->r2) || !(s->r2 >= 0x1p-100 && s->r2 <= 0x1p100) || !(M <= 0x1p60))
+        return;
+    s->soa.precision = SPHNB_SOA_FLOAT;
+    s->soa.r2_in = nextafterf((float)(s->r2 - band), 0.0f);
+    s->soa.r2_out = nextafterf((float)(s->r2 + band), INFINITY);
 }
 
 static sphnb_status find_cells(cpu_search *s)
@@ -444,8 +494,6 @@ static void count_chunk(void *arg, int t, int threads)
     const size_t base = s->priv_begin[t];
     uint32_t *cnt = s->priv_count + s->priv_offset[t];
     uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
-    const double *X = s->x, *Y = s->y, *Z = s->z;
-    const uint32_t *P = s->perm;
     sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
     sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
     half_rows h;
@@ -453,22 +501,18 @@ static void count_chunk(void *arg, int t, int threads)
     for (size_t c = c0; c < c1; c++) {
         half_rows_at(s, c, &h);
         for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            sphnb_query q = {X[a], Y[a], Z[a], s->r2, P[a]};
-            uint32_t found = 0, low_a = 0;
+            sphnb_query q;
+            sphnb__make_query(&s->soa, a, &q);
+            uint32_t low_a = 0;
+            sphnb_ranges ranges;
+            ranges.count = 0;
             for (int r = -1; r < s->g.half_row_count; r++) {
                 size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
                 if (b >= e) continue;
-                if (bits && low)
-                    found += K->count_low_bits(&q, X + b, Y + b, Z + b, P + b, e - b,
-                                               cnt + (b - base), low + (b - base), &low_a, bits);
-                else if (bits)
-                    found += K->count_bits(&q, X + b, Y + b, Z + b, e - b, cnt + (b - base), bits);
-                else if (low)
-                    found += K->count_low(&q, X + b, Y + b, Z + b, P + b, e - b, cnt + (b - base),
-                                          low + (b - base), &low_a);
-                else
-                    found += K->count(&q, X + b, Y + b, Z + b, e - b, cnt + (b - base));
+                ranges.begin[ranges.count] = b;
+                ranges.end[ranges.count++] = e;
             }
+            uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
             cnt[a - base] += found;
             if (low) low[a - base] += low_a;
         }
@@ -481,81 +525,25 @@ static void measure_bits(void *arg, int t, int threads)
 {
     (void)threads;
     cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1], nibbles = 0;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    uint64_t nbits = 0;
     if (c0 < c1) {
         half_rows h;
         half_rows_init(s, c0, &h);
         for (size_t c = c0; c < c1; c++) {
             half_rows_at(s, c, &h);
-            size_t ahead = 0;
+            uint64_t ahead = 0;
             for (int r = 0; r < s->g.half_row_count; r++)
-                ahead += sphnb__nibbles(h.end[r] - h.begin[r]);
+                ahead += sphnb__mask_bits(h.end[r] - h.begin[r]);
             for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++)
-                nibbles += ahead + sphnb__nibbles(h.own_end - a - 1);
+                nbits += ahead + sphnb__mask_bits(h.own_end - a - 1);
         }
     }
-    s->bits_offset[t + 1] = (nibbles + 15) / 16; /* words; turned into offsets later */
+    s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
 }
 
-/* Bits [pos, pos + count) of the stream, count in 1..64. */
-static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t count)
-{
-    size_t w = (size_t)(pos >> 6);
-    unsigned shift = (unsigned)(pos & 63);
-    uint64_t v = stream[w] >> shift;
-    if (shift && shift + count > 64) v |= stream[w + 1] << (64 - shift);
-    return count == 64 ? v : v & ((UINT64_C(1) << count) - 1);
-}
-
-/* Replays the hits thread t recorded and writes them to the outputs. */
-static void replay_emit(void *arg, int t, int threads)
-{
-    (void)threads;
-    cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
-    if (c0 >= c1) return;
-    const size_t base = s->priv_begin[t];
-    uint64_t *lc = s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL;
-    uint64_t *pc = s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL;
-    uint32_t *L = s->list_indices, *pairs = s->pairs;
-    const uint32_t *P = s->perm;
-    const uint64_t *stream = s->bits + s->bits_offset[t];
-    uint64_t pos = 0; /* bit position in the stream */
-    half_rows h;
-    half_rows_init(s, c0, &h);
-    for (size_t c = c0; c < c1; c++) {
-        half_rows_at(s, c, &h);
-        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            const uint32_t pa = P[a];
-            for (int r = -1; r < s->g.half_row_count; r++) {
-                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
-                /* The range's masks are contiguous bits: walk them a word at a time. */
-                const uint64_t span = 4 * (uint64_t)sphnb__nibbles(e > b ? e - b : 0);
-                for (uint64_t off = 0; off < span; off += 64) {
-                    uint64_t word = take_bits(stream, pos + off, span - off < 64 ? span - off : 64);
-                    while (word) {
-                        size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
-                        word &= word - 1;
-                        uint32_t pj = P[j];
-                        if (lc) {
-                            L[lc[a - base]++] = pj;
-                            L[lc[j - base]++] = pa;
-                        }
-                        if (pc) {
-                            uint64_t at = pa < pj ? pc[a - base]++ : pc[j - base]++;
-                            pairs[2 * at] = pa < pj ? pa : pj;
-                            pairs[2 * at + 1] = pa < pj ? pj : pa;
-                        }
-                    }
-                }
-                pos += span;
-            }
-        }
-    }
-}
-
-
-/* Sums the windows into counts / low, in original order. */
+/* Sums the windows into counts / low, in original order, and (when output
+ * follows) in sorted order, with the inverse of the sort permutation. */
 static void reduce_counts(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
@@ -569,8 +557,12 @@ static void reduce_counts(void *arg, int t, int threads)
             c += s->priv_count[at];
             if (s->want_low) l += s->priv_low[at];
         }
-        s->counts[s->perm[k]] = c;
-        if (s->want_low) s->low[s->perm[k]] = l;
+        uint32_t i = s->perm[k];
+        s->counts[i] = c;
+        if (s->want_low) s->low[i] = l;
+        if (s->slot_count) s->slot_count[k] = c;
+        if (s->slot_low) s->slot_low[k] = l;
+        if (s->rank) s->rank[i] = (uint32_t)k;
     }
 }
 
@@ -593,7 +585,8 @@ static sphnb_status count_neighbours(cpu_search *s)
         }
         s->priv_begin[t] = s->cell_start[c0];
         s->priv_end[t] = s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
-        total += s->priv_end[t] - s->priv_begin[t];
+        /* +8: the SIMD kernels may rewrite up to 7 counters past a range */
+        total += s->priv_end[t] - s->priv_begin[t] + 8;
     }
     s->priv_total = total;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_count, total, "per-thread counts"));
@@ -617,17 +610,28 @@ static sphnb_status count_neighbours(cpu_search *s)
     sphnb__parallel(&used, count_chunk, s);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
     if (s->want_low) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
+    if (s->in->what & SPHNB_LISTS)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_count, s->n, "sorted counts"));
+    if (s->in->what & SPHNB_PAIRS)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
+    if (s->in->what & (SPHNB_PAIRS | SPHNB_LISTS))
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->rank, s->n, "inverse sort order"));
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, reduce_counts, s);
     return SPHNB_OK;
 }
 
-/* ---- phase 4: emit (half stencil again, into reserved slots) ---- */
+#define HIT_BLOCK 1024
 
-/* Output segments are indexed by original index: particle i's list, and
- * the pairs (i, j > i). Within a segment, each thread writes only to the
- * sub-range reserved for it from its window's counts, so the writes never
- * collide; sorting each segment afterwards makes the content canonical. */
+/* ---- phase 4: emit ----
+ *
+ * Hits are first written in sorted order: slot k's list (and its pairs, the
+ * neighbours with a higher original index) is a segment of a staging array,
+ * so the writes of the replay land near each other. Each thread writes only
+ * the sub-range of a segment reserved for it from its window's counts: no
+ * two threads touch one entry. A last pass walks the particles in original
+ * order, moves each segment to its place in the output and sorts it, which
+ * makes the result independent of the thread count. */
 
 static void make_cursors(void *arg, int t, int threads)
 {
@@ -635,9 +639,8 @@ static void make_cursors(void *arg, int t, int threads)
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
     for (size_t k = b; k < e; k++) {
-        uint32_t i = s->perm[k];
-        uint64_t list_at = s->emit_lists ? s->list_offsets[i] : 0;
-        uint64_t pair_at = s->emit_pairs ? s->pair_offsets[i] : 0;
+        uint64_t list_at = s->emit_lists ? s->stage_list_offsets[k] : 0;
+        uint64_t pair_at = s->emit_pairs ? s->stage_pair_offsets[k] : 0;
         for (int w = 0; w < s->threads; w++) {
             if (k < s->priv_begin[w] || k >= s->priv_end[w]) continue;
             size_t at = s->priv_offset[w] + (k - s->priv_begin[w]);
@@ -653,8 +656,34 @@ static void make_cursors(void *arg, int t, int threads)
     }
 }
 
-#define HIT_BLOCK 1024
+/* Stages the pair of sorted slots a < j found by thread-window cursors. */
+static inline void stage_hit(const cpu_search *s, uint64_t *lc, uint64_t *pc, size_t base,
+                             size_t a, size_t j)
+{
+    uint32_t pa = s->perm[a], pj = s->perm[j];
+    if (lc) {
+        s->stage_lists[lc[a - base]++] = pj;
+        s->stage_lists[lc[j - base]++] = pa;
+    }
+    if (pc) { /* branch-free: which side owns the pair is a coin toss */
+        int a_owns = pa < pj;
+        size_t owner = a_owns ? a : j;
+        s->stage_pairs[pc[owner - base]++] = a_owns ? pj : pa;
+    }
+}
 
+/* Bits [pos, pos + count) of the stream, count in 1..64. */
+static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t count)
+{
+    size_t w = (size_t)(pos >> 6);
+    unsigned shift = (unsigned)(pos & 63);
+    uint64_t v = stream[w] >> shift;
+    if (shift && shift + count > 64) v |= stream[w + 1] << (64 - shift);
+    return count == 64 ? v : v & ((UINT64_C(1) << count) - 1);
+}
+
+/* Thread t's emission: replays the hit masks it recorded when counting, or,
+ * when they did not fit the budget, tests the distances again. */
 static void emit_chunk(void *arg, int t, int threads)
 {
     (void)threads;
@@ -665,109 +694,111 @@ static void emit_chunk(void *arg, int t, int threads)
     const size_t base = s->priv_begin[t];
     uint64_t *lc = s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL;
     uint64_t *pc = s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL;
-    uint32_t *L = s->list_indices, *pairs = s->pairs;
-    const double *X = s->x, *Y = s->y, *Z = s->z;
-    const uint32_t *P = s->perm;
-    uint32_t hits[HIT_BLOCK];
+    const uint64_t *stream = s->use_bits ? s->bits + s->bits_offset[t] : NULL;
+    uint64_t pos = 0; /* bit position in the stream */
+    uint32_t hits[HIT_BLOCK + 8];
     half_rows h;
     half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
         half_rows_at(s, c, &h);
         for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            const uint32_t pa = P[a];
-            sphnb_query q = {X[a], Y[a], Z[a], s->r2, pa};
+            sphnb_query q;
+            if (!stream) sphnb__make_query(&s->soa, a, &q);
             for (int r = -1; r < s->g.half_row_count; r++) {
                 size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
-                for (; b < e; b += HIT_BLOCK) {
-                    size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
-                    size_t found = K->find(&q, X + b, Y + b, Z + b, len, hits);
-                    for (size_t k = 0; k < found; k++) {
-                        size_t j = b + hits[k];
-                        uint32_t pj = P[j];
-                        if (lc) {
-                            L[lc[a - base]++] = pj;
-                            L[lc[j - base]++] = pa;
-                        }
-                        if (pc) {
-                            uint64_t at = pa < pj ? pc[a - base]++ : pc[j - base]++;
-                            pairs[2 * at] = pa < pj ? pa : pj;
-                            pairs[2 * at + 1] = pa < pj ? pj : pa;
+                if (b >= e) continue;
+                if (stream) { /* a range's masks are contiguous bits: a word at a time */
+                    const uint64_t span = sphnb__mask_bits(e - b);
+                    for (uint64_t off = 0; off < span; off += 64) {
+                        uint64_t word = take_bits(stream, pos + off, span - off < 64 ? span - off : 64);
+                        while (word) {
+                            size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
+                            word &= word - 1;
+                            stage_hit(s, lc, pc, base, a, j);
                         }
                     }
+                    pos += span;
+                    continue;
+                }
+                for (; b < e; b += HIT_BLOCK) {
+                    size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
+                    size_t found = K->find(&s->soa, &q, b, len, hits);
+                    for (size_t k = 0; k < found; k++) stage_hit(s, lc, pc, base, a, b + hits[k]);
                 }
             }
         }
     }
 }
 
-/* Sorts the j of the pairs (i, j) of one segment. */
-static void sort_pair_segment(uint32_t *pairs, size_t m, uint32_t *scratch)
-{
-    if (m <= 32) {
-        for (size_t a = 1; a < m; a++) {
-            uint32_t v = pairs[2 * a + 1];
-            size_t b = a;
-            while (b > 0 && pairs[2 * (b - 1) + 1] > v) {
-                pairs[2 * b + 1] = pairs[2 * (b - 1) + 1];
-                b--;
-            }
-            pairs[2 * b + 1] = v;
-        }
-        return;
-    }
-    for (size_t a = 0; a < m; a++) scratch[a] = pairs[2 * a + 1];
-    sphnb__sort_u32(scratch, m, scratch + m);
-    for (size_t a = 0; a < m; a++) pairs[2 * a + 1] = scratch[a];
-}
-
-static void sort_segments(void *arg, int t, int threads)
+/* Moves each particle's staged segment to its place in the output, sorted. */
+static void place_segments(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
     uint32_t *scratch = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
     for (size_t i = b; i < e; i++) {
+        size_t k = s->rank[i];
         if (s->emit_lists) {
-            uint64_t o = s->list_offsets[i];
-            sphnb__sort_u32(s->list_indices + o, (size_t)(s->list_offsets[i + 1] - o), scratch);
+            uint32_t *dst = s->list_indices + s->list_offsets[i];
+            size_t m = (size_t)(s->list_offsets[i + 1] - s->list_offsets[i]);
+            memcpy(dst, s->stage_lists + s->stage_list_offsets[k], m * sizeof *dst);
+            sphnb__sort_u32(dst, m, scratch);
         }
         if (s->emit_pairs) {
-            uint64_t o = s->pair_offsets[i];
-            sort_pair_segment(s->pairs + 2 * o, (size_t)(s->pair_offsets[i + 1] - o), scratch);
+            uint32_t *dst = s->pairs + 2 * s->pair_offsets[i];
+            size_t m = (size_t)(s->pair_offsets[i + 1] - s->pair_offsets[i]);
+            memcpy(scratch, s->stage_pairs + s->stage_pair_offsets[k], m * sizeof *scratch);
+            sphnb__sort_u32(scratch, m, scratch + s->emit_buffer_size);
+            for (size_t q = 0; q < m; q++) {
+                dst[2 * q] = (uint32_t)i;
+                dst[2 * q + 1] = scratch[q];
+            }
         }
     }
+}
+
+/* Exclusive prefix sums of `n` counts into offsets[0..n]. */
+static uint64_t prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets)
+{
+    uint64_t total = 0;
+    for (size_t i = 0; i < n; i++) {
+        offsets[i] = total;
+        total += counts[i];
+    }
+    offsets[n] = total;
+    return total;
 }
 
 static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
 {
     sphnb_context *ctx = s->ctx;
+    uint64_t pairs = 0, entries = 0;
     if (s->emit_pairs) {
-        uint64_t *off, total = 0;
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, off, s->n + 1, "pair offsets"));
-        s->pair_offsets = off;
-        for (size_t i = 0; i < s->n; i++) {
-            off[i] = total;
-            total += s->low[i];
-        }
-        off[s->n] = total;
-        FORWARD_IF_ERROR(
-            sphnb__check_output_size(ctx, 2 * total, sizeof(uint32_t), "the pair list"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * total, "pairs"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
+        pairs = prefix_sum(s->low, s->n, s->pair_offsets);
+    }
+    if (s->emit_lists) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
+        entries = prefix_sum(s->counts, s->n, ctx->list_offsets);
+    }
+    /* Output plus staging, checked before either is allocated: 12 bytes a
+     * pair, 8 bytes a list entry. */
+    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 3 * pairs + 2 * entries, sizeof(uint32_t),
+                                              s->emit_lists ? "the neighbour lists"
+                                                            : "the pair list"));
+    if (s->emit_pairs) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pair_offsets, s->n + 1, "staged pair offsets"));
+        prefix_sum(s->slot_low, s->n, s->stage_pair_offsets);
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_cursor, s->priv_total, "pair cursors"));
     }
     if (s->emit_lists) {
-        uint64_t total = 0;
-        for (size_t i = 0; i < s->n; i++) total += s->counts[i];
-        FORWARD_IF_ERROR(
-            sphnb__check_output_size(ctx, total, sizeof(uint32_t), "the neighbour lists"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, total, "list indices"));
-        uint64_t at = 0;
-        for (size_t i = 0; i < s->n; i++) {
-            ctx->list_offsets[i] = at;
-            at += s->counts[i];
-        }
-        ctx->list_offsets[s->n] = at;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_lists, entries, "staged lists"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_list_offsets, s->n + 1, "staged list offsets"));
+        prefix_sum(s->slot_count, s->n, s->stage_list_offsets);
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->list_cursor, s->priv_total, "list cursors"));
     }
     s->pairs = ctx->pairs;
@@ -779,9 +810,9 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     int used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, make_cursors, s);
     used = s->threads;
-    sphnb__parallel(&used, s->use_bits ? replay_emit : emit_chunk, s);
+    sphnb__parallel(&used, emit_chunk, s);
     used = s->n < 65536 ? 1 : s->threads;
-    sphnb__parallel(&used, sort_segments, s);
+    sphnb__parallel(&used, place_segments, s);
     return SPHNB_OK;
 }
 
@@ -801,7 +832,14 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->priv_low);
     sphnb__free(ctx, s->counts);
     sphnb__free(ctx, s->low);
-    sphnb__free(ctx, (void *)s->pair_offsets);
+    sphnb__free(ctx, s->pair_offsets);
+    sphnb__free(ctx, s->slot_count);
+    sphnb__free(ctx, s->slot_low);
+    sphnb__free(ctx, s->rank);
+    sphnb__free(ctx, s->stage_lists);
+    sphnb__free(ctx, s->stage_pairs);
+    sphnb__free(ctx, s->stage_list_offsets);
+    sphnb__free(ctx, s->stage_pair_offsets);
     sphnb__free(ctx, s->emit_buffers);
     sphnb__free(ctx, s->list_cursor);
     sphnb__free(ctx, s->bits);
@@ -817,7 +855,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_GRID, 0.0));
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->keys, s->n, "cell keys"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->perm, s->n, "sort order"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->perm, s->n + 8, "sort order"));
     key_job job;
     FORWARD_IF_ERROR(build_grid(s, &job, coords));
     int used = s->n < 65536 ? 1 : s->threads;
@@ -834,7 +872,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         uint64_t *k2;
         uint32_t *v2;
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k2, s->n, "sort scratch"));
-        sphnb_status st = SPHNB_ALLOC(ctx, v2, s->n, "sort scratch");
+        sphnb_status st = SPHNB_ALLOC(ctx, v2, s->n + 8, "sort scratch");
         if (st != SPHNB_OK) {
             sphnb__free(ctx, k2);
             return st;
@@ -843,9 +881,19 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         sphnb__free(ctx, k2);
         sphnb__free(ctx, v2);
     }
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->x, s->n, "sorted positions"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->y, s->n, "sorted positions"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->z, s->n, "sorted positions"));
+    choose_precision(s);
+    size_t scalar = s->soa.precision == SPHNB_SOA_FLOAT ? sizeof(float) : sizeof(double);
+    void **xyz[3] = {&s->x, &s->y, &s->z};
+    for (int a = 0; a < 3; a++) { /* padded by 8 for the SIMD kernels */
+        FORWARD_IF_ERROR(sphnb__alloc_or_fail(ctx, xyz[a], s->n + 8, scalar, "sorted positions"));
+        memset((char *)*xyz[a] + s->n * scalar, 0, 8 * scalar);
+    }
+    memset(s->perm + s->n, 0, 8 * sizeof *s->perm);
+    s->soa.x = s->x;
+    s->soa.y = s->y;
+    s->soa.z = s->z;
+    s->soa.perm = s->perm;
+    s->soa.in = s->in;
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, gather_positions, s);
     FORWARD_IF_ERROR(find_cells(s));

@@ -1,257 +1,198 @@
 /*
  * Distance-test kernels: a portable scalar version and an AVX2 version for
- * x86-64 picked at run time, so the library needs no -march flag. The AVX2
- * code does the same IEEE operations in the same order as the scalar code
- * (sub, mul, add, add, compare; never fused), four candidates at a time.
+ * x86-64 picked at run time, so the library needs no -march flag. Both do the
+ * same IEEE operations in the same order (sub, mul, add, add, compare; never
+ * fused) and re-decide the same band candidates in double, so they agree bit
+ * for bit.
  */
 #include "cpu_kernels.h"
 
 #include <stdlib.h>
 #include <string.h>
 
-static inline int is_neighbour(const sphnb_query *q, double x, double y, double z)
+void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
 {
-    double dx = q->x - x, dy = q->y - y, dz = q->z - z;
-    return (dx * dx + dy * dy + dz * dz) <= q->r2;
-}
-
-static uint32_t count_scalar(const sphnb_query *q, const double *x, const double *y,
-                             const double *z, size_t len, uint32_t *cnt)
-{
-    uint32_t found = 0;
-    for (size_t k = 0; k < len; k++) {
-        uint32_t hit = (uint32_t)is_neighbour(q, x[k], y[k], z[k]);
-        cnt[k] += hit;
-        found += hit;
+    q->slot = slot;
+    q->index = soa->perm[slot];
+    if (soa->precision == SPHNB_SOA_FLOAT) {
+        q->fx = ((const float *)soa->x)[slot];
+        q->fy = ((const float *)soa->y)[slot];
+        q->fz = ((const float *)soa->z)[slot];
+        q->x = q->y = q->z = 0.0; /* read from the input when a re-decision needs them */
+    } else {
+        q->x = ((const double *)soa->x)[slot];
+        q->y = ((const double *)soa->y)[slot];
+        q->z = ((const double *)soa->z)[slot];
+        q->fx = q->fy = q->fz = 0.0f;
     }
-    return found;
 }
 
-static uint32_t count_low_scalar(const sphnb_query *q, const double *x, const double *y,
-                                 const double *z, const uint32_t *perm, size_t len,
-                                 uint32_t *cnt, uint32_t *low, uint32_t *low_query)
+/* The neighbour definition itself, on the caller's coordinates. */
+static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, uint32_t j)
+{
+    const sphnb_search_input *in = soa->in;
+    double dx = sphnb__coord(in, q->index, 0) - sphnb__coord(in, j, 0);
+    double dy = sphnb__coord(in, q->index, 1) - sphnb__coord(in, j, 1);
+    double dz = sphnb__coord(in, q->index, 2) - sphnb__coord(in, j, 2);
+    return (dx * dx + dy * dy + dz * dz) <= soa->r2;
+}
+
+static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
+{
+    if (soa->precision == SPHNB_SOA_DOUBLE) {
+        const double *x = soa->x, *y = soa->y, *z = soa->z;
+        double dx = q->x - x[k], dy = q->y - y[k], dz = q->z - z[k];
+        return (dx * dx + dy * dy + dz * dz) <= soa->r2;
+    }
+    const float *x = soa->x, *y = soa->y, *z = soa->z;
+    float dx = q->fx - x[k], dy = q->fy - y[k], dz = q->fz - z[k];
+    float d2 = dx * dx + dy * dy + dz * dz;
+    if (d2 <= soa->r2_in) return 1;
+    if (d2 > soa->r2_out) return 0;
+    return exact_neighbour(soa, q, soa->perm[k]);
+}
+
+static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
+                             const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                             uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
 {
     uint32_t found = 0, mine = 0;
-    for (size_t k = 0; k < len; k++) {
-        uint32_t hit = (uint32_t)is_neighbour(q, x[k], y[k], z[k]);
-        uint32_t query_lower = perm[k] > q->index;
-        cnt[k] += hit;
-        low[k] += hit & (query_lower ^ 1u);
-        found += hit;
-        mine += hit & query_lower;
-    }
-    *low_query += mine;
-    return found;
-}
-
-static uint32_t count_bits_scalar(const sphnb_query *q, const double *x, const double *y,
-                                  const double *z, size_t len, uint32_t *cnt,
-                                  sphnb_bitwriter *bits)
-{
-    uint32_t found = 0;
-    for (size_t k = 0; k < len; k += 4) {
-        unsigned nibble = 0;
-        for (size_t m = 0; m < 4 && k + m < len; m++) {
-            uint32_t hit = (uint32_t)is_neighbour(q, x[k + m], y[k + m], z[k + m]);
-            cnt[k + m] += hit;
-            found += hit;
-            nibble |= hit << m;
+    for (int r = 0; r < ranges->count; r++) {
+        size_t b = ranges->begin[r], e = ranges->end[r];
+        for (size_t k = b; k < e; k += 4) {
+            unsigned mask = 0;
+            for (size_t m = k; m < k + 4 && m < e; m++) {
+                uint32_t hit = (uint32_t)neighbour_scalar(soa, q, m);
+                cnt[m - base] += hit;
+                found += hit;
+                mask |= hit << (m - k);
+                if (low) {
+                    uint32_t query_lower = soa->perm[m] > q->index;
+                    low[m - base] += hit & (query_lower ^ 1u);
+                    mine += hit & query_lower;
+                }
+            }
+            if (bits) sphnb__put_bits(bits, mask, 4);
         }
-        sphnb__put_nibble(bits, nibble);
     }
+    if (low) *low_query += mine;
     return found;
 }
 
-static uint32_t count_low_bits_scalar(const sphnb_query *q, const double *x, const double *y,
-                                      const double *z, const uint32_t *perm, size_t len,
-                                      uint32_t *cnt, uint32_t *low, uint32_t *low_query,
-                                      sphnb_bitwriter *bits)
-{
-    uint32_t found = 0, mine = 0;
-    for (size_t k = 0; k < len; k += 4) {
-        unsigned nibble = 0;
-        for (size_t m = k; m < k + 4 && m < len; m++) {
-            uint32_t hit = (uint32_t)is_neighbour(q, x[m], y[m], z[m]);
-            uint32_t query_lower = perm[m] > q->index;
-            cnt[m] += hit;
-            low[m] += hit & (query_lower ^ 1u);
-            found += hit;
-            mine += hit & query_lower;
-            nibble |= hit << (m - k);
-        }
-        sphnb__put_nibble(bits, nibble);
-    }
-    *low_query += mine;
-    return found;
-}
-
-static size_t find_scalar(const sphnb_query *q, const double *x, const double *y,
-                          const double *z, size_t len, uint32_t *hits)
+static size_t find_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
+                          uint32_t *hits)
 {
     size_t found = 0;
     for (size_t k = 0; k < len; k++) {
         hits[found] = (uint32_t)k; /* branch-free: overwritten unless kept */
-        found += (size_t)is_neighbour(q, x[k], y[k], z[k]);
+        found += (size_t)neighbour_scalar(soa, q, b + k);
     }
     return found;
 }
 
-static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, count_low_scalar,
-                                             count_bits_scalar, count_low_bits_scalar,
-                                             find_scalar};
-
-const sphnb_kernels *sphnb__cpu_kernels_scalar(void) { return &scalar_kernels; }
+static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, find_scalar};
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
 
 #define AVX2 __attribute__((target("avx2")))
 
-/* lane masks (-1 / 0) of four int32 lanes for each 4-bit mask */
-static const int32_t lane_mask[16][4] = {
-    {0, 0, 0, 0},   {-1, 0, 0, 0},   {0, -1, 0, 0},   {-1, -1, 0, 0},
-    {0, 0, -1, 0},  {-1, 0, -1, 0},  {0, -1, -1, 0},  {-1, -1, -1, 0},
-    {0, 0, 0, -1},  {-1, 0, 0, -1},  {0, -1, 0, -1},  {-1, -1, 0, -1},
-    {0, 0, -1, -1}, {-1, 0, -1, -1}, {0, -1, -1, -1}, {-1, -1, -1, -1},
-};
-
-AVX2 static inline int hits4(__m256d qx, __m256d qy, __m256d qz, __m256d r2, const double *x,
-                             const double *y, const double *z)
+/* Hit mask of 8 candidates from k (lanes beyond len cleared). */
+AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t k,
+                                  size_t len)
 {
-    __m256d dx = _mm256_sub_pd(qx, _mm256_loadu_pd(x));
-    __m256d dy = _mm256_sub_pd(qy, _mm256_loadu_pd(y));
-    __m256d dz = _mm256_sub_pd(qz, _mm256_loadu_pd(z));
-    __m256d d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                               _mm256_mul_pd(dz, dz));
-    return _mm256_movemask_pd(_mm256_cmp_pd(d2, r2, _CMP_LE_OQ));
-}
-
-AVX2 static uint32_t count_avx2(const sphnb_query *q, const double *x, const double *y,
-                                const double *z, size_t len, uint32_t *cnt)
-{
-    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
-    uint32_t found = 0;
-    size_t k = 0;
-    for (; k + 4 <= len; k += 4) {
-        int bits = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
-        if (!bits) continue;
-        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
-        c = _mm_sub_epi32(c, _mm_loadu_si128((const __m128i *)lane_mask[bits]));
-        _mm_storeu_si128((__m128i *)(cnt + k), c);
-        found += (uint32_t)__builtin_popcount((unsigned)bits);
+    unsigned valid = len - k >= 8 ? 0xFFu : (1u << (len - k)) - 1u;
+    size_t at = b + k;
+    if (soa->precision == SPHNB_SOA_DOUBLE) {
+        const double *x = soa->x, *y = soa->y, *z = soa->z;
+        const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
+                      qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(soa->r2);
+        unsigned mask = 0;
+        for (int half = 0; half < 2; half++) {
+            size_t h = at + 4 * (size_t)half;
+            __m256d dx = _mm256_sub_pd(qx, _mm256_loadu_pd(x + h));
+            __m256d dy = _mm256_sub_pd(qy, _mm256_loadu_pd(y + h));
+            __m256d dz = _mm256_sub_pd(qz, _mm256_loadu_pd(z + h));
+            __m256d d2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+            mask |= (unsigned)_mm256_movemask_pd(_mm256_cmp_pd(d2, r2, _CMP_LE_OQ)) << (4 * half);
+        }
+        return mask & valid;
     }
-    return found + count_scalar(q, x + k, y + k, z + k, len - k, cnt + k);
+    const float *x = soa->x, *y = soa->y, *z = soa->z;
+    __m256 dx = _mm256_sub_ps(_mm256_set1_ps(q->fx), _mm256_loadu_ps(x + at));
+    __m256 dy = _mm256_sub_ps(_mm256_set1_ps(q->fy), _mm256_loadu_ps(y + at));
+    __m256 dz = _mm256_sub_ps(_mm256_set1_ps(q->fz), _mm256_loadu_ps(z + at));
+    __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                              _mm256_mul_ps(dz, dz));
+    unsigned in =
+        (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_set1_ps(soa->r2_in), _CMP_LE_OQ)) &
+        valid;
+    unsigned maybe =
+        (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_set1_ps(soa->r2_out), _CMP_LE_OQ)) &
+        valid & ~in;
+    while (maybe) { /* rare: inside the rounding band, decide in double */
+        unsigned m = (unsigned)__builtin_ctz(maybe);
+        maybe &= maybe - 1;
+        if (exact_neighbour(soa, q, soa->perm[at + m])) in |= 1u << m;
+    }
+    return in;
 }
 
-AVX2 static uint32_t count_low_avx2(const sphnb_query *q, const double *x, const double *y,
-                                    const double *z, const uint32_t *perm, size_t len,
-                                    uint32_t *cnt, uint32_t *low, uint32_t *low_query)
+AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
+                                const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                                uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
 {
-    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
-    /* unsigned perm[k] > index, through the signed compare with flipped sign bits */
-    const __m128i sign = _mm_set1_epi32(INT32_MIN);
-    const __m128i query = _mm_xor_si128(_mm_set1_epi32((int32_t)q->index), sign);
+    const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    const __m256i sign = _mm256_set1_epi32(INT32_MIN);
+    const __m256i query = _mm256_xor_si256(_mm256_set1_epi32((int32_t)q->index), sign);
     uint32_t found = 0, mine = 0;
-    size_t k = 0;
-    for (; k + 4 <= len; k += 4) {
-        int bits = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
-        if (!bits) continue;
-        __m128i hit = _mm_loadu_si128((const __m128i *)lane_mask[bits]);
-        __m128i p = _mm_xor_si128(_mm_loadu_si128((const __m128i *)(perm + k)), sign);
-        __m128i query_lower = _mm_cmpgt_epi32(p, query);
-        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
-        _mm_storeu_si128((__m128i *)(cnt + k), _mm_sub_epi32(c, hit));
-        __m128i l = _mm_loadu_si128((const __m128i *)(low + k));
-        _mm_storeu_si128((__m128i *)(low + k), _mm_sub_epi32(l, _mm_andnot_si128(query_lower, hit)));
-        found += (uint32_t)__builtin_popcount((unsigned)bits);
-        mine += (uint32_t)__builtin_popcount(
-            (unsigned)_mm_movemask_ps(_mm_castsi128_ps(_mm_and_si128(hit, query_lower))));
-    }
-    *low_query += mine;
-    return found + count_low_scalar(q, x + k, y + k, z + k, perm + k, len - k, cnt + k, low + k,
-                                    low_query);
-}
-
-AVX2 static uint32_t count_bits_avx2(const sphnb_query *q, const double *x, const double *y,
-                                     const double *z, size_t len, uint32_t *cnt,
-                                     sphnb_bitwriter *bits)
-{
-    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
-    uint32_t found = 0;
-    size_t k = 0;
-    for (; k + 4 <= len; k += 4) {
-        int mask = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
-        sphnb__put_nibble(bits, (unsigned)mask);
-        if (!mask) continue;
-        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
-        c = _mm_sub_epi32(c, _mm_loadu_si128((const __m128i *)lane_mask[mask]));
-        _mm_storeu_si128((__m128i *)(cnt + k), c);
-        found += (uint32_t)__builtin_popcount((unsigned)mask);
-    }
-    if (k < len) found += count_bits_scalar(q, x + k, y + k, z + k, len - k, cnt + k, bits);
-    return found;
-}
-
-AVX2 static uint32_t count_low_bits_avx2(const sphnb_query *q, const double *x,
-                                         const double *y, const double *z, const uint32_t *perm,
-                                         size_t len, uint32_t *cnt, uint32_t *low,
-                                         uint32_t *low_query, sphnb_bitwriter *bits)
-{
-    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
-    const __m128i sign = _mm_set1_epi32(INT32_MIN);
-    const __m128i query = _mm_xor_si128(_mm_set1_epi32((int32_t)q->index), sign);
-    uint32_t found = 0, mine = 0;
-    size_t k = 0;
-    for (; k + 4 <= len; k += 4) {
-        int mask = hits4(qx, qy, qz, r2, x + k, y + k, z + k);
-        sphnb__put_nibble(bits, (unsigned)mask);
-        if (!mask) continue;
-        __m128i hit = _mm_loadu_si128((const __m128i *)lane_mask[mask]);
-        __m128i p = _mm_xor_si128(_mm_loadu_si128((const __m128i *)(perm + k)), sign);
-        __m128i query_lower = _mm_cmpgt_epi32(p, query);
-        __m128i c = _mm_loadu_si128((const __m128i *)(cnt + k));
-        _mm_storeu_si128((__m128i *)(cnt + k), _mm_sub_epi32(c, hit));
-        __m128i l = _mm_loadu_si128((const __m128i *)(low + k));
-        _mm_storeu_si128((__m128i *)(low + k), _mm_sub_epi32(l, _mm_andnot_si128(query_lower, hit)));
-        found += (uint32_t)__builtin_popcount((unsigned)mask);
-        mine += (uint32_t)__builtin_popcount(
-            (unsigned)_mm_movemask_ps(_mm_castsi128_ps(_mm_and_si128(hit, query_lower))));
-    }
-    *low_query += mine;
-    if (k < len)
-        found += count_low_bits_scalar(q, x + k, y + k, z + k, perm + k, len - k, cnt + k,
-                                       low + k, low_query, bits);
-    return found;
-}
-
-AVX2 static size_t find_avx2(const sphnb_query *q, const double *x, const double *y,
-                             const double *z, size_t len, uint32_t *hits)
-{
-    const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                  qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
-    size_t found = 0, k = 0;
-    for (; k + 4 <= len; k += 4) {
-        unsigned bits = (unsigned)hits4(qx, qy, qz, r2, x + k, y + k, z + k);
-        while (bits) {
-            hits[found++] = (uint32_t)(k + (size_t)__builtin_ctz(bits));
-            bits &= bits - 1;
+    for (int r = 0; r < ranges->count; r++) {
+        size_t b = ranges->begin[r], len = ranges->end[r] - b;
+        uint32_t *c_at = cnt + (b - base), *l_at = low ? low + (b - base) : NULL;
+        for (size_t k = 0; k < len; k += 8) {
+            unsigned mask = hits8(soa, q, b, k, len);
+            if (bits) sphnb__put_bits(bits, mask, len - k > 4 ? 8 : 4);
+            /* no early exit on an empty mask: that branch is unpredictable */
+            __m256i hit = _mm256_cmpeq_epi32(
+                _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
+            __m256i c = _mm256_loadu_si256((const __m256i *)(c_at + k));
+            _mm256_storeu_si256((__m256i *)(c_at + k), _mm256_sub_epi32(c, hit));
+            found += (uint32_t)__builtin_popcount(mask);
+            if (l_at) {
+                __m256i p = _mm256_xor_si256(
+                    _mm256_loadu_si256((const __m256i *)(soa->perm + b + k)), sign);
+                __m256i query_lower = _mm256_cmpgt_epi32(p, query);
+                __m256i l = _mm256_loadu_si256((const __m256i *)(l_at + k));
+                _mm256_storeu_si256((__m256i *)(l_at + k),
+                                    _mm256_sub_epi32(l, _mm256_andnot_si256(query_lower, hit)));
+                mine += (uint32_t)__builtin_popcount((unsigned)_mm256_movemask_ps(
+                    _mm256_castsi256_ps(_mm256_and_si256(hit, query_lower))));
+            }
         }
     }
-    size_t tail = find_scalar(q, x + k, y + k, z + k, len - k, hits + found);
-    for (size_t t = 0; t < tail; t++) hits[found + t] += (uint32_t)k;
-    return found + tail;
+    if (low) *low_query += mine;
+    return found;
 }
 
-static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, count_low_avx2, count_bits_avx2,
-                                           count_low_bits_avx2, find_avx2};
+AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
+                             uint32_t *hits)
+{
+    size_t found = 0;
+    for (size_t k = 0; k < len; k += 8) {
+        unsigned mask = hits8(soa, q, b, k, len);
+        while (mask) {
+            hits[found++] = (uint32_t)(k + (size_t)__builtin_ctz(mask));
+            mask &= mask - 1;
+        }
+    }
+    return found;
+}
+
+static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, find_avx2};
 
 const sphnb_kernels *sphnb__cpu_kernels(void)
 {
-    /* SPHNB_CPU_KERNEL=scalar forces the portable kernels (tests compare them). */
     const char *force = getenv("SPHNB_CPU_KERNEL");
     if (force && strcmp(force, "scalar") == 0) return &scalar_kernels;
     __builtin_cpu_init();

@@ -1,38 +1,45 @@
 /*
  * Distance-test kernels of the CPU backend: one query particle against a
- * contiguous range of candidates in sorted order. Each kernel evaluates the
- * neighbour definition exactly as the public header states it,
- *     ((dx*dx + dy*dy) + dz*dz) <= r2   in double, no fused multiply-add,
- * so every variant (scalar, AVX2) decides every pair identically.
+ * contiguous range [b, b + len) of candidates in sorted order.
+ *
+ * Two precisions, one answer. The neighbour decision is always that of the
+ * public header, ((dx*dx + dy*dy) + dz*dz) <= r2 in double without fused
+ * multiply-add:
+ *   - SPHNB_SOA_DOUBLE: positions kept as doubles, tested exactly so;
+ *   - SPHNB_SOA_FLOAT:  positions kept as floats relative to the lower corner
+ *     of the bounding box, tested in float; a candidate whose float distance
+ *     lies within the rounding band [r2_in, r2_out] of r2 is re-decided in
+ *     double from the caller's coordinates. The band bounds the float error
+ *     (see choose_precision in cpu_backend.c), so outside it float and double
+ *     agree; in a jittered fluid block about 1 candidate in 10^5 is re-decided.
+ * Every variant (scalar, AVX2) gives bit-identical results.
  */
 #ifndef SPHNB_CPU_KERNELS_H
 #define SPHNB_CPU_KERNELS_H
 
+#include "internal.h"
+
 #include <stddef.h>
 #include <stdint.h>
 
-typedef struct sphnb_query {
-    double x, y, z, r2;
-    uint32_t index; /* original index of the query particle */
-} sphnb_query;
-
-/* A stream of 4-bit hit masks, one per block of four candidates: the count
- * phase records which candidates were neighbours, so the emit phase replays
- * them instead of testing every distance again. */
+/* A stream of hit masks, 4 bits per 4 candidates, ranges back to back: the
+ * count phase records which candidates were neighbours, so the emit phase
+ * replays them instead of testing every distance again. */
 typedef struct sphnb_bitwriter {
     uint64_t *word;
     uint64_t acc;
-    unsigned fill;
+    unsigned fill; /* multiple of 4 */
 } sphnb_bitwriter;
 
-static inline void sphnb__put_nibble(sphnb_bitwriter *w, unsigned nibble)
+/* Appends `count` (4 or 8) bits. */
+static inline void sphnb__put_bits(sphnb_bitwriter *w, unsigned bits, unsigned count)
 {
-    w->acc |= (uint64_t)nibble << w->fill;
-    w->fill += 4;
-    if (w->fill == 64) {
+    w->acc |= (uint64_t)bits << w->fill;
+    w->fill += count;
+    if (w->fill >= 64) {
         *w->word++ = w->acc;
-        w->acc = 0;
-        w->fill = 0;
+        w->fill -= 64;
+        w->acc = w->fill ? (uint64_t)bits >> (count - w->fill) : 0;
     }
 }
 
@@ -43,54 +50,57 @@ static inline void sphnb__flush_bits(sphnb_bitwriter *w)
     w->fill = 0;
 }
 
-typedef struct sphnb_bitreader {
-    const uint64_t *word;
-    uint64_t current;
-    unsigned left;
-} sphnb_bitreader;
+/* Bits a range of len candidates takes in the stream. */
+static inline uint64_t sphnb__mask_bits(size_t len) { return 4 * (((uint64_t)len + 3) / 4); }
 
-static inline unsigned sphnb__get_nibble(sphnb_bitreader *r)
-{
-    if (!r->left) {
-        r->current = *r->word++;
-        r->left = 64;
-    }
-    unsigned v = (unsigned)(r->current & 15u);
-    r->current >>= 4;
-    r->left -= 4;
-    return v;
-}
+typedef enum sphnb_precision { SPHNB_SOA_DOUBLE, SPHNB_SOA_FLOAT } sphnb_precision;
 
-/* Nibbles that a range of len candidates takes in the stream. */
-static inline size_t sphnb__nibbles(size_t len) { return (len + 3) / 4; }
+/* Positions in sorted order (structure of arrays), padded with 8 entries. */
+typedef struct sphnb_soa {
+    sphnb_precision precision;
+    const void *x, *y, *z;   /* double[] or float[] */
+    const uint32_t *perm;    /* sorted slot -> original index */
+    const sphnb_search_input *in; /* the caller's coordinates, for re-decisions */
+    double r2;
+    float r2_in, r2_out;     /* float band: <= r2_in in, > r2_out out */
+} sphnb_soa;
+
+typedef struct sphnb_query {
+    size_t slot;      /* sorted slot of the query particle */
+    uint32_t index;   /* its original index */
+    double x, y, z;   /* its coordinates (SPHNB_SOA_DOUBLE) */
+    float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
+} sphnb_query;
+
+/* The candidate ranges of one query: slots [begin[r], end[r]) for r < count. */
+typedef struct sphnb_ranges {
+    size_t begin[10], end[10];
+    int count;
+} sphnb_ranges;
 
 typedef struct sphnb_kernels {
     const char *name;
-    /* For each neighbour k in [0, len): cnt[k] += 1. Returns their number. */
-    uint32_t (*count)(const sphnb_query *q, const double *x, const double *y, const double *z,
-                      size_t len, uint32_t *cnt);
-    /* As count; in addition, for each neighbour k whose original index
-     * perm[k] is below q->index, low[k] += 1, and *low_query is increased by
-     * the number of the others (the pair belongs to the lower index). */
-    uint32_t (*count_low)(const sphnb_query *q, const double *x, const double *y,
-                          const double *z, const uint32_t *perm, size_t len, uint32_t *cnt,
-                          uint32_t *low, uint32_t *low_query);
-    /* As count, and appends the hit masks of the range to the stream. */
-    uint32_t (*count_bits)(const sphnb_query *q, const double *x, const double *y,
-                           const double *z, size_t len, uint32_t *cnt, sphnb_bitwriter *bits);
-    /* As count_low, and appends the hit masks of the range to the stream. */
-    uint32_t (*count_low_bits)(const sphnb_query *q, const double *x, const double *y,
-                               const double *z, const uint32_t *perm, size_t len, uint32_t *cnt,
-                               uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits);
-    /* Writes the positions k of the neighbours in [0, len) to hits, ascending,
-     * and returns their number (hits holds len entries). */
-    size_t (*find)(const sphnb_query *q, const double *x, const double *y, const double *z,
-                   size_t len, uint32_t *hits);
+    /* Tests the query against every range. For each neighbour in slot k:
+     * cnt[k - base] += 1 and, when `low` is given and the neighbour's
+     * original index is below the query's, low[k - base] += 1 (the others
+     * add to *low_query: a pair belongs to its lower index). With `bits`,
+     * appends the hit masks, range after range. Returns the number of
+     * neighbours. cnt and low may be rewritten up to 7 entries past a range
+     * with unchanged values: callers pad them. */
+    uint32_t (*count)(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
+                      size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
+                      sphnb_bitwriter *bits);
+    /* Writes the offsets k - b of the neighbours in [b, b+len) to hits,
+     * ascending (hits holds len + 8 entries); returns their number. */
+    size_t (*find)(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
+                   uint32_t *hits);
 } sphnb_kernels;
 
-/* The fastest variant this processor runs (chosen once). */
+/* The fastest variant this processor runs. SPHNB_CPU_KERNEL=scalar in the
+ * environment forces the portable one (tests compare them). */
 const sphnb_kernels *sphnb__cpu_kernels(void);
-/* The portable variant, for tests comparing variants. */
-const sphnb_kernels *sphnb__cpu_kernels_scalar(void);
+
+/* Fills q for the particle in sorted slot `slot`. */
+void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q);
 
 #endif
