@@ -97,7 +97,7 @@ int main(int argc, char **argv)
                           strcmp(a, "--threads") == 0 || strcmp(a, "--counts") == 0 ||
                           strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0;
         if (takes_value && !value) {
-            fprintf(stderr, "sphnb-search: %s needs a value\n%s", a, usage);
+            fprintf(stderr, "sphnb-search: %s needs a value (see --help)\n", a);
             return 2;
         }
         if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
@@ -144,7 +144,7 @@ int main(int argc, char **argv)
                 return 2;
             }
         } else if (a[0] == '-' && a[1] != '\0') {
-            fprintf(stderr, "sphnb-search: unknown option '%s'\n%s", a, usage);
+            fprintf(stderr, "sphnb-search: unknown option '%s' (see --help)\n", a);
             return 2;
         } else if (!input) {
             input = a;
@@ -156,7 +156,8 @@ int main(int argc, char **argv)
         if (takes_value) i++;
     }
     if (!input || !radius_text) {
-        fprintf(stderr, "sphnb-search: %s is required\n%s", input ? "--radius" : "INPUT", usage);
+        fprintf(stderr, "sphnb-search: %s is required (see --help)\n",
+                input ? "--radius R" : "INPUT");
         return 2;
     }
     double radius;

@@ -373,7 +373,12 @@ sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double
         if (st == SPHNB_OK) st = sphnb__validate(ctx, &in);
         res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
         if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
-        if (st == SPHNB_OK) {
+        if (st == SPHNB_OK && sphnb__all_pairs_within(&in)) {
+            /* The box is within r: every pair is a neighbour, no backend needed. */
+            ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
+            reason = "every pair is within r (bounding box)";
+            st = sphnb__all_pairs_result(ctx, &in, res);
+        } else if (st == SPHNB_OK) {
             ops = choose_backend(ctx, &in, &reason);
             st = ops->search(ctx, &in, res);
         }

@@ -157,6 +157,13 @@ void sphnb__radix_sort(uint64_t **keys, uint32_t **values, uint64_t **scratch_ke
 sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_t *counts,
                                   unsigned what);
 
+/* 1 when the bounding box alone proves every pair is within r (r*r
+ * overflowing included): the answer is known without a search. */
+int sphnb__all_pairs_within(const sphnb_search_input *in);
+/* Fills the result of such a search: every particle neighbours every other. */
+sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
+                                     sphnb_result *res);
+
 /* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
  * and on arrays made of a few ascending runs. */
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch);

@@ -4,6 +4,7 @@
  */
 #include "internal.h"
 
+#include <math.h>
 #include <string.h>
 
 sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_t *counts,
@@ -80,4 +81,68 @@ void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
         if (runs <= 1) break;
     }
     if (src != v) memcpy(v, src, m * sizeof *v);
+}
+
+int sphnb__all_pairs_within(const sphnb_search_input *in)
+{
+    double r2 = in->radius * in->radius;
+    if (isinf(r2)) return 1; /* r*r overflows: every d2, +Inf included, is <= r*r */
+    double d2 = 0.0;
+    for (int a = 0; a < 3; a++) {
+        double e = in->hi[a] - in->lo[a];
+        d2 += e * e;
+    }
+    /* Every pair's computed d2 is at most the box diagonal's times
+     * (1 + a few ulps); the margin covers that. */
+    return d2 * (1.0 + 1e-9) <= r2;
+}
+
+sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
+                                     sphnb_result *res)
+{
+    size_t n = in->n;
+    uint64_t pairs = (uint64_t)n * (uint64_t)(n - 1) / 2;
+    if (in->what & SPHNB_PAIRS)
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pairs, 2 * sizeof(uint32_t),
+                                                  "the pair list (every pair is within r)"));
+    if (in->what & SPHNB_LISTS)
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pairs, 2 * sizeof(uint32_t),
+                                                  "the neighbour lists (every pair is within r)"));
+    uint32_t *counts;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    for (size_t i = 0; i < n; i++) counts[i] = (uint32_t)(n - 1);
+    if (in->what & SPHNB_PAIRS) {
+        sphnb_status st = SPHNB_ALLOC(ctx, ctx->pairs, 2 * (size_t)pairs, "pairs");
+        if (st != SPHNB_OK) {
+            sphnb__free(ctx, counts);
+            return st;
+        }
+        uint32_t *p = ctx->pairs;
+        for (size_t i = 0; i < n; i++)
+            for (size_t j = i + 1; j < n; j++) {
+                *p++ = (uint32_t)i;
+                *p++ = (uint32_t)j;
+            }
+    }
+    if (in->what & SPHNB_LISTS) {
+        sphnb_status st = SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets");
+        if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 2 * (size_t)pairs, "lists");
+        if (st != SPHNB_OK) {
+            sphnb__free(ctx, counts);
+            return st;
+        }
+        uint32_t *l = ctx->list_indices;
+        for (size_t i = 0; i < n; i++) {
+            ctx->list_offsets[i] = (uint64_t)i * (n - 1);
+            for (size_t j = 0; j < n; j++)
+                if (j != i) *l++ = (uint32_t)j;
+        }
+        ctx->list_offsets[n] = (uint64_t)n * (n - 1);
+    }
+    res->n = n;
+    res->threads = 1;
+    res->cell_size = in->radius;
+    res->dimensions = 0;
+    for (int a = 0; a < 3; a++) res->dimensions += in->hi[a] > in->lo[a];
+    return sphnb__finish_counts(ctx, res, counts, in->what);
 }
