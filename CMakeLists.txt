@@ -11,6 +11,7 @@ option(SPHNB_WITH_GLSL   "Build the GLSL backend (needs EGL, OpenGL, GLEW)" ON)
 option(SPHNB_WITH_PLUGIN "Build the VTK filter and the ParaView plugin" ON)
 option(SPHNB_BUILD_CLI   "Build the sphnb-search command-line tool" ON)
 option(SPHNB_BUILD_TESTS "Build the tests (needs CMocka)" ON)
+option(SPHNB_BUILD_BENCH "Build the benchmark programs in bench/" ON)
 option(BUILD_SHARED_LIBS "Build shared libraries" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -33,4 +34,8 @@ endif()
 
 if(SPHNB_WITH_PLUGIN)
   add_subdirectory(plugin)
+endif()
+
+if(SPHNB_BUILD_BENCH)
+  add_subdirectory(bench)
 endif()

@@ -42,45 +42,42 @@ static void insertion_sort(uint32_t *v, size_t m)
     }
 }
 
-/* Merges the sorted runs v[a..b) and v[b..c) into out[a..c). */
-static void merge(const uint32_t *v, uint32_t *out, size_t a, size_t b, size_t c)
+/* LSD radix sort, 8 bits a pass, over only the bits in which the values
+ * differ (a particle's neighbours have close indices far more often than
+ * not, so one or two passes are typical). Branch-free, unlike a merge. */
+static void radix_sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
 {
-    size_t i = a, j = b, k = a;
-    while (i < b && j < c) out[k++] = v[j] < v[i] ? v[j++] : v[i++];
-    while (i < b) out[k++] = v[i++];
-    while (j < c) out[k++] = v[j++];
+    uint32_t lo = v[0], hi = v[0];
+    for (size_t i = 1; i < m; i++) {
+        lo = v[i] < lo ? v[i] : lo;
+        hi = v[i] > hi ? v[i] : hi;
+    }
+    uint32_t differ = lo ^ hi;
+    uint32_t *src = v, *dst = scratch;
+    for (unsigned shift = 0; shift < 32 && (differ >> shift) != 0; shift += 8) {
+        size_t count[256] = {0};
+        for (size_t i = 0; i < m; i++) count[(src[i] >> shift) & 255u]++;
+        size_t at = 0;
+        for (int d = 0; d < 256; d++) {
+            size_t c = count[d];
+            count[d] = at;
+            at += c;
+        }
+        for (size_t i = 0; i < m; i++) dst[count[(src[i] >> shift) & 255u]++] = src[i];
+        uint32_t *t = src;
+        src = dst;
+        dst = t;
+    }
+    if (src != v) memcpy(v, src, m * sizeof *v);
 }
 
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
 {
-    /* Neighbour segments are short (tens) or made of a few ascending runs
-     * (one per stencil cell, since cells keep input order): insertion sort for
-     * the former, a bottom-up natural merge sort for the latter. */
-    if (m <= 48) {
+    /* Neighbour segments are short (tens) in fluid, long in dense clusters. */
+    if (m <= 48)
         insertion_sort(v, m);
-        return;
-    }
-    uint32_t *src = v, *dst = scratch;
-    for (;;) {
-        size_t a = 0, runs = 0;
-        while (a < m) {
-            size_t b = a + 1;
-            while (b < m && src[b - 1] <= src[b]) b++;
-            size_t c = b;
-            if (b < m) {
-                c = b + 1;
-                while (c < m && src[c - 1] <= src[c]) c++;
-            }
-            merge(src, dst, a, b, c);
-            runs++;
-            a = c;
-        }
-        uint32_t *t = src;
-        src = dst;
-        dst = t;
-        if (runs <= 1) break;
-    }
-    if (src != v) memcpy(v, src, m * sizeof *v);
+    else
+        radix_sort_u32(v, m, scratch);
 }
 
 int sphnb__all_pairs_within(const sphnb_search_input *in)

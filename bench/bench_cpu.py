@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""CPU backend benchmark: sphnb-search against a plain float grid, side by side.
+
+    python3 bench/bench_cpu.py [--build build] [--sizes 100000,1000000,4000000]
+                               [--repeat 5] [--write BENCHMARKS.md]
+
+For each dataset (made by data/generate.py: a jittered dam-break block, spacing
+0.01, r = 0.02, and clustered blobs) it runs, interleaved so that machine load
+hits all alike, REPEAT times each:
+  - sphnb-search --threads 2, counts only;
+  - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null);
+  - bench/plain_grid: single-threaded float grid with counting sort (the usual
+    hand-written search; d2 < r2 in float).
+It reports medians of the search time (as each program reports it) and of
+the whole process, the ratios against the plain grid, and the pairs each
+found. With --write, the table replaces the CPU section of BENCHMARKS.md.
+"""
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BEGIN, END = "<!-- cpu-benchmark:begin -->", "<!-- cpu-benchmark:end -->"
+
+
+def run_json(cmd):
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        sys.exit("benchmark command failed: %s\n%s" % (" ".join(cmd), out.stderr))
+    return json.loads(out.stdout.strip().splitlines()[-1]), wall
+
+
+def machine():
+    cpu = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return "%s, %d logical CPUs, %s" % (cpu, os.cpu_count() or 0, platform.platform())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--sizes", default="100000,1000000,4000000")
+    ap.add_argument("--kinds", default="damBreak,blobs")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--radius", type=float, default=0.02)
+    ap.add_argument("--write", help="replace the CPU section of this markdown file")
+    a = ap.parse_args()
+    search = os.path.join(a.build, "lib", "sphnb-search")
+    plain = os.path.join(a.build, "bench", "plain_grid")
+    for exe in (search, plain):
+        if not os.access(exe, os.X_OK):
+            sys.exit("missing %s: build first (cmake --build %s)" % (exe, a.build))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in a.kinds.split(","):
+            for n in (int(s) for s in a.sizes.split(",")):
+                path = os.path.join(tmp, "%s_%d.f32" % (kind, n))
+                subprocess.run([sys.executable, os.path.join(ROOT, "data", "generate.py"), kind, str(n), path],
+                               check=True, capture_output=True)
+                runs = {
+                    "sphnb counts, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2", path],
+                    "sphnb pairs, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2",
+                                               "--pairs", "/dev/null", path],
+                    "sphnb pairs, 1 thread": [search, "--radius", repr(a.radius), "--threads", "1",
+                                              "--pairs", "/dev/null", path],
+                    "plain float grid, 1 thread": [plain, repr(a.radius), path],
+                }
+                results = {k: ([], [], None) for k in runs}
+                for _ in range(a.repeat):
+                    for name, cmd in runs.items():
+                        js, wall = run_json(cmd)
+                        results[name][0].append(js["seconds"])
+                        results[name][1].append(wall)
+                        results[name] = (results[name][0], results[name][1], js["pairs"])
+                base = statistics.median(results["plain float grid, 1 thread"][0])
+                base_wall = statistics.median(results["plain float grid, 1 thread"][1])
+                exact = results["sphnb pairs, 2 threads"][2]
+                for name, (secs, walls, pairs) in results.items():
+                    s, w = statistics.median(secs), statistics.median(walls)
+                    rows.append((kind, n, name, s, w, base / s, base_wall / w, pairs, exact - pairs))
+    lines = [
+        "Machine: %s. Radius %g; data from `data/generate.py` (damBreak: jittered lattice, spacing 0.01, "
+        "jitter +-0.1 spacing; blobs: Gaussian clusters over a uniform background). Medians of %d interleaved "
+        "runs; search = the time the program reports for the search, process = the whole process "
+        "(reading the file, writing pairs to /dev/null). Ratios are plain-grid time / this time, from the same run."
+        % (machine(), a.radius, a.repeat),
+        "",
+        "| data | N | program | search s | process s | search speed-up | process speed-up | pairs | pairs missed |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for kind, n, name, s, w, rs, rw, pairs, missed in rows:
+        lines.append("| %s | %d | %s | %.4f | %.3f | %.2fx | %.2fx | %d | %d |" % (kind, n, name, s, w, rs, rw, pairs, missed))
+    lines += ["", "Command: `python3 bench/bench_cpu.py --build %s --sizes %s --kinds %s --repeat %d`"
+              % (os.path.relpath(a.build, ROOT), a.sizes, a.kinds, a.repeat)]
+    table = "\n".join(lines)
+    print(table)
+    if a.write:
+        text = open(a.write).read() if os.path.exists(a.write) else "# Benchmarks\n\n%s\n%s\n" % (BEGIN, END)
+        if BEGIN not in text:
+            text += "\n## CPU backend\n\n%s\n%s\n" % (BEGIN, END)
+        head, rest = text.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        open(a.write, "w").write(head + BEGIN + "\n" + table + "\n" + END + tail)
+
+
+if __name__ == "__main__":
+    main()
