@@ -7,13 +7,8 @@
 #                   allocation failure (counting allocator), progress abort
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
-#   *_KNOWN_BUG     reproducers of reported, unfixed bugs (disabled by default)
 
 find_package(Threads REQUIRED)
-
-# Tests of known, reported and unfixed bugs are registered but disabled, so
-# the suite stays green and ctest lists them as "Disabled"; ON runs them.
-option(SPHNB_TESTS_KNOWN_BUGS "Run the tests of known, unfixed bugs" OFF)
 
 add_library(sphnb_test_common STATIC test_common.c test_reference.c)
 target_link_libraries(sphnb_test_common PUBLIC sphnb cmocka_lib Threads::Threads m)
@@ -47,15 +42,6 @@ set_tests_properties(c_test_real_data PROPERTIES
   ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
   SKIP_RETURN_CODE 77)
 
-# Library bugs found by the tests (see test_known_bugs.c).
-add_executable(test_known_bugs test_known_bugs.c)
-target_link_libraries(test_known_bugs PRIVATE sphnb_test_common)
-add_test(NAME c_test_known_bugs_KNOWN_BUG COMMAND test_known_bugs)
-set_tests_properties(c_test_known_bugs_KNOWN_BUG PROPERTIES TIMEOUT 60 LABELS "c;known_bug")
-if(NOT SPHNB_TESTS_KNOWN_BUGS)
-  set_tests_properties(c_test_known_bugs_KNOWN_BUG PROPERTIES DISABLED TRUE)
-endif()
-
 # ---- CLI tests (Python 3 standard library only) ----
 if(TARGET sphnb-search)
   find_program(SPHNB_TEST_PYTHON NAMES python3
@@ -64,7 +50,7 @@ if(TARGET sphnb-search)
     find_program(SPHNB_TEST_PYTHON NAMES python3)
   endif()
   if(SPHNB_TEST_PYTHON)
-    set(_cli_cases text_input raw_input outputs json errors)
+    set(_cli_cases text_input raw_input outputs json errors usage_errors)
     foreach(c IN LISTS _cli_cases)
       add_test(NAME cli_${c}
         COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
@@ -73,20 +59,6 @@ if(TARGET sphnb-search)
           ${c})
       set_tests_properties(cli_${c} PROPERTIES TIMEOUT 120 LABELS "cli")
     endforeach()
-    # Known CLI bug, reported, not fixed here: usage errors (unknown option,
-    # missing --radius or INPUT) print the full usage text to stderr instead
-    # of one line. Disabled so the suite stays green; ctest lists it as
-    # "Disabled". -DSPHNB_TESTS_KNOWN_BUGS=ON runs it.
-    add_test(NAME cli_usage_errors_KNOWN_BUG
-      COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
-        --cli $<TARGET_FILE:sphnb-search>
-        --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/usage_errors
-        usage_errors)
-    set_tests_properties(cli_usage_errors_KNOWN_BUG PROPERTIES TIMEOUT 60
-      LABELS "cli;known_bug")
-    if(NOT SPHNB_TESTS_KNOWN_BUGS)
-      set_tests_properties(cli_usage_errors_KNOWN_BUG PROPERTIES DISABLED TRUE)
-    endif()
   else()
     message(STATUS "sphnb tests: no python3, CLI tests not added")
   endif()

@@ -267,8 +267,8 @@ def case_errors():
 
 
 def case_usage_errors():
-    # KNOWN BUG (sphnb-search, lib/cli/sphnb_search.c): usage errors print the
-    # whole usage text after the message, so stderr is ~22 lines, not one.
+    # Usage errors used to print the whole usage text after the message
+    # (fixed in b6fcef5): one line now, like every other error.
     pts = sample_points(6, 20)
     good = write_raw("good.f64", pts, "d")
     problems = []

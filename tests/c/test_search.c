@@ -320,6 +320,44 @@ static void test_radius_larger_than_domain(void **state)
     ps_free(&ps);
 }
 
+static void test_radius_squared_overflows(void **state)
+{
+    /* r > ~1.34e154: r*r is +Inf, so by the definition every pair is a
+     * neighbour (any d2, +Inf included, is <= +Inf), also pairs far more
+     * than 2r apart. (Was a library bug: the grid lost those pairs.) */
+    sphnb_context *ctx = *state;
+    assert_true(isinf(1e200 * 1e200));
+    const double xyz[] = {0, 0, 0, 1e300, 0, 0, -1e300, 0, 0};
+    sphnb_positions pos = {xyz, 3, SPHNB_FLOAT64, 0};
+    assert_int_equal(search_all_flags(ctx, &pos, 1e200, "r = 1e200, points 1e300 apart"), 3);
+    const double far[] = {-DBL_MAX, 0, 0, DBL_MAX, 0, 0, 0, 0, 0};
+    sphnb_positions pf = {far, 3, SPHNB_FLOAT64, 0};
+    assert_int_equal(search_all_flags(ctx, &pf, DBL_MAX, "r = DBL_MAX, points at +-DBL_MAX"), 3);
+    point_set ps;
+    ps_init(&ps);
+    rng g = {13};
+    for (int i = 0; i < 800; i++)
+        ps_add(&ps, rng_range(&g, -1e300, 1e300), rng_range(&g, -1e300, 1e300),
+               i % 2 ? 0.0 : rng_range(&g, -1e300, 1e300));
+    pos = ps_positions(&ps, SPHNB_FLOAT64);
+    assert_int_equal(search_all_flags(ctx, &pos, 1e155, "spread over 1e300, r = 1e155"),
+                     800 * 799 / 2);
+    /* Just below the overflow, r*r is finite: the usual decision. */
+    search_all_flags(ctx, &pos, 1e154, "spread over 1e300, r = 1e154");
+    search_all_flags(ctx, &pos, 1e299, "spread over 1e300, r = 1e299");
+    ps_free(&ps);
+    /* float32 at +-FLT_MAX with r*r overflowing. */
+    for (int i = 0; i < 500; i++)
+        ps_add(&ps, rng_range(&g, -3e38, 3e38), rng_range(&g, -3e38, 3e38), 1.0);
+    ps_add(&ps, -FLT_MAX, -FLT_MAX, -FLT_MAX);
+    ps_add(&ps, FLT_MAX, FLT_MAX, FLT_MAX);
+    pos = ps_positions(&ps, SPHNB_FLOAT32);
+    assert_int_equal(search_all_flags(ctx, &pos, 1e160, "float32 +-FLT_MAX, r = 1e160"),
+                     502 * 501 / 2);
+    search_all_flags(ctx, &pos, 1e38, "float32 +-FLT_MAX, r = 1e38");
+    ps_free(&ps);
+}
+
 static void test_one_far_particle(void **state)
 {
     point_set ps;
@@ -644,6 +682,7 @@ int main(void)
         cmocka_unit_test(test_large_offsets),
         cmocka_unit_test(test_tiny_radius),
         cmocka_unit_test(test_radius_larger_than_domain),
+        cmocka_unit_test(test_radius_squared_overflows),
         cmocka_unit_test(test_one_far_particle),
         cmocka_unit_test(test_small_n),
         cmocka_unit_test(test_interleaved_structs),
