@@ -2,10 +2,14 @@
 // of its neighbours, in Zhao's layout of one row of K entries per particle.
 //
 // One draw writes ranks [firstRank, firstRank + 28) of the row into seven
-// RGBA32UI attachments; the host draws ceil(K / 28) times if needed. The
-// candidates are the particles of the stencil rows found by the cell-ranges
-// pass, visited in sorted order. The squared distance is computed in float in
-// units of the cell edge from in-cell positions:
+// RGBA32UI attachments; the host draws ceil(K / 28) times if needed. A later
+// draw skips the particles whose earlier draws held all their candidates,
+// and resumes the others just after the candidate of rank firstRank - 1,
+// whose slot the previous draw (previousMeta) recorded. The candidates are
+// the particles of the stencil rows, visited in sorted order; a row's slots
+// come from the dense cell-start table (denseTable, cellStarts.frag) or from
+// the per-cell ranges (cellRanges.frag). The squared distance is computed in
+// float in units of the cell edge from in-cell positions:
 //   d2 <= bandLow             a neighbour,
 //   bandLow < d2 <= bandHigh  a candidate the host re-decides in double (its
 //                             bit in the band mask is set),
@@ -13,8 +17,8 @@
 // The band is wider than the float error, so every decision is exact once
 // the host has re-decided the band. meta holds the particle's own index, its
 // number of candidates (neighbours plus band; more than K means the row is
-// incomplete and the host completes it), this draw's band mask and the
-// particle's number of band candidates.
+// incomplete and the host completes it), this draw's band mask and the slot
+// of its last candidate (where the next draw resumes).
 
 uniform usampler2D entries;   // sorted RGBA32UI: key high, key low, index, 0
 uniform usampler2D particles; // reordered RGBA32UI: float bits of the in-cell position, index
@@ -25,7 +29,14 @@ uniform usampler2D ranges3;
 uniform usampler2D ranges4;
 uniform int widthLog2;
 uniform uint particleCount;
+uniform usampler2D cellStarts; // R32UI, dense mode
+uniform usampler2D previousMeta; // meta of the previous draw, for later draws
+uniform bool denseTable;
+uniform int tableWidthLog2;
+uniform uint tableSize;
 uniform int rowCount;
+uniform uvec2 rowLow[9];  // 64-bit key offsets (high, low) of each row's first cell
+uniform uvec2 rowHigh[9]; // ... and one past its last cell
 uniform ivec2 rowCell[9]; // cell offset of row i along key fields 1 and 2
 uniform float bandLow;
 uniform float bandHigh;
@@ -47,6 +58,19 @@ ivec2 texelOf(uint slot)
 
 bool less64(uvec2 a, uvec2 b) { return a.x < b.x || (a.x == b.x && a.y < b.y); }
 
+uvec2 add64(uvec2 a, uvec2 b)
+{
+    uint low = a.y + b.y;
+    return uvec2(a.x + b.x + (low < a.y ? 1u : 0u), low);
+}
+
+uint tableStart(uvec2 key)
+{
+    if (key.x != 0u || key.y >= tableSize) return particleCount;
+    uint mask = (1u << uint(tableWidthLog2)) - 1u;
+    return texelFetch(cellStarts, ivec2(key.y & mask, key.y >> uint(tableWidthLog2)), 0).x;
+}
+
 uint cellStart(uvec2 key, uint last)
 {
     uint lo = 0u, hi = last;
@@ -60,30 +84,61 @@ uint cellStart(uvec2 key, uint last)
     return lo;
 }
 
+/* Sets component k of the 28 entries f0..f6 to v (k >= 28: no change). Only
+ * constant indexing: dynamically indexed arrays are slow on llvmpipe. */
+#define PUT(f, base) f = (f & ~sel(k, base)) | (uvec4(v) & sel(k, base))
+uvec4 sel(uint k, uint base)
+{
+    return uvec4(0u) - uvec4(equal(uvec4(k), uvec4(base, base + 1u, base + 2u, base + 3u)));
+}
+
+uvec2 rowRange(uvec2 key, int row, uint slot)
+{
+    if (denseTable)
+        return uvec2(tableStart(add64(key, rowLow[row])), tableStart(add64(key, rowHigh[row])));
+    ivec2 first = texelOf(cellStart(key, slot));
+    uvec4 r;
+    switch (row >> 1) {
+    case 0: r = texelFetch(ranges0, first, 0); break;
+    case 1: r = texelFetch(ranges1, first, 0); break;
+    case 2: r = texelFetch(ranges2, first, 0); break;
+    case 3: r = texelFetch(ranges3, first, 0); break;
+    default: r = texelFetch(ranges4, first, 0); break;
+    }
+    return (row & 1) == 0 ? r.xy : r.zw;
+}
+
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
-    uint found[28];
-    for (int i = 0; i < 28; ++i) found[i] = 0u;
+    uvec4 f0 = uvec4(0u), f1 = uvec4(0u), f2 = uvec4(0u), f3 = uvec4(0u), f4 = uvec4(0u),
+          f5 = uvec4(0u), f6 = uvec4(0u);
     uvec4 info = uvec4(0u);
-    if (slot < particleCount) {
+    bool done = slot >= particleCount;
+    uint resume = 0xFFFFFFFFu;
+    if (!done && firstRank > 0u) {
+        uvec4 previous = texelFetch(previousMeta, texel, 0);
+        info = uvec4(previous.x, previous.y, 0u, 0xFFFFFFFFu);
+        resume = previous.w;
+        done = previous.y <= firstRank; /* all candidates were in earlier draws */
+    }
+    if (!done) {
         uvec2 key = texelFetch(entries, texel, 0).xy;
-        ivec2 first = texelOf(cellStart(key, slot));
-        uvec4 range[5];
-        range[0] = texelFetch(ranges0, first, 0);
-        range[1] = texelFetch(ranges1, first, 0);
-        range[2] = texelFetch(ranges2, first, 0);
-        range[3] = texelFetch(ranges3, first, 0);
-        range[4] = texelFetch(ranges4, first, 0);
         uvec4 me = texelFetch(particles, texel, 0);
         vec3 p = uintBitsToFloat(me.xyz);
-        uint total = 0u, band = 0u, mask = 0u;
-        for (int row = 0; row < rowCount; ++row) {
-            uint begin = range[row >> 1][(row & 1) * 2];
-            uint end = range[row >> 1][(row & 1) * 2 + 1];
+        uint total = firstRank, mask = 0u, last = 0xFFFFFFFFu;
+        bool seeking = firstRank > 0u; /* looking for the resume slot */
+        bool full = false;             /* a later draw has all its 28 ranks */
+        for (int row = 0; row < rowCount && !full; ++row) {
+            uvec2 range = rowRange(key, row, slot);
+            if (seeking) {
+                if (resume < range.x || resume >= range.y) continue;
+                range.x = resume + 1u;
+                seeking = false;
+            }
             vec2 cell = vec2(rowCell[row]);
-            for (uint j = begin; j < end; ++j) {
+            for (uint j = range.x; j < range.y && !full; ++j) {
                 if (j == slot) continue;
                 uvec4 other = texelFetch(particles, texelOf(j), 0);
                 vec3 q = uintBitsToFloat(other.xyz);
@@ -94,24 +149,32 @@ void main()
                 float d2 = dx * dx + dy * dy + dz * dz;
                 if (d2 <= bandHigh) {
                     uint k = total - firstRank;
-                    bool inBand = d2 > bandLow;
                     if (k < 28u) {
-                        found[k] = other.w;
-                        if (inBand) mask |= 1u << k;
+                        uint v = other.w;
+                        PUT(f0, 0u);
+                        PUT(f1, 4u);
+                        PUT(f2, 8u);
+                        PUT(f3, 12u);
+                        PUT(f4, 16u);
+                        PUT(f5, 20u);
+                        PUT(f6, 24u);
+                        if (d2 > bandLow) mask |= 1u << k;
+                        if (k == 27u) last = j;
                     }
-                    band += inBand ? 1u : 0u;
                     total += 1u;
+                    full = firstRank > 0u && k >= 27u;
                 }
             }
         }
-        info = uvec4(me.w, total, mask, band);
+        if (firstRank == 0u) info.y = total; /* later draws keep draw 0's count */
+        info = uvec4(me.w, info.y, mask, last);
     }
-    indices0 = uvec4(found[0], found[1], found[2], found[3]);
-    indices1 = uvec4(found[4], found[5], found[6], found[7]);
-    indices2 = uvec4(found[8], found[9], found[10], found[11]);
-    indices3 = uvec4(found[12], found[13], found[14], found[15]);
-    indices4 = uvec4(found[16], found[17], found[18], found[19]);
-    indices5 = uvec4(found[20], found[21], found[22], found[23]);
-    indices6 = uvec4(found[24], found[25], found[26], found[27]);
-    meta = uvec4(info);
+    indices0 = f0;
+    indices1 = f1;
+    indices2 = f2;
+    indices3 = f3;
+    indices4 = f4;
+    indices5 = f5;
+    indices6 = f6;
+    meta = info;
 }

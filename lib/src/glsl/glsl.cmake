@@ -19,7 +19,7 @@ list(APPEND sphnb_sources
 
 set(SPHNB_GLSL_DIR ${CMAKE_CURRENT_LIST_DIR})
 set(SPHNB_SHADER_NAMES fullscreen.vert gridMap.frag bitonicSort.frag cellRanges.frag
-  reorder.frag neighbourMap.frag)
+  cellStarts.frag reorder.frag neighbourMap.frag)
 
 function(sphnb_add_glsl target)
   set(out_dir ${CMAKE_CURRENT_BINARY_DIR}/src/glsl)

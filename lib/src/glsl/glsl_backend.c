@@ -89,6 +89,7 @@ typedef struct glsl_grid {
     int axis[3];    /* key field f -> axis */
     int channel[3]; /* texture channel c -> axis (key fields first) */
     int shift[3];
+    int key_bits;
     double lo[3];
     double h, inv_h;
     double max_cells;
@@ -144,6 +145,7 @@ static int setup_grid(const sphnb_search_input *in, glsl_grid *g)
         bits += bits_for(max_c[g->axis[f]] + 1);
     }
     if (bits > 63) return 0;
+    g->key_bits = bits;
     for (int a = 0; a < 3; a++) {
         int used = 0;
         for (int f = 0; f < g->dims; f++) used |= g->axis[f] == a;
@@ -438,6 +440,14 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     job->used_rows = (uint32_t)((n + width - 1) / width);
     s->texels = (size_t)job->used_rows * width;
     for (int f = 0; f < 3; f++) job->field_shift[f] = (uint32_t)s->g.shift[f];
+    /* Cell ranges from a dense table of cell starts when the key space is
+     * small (a domain full of particles), else per occupied cell. */
+    job->dense = s->g.key_bits <= 26 && ((uint64_t)1 << s->g.key_bits) <= 8 * (uint64_t)job->size;
+    if (job->dense) {
+        job->table_size = (uint32_t)1 << s->g.key_bits;
+        job->table_width_log2 = s->g.key_bits < GLSL_WIDTH_LOG2 ? s->g.key_bits : GLSL_WIDTH_LOG2;
+        job->table_height = job->table_size >> job->table_width_log2;
+    }
     job->row_count = s->g.row_count;
     for (int r = 0; r < s->g.row_count; r++) {
         job->row_low[r][0] = (uint32_t)(s->g.row_low[r] >> 32);

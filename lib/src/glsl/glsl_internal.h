@@ -72,6 +72,11 @@ typedef struct sphnb_gl_job {
     uint32_t row_low[SPHNB_GLSL_MAX_ROWS][2], row_high[SPHNB_GLSL_MAX_ROWS][2]; /* hi, lo */
     int32_t row_cell[SPHNB_GLSL_MAX_ROWS][2];
     float band_low, band_high;
+    /* dense cell-start table over the whole key space (else per-cell ranges) */
+    int dense;
+    uint32_t table_size;   /* keys in the table */
+    int table_width_log2;
+    uint32_t table_height;
     /* uploads, [used_rows * width * 4] each (slots >= n may hold anything) */
     const uint32_t *cell_coords;
     const float *offsets;

@@ -9,7 +9,8 @@
  * Passes (shaders/):
  *   gridMap       cell coordinates -> (key, index) entries, padded to 2^m
  *   bitonicSort   m (m + 1) / 2 compare-exchange passes, ping-pong
- *   cellRanges    per occupied cell, the sorted-slot range of each stencil row
+ *   cellStarts    dense key space: first sorted slot of every cell key, or
+ *   cellRanges    sparse key space: per occupied cell, each stencil row's slots
  *   reorder       in-cell positions gathered into sorted order
  *   neighbourMap  per particle, neighbour ranks [28 c, 28 c + 28) and meta
  */
@@ -25,10 +26,11 @@ extern const char sphnb__shader_fullscreen_vert[];
 extern const char sphnb__shader_gridMap_frag[];
 extern const char sphnb__shader_bitonicSort_frag[];
 extern const char sphnb__shader_cellRanges_frag[];
+extern const char sphnb__shader_cellStarts_frag[];
 extern const char sphnb__shader_reorder_frag[];
 extern const char sphnb__shader_neighbourMap_frag[];
 
-enum { P_GRID, P_SORT, P_RANGES, P_REORDER, P_NMAP, P_COUNT };
+enum { P_GRID, P_SORT, P_RANGES, P_STARTS, P_REORDER, P_NMAP, P_COUNT };
 
 struct sphnb_gl_state {
     GLuint program[P_COUNT];
@@ -39,6 +41,10 @@ struct sphnb_gl_state {
     uint32_t height;
     GLuint tex_cells, tex_offsets, tex_sort[2], tex_ranges[5], tex_particles, tex_nmap[8];
     GLuint fbo_sort[2], fbo_ranges, fbo_particles, fbo_nmap;
+    GLuint tex_meta_next, fbo_nmap_next; /* draws after the first keep draw 0's meta */
+    uint32_t table_size;
+    int table_width_log2;
+    GLuint tex_table, fbo_table;
     int sorted; /* which tex_sort holds the sorted entries */
     /* sort uniform locations */
     GLint sort_entries, sort_width, sort_distance, sort_block;
@@ -96,11 +102,12 @@ sphnb_gl_state *sphnb__gl_state_create(const char *version, char *message, size_
     }
     GLuint vert = compile(GL_VERTEX_SHADER, version, sphnb__shader_fullscreen_vert,
                           "fullscreen.vert", message, message_size);
-    static const char *names[P_COUNT] = {"gridMap.frag", "bitonicSort.frag", "cellRanges.frag",
-                                         "reorder.frag", "neighbourMap.frag"};
-    const char *bodies[P_COUNT] = {sphnb__shader_gridMap_frag, sphnb__shader_bitonicSort_frag,
-                                   sphnb__shader_cellRanges_frag, sphnb__shader_reorder_frag,
-                                   sphnb__shader_neighbourMap_frag};
+    static const char *names[P_COUNT] = {"gridMap.frag",    "bitonicSort.frag",
+                                         "cellRanges.frag", "cellStarts.frag",
+                                         "reorder.frag",    "neighbourMap.frag"};
+    const char *bodies[P_COUNT] = {sphnb__shader_gridMap_frag,    sphnb__shader_bitonicSort_frag,
+                                   sphnb__shader_cellRanges_frag, sphnb__shader_cellStarts_frag,
+                                   sphnb__shader_reorder_frag,    sphnb__shader_neighbourMap_frag};
     int ok = vert != 0;
     for (int p = 0; ok && p < P_COUNT; p++) {
         gs->program[p] = link(vert, version, bodies[p], names[p], message, message_size);
@@ -140,6 +147,9 @@ static void release_targets(sphnb_gl_state *gs)
     glDeleteFramebuffers(1, &gs->fbo_ranges);
     glDeleteFramebuffers(1, &gs->fbo_particles);
     glDeleteFramebuffers(1, &gs->fbo_nmap);
+    glDeleteTextures(1, &gs->tex_meta_next);
+    glDeleteFramebuffers(1, &gs->fbo_nmap_next);
+    gs->tex_meta_next = gs->fbo_nmap_next = 0;
     memset(gs->tex_ranges, 0, sizeof gs->tex_ranges);
     memset(gs->tex_nmap, 0, sizeof gs->tex_nmap);
     gs->tex_cells = gs->tex_offsets = gs->tex_sort[0] = gs->tex_sort[1] = gs->tex_particles = 0;
@@ -147,10 +157,13 @@ static void release_targets(sphnb_gl_state *gs)
     gs->size = 0;
 }
 
+static void release_table(sphnb_gl_state *gs);
+
 void sphnb__gl_state_destroy(sphnb_gl_state *gs)
 {
     if (!gs) return;
     release_targets(gs);
+    release_table(gs);
     for (int p = 0; p < P_COUNT; p++)
         if (gs->program[p]) glDeleteProgram(gs->program[p]);
     if (gs->vao) glDeleteVertexArrays(1, &gs->vao);
@@ -204,15 +217,44 @@ static int ensure_targets(sphnb_gl_state *gs, const sphnb_gl_job *job)
     for (int i = 0; i < 5; i++) gs->tex_ranges[i] = uint_texture(w, h);
     gs->tex_particles = uint_texture(w, h);
     for (int i = 0; i < 8; i++) gs->tex_nmap[i] = uint_texture(w, h);
+    gs->tex_meta_next = uint_texture(w, h);
+    GLuint next[8];
+    memcpy(next, gs->tex_nmap, 7 * sizeof *next);
+    next[7] = gs->tex_meta_next;
     int ok = framebuffer(&gs->fbo_sort[0], &gs->tex_sort[0], 1) &&
              framebuffer(&gs->fbo_sort[1], &gs->tex_sort[1], 1) &&
              framebuffer(&gs->fbo_ranges, gs->tex_ranges, 5) &&
              framebuffer(&gs->fbo_particles, &gs->tex_particles, 1) &&
-             framebuffer(&gs->fbo_nmap, gs->tex_nmap, 8);
+             framebuffer(&gs->fbo_nmap, gs->tex_nmap, 8) &&
+             framebuffer(&gs->fbo_nmap_next, next, 8);
     gs->size = job->size;
     gs->width_log2 = job->width_log2;
     gs->height = job->height;
     if (!ok) release_targets(gs);
+    return ok;
+}
+
+static void release_table(sphnb_gl_state *gs)
+{
+    glDeleteTextures(1, &gs->tex_table);
+    glDeleteFramebuffers(1, &gs->fbo_table);
+    gs->tex_table = gs->fbo_table = 0;
+    gs->table_size = 0;
+}
+
+static int ensure_table(sphnb_gl_state *gs, const sphnb_gl_job *job)
+{
+    if (!job->dense) return 1;
+    if (gs->tex_table && gs->table_size == job->table_size &&
+        gs->table_width_log2 == job->table_width_log2)
+        return 1;
+    release_table(gs);
+    gs->tex_table = texture(GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT,
+                            (GLsizei)1 << job->table_width_log2, (GLsizei)job->table_height);
+    int ok = framebuffer(&gs->fbo_table, &gs->tex_table, 1);
+    gs->table_size = job->table_size;
+    gs->table_width_log2 = job->table_width_log2;
+    if (!ok) release_table(gs);
     return ok;
 }
 
@@ -225,11 +267,16 @@ static void bind_texture(GLuint program, const char *name, int unit, GLuint tex)
     glUniform1i(glGetUniformLocation(program, name), unit);
 }
 
-static void draw(const sphnb_gl_state *gs, GLuint fbo)
+static void draw_size(GLuint fbo, int width_log2, uint32_t height)
 {
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, fbo);
-    glViewport(0, 0, (GLsizei)1 << gs->width_log2, (GLsizei)gs->height);
+    glViewport(0, 0, (GLsizei)1 << width_log2, (GLsizei)height);
     glDrawArrays(GL_TRIANGLES, 0, 3);
+}
+
+static void draw(const sphnb_gl_state *gs, GLuint fbo)
+{
+    draw_size(fbo, gs->width_log2, gs->height);
 }
 
 static void common_uniforms(GLuint p, const sphnb_gl_job *job)
@@ -263,16 +310,31 @@ static void neighbour_map(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     bind_texture(p, "particles", 1, gs->tex_particles);
     static const char *names[5] = {"ranges0", "ranges1", "ranges2", "ranges3", "ranges4"};
     for (int i = 0; i < 5; i++) bind_texture(p, names[i], 2 + i, gs->tex_ranges[i]);
+    /* samplers that this draw does not read still get a texture of their
+     * type, never one it renders to */
+    bind_texture(p, "cellStarts", 7, job->dense ? gs->tex_table : gs->tex_particles);
+    /* meta ping-pongs: draw c writes tex_nmap[7] (c even) or tex_meta_next
+     * (c odd) and reads the other one */
+    GLuint previous = job->chunk == 0 ? gs->tex_particles
+                      : (job->chunk & 1) ? gs->tex_nmap[7]
+                                         : gs->tex_meta_next;
+    bind_texture(p, "previousMeta", 8, previous);
     common_uniforms(p, job);
+    glUniform1i(glGetUniformLocation(p, "denseTable"), job->dense);
+    glUniform1i(glGetUniformLocation(p, "tableWidthLog2"), job->table_width_log2);
+    glUniform1ui(glGetUniformLocation(p, "tableSize"), job->table_size);
     glUniform1i(glGetUniformLocation(p, "rowCount"), job->row_count);
+    glUniform2uiv(glGetUniformLocation(p, "rowLow"), job->row_count, &job->row_low[0][0]);
+    glUniform2uiv(glGetUniformLocation(p, "rowHigh"), job->row_count, &job->row_high[0][0]);
     glUniform2iv(glGetUniformLocation(p, "rowCell"), job->row_count, &job->row_cell[0][0]);
     glUniform1f(glGetUniformLocation(p, "bandLow"), job->band_low);
     glUniform1f(glGetUniformLocation(p, "bandHigh"), job->band_high);
     glUniform1ui(glGetUniformLocation(p, "firstRank"), job->chunk * SPHNB_GLSL_CHUNK);
-    draw(gs, gs->fbo_nmap);
+    GLuint fbo = (job->chunk & 1) ? gs->fbo_nmap_next : gs->fbo_nmap;
+    draw(gs, fbo);
     job->seconds[SPHNB_GLSL_NEIGHBOUR_MAP] += stamp(t);
-    for (int i = 0; i < 7; i++) read_attachment(gs->fbo_nmap, i, job, job->indices[i]);
-    read_attachment(gs->fbo_nmap, 7, job, job->meta);
+    for (int i = 0; i < 7; i++) read_attachment(fbo, i, job, job->indices[i]);
+    read_attachment(fbo, 7, job, job->meta);
     job->seconds[SPHNB_GLSL_READBACK] += stamp(t);
 }
 
@@ -317,15 +379,26 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     gs->sorted = src;
     job->seconds[SPHNB_GLSL_SORT] += stamp(t);
 
-    /* cell ranges */
-    p = gs->program[P_RANGES];
-    glUseProgram(p);
-    bind_texture(p, "entries", 0, gs->tex_sort[src]);
-    common_uniforms(p, job);
-    glUniform1i(glGetUniformLocation(p, "rowCount"), job->row_count);
-    glUniform2uiv(glGetUniformLocation(p, "rowLow"), job->row_count, &job->row_low[0][0]);
-    glUniform2uiv(glGetUniformLocation(p, "rowHigh"), job->row_count, &job->row_high[0][0]);
-    draw(gs, gs->fbo_ranges);
+    /* cell ranges: a dense table of cell starts, or per-cell row ranges */
+    if (job->dense) {
+        p = gs->program[P_STARTS];
+        glUseProgram(p);
+        bind_texture(p, "entries", 0, gs->tex_sort[src]);
+        common_uniforms(p, job);
+        glUniform1i(glGetUniformLocation(p, "tableWidthLog2"), job->table_width_log2);
+        glUniform1ui(glGetUniformLocation(p, "tableSize"), job->table_size);
+        draw_size(gs->fbo_table, job->table_width_log2, job->table_height);
+    } else {
+        p = gs->program[P_RANGES];
+        glUseProgram(p);
+        bind_texture(p, "entries", 0, gs->tex_sort[src]);
+        common_uniforms(p, job);
+        glUniform1i(glGetUniformLocation(p, "rowCount"), job->row_count);
+        glUniform2uiv(glGetUniformLocation(p, "rowLow"), job->row_count, &job->row_low[0][0]);
+        glUniform2uiv(glGetUniformLocation(p, "rowHigh"), job->row_count,
+                      &job->row_high[0][0]);
+        draw(gs, gs->fbo_ranges);
+    }
     job->seconds[SPHNB_GLSL_CELL_RANGES] += stamp(t);
 
     /* reorder */
@@ -346,7 +419,7 @@ void sphnb__gl_run_job(sphnb_gl_state *gs, sphnb_gl_job *job)
     double t = sphnb__now();
     while (glGetError() != GL_NO_ERROR) {
     }
-    if (job->op == 0 && !ensure_targets(gs, job)) {
+    if (job->op == 0 && (!ensure_targets(gs, job) || !ensure_table(gs, job))) {
         job->failed = 1;
         snprintf(job->message, sizeof job->message,
                  "GLSL: could not create 17 RGBA32UI render targets of %u x %u texels",
