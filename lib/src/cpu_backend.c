@@ -417,13 +417,18 @@ static void choose_precision(cpu_search *s)
     double band = 2.0 * (3.0 * per_axis + 3.0 * rp * rp * 0x1p-23 + s->r2 * 0x1p-40);
     s->soa.r2 = s->r2;
     s->soa.precision = SPHNB_SOA_DOUBLE;
-    if (getenv("SPHNB_CPU_PRECISION") && strcmp(getenv("SPHNB_CPU_PRECISION"), "double") == 0)
-        return;
+    /* SPHNB_CPU_PRECISION=double: test in double throughout (tests compare). */
+    const char *precision = getenv("SPHNB_CPU_PRECISION");
+    if (precision && strcmp(precision, "double") == 0) return;
     if (!(band <= 0.01 * s->r2) || !(s->r2 >= 0x1p-100 && s->r2 <= 0x1p100) || !(M <= 0x1p60))
         return;
     s->soa.precision = SPHNB_SOA_FLOAT;
     s->soa.r2_in = nextafterf((float)(s->r2 - band), 0.0f);
     s->soa.r2_out = nextafterf((float)(s->r2 + band), INFINITY);
+    /* Benchmarks only (BENCHMARKS.md, "time against error"): a plain float
+     * test without the band, to measure what exactness costs. Not exact. */
+    const char *band_env = getenv("SPHNB_CPU_BAND");
+    if (band_env && strcmp(band_env, "off") == 0) s->soa.r2_in = s->soa.r2_out = (float)s->r2;
 }
 
 static sphnb_status find_cells(cpu_search *s)
