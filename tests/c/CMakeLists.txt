@@ -28,6 +28,19 @@ foreach(t IN LISTS _sphnb_c_tests)
     LABELS "c")
 endforeach()
 
+# The CPU backend picks its kernels (AVX2 or scalar) and its precision (float
+# with an exact double re-decision band, or double) at run time; these
+# environment switches of the backend force the other paths, so each one is
+# checked against the brute force whatever this machine would pick.
+foreach(t IN ITEMS test_search test_real_data)
+  add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
+  add_test(NAME c_${t}_double_precision COMMAND ${t})
+  set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"
+    ENVIRONMENT "SPHNB_CPU_KERNEL=scalar")
+  set_tests_properties(c_${t}_double_precision PROPERTIES TIMEOUT 120 LABELS "c"
+    ENVIRONMENT "SPHNB_CPU_PRECISION=double")
+endforeach()
+
 # The real frames: VTU appended data is zlib-compressed; without zlib that
 # frame is skipped with a message.
 find_package(ZLIB QUIET)
@@ -40,6 +53,12 @@ endif()
 # code 77 (every frame skipped: no data) shows as "Skipped" in ctest.
 set_tests_properties(c_test_real_data PROPERTIES
   ENVIRONMENT "SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
+  SKIP_RETURN_CODE 77)
+set_tests_properties(c_test_real_data_scalar_kernels PROPERTIES
+  ENVIRONMENT "SPHNB_CPU_KERNEL=scalar;SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
+  SKIP_RETURN_CODE 77)
+set_tests_properties(c_test_real_data_double_precision PROPERTIES
+  ENVIRONMENT "SPHNB_CPU_PRECISION=double;SPHNB_SHARED_DATA_CONFIGURED=${SPHNB_SHARED_DATA}"
   SKIP_RETURN_CODE 77)
 
 # ---- CLI tests (Python 3 standard library only) ----

@@ -617,34 +617,40 @@ static void test_pairs_near_radius(void **state)
 {
     /* Partners placed at r * (1 +- ~1e-14) from a base point in random
      * directions (every fifth exactly along x), at offsets up to 3e15 where
-     * the spacing of doubles approaches r: every decision sits on the edge,
-     * and the grid must not lose a pair to rounding in its cell computation. */
+     * the spacing of doubles approaches r, in boxes of 30 r to 3000 r (the CPU
+     * backend may test in float with a rounding band while the box is small
+     * against r, in double otherwise): every decision sits on the edge. */
     const double offsets[] = {0, 1e3, 1e6, 1e9, 1e12, -1e14, 3e15};
     const double radii[] = {1e-3, 0.1, 1, 7.3, 1e4};
-    for (int seed = 1; seed <= 3; seed++)
-        for (size_t o = 0; o < sizeof offsets / sizeof offsets[0]; o++)
-            for (size_t ri = 0; ri < sizeof radii / sizeof radii[0]; ri++) {
-                double r = radii[ri], off = offsets[o];
-                if (off != 0 && r / fabs(off) < 1e-15) continue;
-                rng g = {(uint64_t)(seed * 1000 + o * 10 + ri)};
-                point_set ps;
-                ps_init(&ps);
-                int planar = seed == 3;
-                for (int i = 0; i < 250; i++) {
-                    double x = off + 30 * r * rng_uniform(&g), y = off + 30 * r * rng_uniform(&g);
-                    double z = planar ? off : off + 30 * r * rng_uniform(&g);
-                    ps_add(&ps, x, y, z);
-                    double ux = rng_gauss(&g), uy = rng_gauss(&g), uz = planar ? 0 : rng_gauss(&g);
-                    double len = sqrt(ux * ux + uy * uy + uz * uz);
-                    double f = 1 + (rng_uniform(&g) - 0.5) * 1e-14;
-                    if (i % 5 == 0) ux = len, uy = uz = 0, f = 1;
-                    ps_add(&ps, x + r * f * ux / len, y + r * f * uy / len, z + r * f * uz / len);
+    const double boxes[] = {30, 1000, 3000};
+    for (int seed = 1; seed <= 2; seed++)
+        for (size_t bx = 0; bx < sizeof boxes / sizeof boxes[0]; bx++)
+            for (size_t o = 0; o < sizeof offsets / sizeof offsets[0]; o++)
+                for (size_t ri = 0; ri < sizeof radii / sizeof radii[0]; ri++) {
+                    double r = radii[ri], off = offsets[o], box = boxes[bx] * r;
+                    if (off != 0 && r / fabs(off) < 1e-15) continue;
+                    rng g = {(uint64_t)(seed * 10000 + bx * 1000 + o * 10 + ri)};
+                    point_set ps;
+                    ps_init(&ps);
+                    int planar = (seed + (int)bx) % 3 == 0;
+                    for (int i = 0; i < 250; i++) {
+                        double x = off + box * rng_uniform(&g), y = off + box * rng_uniform(&g);
+                        double z = planar ? off : off + box * rng_uniform(&g);
+                        ps_add(&ps, x, y, z);
+                        double ux = rng_gauss(&g), uy = rng_gauss(&g);
+                        double uz = planar ? 0 : rng_gauss(&g);
+                        double len = sqrt(ux * ux + uy * uy + uz * uz);
+                        double f = 1 + (rng_uniform(&g) - 0.5) * 1e-14;
+                        if (i % 5 == 0) ux = len, uy = uz = 0, f = 1;
+                        ps_add(&ps, x + r * f * ux / len, y + r * f * uy / len,
+                               z + r * f * uz / len);
+                    }
+                    char name[96];
+                    snprintf(name, sizeof name, "near-r pairs, seed %d, box %g r, offset %g",
+                             seed, boxes[bx], off);
+                    check_both_types(*state, &ps, r, name);
+                    ps_free(&ps);
                 }
-                char name[96];
-                snprintf(name, sizeof name, "near-r pairs, seed %d, offset %g", seed, off);
-                check_both_types(*state, &ps, r, name);
-                ps_free(&ps);
-            }
 }
 
 static void test_dimensions_reported(void **state)

@@ -94,6 +94,26 @@ static void test_threads_lattice_and_blobs(void **state)
     ps_free(&ps);
 }
 
+static void test_threads_scattered_cluster(void **state)
+{
+    (void)state;
+    /* Every 36th particle sits in one dense blob: about 2000 neighbours per
+     * blob particle, with indices spread over the whole range (long
+     * neighbour segments whose indices differ in high bits). */
+    point_set ps;
+    ps_init(&ps);
+    rng g = {25};
+    for (int i = 0; i < 72000; i++) {
+        if (i % 36 == 0)
+            ps_add(&ps, 0.5 + 0.004 * rng_gauss(&g), 0.5 + 0.004 * rng_gauss(&g),
+                   0.5 + 0.004 * rng_gauss(&g));
+        else
+            ps_add(&ps, rng_uniform(&g), rng_uniform(&g), rng_uniform(&g));
+    }
+    run_thread_counts(&ps, SPHNB_FLOAT64, 0.025, "scattered cluster 72000");
+    ps_free(&ps);
+}
+
 static void test_threads_planar(void **state)
 {
     (void)state;
@@ -122,6 +142,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_threads_uniform),
         cmocka_unit_test(test_threads_lattice_and_blobs),
+        cmocka_unit_test(test_threads_scattered_cluster),
         cmocka_unit_test(test_threads_planar),
         cmocka_unit_test(test_threads_mid_size),
     };
