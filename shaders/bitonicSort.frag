@@ -7,7 +7,6 @@
 // key gives, whatever the network.
 
 uniform usampler2D entries; // RGBA32UI: key high, key low, index, 0
-uniform int widthLog2;
 uniform uint partnerDistance;
 uniform uint blockSize;
 
@@ -23,11 +22,10 @@ bool before(uvec4 a, uvec4 b)
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    uint slot = slotOf(texel);
     uint partner = slot ^ partnerDistance;
-    uint columnMask = (1u << uint(widthLog2)) - 1u;
     uvec4 mine = texelFetch(entries, texel, 0);
-    uvec4 other = texelFetch(entries, ivec2(partner & columnMask, partner >> uint(widthLog2)), 0);
+    uvec4 other = texelFetch(entries, texelOf(partner), 0);
     bool ascending = (slot & blockSize) == 0u;
     bool keepSmaller = (slot < partner) == ascending;
     sorted = (keepSmaller == before(mine, other)) ? mine : other;

@@ -9,7 +9,6 @@
 // outputs taken as one array of 20.
 
 uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
-uniform int widthLog2;
 uniform uint particleCount;
 uniform int rowCount;
 uniform uvec2 rowLow[9];  // 64-bit two's complement offsets (high, low)
@@ -20,11 +19,6 @@ layout(location = 1) out uvec4 ranges1;
 layout(location = 2) out uvec4 ranges2;
 layout(location = 3) out uvec4 ranges3;
 layout(location = 4) out uvec4 ranges4;
-
-ivec2 texelOf(uint slot)
-{
-    return ivec2(slot & ((1u << uint(widthLog2)) - 1u), slot >> uint(widthLog2));
-}
 
 uvec2 keyAt(uint slot) { return texelFetch(entries, texelOf(slot), 0).xy; }
 
@@ -52,7 +46,7 @@ uint lowerBound(uvec2 key, uint first)
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    uint slot = slotOf(texel);
     uint r[20];
     for (int i = 0; i < 20; ++i) r[i] = 0u;
     if (slot < particleCount) {

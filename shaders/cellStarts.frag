@@ -9,7 +9,6 @@
 // Output (R32UI), one texel per key, 2^tableWidthLog2 keys per row.
 
 uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
-uniform int widthLog2;
 uniform uint particleCount;
 uniform int tableWidthLog2;
 uniform uint tableSize;
@@ -27,10 +26,9 @@ void main()
         return;
     }
     uint lo = 0u, hi = particleCount;
-    uint columnMask = (1u << uint(widthLog2)) - 1u;
     while (lo < hi) {
         uint mid = lo + ((hi - lo) >> 1);
-        uvec2 k = texelFetch(entries, ivec2(mid & columnMask, mid >> uint(widthLog2)), 0).xy;
+        uvec2 k = texelFetch(entries, texelOf(mid), 0).xy;
         if (less64(k, uvec2(0u, key)))
             lo = mid + 1u;
         else

@@ -1,7 +1,7 @@
 // Pass 1, grid map: the cell key of every particle, paired with its index.
 //
 // Every slot-indexed texture holds one particle per texel, slot s at
-// (s mod 2^widthLog2, s >> widthLog2). The host computed each particle's
+// texelOf(s) (slotLayout.glsl). The host computed each particle's
 // integer cell coordinates relative to the domain's local origin (its
 // bounding box corner) in double precision; this pass packs them into the
 // 64-bit key, fields at the bit positions fieldShift. Slots from
@@ -11,7 +11,6 @@
 // Output (RGBA32UI): key high word, key low word, particle index, 0.
 
 uniform usampler2D cellCoords; // RGBA32UI: cell coordinate of key field 0, 1, 2
-uniform int widthLog2;
 uniform uint particleCount;
 uniform uvec3 fieldShift;
 
@@ -27,7 +26,7 @@ uvec2 shiftLeft64(uint v, uint s)
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    uint slot = slotOf(texel);
     if (slot >= particleCount) {
         sortEntry = uvec4(0xFFFFFFFFu, 0xFFFFFFFFu, slot, 0u);
         return;

@@ -27,7 +27,6 @@ uniform usampler2D ranges1;
 uniform usampler2D ranges2;
 uniform usampler2D ranges3;
 uniform usampler2D ranges4;
-uniform int widthLog2;
 uniform uint particleCount;
 uniform usampler2D cellStarts; // R32UI, dense mode
 uniform usampler2D previousMeta; // meta of the previous draw, for later draws
@@ -50,11 +49,6 @@ layout(location = 4) out uvec4 indices4;
 layout(location = 5) out uvec4 indices5;
 layout(location = 6) out uvec4 indices6;
 layout(location = 7) out uvec4 meta;
-
-ivec2 texelOf(uint slot)
-{
-    return ivec2(slot & ((1u << uint(widthLog2)) - 1u), slot >> uint(widthLog2));
-}
 
 bool less64(uvec2 a, uvec2 b) { return a.x < b.x || (a.x == b.x && a.y < b.y); }
 
@@ -111,7 +105,7 @@ uvec2 rowRange(uvec2 key, int row, uint slot)
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    uint slot = slotOf(texel);
     uvec4 f0 = uvec4(0u), f1 = uvec4(0u), f2 = uvec4(0u), f3 = uvec4(0u), f4 = uvec4(0u),
           f5 = uvec4(0u), f6 = uvec4(0u);
     uvec4 info = uvec4(0u);

@@ -12,7 +12,6 @@
 
 uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
 uniform sampler2D offsets;  // RGBA32F in the caller's order
-uniform int widthLog2;
 uniform uint particleCount;
 
 layout(location = 0) out uvec4 particle;
@@ -20,13 +19,12 @@ layout(location = 0) out uvec4 particle;
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x);
+    uint slot = slotOf(texel);
     if (slot >= particleCount) {
         particle = uvec4(0u);
         return;
     }
     uint index = texelFetch(entries, texel, 0).z;
-    ivec2 from = ivec2(index & ((1u << uint(widthLog2)) - 1u), index >> uint(widthLog2));
-    vec3 f = texelFetch(offsets, from, 0).xyz;
+    vec3 f = texelFetch(offsets, texelOf(index), 0).xyz;
     particle = uvec4(floatBitsToUint(f), index);
 }

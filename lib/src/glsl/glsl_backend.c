@@ -233,8 +233,9 @@ static void fill_uploads(glsl_search *s)
     const glsl_grid *g = &s->g;
     const sphnb_search_input *in = s->in;
     for (size_t i = 0; i < in->n; i++) {
-        uint32_t *c = s->cells + 4 * i;
-        float *o = s->offsets + 4 * i;
+        size_t t = sphnb__glsl_texel(i, s->job.width_log2);
+        uint32_t *c = s->cells + 4 * t;
+        float *o = s->offsets + 4 * t;
         for (int ch = 0; ch < 3; ch++) {
             int a = g->channel[ch];
             double u = (sphnb__coord(in, i, a) - g->lo[a]) * g->inv_h;
@@ -259,11 +260,12 @@ static void take_chunk(glsl_search *s, uint32_t chunk)
         uint32_t cap = s->total[slot] <= s->k ? s->total[slot] : 0;
         if (cap <= first) continue;
         uint32_t last = cap - first < SPHNB_GLSL_CHUNK ? cap - first : SPHNB_GLSL_CHUNK;
-        uint32_t mask = meta[4 * slot + 2], i = s->order[slot];
+        size_t t = sphnb__glsl_texel(slot, s->job.width_log2);
+        uint32_t mask = meta[4 * t + 2], i = s->order[slot];
         uint32_t *out = s->kept + s->kept_at[slot];
         uint32_t w = s->kept_n[slot];
         for (uint32_t q = 0; q < last; q++) {
-            uint32_t j = s->readback[q >> 2][4 * slot + (q & 3)];
+            uint32_t j = s->readback[q >> 2][4 * t + (q & 3)];
             if ((mask >> q) & 1u) {
                 s->redecided++;
                 if (!exact_neighbour(s->in, i, j, s->r2)) continue;
@@ -313,7 +315,7 @@ static sphnb_status complete_long_rows(glsl_search *s)
     FORWARD_IF_ERROR(gl_job(s, 2, 0));
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->sorted_keys, n, "sorted keys"));
     for (size_t k = 0; k < n; k++) {
-        const uint32_t *e = s->readback[0] + 4 * k;
+        const uint32_t *e = s->readback[0] + 4 * sphnb__glsl_texel(k, s->job.width_log2);
         s->sorted_keys[k] = (uint64_t)e[0] << 32 | e[1];
         RETURN_ERROR_IF(e[2] != s->order[k], ctx, SPHNB_ERR_BACKEND_FAILURE,
                         "GLSL: sorted entries disagree between read-backs (internal error)");
@@ -423,9 +425,9 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     int max_log2 = 0;
     while ((1 << (max_log2 + 1)) <= sphnb__gl_worker_max_texture(s->worker) && max_log2 < 14)
         max_log2++;
-    int size_log2 = 0;
+    int size_log2 = 4; /* at least one 4 x 4 tile */
     while (((size_t)1 << size_log2) < n) size_log2++;
-    int width_log2 = size_log2 < GLSL_WIDTH_LOG2 ? size_log2 : GLSL_WIDTH_LOG2;
+    int width_log2 = size_log2 - 2 < GLSL_WIDTH_LOG2 ? size_log2 - 2 : GLSL_WIDTH_LOG2;
     if (size_log2 - width_log2 > max_log2) width_log2 = max_log2;
     RETURN_ERROR_IF(width_log2 > max_log2 || size_log2 - width_log2 > max_log2, ctx,
                     SPHNB_ERR_BACKEND_FAILURE,
@@ -437,7 +439,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     job->width_log2 = width_log2;
     job->height = job->size >> width_log2;
     size_t width = (size_t)1 << width_log2;
-    job->used_rows = (uint32_t)((n + width - 1) / width);
+    job->used_rows = (uint32_t)(((((n - 1) >> 4) >> (width_log2 - 2)) + 1) * 4);
     s->texels = (size_t)job->used_rows * width;
     for (int f = 0; f < 3; f++) job->field_shift[f] = (uint32_t)s->g.shift[f];
     /* Cell ranges from a dense table of cell starts when the key space is
@@ -501,7 +503,8 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     uint32_t widest = 0;
     const uint32_t *meta = s->readback[7];
     for (size_t slot = 0; slot < n; slot++) {
-        uint32_t i = meta[4 * slot], total = meta[4 * slot + 1];
+        size_t t = sphnb__glsl_texel(slot, width_log2);
+        uint32_t i = meta[4 * t], total = meta[4 * t + 1];
         RETURN_ERROR_IF(i >= n, ctx, SPHNB_ERR_BACKEND_FAILURE,
                         "GLSL: the neighbour map names particle %u of %zu (internal error)", i,
                         n);

@@ -94,6 +94,17 @@ typedef struct sphnb_gl_job {
     double seconds[SPHNB_GLSL_PASS_COUNT_OF];
 } sphnb_gl_job;
 
+/* Row-major texel index of slot `s` in a 2^width_log2 wide slot texture:
+ * 4 x 4 tiles of 16 consecutive slots, tiles row by row (as texelOf() in
+ * shaders/slotLayout.glsl). */
+static inline size_t sphnb__glsl_texel(size_t s, int width_log2)
+{
+    size_t tile = s >> 4, shift = (size_t)width_log2 - 2;
+    size_t column = ((tile & (((size_t)1 << shift) - 1)) << 2) | (s & 3);
+    size_t row = ((tile >> shift) << 2) | ((s >> 2) & 3);
+    return (row << width_log2) | column;
+}
+
 /* Runs job->op on the GL thread (through sphnb__gl_worker_run). */
 void sphnb__gl_run_job(sphnb_gl_state *gs, sphnb_gl_job *job);
 

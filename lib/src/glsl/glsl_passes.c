@@ -3,8 +3,9 @@
  * bind the destination FBO, set the viewport, bind the source textures, set
  * the uniforms, draw one full-screen triangle; ping-pong where a pass reads
  * what the previous one wrote. Every slot-indexed texture is 2^width_log2
- * texels wide and holds slot s at (s mod width, s / width), so N is tiled over
- * rows and limited by the texture size only (2^28 at 16384 x 16384).
+ * texels wide and holds slot s in 4 x 4 tiles of consecutive slots
+ * (shaders/slotLayout.glsl, sphnb__glsl_texel), so N is tiled over rows and
+ * limited by the texture size only (2^28 at 16384 x 16384).
  *
  * Passes (shaders/):
  *   gridMap       cell coordinates -> (key, index) entries, padded to 2^m
@@ -23,6 +24,7 @@
 #include <string.h>
 
 extern const char sphnb__shader_fullscreen_vert[];
+extern const char sphnb__shader_slotLayout_glsl[];
 extern const char sphnb__shader_gridMap_frag[];
 extern const char sphnb__shader_bitonicSort_frag[];
 extern const char sphnb__shader_cellRanges_frag[];
@@ -56,8 +58,14 @@ static GLuint compile(GLenum type, const char *version, const char *body, const 
                       char *message, size_t message_size)
 {
     GLuint s = glCreateShader(type);
-    const char *parts[2] = {version, body};
-    glShaderSource(s, 2, parts, NULL);
+    /* #version, then (fragment passes) the slot layout, then the pass */
+    const char *parts[3] = {version, sphnb__shader_slotLayout_glsl, body};
+    if (type == GL_FRAGMENT_SHADER)
+        glShaderSource(s, 3, parts, NULL);
+    else {
+        parts[1] = body;
+        glShaderSource(s, 2, parts, NULL);
+    }
     glCompileShader(s);
     GLint ok = 0;
     glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
