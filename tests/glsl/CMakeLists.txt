@@ -7,7 +7,8 @@ find_package(OpenGL REQUIRED COMPONENTS EGL)
 
 add_executable(test_glsl test_glsl.c)
 target_link_libraries(test_glsl PRIVATE sphnb cmocka_lib OpenGL::EGL m)
-target_compile_definitions(test_glsl PRIVATE _POSIX_C_SOURCE=200809L)
+target_compile_definitions(test_glsl PRIVATE _POSIX_C_SOURCE=200809L
+  SPHNB_GLSL_TEST_DATA="${SPHNB_SHARED_DATA}")
 add_test(NAME glsl.backend COMMAND test_glsl)
 set_tests_properties(glsl.backend PROPERTIES TIMEOUT 300)
 

@@ -3,7 +3,8 @@
  * the counts, pairs and lists must be identical, bit for bit. Cases: uniform,
  * clustered, lattices with pairs at exactly r, 2D sheets, lines, coincident
  * points, offsets of 1e6 and 1e9, N = 1 and N not a power of two, rows longer
- * than K, a caller with its own GL context current, device selection.
+ * than K, pairs within 1e-12 r of the radius, real SPH frames from
+ * ../shared/data, a caller with its own GL context current, device selection.
  * Without an EGL display every test skips with the reason.
  */
 #include <setjmp.h>
@@ -438,6 +439,129 @@ static void device_selection(void **state)
     free(c.xyz);
 }
 
+/* Pairs placed at r (1 + delta) for deltas from 1e-4 down to 1e-12 and
+ * below, in random directions, at several magnitudes: the float test on the
+ * GPU cannot decide these, the band must catch every one. */
+static void near_radius(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const double deltas[] = {1e-4, -1e-4, 3e-6, -3e-6, 1e-7, -1e-7, 6e-8, -6e-8,
+                             1e-9, -1e-9, 1e-12, -1e-12, 0.0, 2e-16, -2e-16};
+    const double bases[] = {0.0, 1e3, 1e6};
+    const double r = 0.05;
+    size_t per = 15 * 40;
+    cloud c = make_cloud(2 * per);
+    for (int b = 0; b < 3; b++) {
+        rng_state = 1234 + (uint64_t)b;
+        size_t i = 0;
+        for (int k = 0; k < 40; k++)
+            for (int d = 0; d < 15; d++, i += 2) {
+                double u[3], len = 0.0;
+                for (int a = 0; a < 3; a++) {
+                    u[a] = gauss();
+                    len += u[a] * u[a];
+                }
+                len = sqrt(len);
+                for (int a = 0; a < 3; a++) {
+                    double p0 = bases[b] + 20.0 * uniform01();
+                    c.xyz[3 * i + a] = p0;
+                    c.xyz[3 * (i + 1) + a] = p0 + r * (1.0 + deltas[d]) * u[a] / len;
+                }
+            }
+        const sphnb_result *res = compare(&c, r);
+        print_message("near radius, base %g: %llu pairs, %llu re-decided\n", bases[b],
+                      (unsigned long long)res->pair_count,
+                      (unsigned long long)res->glsl_redecided);
+        assert_true(res->glsl_redecided > 0);
+    }
+    free(c.xyz);
+}
+
+/* ---- real SPH frames (../shared/data), legacy VTK binary POINTS ---- */
+
+static const char *data_folder(void)
+{
+    const char *env = getenv("SPHNB_SHARED_DATA");
+    return env && *env ? env : SPHNB_GLSL_TEST_DATA;
+}
+
+/* Appends the POINTS of a legacy binary VTK file (big-endian float) to c. */
+static int read_vtk_points(const char *path, cloud *c)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return 0;
+    char line[256];
+    size_t n = 0;
+    int found = 0;
+    while (fgets(line, sizeof line, f))
+        if (sscanf(line, "POINTS %zu float", &n) == 1) {
+            found = 1;
+            break;
+        }
+    if (!found) {
+        fclose(f);
+        return 0;
+    }
+    unsigned char *raw = malloc(12 * n);
+    assert_non_null(raw);
+    assert_int_equal(fread(raw, 12, n, f), n);
+    fclose(f);
+    c->xyz = realloc(c->xyz, 3 * (c->n + n) * sizeof *c->xyz);
+    assert_non_null(c->xyz);
+    for (size_t k = 0; k < 3 * n; k++) {
+        uint32_t bits = (uint32_t)raw[4 * k] << 24 | (uint32_t)raw[4 * k + 1] << 16 |
+                        (uint32_t)raw[4 * k + 2] << 8 | raw[4 * k + 3];
+        float v;
+        memcpy(&v, &bits, sizeof v);
+        c->xyz[3 * c->n + k] = v;
+    }
+    c->n += n;
+    free(raw);
+    return 1;
+}
+
+static void real_frames(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    static const struct {
+        const char *files[2];
+        double r;
+        uint64_t directed; /* from the data folder's README, 0 = not listed */
+    } frames[] = {
+        {{"splishsplash/dam_break_frame_23_24389_particles.vtk", NULL}, 0.1, 828506},
+        {{"dualsphysics/PartFluid_0060.vtk", NULL}, 0.034641, 46468},
+        {{"dualsphysics/PartFluid_0060.vtk", "dualsphysics/PartBound_0060.vtk"}, 0.034641, 0},
+    };
+    int ran = 0;
+    for (size_t k = 0; k < sizeof frames / sizeof *frames; k++) {
+        cloud c = {0, NULL};
+        int ok = 1;
+        for (int q = 0; q < 2 && frames[k].files[q]; q++) {
+            char path[1024];
+            snprintf(path, sizeof path, "%s/%s", data_folder(), frames[k].files[q]);
+            ok = ok && read_vtk_points(path, &c);
+        }
+        if (!ok) {
+            print_message("frame %s not found under %s\n", frames[k].files[0], data_folder());
+            free(c.xyz);
+            continue;
+        }
+        const sphnb_result *res = compare(&c, frames[k].r);
+        print_message("%s: n %zu, directed pairs %llu, max %u, re-decided %llu\n",
+                      frames[k].files[0], c.n, 2 * (unsigned long long)res->pair_count,
+                      res->max_count, (unsigned long long)res->glsl_redecided);
+        if (frames[k].directed) assert_int_equal(2 * res->pair_count, frames[k].directed);
+        ran++;
+        free(c.xyz);
+    }
+    if (!ran) {
+        print_message("skipped: no SPH frames under %s\n", data_folder());
+        skip();
+    }
+}
+
 /* AUTO picks GLSL only on a hardware GPU; on llvmpipe it runs the CPU. */
 static void auto_choice(void **state)
 {
@@ -469,6 +593,7 @@ int main(void)
         cmocka_unit_test(dam_break_block),   cmocka_unit_test(row_width),
         cmocka_unit_test(repeated_searches), cmocka_unit_test(foreign_context),
         cmocka_unit_test(device_selection),  cmocka_unit_test(auto_choice),
+        cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
