@@ -661,19 +661,27 @@ static void make_cursors(void *arg, int t, int threads)
     }
 }
 
-/* Stages the pair of sorted slots a < j found by thread-window cursors. */
-static inline void stage_hit(const cpu_search *s, uint64_t *lc, uint64_t *pc, size_t base,
-                             size_t a, size_t j)
+/* Cursors of one query while its hits are staged: its own list / pair
+ * cursors live in registers (they are bumped on most hits), the
+ * candidates' in the window. */
+typedef struct stage_cursor {
+    uint64_t *lc, *pc;   /* window cursors, or NULL when not emitted */
+    size_t base;
+    uint64_t own_l, own_p; /* the query's, while it is the query */
+} stage_cursor;
+
+static inline void stage_hit(const cpu_search *s, stage_cursor *c, uint32_t pa, size_t j)
 {
-    uint32_t pa = s->perm[a], pj = s->perm[j];
-    if (lc) {
-        s->stage_lists[lc[a - base]++] = pj;
-        s->stage_lists[lc[j - base]++] = pa;
+    uint32_t pj = s->perm[j];
+    if (c->lc) {
+        s->stage_lists[c->own_l++] = pj;
+        s->stage_lists[c->lc[j - c->base]++] = pa;
     }
-    if (pc) { /* branch-free: which side owns the pair is a coin toss */
-        int a_owns = pa < pj;
-        size_t owner = a_owns ? a : j;
-        s->stage_pairs[pc[owner - base]++] = a_owns ? pj : pa;
+    if (c->pc) {
+        if (pa < pj) /* the pair belongs to its lower original index */
+            s->stage_pairs[c->own_p++] = pj;
+        else
+            s->stage_pairs[c->pc[j - c->base]++] = pa;
     }
 }
 
@@ -697,8 +705,8 @@ static void emit_chunk(void *arg, int t, int threads)
     if (c0 >= c1) return;
     const sphnb_kernels *K = s->kernels;
     const size_t base = s->priv_begin[t];
-    uint64_t *lc = s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL;
-    uint64_t *pc = s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL;
+    stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
+                        s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL, base, 0, 0};
     const uint64_t *stream = s->use_bits ? s->bits + s->bits_offset[t] : NULL;
     uint64_t pos = 0; /* bit position in the stream */
     uint32_t hits[HIT_BLOCK + 8];
@@ -709,6 +717,9 @@ static void emit_chunk(void *arg, int t, int threads)
         for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
             sphnb_query q;
             if (!stream) sphnb__make_query(&s->soa, a, &q);
+            const uint32_t pa = s->perm[a];
+            if (cur.lc) cur.own_l = cur.lc[a - base];
+            if (cur.pc) cur.own_p = cur.pc[a - base];
             for (int r = -1; r < s->g.half_row_count; r++) {
                 size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
                 if (b >= e) continue;
@@ -719,7 +730,7 @@ static void emit_chunk(void *arg, int t, int threads)
                         while (word) {
                             size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
                             word &= word - 1;
-                            stage_hit(s, lc, pc, base, a, j);
+                            stage_hit(s, &cur, pa, j);
                         }
                     }
                     pos += span;
@@ -728,9 +739,11 @@ static void emit_chunk(void *arg, int t, int threads)
                 for (; b < e; b += HIT_BLOCK) {
                     size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
                     size_t found = K->find(&s->soa, &q, b, len, hits);
-                    for (size_t k = 0; k < found; k++) stage_hit(s, lc, pc, base, a, b + hits[k]);
+                    for (size_t k = 0; k < found; k++) stage_hit(s, &cur, pa, b + hits[k]);
                 }
             }
+            if (cur.lc) cur.lc[a - base] = cur.own_l;
+            if (cur.pc) cur.pc[a - base] = cur.own_p;
         }
     }
 }

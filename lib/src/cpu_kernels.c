@@ -139,6 +139,15 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
     return in;
 }
 
+/* Sum of the eight int32 lanes. */
+AVX2 static inline uint32_t lane_sum(__m256i v)
+{
+    __m128i s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+    s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0x4E));
+    s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0xB1));
+    return (uint32_t)_mm_cvtsi128_si32(s);
+}
+
 AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
                                 const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
                                 uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
@@ -146,7 +155,9 @@ AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
     const __m256i sign = _mm256_set1_epi32(INT32_MIN);
     const __m256i query = _mm256_xor_si256(_mm256_set1_epi32((int32_t)q->index), sign);
-    uint32_t found = 0, mine = 0;
+    /* The query's own totals stay in vector registers (lanes of -1 per hit):
+     * scalar popcount sums here spilled to the stack and serialised. */
+    __m256i found = _mm256_setzero_si256(), mine = _mm256_setzero_si256();
     for (int r = 0; r < ranges->count; r++) {
         size_t b = ranges->begin[r], len = ranges->end[r] - b;
         uint32_t *c_at = cnt + (b - base), *l_at = low ? low + (b - base) : NULL;
@@ -158,7 +169,7 @@ AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
                 _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
             __m256i c = _mm256_loadu_si256((const __m256i *)(c_at + k));
             _mm256_storeu_si256((__m256i *)(c_at + k), _mm256_sub_epi32(c, hit));
-            found += (uint32_t)__builtin_popcount(mask);
+            found = _mm256_add_epi32(found, hit);
             if (l_at) {
                 __m256i p = _mm256_xor_si256(
                     _mm256_loadu_si256((const __m256i *)(soa->perm + b + k)), sign);
@@ -166,13 +177,12 @@ AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
                 __m256i l = _mm256_loadu_si256((const __m256i *)(l_at + k));
                 _mm256_storeu_si256((__m256i *)(l_at + k),
                                     _mm256_sub_epi32(l, _mm256_andnot_si256(query_lower, hit)));
-                mine += (uint32_t)__builtin_popcount((unsigned)_mm256_movemask_ps(
-                    _mm256_castsi256_ps(_mm256_and_si256(hit, query_lower))));
+                mine = _mm256_add_epi32(mine, _mm256_and_si256(hit, query_lower));
             }
         }
     }
-    if (low) *low_query += mine;
-    return found;
+    if (low) *low_query += (uint32_t)-lane_sum(mine);
+    return (uint32_t)-lane_sum(found);
 }
 
 AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
