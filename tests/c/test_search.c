@@ -578,6 +578,11 @@ static void test_auto_backend(void **state)
     assert_non_null(res->backend_reason);
     assert_true(res->threads >= 1);
     assert_true(res->cell_size >= 0.1);
+    /* Timings are reported (never asserted beyond being sane numbers). */
+    assert_true(res->seconds >= 0.0 && isfinite(res->seconds));
+    for (int p = 0; p < SPHNB_PHASE_COUNT_OF; p++)
+        assert_true(res->phase_seconds[p] >= 0.0 && isfinite(res->phase_seconds[p]));
+    assert_int_equal(res->n, ps.n);
     sphnb_destroy(ctx);
     ps_free(&ps);
 }
