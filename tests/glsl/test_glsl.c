@@ -350,6 +350,74 @@ static void row_width(void **state)
     free(c.xyz);
 }
 
+/* Capped mode: rows longer than K keep K candidates. Every kept neighbour is
+ * a true one, rows that fit are exact, and the truncation is reported. */
+static void capped_rows(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud c = uniform_cloud(6000, 1.0, 31);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    const double r = 0.1;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    assert_int_equal(cfg.glsl_capped, 0);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL, *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    const sphnb_result *want = NULL, *got = NULL;
+    assert_int_equal(sphnb_search(cpu, &pos, r, SPHNB_COUNTS | SPHNB_LISTS, &want), SPHNB_OK);
+    const int widths[] = {5, 28, 30, 1000};
+    for (int w = 0; w < 4; w++) {
+        cfg.backend = SPHNB_BACKEND_GLSL;
+        cfg.glsl_capped = 1;
+        cfg.glsl_row_width = widths[w];
+        assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+        assert_int_equal(sphnb_search(ctx, &pos, r, SPHNB_COUNTS | SPHNB_LISTS | SPHNB_PAIRS,
+                                      &got),
+                         SPHNB_OK);
+        uint64_t longer = 0, missing = 0, pairs = 0;
+        for (size_t i = 0; i < c.n; i++) {
+            uint32_t exact = want->counts[i], kept = got->counts[i];
+            const uint32_t *e = want->list_indices + want->list_offsets[i];
+            const uint32_t *g = got->list_indices + got->list_offsets[i];
+            assert_int_equal(got->list_offsets[i + 1] - got->list_offsets[i], kept);
+            /* A row is cut when it has more than K candidates (neighbours
+             * plus band), so a particle with up to K neighbours can lose one
+             * too: every kept one is a true neighbour, and the losses are
+             * within what the result reports. */
+            assert_true(kept <= exact && kept <= (uint32_t)widths[w]);
+            for (uint32_t q = 0, p = 0; q < kept; q++) { /* g is a subset of e */
+                while (p < exact && e[p] < g[q]) p++;
+                assert_true(p < exact && e[p] == g[q]);
+            }
+            longer += kept < exact;
+            missing += exact - kept;
+            if (got->glsl_truncated_particles == 0) assert_int_equal(kept, exact);
+            for (uint32_t q = 0; q < kept; q++) pairs += g[q] > i;
+        }
+        assert_int_equal(got->pair_count, pairs);
+        assert_true(got->glsl_truncated_particles >= longer);
+        assert_true(got->glsl_truncated_candidates >= missing);
+        assert_int_equal(got->glsl_cpu_particles, 0);
+        if (widths[w] == 1000) assert_int_equal(got->glsl_truncated_particles, 0);
+        print_message("capped K = %d: %llu particles truncated, %llu candidates cut\n",
+                      widths[w], (unsigned long long)got->glsl_truncated_particles,
+                      (unsigned long long)got->glsl_truncated_candidates);
+        /* counts alone give the same counts and pair count */
+        uint64_t pair_count = got->pair_count;
+        uint32_t *counts = malloc(c.n * sizeof *counts);
+        memcpy(counts, got->counts, c.n * sizeof *counts);
+        assert_int_equal(sphnb_search(ctx, &pos, r, SPHNB_COUNTS, &got), SPHNB_OK);
+        assert_int_equal(got->pair_count, pair_count);
+        assert_memory_equal(got->counts, counts, c.n * sizeof *counts);
+        free(counts);
+        sphnb_destroy(ctx);
+    }
+    sphnb_destroy(cpu);
+    free(c.xyz);
+}
+
 static void repeated_searches(void **state)
 {
     (void)state;
@@ -594,6 +662,7 @@ int main(void)
         cmocka_unit_test(repeated_searches), cmocka_unit_test(foreign_context),
         cmocka_unit_test(device_selection),  cmocka_unit_test(auto_choice),
         cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
+        cmocka_unit_test(capped_rows),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

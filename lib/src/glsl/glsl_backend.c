@@ -180,6 +180,8 @@ typedef struct glsl_search {
     size_t texels;    /* used_rows * width */
     double r2;
     uint32_t k;       /* row width */
+    int capped;       /* keep the first k candidates of longer rows */
+    uint64_t truncated, cut;
     uint32_t *cells;  /* upload */
     float *offsets;   /* upload */
     uint32_t *readback[8];
@@ -197,6 +199,7 @@ typedef struct glsl_search {
     uint64_t *sorted_keys;
     uint32_t *counts;
     uint64_t redecided;
+    uint64_t capped_pairs;
 } glsl_search;
 
 typedef struct job_call {
@@ -252,12 +255,20 @@ static void fill_uploads(glsl_search *s)
 }
 
 /* Entries [from, to) of the rows in the last read-back draw (chunk c). */
+/* Row entries kept for `slot`: its candidates, the first k if capped, none
+ * if its row is completed on the CPU instead. */
+static inline uint32_t row_cap(const glsl_search *s, size_t slot)
+{
+    uint32_t total = s->total[slot];
+    return total <= s->k ? total : (s->capped ? s->k : 0);
+}
+
 static void take_chunk(glsl_search *s, uint32_t chunk)
 {
     const uint32_t *meta = s->readback[7];
     uint32_t first = chunk * SPHNB_GLSL_CHUNK;
     for (size_t slot = 0; slot < s->in->n; slot++) {
-        uint32_t cap = s->total[slot] <= s->k ? s->total[slot] : 0;
+        uint32_t cap = row_cap(s, slot);
         if (cap <= first) continue;
         uint32_t last = cap - first < SPHNB_GLSL_CHUNK ? cap - first : SPHNB_GLSL_CHUNK;
         size_t t = sphnb__glsl_texel(slot, s->job.width_log2);
@@ -334,11 +345,10 @@ static sphnb_status complete_long_rows(glsl_search *s)
 }
 
 /* The neighbours of original particle i (unsorted) and how many. */
-static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m,
-                                     size_t *long_cursor)
+static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m)
 {
     uint32_t slot = s->slot_of[i];
-    if (s->total[slot] <= s->k) {
+    if (s->total[slot] <= s->k || s->capped) {
         *m = s->kept_n[slot];
         return s->kept + s->kept_at[slot];
     }
@@ -351,9 +361,20 @@ static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m
         else
             hi = mid;
     }
-    (void)long_cursor;
     *m = (size_t)(s->long_at[lo + 1] - s->long_at[lo]);
     return s->long_list + s->long_at[lo];
+}
+
+/* Capped mode: pairs (i, j), i < j, with j in i's row. */
+static uint64_t capped_pair_count(const glsl_search *s)
+{
+    uint64_t pairs = 0;
+    for (size_t i = 0; i < s->in->n; i++) {
+        size_t m;
+        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
+        for (size_t q = 0; q < m; q++) pairs += list[q] > i;
+    }
+    return pairs;
 }
 
 static sphnb_status emit(glsl_search *s, sphnb_result *res)
@@ -367,9 +388,13 @@ static sphnb_status emit(glsl_search *s, sphnb_result *res)
         entries += s->counts[i];
         if (s->counts[i] > max_count) max_count = s->counts[i];
     }
-    RETURN_ERROR_IF(entries % 2 != 0, ctx, SPHNB_ERR_BACKEND_FAILURE,
+    RETURN_ERROR_IF(entries % 2 != 0 && !s->capped, ctx, SPHNB_ERR_BACKEND_FAILURE,
                     "GLSL: neighbour relation is not symmetric (internal error)");
     uint64_t pair_total = entries / 2;
+    if (s->capped) { /* rows cut to K need not be symmetric: i's row decides */
+        pair_total = capped_pair_count(s);
+        s->capped_pairs = pair_total;
+    }
     if (what & SPHNB_PAIRS) {
         FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
                                                   "the pair list"));
@@ -386,10 +411,9 @@ static sphnb_status emit(glsl_search *s, sphnb_result *res)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, buf, 2 * ((size_t)max_count + 1), "neighbour buffer"));
     uint32_t *scratch = buf + max_count + 1;
     uint64_t at = 0, pairs = 0;
-    size_t cursor = 0;
     for (size_t i = 0; i < n; i++) {
         size_t m;
-        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m, &cursor);
+        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
         memcpy(buf, list, m * sizeof *buf);
         sphnb__sort_u32(buf, m, scratch);
         if (what & SPHNB_LISTS) {
@@ -516,6 +540,11 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
         if (total <= s->k) {
             at += total;
             if (total > widest) widest = total;
+        } else if (s->capped) {
+            at += s->k;
+            widest = s->k;
+            s->truncated++;
+            s->cut += total - s->k;
         } else {
             s->long_count++;
         }
@@ -525,7 +554,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_rows, s->long_count, "long rows"));
     s->long_count = 0;
     for (size_t slot = 0; slot < n; slot++)
-        if (s->total[slot] > s->k) s->long_rows[s->long_count++] = (uint32_t)slot;
+        if (s->total[slot] > s->k && !s->capped) s->long_rows[s->long_count++] = (uint32_t)slot;
     double tc = sphnb__now();
     take_chunk(s, 0);
     uint32_t draws = (widest + SPHNB_GLSL_CHUNK - 1) / SPHNB_GLSL_CHUNK;
@@ -540,7 +569,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, n, "counts"));
     for (size_t q = 0, slot = 0; slot < n; slot++) {
         uint32_t i = s->order[slot];
-        if (s->total[slot] <= s->k) {
+        if (s->total[slot] <= s->k || s->capped) {
             s->counts[i] = s->kept_n[slot];
         } else {
             s->counts[i] = (uint32_t)(s->long_at[q + 1] - s->long_at[q]);
@@ -553,6 +582,8 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     for (int p = 0; p < SPHNB_GLSL_COMPLETE; p++) res->glsl_pass_seconds[p] = js[p];
     res->glsl_redecided = s->redecided;
     res->glsl_cpu_particles = s->long_count;
+    res->glsl_truncated_particles = s->truncated;
+    res->glsl_truncated_candidates = s->cut;
 
     if (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) {
         FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
@@ -566,7 +597,12 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     res->threads = 1;
     uint32_t *counts = s->counts;
     s->counts = NULL;
-    return sphnb__finish_counts(ctx, res, counts, in->what);
+    FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
+    if (s->capped) {
+        if (!(in->what & (SPHNB_PAIRS | SPHNB_LISTS))) s->capped_pairs = capped_pair_count(s);
+        res->pair_count = s->capped_pairs;
+    }
+    return SPHNB_OK;
 }
 
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
@@ -580,6 +616,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.worker = ctx->backend_state;
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
+    s.capped = ctx->config.glsl_capped != 0;
     if (!setup_grid(in, &s.g) || in->n > ((size_t)1 << 31)) {
         /* Too wide a domain for 63-bit keys of 32-bit coordinates (the CPU
          * backend compresses such axes): the CPU does the whole search. */
