@@ -1,0 +1,38 @@
+# Stress tests (issue 6): numerical stability and bad input on every front
+# end. Reuses the brute force and helpers of tests/c (sphnb_test_common).
+#
+#   stress_metamorphic      translation / permutation / power-of-two scaling /
+#                           thread and repeat determinism, CPU and GLSL
+#   stress_adversarial      one-cell clusters, ties at r on axes and diagonals,
+#                           cell boundaries, denormals, clusters 1e12 apart,
+#                           r = 1e-30 / 1e30, lines, CPU and GLSL
+#   stress_bad_input        bad input through the C API on both backends
+#   stress_large            10M particles, counts only (LABELS large)
+#   stress_fuzz             fuzz_search.c: corpus replay + bounded random
+#                           mutation, every input against the brute force
+#   stress_cli_*            sphnb-search: malformed / truncated files
+#   stress_filter_*, stress_pv_*   VTK filter and ParaView (pvbatch) bad input
+# GLSL cases skip with the reason when no EGL display exists.
+
+add_library(sphnb_stress_common STATIC stress_common.c)
+target_link_libraries(sphnb_stress_common PUBLIC sphnb_test_common)
+target_include_directories(sphnb_stress_common PUBLIC ${PROJECT_SOURCE_DIR}/tests/c)
+target_compile_options(sphnb_stress_common PRIVATE
+  $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+
+function(sphnb_stress_test name)
+  add_executable(${name} ${name}.c)
+  target_link_libraries(${name} PRIVATE sphnb_stress_common)
+  target_compile_options(${name} PRIVATE $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+endfunction()
+
+sphnb_stress_test(test_metamorphic)
+add_test(NAME stress_metamorphic COMMAND test_metamorphic)
+set_tests_properties(stress_metamorphic PROPERTIES TIMEOUT 600 LABELS "stress")
+# The CPU backend's other run-time paths: scalar kernels, double throughout.
+add_test(NAME stress_metamorphic_scalar_kernels COMMAND test_metamorphic)
+add_test(NAME stress_metamorphic_double_precision COMMAND test_metamorphic)
+set_tests_properties(stress_metamorphic_scalar_kernels PROPERTIES TIMEOUT 600 LABELS "stress"
+  ENVIRONMENT "SPHNB_CPU_KERNEL=scalar")
+set_tests_properties(stress_metamorphic_double_precision PROPERTIES TIMEOUT 600 LABELS "stress"
+  ENVIRONMENT "SPHNB_CPU_PRECISION=double")
