@@ -377,7 +377,7 @@ static uint64_t capped_pair_count(const glsl_search *s)
     return pairs;
 }
 
-static sphnb_status emit(glsl_search *s, sphnb_result *res)
+static sphnb_status emit(glsl_search *s)
 {
     sphnb_context *ctx = s->ctx;
     size_t n = s->in->n;
@@ -433,8 +433,22 @@ static sphnb_status emit(glsl_search *s, sphnb_result *res)
     }
     if (what & SPHNB_LISTS) ctx->list_offsets[n] = at;
     sphnb__free(ctx, buf);
-    (void)res;
     return SPHNB_OK;
+}
+
+/* Power-of-two sort size (>= 16, one 4 x 4 tile) and texture width for n
+ * slots; 0 when they do not fit in max_texture x max_texture. */
+static int texture_geometry(size_t n, int max_texture, int *size_log2, int *width_log2)
+{
+    int max_log2 = 0;
+    while ((1 << (max_log2 + 1)) <= max_texture && max_log2 < 14) max_log2++;
+    int sl = 4;
+    while (((size_t)1 << sl) < n) sl++;
+    int wl = sl - 2 < GLSL_WIDTH_LOG2 ? sl - 2 : GLSL_WIDTH_LOG2;
+    if (sl - wl > max_log2) wl = max_log2;
+    *size_log2 = sl;
+    *width_log2 = wl;
+    return wl >= 2 && wl <= max_log2 && sl - wl <= max_log2;
 }
 
 static sphnb_status run(glsl_search *s, sphnb_result *res)
@@ -445,18 +459,8 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     double t0 = sphnb__now();
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_GRID, 0.0));
 
-    /* geometry of the textures */
-    int max_log2 = 0;
-    while ((1 << (max_log2 + 1)) <= sphnb__gl_worker_max_texture(s->worker) && max_log2 < 14)
-        max_log2++;
-    int size_log2 = 4; /* at least one 4 x 4 tile */
-    while (((size_t)1 << size_log2) < n) size_log2++;
-    int width_log2 = size_log2 - 2 < GLSL_WIDTH_LOG2 ? size_log2 - 2 : GLSL_WIDTH_LOG2;
-    if (size_log2 - width_log2 > max_log2) width_log2 = max_log2;
-    RETURN_ERROR_IF(width_log2 > max_log2 || size_log2 - width_log2 > max_log2, ctx,
-                    SPHNB_ERR_BACKEND_FAILURE,
-                    "GLSL: %zu particles do not fit in %d x %d textures; use the CPU backend",
-                    n, 1 << max_log2, 1 << max_log2);
+    int size_log2, width_log2;
+    texture_geometry(n, sphnb__gl_worker_max_texture(s->worker), &size_log2, &width_log2);
     sphnb_gl_job *job = &s->job;
     job->n = (uint32_t)n;
     job->size = (uint32_t)1 << size_log2;
@@ -587,7 +591,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
 
     if (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) {
         FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
-        FORWARD_IF_ERROR(emit(s, res));
+        FORWARD_IF_ERROR(emit(s));
         res->phase_seconds[SPHNB_PHASE_EMIT] = sphnb__now() - t3;
     }
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0));
@@ -617,9 +621,13 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
     s.capped = ctx->config.glsl_capped != 0;
-    if (!setup_grid(in, &s.g) || in->n > ((size_t)1 << 31)) {
-        /* Too wide a domain for 63-bit keys of 32-bit coordinates (the CPU
-         * backend compresses such axes): the CPU does the whole search. */
+    int size_log2, width_log2;
+    if (!setup_grid(in, &s.g) ||
+        !texture_geometry(in->n, sphnb__gl_worker_max_texture(s.worker), &size_log2,
+                          &width_log2)) {
+        /* Too wide a domain for 63-bit keys of 32-bit cell coordinates (the
+         * CPU backend compresses such axes), or more particles than the
+         * largest textures hold: the CPU does the whole search. */
         sphnb_status st = sphnb__cpu_backend.search(ctx, in, res);
         res->glsl_cpu_particles = in->n;
         return st;
