@@ -11,7 +11,8 @@
 //   6. Radius 0 without h: 2 x median nearest-neighbour distance (lattice);
 //   7. a NaN position and a multiblock with an image block: an error with
 //      the library's message, an empty output, no crash;
-//   8. abort from a progress observer: empty output, a later run works.
+//   8. abort from a progress observer: empty output, a later run works;
+//   9. an output stays valid after the filter runs again and is deleted.
 #include "vtkSPHNeighbors.h"
 
 #include "vtkCellArray.h"
@@ -35,6 +36,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
+#include <algorithm>
 #include <random>
 #include <sstream>
 #include <string>
@@ -373,6 +376,60 @@ int TestSPHNeighbors(int, char*[])
     "spacing: source '%s'", FieldString(fl->GetOutput(), "SPHNeighborsRadiusSource").c_str());
   CompareCounts(fl->GetOutput(), BruteForce(lattice, fl->GetUsedRadius()), "radius from spacing");
 
+  // 6b. Every particle sampled: exactly 2 x the median nearest-neighbour
+  // distance (coincident particles ignored) of the jittered cloud.
+  {
+    std::vector<double> nn(static_cast<size_t>(n), std::numeric_limits<double>::infinity());
+    double x[3], y[3];
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      pts->GetPoint(i, x);
+      for (vtkIdType j = 0; j < n; ++j)
+      {
+        pts->GetPoint(j, y);
+        const double dx = x[0] - y[0], dy = x[1] - y[1], dz = x[2] - y[2];
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (j != i && d2 > 0.0 && d2 < nn[static_cast<size_t>(i)])
+        {
+          nn[static_cast<size_t>(i)] = d2;
+        }
+      }
+    }
+    std::nth_element(nn.begin(), nn.begin() + n / 2, nn.end());
+    const double expected = 2.0 * std::sqrt(nn[static_cast<size_t>(n / 2)]);
+    vtkNew<vtkSPHNeighbors> fs;
+    fs->SetInputData(pd);
+    fs->SetSpacingSampleSize(static_cast<int>(n));
+    fs->Update();
+    CHECK(fs->GetUsedRadius() == expected, "all sampled: radius %.17g, exact %.17g",
+      fs->GetUsedRadius(), expected);
+  }
+  // 6c. All particles at one place: no spacing, an error.
+  {
+    vtkNew<vtkPoints> same;
+    for (int i = 0; i < 10; ++i)
+    {
+      same->InsertNextPoint(0.5, 0.5, 0.5);
+    }
+    vtkNew<vtkPolyData> ps;
+    ps->SetPoints(same);
+    vtkNew<vtkSPHNeighbors> fs;
+    vtkNew<ErrorCatcher> errors, executive;
+    fs->AddObserver(vtkCommand::ErrorEvent, errors);
+    fs->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+    fs->SetInputData(ps);
+    fs->Update();
+    CHECK(errors->Count == 1 && errors->Message.find("coincides") != std::string::npos,
+      "coincident: %d errors, '%s'", errors->Count, errors->Message.c_str());
+    // With a radius they are all neighbours of each other.
+    fs->SetRadius(0.1);
+    fs->Update();
+    vtkDataArray* c = Counts(fs->GetOutput());
+    CHECK(c && c->GetTuple1(3) == 9.0 && fs->GetOutput()->GetNumberOfLines() == 45,
+      "coincident with radius: count %g, %lld lines", c ? c->GetTuple1(3) : -1.0,
+      static_cast<long long>(fs->GetOutput()->GetNumberOfLines()));
+  }
+
   // 7. Errors: NaN position (explicit and automatic radius), image block.
   vtkNew<vtkPoints> bad;
   bad->DeepCopy(pts);
@@ -430,6 +487,24 @@ int TestSPHNeighbors(int, char*[])
     fa->Modified();
     fa->Update();
     CompareCounts(fa->GetOutput(), ref, "after abort");
+  }
+
+  // 9. An output outlives the filter's next run and the filter itself: its
+  // line connectivity may be the library's pair block, adopted without copy.
+  {
+    vtkNew<vtkPolyData> kept;
+    {
+      vtkNew<vtkSPHNeighbors> fk;
+      fk->SetInputData(pd);
+      fk->SetRadius(r);
+      fk->Update();
+      kept->ShallowCopy(fk->GetOutput());
+      fk->SetRadius(0.7 * r);
+      fk->Update();
+      CompareLines(fk->GetOutput(), BruteForce(pts, 0.7 * r), "rerun at 0.7 r");
+      CompareLines(kept, ref, "kept output after a rerun");
+    }
+    CompareLines(kept, ref, "kept output after the filter is deleted");
   }
 
   // PrintSelf prints every member without crashing.

@@ -53,6 +53,7 @@
 #include <string> // for std::string
 
 class vtkPoints;
+struct sphnb_positions;
 
 class SPHNEIGHBORSFILTERS_EXPORT vtkSPHNeighbors : public vtkPolyDataAlgorithm
 {
@@ -189,7 +190,7 @@ private:
   struct Internals;
   Internals* Internal;
 
-  bool ChooseRadius(vtkPoints* points, vtkDataSetAttributes* pointData, double& radius,
+  bool ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData, double& radius,
     std::string& source);
 };
 
