@@ -469,10 +469,25 @@ double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
             cells.emplace(m, cells.size());
           }
     }
+    // A bitmap of the cells' hashes rejects most points without a map look-up.
+    const CellKeyHash hash;
+    std::vector<uint64_t> bits(size_t(1) << 14); // 2^20 bits
+    const size_t mask = (bits.size() * 64) - 1;
+    for (const auto& cell : cells)
+    {
+      const size_t hb = hash(cell.first) & mask;
+      bits[hb >> 6] |= uint64_t(1) << (hb & 63);
+    }
     std::vector<std::vector<vtkIdType>> members(cells.size());
     for (vtkIdType i = 0; i < n; ++i)
     {
-      auto it = cells.find(cellOf(x + 3 * i));
+      const CellKey key = cellOf(x + 3 * i);
+      const size_t hb = hash(key) & mask;
+      if (!(bits[hb >> 6] >> (hb & 63) & 1u))
+      {
+        continue;
+      }
+      auto it = cells.find(key);
       if (it != cells.end())
       {
         members[it->second].push_back(i);
