@@ -6,13 +6,24 @@
  * For each file of little-endian float32 x y z triples (data/generate.py),
  * runs one warm-up search (shader JIT) and REPEATS timed searches asking for
  * counts and pairs, checks the result against the CPU backend, and prints a
- * Markdown row with the median total and per-pass times in milliseconds.
+ * Markdown row with the median total and per-pass times in milliseconds, and
+ * the median process CPU time of a search (all threads, llvmpipe's too).
  */
 #include "sphnb/sphnb.h"
 
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+
+/* CPU time of the whole process (llvmpipe's threads included), seconds: a
+ * figure that a loaded machine inflates far less than wall time. */
+static double process_cpu_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static int by_value(const void *a, const void *b)
 {
@@ -45,9 +56,9 @@ int main(int argc, char **argv)
     }
     cfg.backend = SPHNB_BACKEND_CPU;
     sphnb_create(&cfg, &cpu);
-    printf("| N | total ms | fps | upload | grid map | sort | cell ranges | reorder | "
+    printf("| N | total ms | fps | CPU ms | upload | grid map | sort | cell ranges | reorder | "
            "neighbour map | readback | CPU completion | emit | re-decided | CPU rows |\n");
-    printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (int f = 3; f < argc; f++) {
         FILE *in = fopen(argv[f], "rb");
         if (!in) {
@@ -64,14 +75,16 @@ int main(int argc, char **argv)
         sphnb_positions pos = {xyz, n, SPHNB_FLOAT32, 0};
         const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS;
         const sphnb_result *res;
-        double total[99], pass[SPHNB_GLSL_PASS_COUNT_OF][99], emit[99];
+        double total[99], pass[SPHNB_GLSL_PASS_COUNT_OF][99], emit[99], cpu_time[99];
         uint64_t redecided = 0, cpu_rows = 0;
         for (int k = -1; k < repeats; k++) {
+            double c0 = process_cpu_seconds();
             if (sphnb_search(glsl, &pos, r, what, &res) != SPHNB_OK) {
                 fprintf(stderr, "GLSL: %s\n", sphnb_last_error(glsl));
                 return 1;
             }
             if (k < 0) continue; /* warm-up: shader JIT, texture allocation */
+            cpu_time[k] = process_cpu_seconds() - c0;
             total[k] = res->seconds;
             emit[k] = res->phase_seconds[SPHNB_PHASE_EMIT];
             for (int p = 0; p < SPHNB_GLSL_PASS_COUNT_OF; p++)
@@ -90,7 +103,8 @@ int main(int argc, char **argv)
         }
         free(copy);
         double t = median(total, repeats);
-        printf("| %zu | %.1f | %.1f |", n, 1e3 * t, 1.0 / t);
+        printf("| %zu | %.1f | %.1f | %.1f |", n, 1e3 * t, 1.0 / t,
+               1e3 * median(cpu_time, repeats));
         for (int p = 0; p < SPHNB_GLSL_PASS_COUNT_OF; p++)
             printf(" %.1f |", 1e3 * median(pass[p], repeats));
         printf(" %.1f | %llu | %llu |\n", 1e3 * median(emit, repeats),

@@ -18,7 +18,7 @@ list(APPEND sphnb_sources
   src/glsl/glsl_passes.c)
 
 set(SPHNB_GLSL_DIR ${CMAKE_CURRENT_LIST_DIR})
-set(SPHNB_SHADER_NAMES fullscreen.vert slotLayout.glsl gridMap.frag bitonicSort.frag cellRanges.frag
+set(SPHNB_SHADER_NAMES fullscreen.vert slotLayout.glsl gridMap.frag bitonicSort.frag bitonicTile.frag cellRanges.frag
   cellStarts.frag reorder.frag neighbourMap.frag)
 
 function(sphnb_add_glsl target)

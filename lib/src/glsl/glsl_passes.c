@@ -27,12 +27,13 @@ extern const char sphnb__shader_fullscreen_vert[];
 extern const char sphnb__shader_slotLayout_glsl[];
 extern const char sphnb__shader_gridMap_frag[];
 extern const char sphnb__shader_bitonicSort_frag[];
+extern const char sphnb__shader_bitonicTile_frag[];
 extern const char sphnb__shader_cellRanges_frag[];
 extern const char sphnb__shader_cellStarts_frag[];
 extern const char sphnb__shader_reorder_frag[];
 extern const char sphnb__shader_neighbourMap_frag[];
 
-enum { P_GRID, P_SORT, P_RANGES, P_STARTS, P_REORDER, P_NMAP, P_COUNT };
+enum { P_GRID, P_SORT, P_TILE, P_RANGES, P_STARTS, P_REORDER, P_NMAP, P_COUNT };
 
 struct sphnb_gl_state {
     GLuint program[P_COUNT];
@@ -50,6 +51,7 @@ struct sphnb_gl_state {
     int sorted; /* which tex_sort holds the sorted entries */
     /* sort uniform locations */
     GLint sort_entries, sort_width, sort_distance, sort_block;
+    GLint tile_entries, tile_width, tile_block;
 };
 
 /* ---- programs ---- */
@@ -111,11 +113,13 @@ sphnb_gl_state *sphnb__gl_state_create(const char *version, char *message, size_
     GLuint vert = compile(GL_VERTEX_SHADER, version, sphnb__shader_fullscreen_vert,
                           "fullscreen.vert", message, message_size);
     static const char *names[P_COUNT] = {"gridMap.frag",    "bitonicSort.frag",
-                                         "cellRanges.frag", "cellStarts.frag",
-                                         "reorder.frag",    "neighbourMap.frag"};
+                                         "bitonicTile.frag", "cellRanges.frag",
+                                         "cellStarts.frag", "reorder.frag",
+                                         "neighbourMap.frag"};
     const char *bodies[P_COUNT] = {sphnb__shader_gridMap_frag,    sphnb__shader_bitonicSort_frag,
-                                   sphnb__shader_cellRanges_frag, sphnb__shader_cellStarts_frag,
-                                   sphnb__shader_reorder_frag,    sphnb__shader_neighbourMap_frag};
+                                   sphnb__shader_bitonicTile_frag, sphnb__shader_cellRanges_frag,
+                                   sphnb__shader_cellStarts_frag, sphnb__shader_reorder_frag,
+                                   sphnb__shader_neighbourMap_frag};
     int ok = vert != 0;
     for (int p = 0; ok && p < P_COUNT; p++) {
         gs->program[p] = link(vert, version, bodies[p], names[p], message, message_size);
@@ -135,6 +139,10 @@ sphnb_gl_state *sphnb__gl_state_create(const char *version, char *message, size_
     gs->sort_width = glGetUniformLocation(sp, "widthLog2");
     gs->sort_distance = glGetUniformLocation(sp, "partnerDistance");
     gs->sort_block = glGetUniformLocation(sp, "blockSize");
+    GLuint tp = gs->program[P_TILE];
+    gs->tile_entries = glGetUniformLocation(tp, "entries");
+    gs->tile_width = glGetUniformLocation(tp, "widthLog2");
+    gs->tile_block = glGetUniformLocation(tp, "blockSize");
     GLenum err = glGetError();
     if (err != GL_NO_ERROR) {
         snprintf(message, message_size, "GLSL: GL error 0x%x while setting up", (unsigned)err);
@@ -369,16 +377,28 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     draw(gs, gs->fbo_sort[0]);
     job->seconds[SPHNB_GLSL_GRID_MAP] += stamp(t);
 
-    /* bitonic sort */
-    p = gs->program[P_SORT];
-    glUseProgram(p);
+    /* bitonic sort: one pass per compare-exchange step, except that the
+     * steps 8, 4, 2, 1 of blocks >= 16 run as one pass inside each tile */
+    GLuint sp = gs->program[P_SORT], tp = gs->program[P_TILE];
+    glUseProgram(tp);
+    glUniform1i(gs->tile_width, job->width_log2);
+    glUniform1i(gs->tile_entries, 0);
+    glUseProgram(sp);
     glUniform1i(gs->sort_width, job->width_log2);
-    glActiveTexture(GL_TEXTURE0);
     glUniform1i(gs->sort_entries, 0);
+    glActiveTexture(GL_TEXTURE0);
     int src = 0;
     for (uint32_t block = 2; block <= job->size && block != 0; block <<= 1)
         for (uint32_t d = block >> 1; d > 0; d >>= 1) {
             glBindTexture(GL_TEXTURE_2D, gs->tex_sort[src]);
+            if (block >= 16 && d == 8) {
+                glUseProgram(tp);
+                glUniform1ui(gs->tile_block, block);
+                draw(gs, gs->fbo_sort[1 - src]);
+                glUseProgram(sp);
+                src = 1 - src;
+                break;
+            }
             glUniform1ui(gs->sort_distance, d);
             glUniform1ui(gs->sort_block, block);
             draw(gs, gs->fbo_sort[1 - src]);
