@@ -27,7 +27,8 @@ set_target_properties(SPHNeighborsTestDriver PROPERTIES
 target_compile_options(SPHNeighborsTestDriver PRIVATE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
 target_link_libraries(SPHNeighborsTestDriver PRIVATE
-  SPHNB::SPHNeighborsFilters VTK::CommonCore VTK::CommonDataModel VTK::CommonExecutionModel)
+  SPHNB::SPHNeighborsFilters VTK::CommonCore VTK::CommonDataModel VTK::CommonExecutionModel
+  sphnb)
 add_test(NAME plugin_filter COMMAND SPHNeighborsTestDriver TestSPHNeighbors)
 set_tests_properties(plugin_filter PROPERTIES TIMEOUT 120 LABELS plugin)
 

@@ -12,7 +12,8 @@
 //   7. a NaN position and a multiblock with an image block: an error with
 //      the library's message, an empty output, no crash;
 //   8. abort from a progress observer: empty output, a later run works;
-//   9. an output stays valid after the filter runs again and is deleted.
+//   9. an output stays valid after the filter runs again and is deleted;
+//  10. the GLSL backend, when compiled in and usable, gives the same answer.
 #include "vtkSPHNeighbors.h"
 
 #include "vtkCellArray.h"
@@ -32,6 +33,8 @@
 #include "vtkSmartPointer.h"
 #include "vtkStringArray.h"
 #include "vtkUnstructuredGrid.h"
+
+#include "sphnb/sphnb.h"
 
 #include <cmath>
 #include <cstdio>
@@ -505,6 +508,38 @@ int TestSPHNeighbors(int, char*[])
       CompareLines(kept, ref, "kept output after a rerun");
     }
     CompareLines(kept, ref, "kept output after the filter is deleted");
+  }
+
+  // 10. The GLSL backend, when compiled in: the same exact answer, or a
+  // clear "unavailable" error where no EGL display exists.
+  if (sphnb_backend_compiled(SPHNB_BACKEND_GLSL))
+  {
+    vtkNew<vtkSPHNeighbors> fg;
+    vtkNew<ErrorCatcher> errors, executive;
+    fg->AddObserver(vtkCommand::ErrorEvent, errors);
+    fg->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+    fg->SetInputData(pd);
+    fg->SetRadius(r);
+    fg->SetBackendToGLSL();
+    fg->Update();
+    if (errors->Count && errors->Message.find("SPHNB_ERR_BACKEND_UNAVAILABLE") != std::string::npos)
+    {
+      std::printf("GLSL backend not usable here (checked the message): %s\n",
+        errors->Message.c_str());
+    }
+    else
+    {
+      CHECK(errors->Count == 0, "GLSL: %s", errors->Message.c_str());
+      CHECK(std::string(fg->GetUsedBackend()) == "glsl", "GLSL: backend '%s'", fg->GetUsedBackend());
+      CompareCounts(fg->GetOutput(), ref, "GLSL");
+      CompareLines(fg->GetOutput(), ref, "GLSL");
+      std::printf("GLSL backend: %lld pairs, search %.4f s\n",
+        static_cast<long long>(fg->GetPairCount()), fg->GetSearchSeconds());
+    }
+  }
+  else
+  {
+    std::printf("GLSL backend not compiled into sphnb: GLSL case skipped\n");
   }
 
   // PrintSelf prints every member without crashing.

@@ -50,9 +50,14 @@ for k, (side, spacing, h) in enumerate([(10, 0.010, 0.011), (11, 0.013, 0.012), 
 
 reader = XMLPolyDataReader(FileName=[s[0] for s in steps])
 times = list(reader.TimestepValues)
+reader.UpdatePipeline(times[0])  # data information for the array domains
 t.check(len(times) == 3, "series has time steps %r" % times)
 fixed = SPHNeighbors(Input=reader, Radius=0.02)
 auto = SPHNeighbors(Input=reader, Radius=0.0)  # radius = 2 x max h of each step
+t.check(auto.SmoothingLengthArray == "None", "SmoothingLengthArray default %r" % auto.SmoothingLengthArray)
+available = list(auto.GetProperty("SmoothingLengthArray").Available)
+t.check("h" in available and "None" in available, "SmoothingLengthArray choices %r" % available)
+named = SPHNeighbors(Input=reader, Radius=0.0, SmoothingLengthArray="h", SupportFactor=1.5)
 for k in [0, 1, 2, 1, 0]:
     path, p, h = steps[k]
     out = t.fetch(fixed, times[k])
@@ -62,6 +67,9 @@ for k in [0, 1, 2, 1, 0]:
     if counts is not None:
         t.check(np.array_equal(counts, ref), "step %d: counts differ from brute force" % k)
         t.check(int(t.array(out, "step")[0]) == k, "step %d: stale point data" % k)
+    out = t.fetch(named, times[k])
+    t.check(t.field(out, "SPHNeighborsRadius") == 1.5 * h, "step %d: named h radius %r"
+            % (k, t.field(out, "SPHNeighborsRadius")))
     out = t.fetch(auto, times[k])
     r = t.field(out, "SPHNeighborsRadius")
     t.check(r == 2 * h, "step %d: auto radius %r, expected %r" % (k, r, 2 * h))

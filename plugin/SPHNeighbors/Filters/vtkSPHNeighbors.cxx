@@ -38,6 +38,7 @@
 #include "vtkPoints.h"
 #include "vtkPolyData.h"
 #include "vtkSmartPointer.h"
+#include "vtkStreamingDemandDrivenPipeline.h"
 #include "vtkStringArray.h"
 #include "vtkTypeInt32Array.h"
 #include "vtkTypeInt64Array.h"
@@ -795,6 +796,16 @@ int vtkSPHNeighbors::RequestData(
   }
   output->Initialize();
   this->UpdateProgress(0.0);
+  vtkInformation* outInfo = outputVector->GetInformationObject(0);
+  if (outInfo && outInfo->Has(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) &&
+    outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) > 1)
+  {
+    vtkWarningMacro(<< "running on piece "
+                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_PIECE_NUMBER())
+                    << " of "
+                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
+                    << ": each piece is searched on its own, pairs across pieces are missed");
+  }
 
   // 1. Gather the points.
   vtkSmartPointer<vtkPoints> points;
