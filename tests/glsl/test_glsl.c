@@ -432,6 +432,22 @@ static void repeated_searches(void **state)
     cloud c = uniform_cloud(100, 1.0, 1);
     compare(&c, 0.3);
     free(c.xyz);
+    /* the host's completion and emission are threaded: any count, same result */
+    c = uniform_cloud(40000, 1.0, 2);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    for (int threads = 1; threads <= 3; threads += 2) {
+        sphnb_config cfg;
+        sphnb_config_init(&cfg);
+        cfg.backend = SPHNB_BACKEND_GLSL;
+        cfg.threads = threads;
+        sphnb_context *ctx = NULL;
+        assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+        const sphnb_result *res =
+            compare_with(ctx, &pos, 0.02, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+        assert_int_equal(res->threads, threads);
+        sphnb_destroy(ctx);
+    }
+    free(c.xyz);
 }
 
 /* The caller's thread has its own EGL/GL context current: the search runs on

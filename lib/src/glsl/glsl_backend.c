@@ -200,6 +200,10 @@ typedef struct glsl_search {
     uint32_t *counts;
     uint64_t redecided;
     uint64_t capped_pairs;
+    int threads;
+    uint64_t *pair_at;      /* [n + 1] first pair of each particle */
+    uint32_t *emit_buffers; /* 2 * emit_buffer_size per thread */
+    size_t emit_buffer_size;
 } glsl_search;
 
 typedef struct job_call {
@@ -263,28 +267,52 @@ static inline uint32_t row_cap(const glsl_search *s, size_t slot)
     return total <= s->k ? total : (s->capped ? s->k : 0);
 }
 
-static void take_chunk(glsl_search *s, uint32_t chunk)
+typedef struct chunk_job {
+    glsl_search *s;
+    uint32_t chunk;
+    uint64_t redecided[1024];
+} chunk_job;
+
+/* Entries of the rows in the last read-back draw, slots split by thread:
+ * band entries are re-decided in double, the others kept as they are. */
+static void take_chunk_part(void *arg, int t, int threads)
 {
+    chunk_job *job = arg;
+    glsl_search *s = job->s;
     const uint32_t *meta = s->readback[7];
-    uint32_t first = chunk * SPHNB_GLSL_CHUNK;
-    for (size_t slot = 0; slot < s->in->n; slot++) {
+    uint32_t first = job->chunk * SPHNB_GLSL_CHUNK;
+    uint64_t redecided = 0;
+    size_t b, e;
+    sphnb__split(s->in->n, threads, t, &b, &e);
+    for (size_t slot = b; slot < e; slot++) {
         uint32_t cap = row_cap(s, slot);
         if (cap <= first) continue;
         uint32_t last = cap - first < SPHNB_GLSL_CHUNK ? cap - first : SPHNB_GLSL_CHUNK;
-        size_t t = sphnb__glsl_texel(slot, s->job.width_log2);
-        uint32_t mask = meta[4 * t + 2], i = s->order[slot];
+        size_t tx = sphnb__glsl_texel(slot, s->job.width_log2);
+        uint32_t mask = meta[4 * tx + 2], i = s->order[slot];
         uint32_t *out = s->kept + s->kept_at[slot];
         uint32_t w = s->kept_n[slot];
         for (uint32_t q = 0; q < last; q++) {
-            uint32_t j = s->readback[q >> 2][4 * t + (q & 3)];
+            uint32_t j = s->readback[q >> 2][4 * tx + (q & 3)];
             if ((mask >> q) & 1u) {
-                s->redecided++;
+                redecided++;
                 if (!exact_neighbour(s->in, i, j, s->r2)) continue;
             }
             out[w++] = j;
         }
         s->kept_n[slot] = w;
     }
+    job->redecided[t] = redecided;
+}
+
+static void take_chunk(glsl_search *s, uint32_t chunk)
+{
+    chunk_job job;
+    job.s = s;
+    job.chunk = chunk;
+    int threads = s->threads;
+    sphnb__parallel(&threads, take_chunk_part, &job);
+    for (int t = 0; t < threads; t++) s->redecided += job.redecided[t];
 }
 
 static size_t lower_bound64(const uint64_t *keys, size_t n, uint64_t key)
@@ -365,16 +393,49 @@ static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m
     return s->long_list + s->long_at[lo];
 }
 
-/* Capped mode: pairs (i, j), i < j, with j in i's row. */
-static uint64_t capped_pair_count(const glsl_search *s)
+/* Emit, particles split by thread: each writes its own list segment and
+ * pair segment (offsets from the counts), so the output is the same for
+ * every thread count. */
+static void low_counts_part(void *arg, int t, int threads)
 {
-    uint64_t pairs = 0;
-    for (size_t i = 0; i < s->in->n; i++) {
+    glsl_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->in->n, threads, t, &b, &e);
+    for (size_t i = b; i < e; i++) {
         size_t m;
         const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
-        for (size_t q = 0; q < m; q++) pairs += list[q] > i;
+        uint64_t low = 0;
+        for (size_t q = 0; q < m; q++) low += list[q] > i;
+        s->pair_at[i] = low;
     }
-    return pairs;
+}
+
+static void emit_part(void *arg, int t, int threads)
+{
+    glsl_search *s = arg;
+    sphnb_context *ctx = s->ctx;
+    unsigned what = s->in->what;
+    uint32_t *buf = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
+    uint32_t *scratch = buf + s->emit_buffer_size;
+    size_t b, e;
+    sphnb__split(s->in->n, threads, t, &b, &e);
+    for (size_t i = b; i < e; i++) {
+        size_t m;
+        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
+        memcpy(buf, list, m * sizeof *buf);
+        sphnb__sort_u32(buf, m, scratch);
+        if (what & SPHNB_LISTS)
+            memcpy(ctx->list_indices + ctx->list_offsets[i], buf, m * sizeof *buf);
+        if (what & SPHNB_PAIRS) {
+            size_t q = 0;
+            while (q < m && buf[q] < i) q++;
+            uint32_t *out = ctx->pairs + 2 * s->pair_at[i];
+            for (; q < m; q++) {
+                *out++ = (uint32_t)i;
+                *out++ = buf[q];
+            }
+        }
+    }
 }
 
 static sphnb_status emit(glsl_search *s)
@@ -390,11 +451,19 @@ static sphnb_status emit(glsl_search *s)
     }
     RETURN_ERROR_IF(entries % 2 != 0 && !s->capped, ctx, SPHNB_ERR_BACKEND_FAILURE,
                     "GLSL: neighbour relation is not symmetric (internal error)");
-    uint64_t pair_total = entries / 2;
-    if (s->capped) { /* rows cut to K need not be symmetric: i's row decides */
-        pair_total = capped_pair_count(s);
-        s->capped_pairs = pair_total;
+    /* pair segment of each particle: its neighbours above it */
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_at, n + 1, "pair offsets"));
+    int threads = s->threads;
+    sphnb__parallel(&threads, low_counts_part, s);
+    uint64_t pair_total = 0;
+    for (size_t i = 0; i <= n; i++) {
+        uint64_t low = i < n ? s->pair_at[i] : 0;
+        s->pair_at[i] = pair_total;
+        pair_total += low;
     }
+    RETURN_ERROR_IF(!s->capped && pair_total != entries / 2, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                    "GLSL: neighbour relation is not symmetric (internal error)");
+    s->capped_pairs = pair_total;
     if (what & SPHNB_PAIRS) {
         FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
                                                   "the pair list"));
@@ -405,34 +474,20 @@ static sphnb_status emit(glsl_search *s)
                                                   "the neighbour lists"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+        uint64_t at = 0;
+        for (size_t i = 0; i < n; i++) {
+            ctx->list_offsets[i] = at;
+            at += s->counts[i];
+        }
+        ctx->list_offsets[n] = at;
     }
     if (!(what & (SPHNB_PAIRS | SPHNB_LISTS))) return SPHNB_OK;
-    uint32_t *buf = NULL;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, buf, 2 * ((size_t)max_count + 1), "neighbour buffer"));
-    uint32_t *scratch = buf + max_count + 1;
-    uint64_t at = 0, pairs = 0;
-    for (size_t i = 0; i < n; i++) {
-        size_t m;
-        const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
-        memcpy(buf, list, m * sizeof *buf);
-        sphnb__sort_u32(buf, m, scratch);
-        if (what & SPHNB_LISTS) {
-            ctx->list_offsets[i] = at;
-            memcpy(ctx->list_indices + at, buf, m * sizeof *buf);
-            at += m;
-        }
-        if (what & SPHNB_PAIRS) {
-            size_t q = 0;
-            while (q < m && buf[q] < i) q++;
-            for (; q < m && pairs < pair_total; q++) {
-                ctx->pairs[2 * pairs] = (uint32_t)i;
-                ctx->pairs[2 * pairs + 1] = buf[q];
-                pairs++;
-            }
-        }
-    }
-    if (what & SPHNB_LISTS) ctx->list_offsets[n] = at;
-    sphnb__free(ctx, buf);
+    s->emit_buffer_size = (size_t)max_count + 1;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
+                                 (size_t)s->threads * 2 * s->emit_buffer_size,
+                                 "neighbour buffers"));
+    threads = s->threads;
+    sphnb__parallel(&threads, emit_part, s);
     return SPHNB_OK;
 }
 
@@ -598,12 +653,18 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     res->n = n;
     res->dimensions = s->g.dims;
     res->cell_size = s->g.h;
-    res->threads = 1;
+    res->threads = s->threads;
     uint32_t *counts = s->counts;
     s->counts = NULL;
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
     if (s->capped) {
-        if (!(in->what & (SPHNB_PAIRS | SPHNB_LISTS))) s->capped_pairs = capped_pair_count(s);
+        if (!(in->what & (SPHNB_PAIRS | SPHNB_LISTS))) {
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_at, n + 1, "pair offsets"));
+            int threads = s->threads;
+            sphnb__parallel(&threads, low_counts_part, s);
+            s->capped_pairs = 0;
+            for (size_t i = 0; i < n; i++) s->capped_pairs += s->pair_at[i];
+        }
         res->pair_count = s->capped_pairs;
     }
     return SPHNB_OK;
@@ -621,6 +682,8 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
     s.capped = ctx->config.glsl_capped != 0;
+    s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
+    if (in->n < 16384) s.threads = 1; /* thread start-up would dominate */
     int size_log2, width_log2;
     if (!setup_grid(in, &s.g) ||
         !texture_geometry(in->n, sphnb__gl_worker_max_texture(s.worker), &size_log2,
@@ -647,6 +710,8 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     sphnb__free(ctx, s.long_list);
     sphnb__free(ctx, s.sorted_keys);
     sphnb__free(ctx, s.counts);
+    sphnb__free(ctx, s.pair_at);
+    sphnb__free(ctx, s.emit_buffers);
     return st;
 }
 
