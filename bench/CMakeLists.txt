@@ -1,4 +1,43 @@
 # Benchmark programs (not tests; run by the scripts in this folder).
+#
+#   plain_grid          single-threaded float grid baseline (bench_cpu.py)
+#   sphnb_bench         one timed search through the C API, every setting
+#   compare_result      error of a result against the exact reference
+#   vtk_locator_bench   VTK's vtkStaticPointLocator peer (only with ParaView)
+#
+# run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
+# test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
 add_executable(plain_grid plain_grid.c)
 target_compile_definitions(plain_grid PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(plain_grid PRIVATE m)
+
+add_executable(sphnb_bench sphnb_bench.c)
+target_compile_definitions(sphnb_bench PRIVATE _POSIX_C_SOURCE=200809L)
+target_link_libraries(sphnb_bench PRIVATE sphnb)
+
+add_executable(compare_result compare_result.c)
+
+# The VTK peer, against the VTK 9.2 that ParaView 5.11 bundles (found the
+# way plugin/ finds it: named components only).
+find_package(ParaView 5.11 QUIET
+  COMPONENTS RemotingCore RemotingServerManager VTKExtensionsCore)
+if(ParaView_FOUND)
+  enable_language(CXX)
+  add_executable(vtk_locator_bench vtk_locator_bench.cxx)
+  set_target_properties(vtk_locator_bench PROPERTIES
+    CXX_STANDARD 11 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
+  target_compile_options(vtk_locator_bench PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  target_link_libraries(vtk_locator_bench PRIVATE VTK::CommonCore VTK::CommonDataModel)
+else()
+  message(STATUS "bench: ParaView/VTK not found, the vtkStaticPointLocator peer is not built")
+endif()
+
+if(SPHNB_BUILD_TESTS)
+  find_program(SPHNB_BENCH_PYTHON NAMES python3.11 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(SPHNB_BENCH_PYTHON)
+    add_test(NAME bench_smoke
+      COMMAND ${SPHNB_BENCH_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/run_benchmarks.py --quick
+              --build ${CMAKE_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/smoke)
+    set_tests_properties(bench_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+  endif()
+endif()

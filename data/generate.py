@@ -4,12 +4,15 @@
   python3 data/generate.py damBreak N OUT.f32|.f64|.csv [--seed S]
   python3 data/generate.py blobs N OUT ...
   python3 data/generate.py sheet N OUT ...
+  python3 data/generate.py lattice N OUT ...
 
 damBreak  jittered lattice block, spacing 0.01, jitter +-0.1 spacing, aspect
           1:2:1 (at N = 1M: 79 x 158 x 79), the classic dam-break column.
 blobs     clustered: a few dense Gaussian blobs over a uniform background
           (very uneven density: the hard case for grids).
 sheet     2D jittered lattice in the x-y plane, z = 0 exactly.
+lattice   damBreak without jitter: an exact cubic lattice (as rounded to the
+          output type), many pairs exactly at 1, sqrt(2), 2, ... spacings.
 
 Only the standard library and numpy (Debian: python3-numpy) are used.
 """
@@ -69,13 +72,15 @@ def write(points, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("kind", choices=["damBreak", "blobs", "sheet"])
+    ap.add_argument("kind", choices=["damBreak", "blobs", "sheet", "lattice"])
     ap.add_argument("n", type=int)
     ap.add_argument("out")
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
-    points = {"damBreak": dam_break, "blobs": blobs, "sheet": sheet}[a.kind](a.n, rng)
+    kinds = {"damBreak": dam_break, "blobs": blobs, "sheet": sheet,
+             "lattice": lambda n, rng: dam_break(n, rng, jitter=0.0)}
+    points = kinds[a.kind](a.n, rng)
     write(points, a.out)
     print(f"{a.out}: {len(points)} particles ({a.kind}, seed {a.seed})", file=sys.stderr)
 
