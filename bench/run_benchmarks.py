@@ -101,6 +101,8 @@ REFERENCE = Config("reference", "reference: sphnb CPU, double throughout, scalar
 CONFIGS = {c.key: c for c in [
     Config("cpu2", "sphnb CPU exact (default), 2 threads", "sphnb", True, 2),
     Config("cpu1", "sphnb CPU exact (default), 1 thread", "sphnb", True, 1),
+    Config("cpu2_warm", "sphnb CPU exact, 2 threads, warm context (2nd search)", "sphnb", True, 2,
+           args=["--warmup"]),
     Config("cpu2_counts", "sphnb CPU exact, counts only, 2 threads", "sphnb", True, 2,
            args=["--what", "counts"], output="counts"),
     Config("cpu2_double", "sphnb CPU double throughout, 2 threads", "sphnb", True, 2,
@@ -128,11 +130,11 @@ CONFIGS = {c.key: c for c in [
     Config("plain", "plain float grid (bench/plain_grid), 1 thread", "plain", None, 1, output="net"),
     Config("brute", "numpy brute force (double), 1 thread", "brute", None, 1),
 ]}
-SPHNB_CPU = ["cpu2", "cpu1", "cpu2_counts", "cpu2_double", "cpu2_noband"]
+SPHNB_CPU = ["cpu2", "cpu1", "cpu2_warm", "cpu2_counts", "cpu2_double", "cpu2_noband"]
 GLSL_ALL = ["glsl_k16", "glsl_k32", "glsl_k64", "glsl_k128", "glsl_cap16", "glsl_cap24", "glsl_cap32"]
 GLSL_MID = ["glsl_k16", "glsl_k64", "glsl_k128", "glsl_cap16", "glsl_cap32"]
 PEERS = ["vtk2", "kdtree_pairs", "kdtree_counts", "plain"]
-SHORT = {"cpu2": "CPU exact 2t", "cpu1": "CPU exact 1t", "cpu2_counts": "CPU counts 2t",
+SHORT = {"cpu2": "CPU exact 2t", "cpu1": "CPU exact 1t", "cpu2_warm": "CPU exact 2t warm", "cpu2_counts": "CPU counts 2t",
          "cpu2_double": "CPU double 2t", "cpu2_noband": "CPU no band 2t", "glsl_k16": "GLSL K16",
          "glsl_k32": "GLSL K32", "glsl_k64": "GLSL K64", "glsl_k128": "GLSL K128",
          "glsl_cap16": "GLSL capped K16", "glsl_cap24": "GLSL capped K24", "glsl_cap32": "GLSL capped K32",
@@ -147,7 +149,7 @@ def log(msg):
 
 
 def run_child(cmd, env_extra):
-    """Runs cmd; returns (last JSON line, process wall seconds, max RSS KiB)."""
+    """Runs cmd; returns (last JSON line, process wall seconds, rusage)."""
     env = dict(os.environ)
     for k in ("SPHNB_CPU_PRECISION", "SPHNB_CPU_BAND", "SPHNB_CPU_KERNEL", "SPHNB_EGL_DEVICE"):
         env.pop(k, None)
@@ -165,7 +167,7 @@ def run_child(cmd, env_extra):
             raise RuntimeError("%s failed (%d): %s" % (" ".join(cmd), p.returncode,
                                                        err.read().decode(errors="replace")[-2000:]))
     lines = out.decode().strip().splitlines()
-    return json.loads(lines[-1]), wall, ru.ru_maxrss
+    return json.loads(lines[-1]), wall, ru
 
 
 def machine():
@@ -315,10 +317,11 @@ def measure(ds, bins, work, repeat, budget_s, rows, raw):
             files = with_files and rep == 0 and c.output != "net"
             tc, tp = os.path.join(work, "test.counts"), os.path.join(work, "test.pairs")
             cmd = c.command(bins, ds.path, ds.radius, tc if files else None, tp if files else None)
-            js, wall, maxrss = run_child(cmd, c.env)
-            runs[c.key].append((js, wall, maxrss))
+            js, wall, ru = run_child(cmd, c.env)
+            runs[c.key].append((js, wall, ru.ru_maxrss, ru.ru_minflt))
             raw.append({"dataset": ds.name, "n": ds.n, "radius": ds.radius, "config": c.key, "repeat": rep,
-                        "seconds": js["seconds"], "process_seconds": wall, "max_rss_kib": maxrss,
+                        "seconds": js["seconds"], "process_seconds": wall, "max_rss_kib": ru.ru_maxrss,
+                        "minor_faults": ru.ru_minflt, "user_s": ru.ru_utime, "sys_s": ru.ru_stime,
                         "hwm_kib": js.get("hwm_kib"), "pairs": js.get("pairs")})
             if rep == 0:
                 # slow configurations: fewer repeats, at least one
@@ -353,6 +356,7 @@ def measure(ds, bins, work, repeat, budget_s, rows, raw):
             "seconds_min": min(r[0]["seconds"] for r in rs),
             "process_seconds": median([r[1] for r in rs]),
             "max_rss_mib": max(r[2] for r in rs) / 1024.0,
+            "minor_faults": median([r[3] for r in rs]),
             "rss_loaded_mib": (js0.get("rss_loaded_kib", -1) / 1024.0) if "rss_loaded_kib" in js0 else "",
             "search_mem_mib": max((r[0]["hwm_kib"] - r[0]["rss_loaded_kib"]) for r in rs) / 1024.0
             if "hwm_kib" in js0 else "",
@@ -703,22 +707,41 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
             cells.append("%s / %s" % (fmt_s(r["seconds"]), fmt(r["search_mem_mib"], 0)) if r else "")
         A("| %d | %s |" % (n, " | ".join(cells)))
     A("")
-    A("sphnb CPU exact, 2 threads, per phase (ns per particle) and the pair difference of each peer "
-      "against the reference (net):")
+    # linearity: time per particle relative to the size nearest 100k
+    base_n = min(ns, key=lambda n: abs(math.log(n / 1e5))) if ns else None
+    A("Departure from linear: time per particle relative to N = %s (1.00 = linear; 2.00 = each particle costs "
+      "twice as much as there):" % base_n)
     A("")
-    A("| N | validate | grid | sort | count | emit | total | lib bytes/particle | " +
-      " | ".join("%s pairs diff" % SHORT[k] for k in keys if k not in ("cpu2",)) + " |")
-    A("|---:|" + "---:|" * (7 + len([k for k in keys if k != "cpu2"])))
+    A("| N | " + " | ".join(SHORT[k] for k in keys) + " |")
+    A("|---:|" + "---:|" * len(keys))
+    for n in ns:
+        cells = []
+        for k in keys:
+            r = next((x for x in scale_n_rows if x["n"] == n and x["config"] == k), None)
+            b = next((x for x in scale_n_rows if x["n"] == base_n and x["config"] == k), None)
+            cells.append("%.2f" % ((r["seconds"] / n) / (b["seconds"] / base_n)) if r and b else "")
+        A("| %d | %s |" % (n, " | ".join(cells)))
+    A("")
+    A("sphnb CPU exact, 2 threads, per phase (ns per particle), the warm-context total (second search in the "
+      "same context: buffers reused, no allocation or first-touch page faults), the process's minor page "
+      "faults per particle (cold and warm process), and the pair difference of each peer against the "
+      "reference (net):")
+    A("")
+    others = [k for k in keys if k not in ("cpu2", "cpu2_warm", "cpu2_counts")]
+    A("| N | validate | grid | sort | count | emit | total | warm total | faults/particle cold / warm | "
+      "lib bytes/particle | " + " | ".join("%s pairs diff" % SHORT[k] for k in others) + " |")
+    A("|---:|" + "---:|" * (9 + len(others)))
     for n in ns:
         r = next((x for x in scale_n_rows if x["n"] == n and x["config"] == "cpu2"), None)
+        w = next((x for x in scale_n_rows if x["n"] == n and x["config"] == "cpu2_warm"), None)
         if not r:
             continue
         cells = ["%.0f" % (r["phase_" + p] / n * 1e9) for p in ("validate", "grid", "sort", "count", "emit")]
         cells.append("%.0f" % (r["seconds"] / n * 1e9))
+        cells.append("%.0f" % (w["seconds"] / n * 1e9) if w else "")
+        cells.append("%.2f / %.2f" % (r["minor_faults"] / n, w["minor_faults"] / n) if w else "")
         cells.append("%.0f" % (r["lib_peak_mib"] * 2 ** 20 / n))
-        for k in keys:
-            if k == "cpu2":
-                continue
+        for k in others:
             x = next((y for y in scale_n_rows if y["n"] == n and y["config"] == k), None)
             cells.append("%+d" % x["pair_difference"] if x and x["pair_difference"] != "" else "")
         A("| %d | %s |" % (n, " | ".join(cells)))
@@ -883,7 +906,7 @@ def main():
             ds = Dataset("%s %s" % (kind, human(n)), generate(kind, n, work), r, kind, keep(cfg), SPACING)
             datasets.append((ds, "tve"))
         tve_names = [d.name for d, _ in datasets]
-        scale_cfg = ["cpu2", "cpu2_counts", "vtk2", "kdtree_pairs", "kdtree_counts", "plain"]
+        scale_cfg = ["cpu2", "cpu2_warm", "cpu2_counts", "vtk2", "kdtree_pairs", "kdtree_counts", "plain"]
         for n in sizes_n:
             if any(d.kind == "damBreak" and d.n == n for d, _ in datasets):
                 continue
