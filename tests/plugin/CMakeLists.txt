@@ -4,6 +4,7 @@
 #   plugin_pv_<reader>       sph_readers.py: a file through a ParaView reader,
 #                            NeighborCount sums and line counts vs references
 #   plugin_pv_composite      DualSPHysics fluid + boundary as one multiblock
+#   plugin_pv_h5part         H5Part series (written with h5py), radius from h
 #   plugin_pv_timeseries     a 3-step .vtp series, each step recomputed
 #   plugin_pv_plugin_path    auto-load through PV_PLUGIN_PATH
 #   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
@@ -57,7 +58,7 @@ foreach(case splishsplash dualsphysics trixiparticles)
     --case ${case} --shared-data ${SPHNB_SHARED_DATA} --project-data ${PROJECT_SOURCE_DIR}/data
     --work ${work})
 endforeach()
-foreach(case csv vtp composite)
+foreach(case csv vtp composite h5part)
   sphnb_pv_test(${case} ${here}/sph_readers.py --plugin ${plugin_so}
     --case ${case} --shared-data ${SPHNB_SHARED_DATA} --project-data ${PROJECT_SOURCE_DIR}/data
     --work ${work})

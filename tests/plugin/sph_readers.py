@@ -5,7 +5,8 @@
 
 CASE: splishsplash (legacy .vtk unstructured grid), dualsphysics (legacy .vtk
 polydata), trixiparticles (.vtu), composite (DualSPHysics fluid + boundary
-grouped into one multiblock), csv (data/dam_break_10k.csv through CSV Reader
+grouped into one multiblock), h5part (a 2-step H5Part file written with h5py,
+radius from its h array), csv (data/dam_break_10k.csv through CSV Reader
 + Table To Points), vtp (the same particles written to .vtp and read back).
 References: ../shared/data/README.md and data/README.md. Frames in the shared
 folder are optional: exit 77 (skip) when absent.
@@ -88,6 +89,43 @@ elif case == "composite":
     if counts is not None:
         t.check(np.array_equal(counts, ref), "composite: counts differ from brute force")
         t.check(np.array_equal(t.points(out), allp), "composite: points not fluid then boundary")
+elif case == "h5part":
+    # An H5Part series (Step#0, Step#1; x y z, smoothing length h, id) written
+    # here with h5py; Radius 0 takes 2 x max h of each step.
+    try:
+        import h5py
+    except ImportError:
+        t.skip("python3-h5py is not installed: cannot write the H5Part test file")
+    os.makedirs(a.work, exist_ok=True)
+    path = os.path.join(a.work, "sph_test.h5part")
+    rng = np.random.default_rng(11)
+    steps = []
+    with h5py.File(path, "w") as h5:
+        for k in range(2):
+            g = h5.create_group("Step#%d" % k)
+            p = rng.uniform(0.0, 0.12, size=(1500 - 200 * k, 3))
+            h = 0.005 + 0.0015 * k
+            for i, c in enumerate("xyz"):
+                g[c] = p[:, i]
+            g["h"] = np.full(len(p), h)
+            g["id"] = np.arange(len(p), dtype=np.int64)
+            steps.append((p, h))
+    src = H5PartReader(FileName=path)
+    times = list(src.TimestepValues)
+    t.check(len(times) == 2, "H5Part time steps %r" % times)
+    f = SPHNeighbors(Input=src)  # Radius 0 (the default)
+    for k in (0, 1, 0):
+        p, h = steps[k]
+        out = t.fetch(f, times[k])
+        r = t.field(out, "SPHNeighborsRadius")
+        t.check(r == 2 * h, "h5part step %d: radius %r, expected 2 x h = %r" % (k, r, 2 * h))
+        t.check("max(h)" in (t.field(out, "SPHNeighborsRadiusSource") or ""),
+                "h5part step %d: source %r" % (k, t.field(out, "SPHNeighborsRadiusSource")))
+        ref = t.brute_counts(p, 2 * h)
+        counts = t.check_output("h5part step %d" % k, out, len(p), directed=int(ref.sum()),
+                                max_count=int(ref.max()), passed=("h", "id"))
+        if counts is not None:
+            t.check(np.array_equal(counts, ref), "h5part step %d: counts differ" % k)
 elif case in ("csv", "vtp"):
     csv_path = os.path.join(a.project_data, "dam_break_10k.csv")
     if not os.path.exists(csv_path):
