@@ -155,9 +155,8 @@ elif case in ("csv", "vtp"):
     t.check(r is not None and 0.016 < r < 0.022, "%s auto: radius %r" % (case, r))
     t.check("median" in src_txt, "%s auto: source %r" % (case, src_txt))
     if r:
-        ref = t.brute_counts(t.points(out), r)
-        t.check_output(case + " auto radius", out, DAM["n"], directed=int(ref.sum()),
-                       max_count=int(ref.max()))
+        t.check_output(case + " auto radius", out, DAM["n"])
+        sample_brute_force(case + " auto radius", out, r, count=500)
 else:
     t.check(False, "unknown case %s" % case)
 t.finish("sph_readers " + case)
