@@ -83,7 +83,10 @@ int main(int argc, char **argv)
                 fprintf(stderr, "GLSL: %s\n", sphnb_last_error(glsl));
                 return 1;
             }
-            if (k < 0) continue; /* warm-up: shader JIT, texture allocation */
+            if (k < 0) { /* warm-up: shader JIT (first file), texture allocation */
+                fprintf(stderr, "%s: first search %.1f ms\n", argv[f], 1e3 * res->seconds);
+                continue;
+            }
             cpu_time[k] = process_cpu_seconds() - c0;
             total[k] = res->seconds;
             emit[k] = res->phase_seconds[SPHNB_PHASE_EMIT];

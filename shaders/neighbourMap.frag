@@ -34,9 +34,10 @@ uniform bool denseTable;
 uniform int tableWidthLog2;
 uniform uint tableSize;
 uniform int rowCount;
-uniform uvec2 rowLow[9];  // 64-bit key offsets (high, low) of each row's first cell
-uniform uvec2 rowHigh[9]; // ... and one past its last cell
-uniform ivec2 rowCell[9]; // cell offset of row i along key fields 1 and 2
+uniform uvec2 rowLow[25];  // 64-bit key offsets (high, low) of each row's first cell
+uniform uvec2 rowHigh[25]; // ... and one past its last cell
+uniform ivec2 rowCell[25]; // cell offset of row i along key fields 1 and 2
+uniform float wrap;        // field 0 carries its cell coordinate modulo wrap
 uniform float bandLow;
 uniform float bandHigh;
 uniform uint firstRank;
@@ -136,8 +137,8 @@ void main()
                 if (j == slot) continue;
                 uvec4 other = texelFetch(particles, texelOf(j), 0);
                 vec3 q = uintBitsToFloat(other.xyz);
-                float dx = q.x - p.x;
-                dx = dx >= 2.0 ? dx - 4.0 : (dx < -2.0 ? dx + 4.0 : dx);
+                float dx = q.x - p.x; /* cell offset + in-cell offset, modulo wrap */
+                dx = dx >= 0.5 * wrap ? dx - wrap : (dx < -0.5 * wrap ? dx + wrap : dx);
                 float dy = cell.x + (q.y - p.y);
                 float dz = cell.y + (q.z - p.z);
                 float d2 = dx * dx + dy * dy + dz * dz;

@@ -182,9 +182,16 @@ static void clustered(void **state)
                 blob == 4 ? uniform01() : 0.2 * (blob + 1) + w * gauss();
     }
     const sphnb_result *res = compare(&c, 0.02); /* dense blobs: rows longer than K */
+    assert_true(res->glsl_cpu_particles > 0);
     print_message("clustered: max %u, completed on CPU %llu, re-decided %llu\n",
                   res->max_count, (unsigned long long)res->glsl_cpu_particles,
                   (unsigned long long)res->glsl_redecided);
+    /* rows widened to up to 16 draws (what a GPU does), the rest on the CPU */
+    setenv("SPHNB_GLSL_WIDEN", "1", 1);
+    uint64_t on_cpu = res->glsl_cpu_particles;
+    res = compare(&c, 0.02);
+    assert_true(res->glsl_cpu_particles > 0 && res->glsl_cpu_particles < on_cpu);
+    unsetenv("SPHNB_GLSL_WIDEN");
     free(c.xyz);
 }
 
@@ -245,6 +252,10 @@ static void identical_points(void **state)
     const sphnb_result *res = compare(&c, 1e-3);
     assert_int_equal(res->max_count, 149);
     assert_int_equal(res->glsl_cpu_particles, 150);
+    setenv("SPHNB_GLSL_WIDEN", "1", 1); /* 6 draws of 28: no CPU rows */
+    res = compare(&c, 1e-3);
+    assert_int_equal(res->glsl_cpu_particles, 0);
+    unsetenv("SPHNB_GLSL_WIDEN");
     /* two coincident groups and a few loose points */
     for (size_t i = 0; i < 40; i++) c.xyz[3 * i] = 0.5;
     for (size_t i = 140; i < 150; i++) c.xyz[3 * i + 1] = -7.0 + 1e-3 * (double)(i - 140);
@@ -339,8 +350,12 @@ static void row_width(void **state)
         sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
         const sphnb_result *res =
             compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
-        if (widths[k] < 20) assert_true(res->glsl_cpu_particles > 0);
         if (widths[k] == 200) assert_int_equal(res->glsl_cpu_particles, 0);
+        if (widths[k] < 20) assert_true(res->glsl_cpu_particles > 0);
+        setenv("SPHNB_GLSL_WIDEN", "1", 1); /* more draws instead of the CPU */
+        res = compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+        if (widths[k] < 20) assert_true(res->glsl_cpu_particles <= 64);
+        unsetenv("SPHNB_GLSL_WIDEN");
         /* each output alone */
         compare_with(ctx, &pos, 0.1, SPHNB_COUNTS);
         compare_with(ctx, &pos, 0.1, SPHNB_PAIRS);

@@ -27,6 +27,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* AUTO runs GLSL from this many particles on, on a hardware GPU only. */
@@ -93,6 +94,8 @@ typedef struct glsl_grid {
     double lo[3];
     double h, inv_h;
     double max_cells;
+    int reach;      /* cells per radius: 1, or 2 (h = r / 2) */
+    double max_hi[3];
     int row_count;
     uint64_t row_low[SPHNB_GLSL_MAX_ROWS], row_high[SPHNB_GLSL_MAX_ROWS];
     int row_cell[SPHNB_GLSL_MAX_ROWS][2];
@@ -105,27 +108,34 @@ static int bits_for(uint64_t v)
     return b;
 }
 
-static inline int64_t cell_coord(double x, double lo, double inv_h)
+/* Cell coordinate, >= reach: margin cells below keep row keys positive. */
+static inline int64_t cell_coord(double x, double lo, double inv_h, int reach)
 {
-    return (int64_t)((x - lo) * inv_h) + 1; /* >= 1: a margin cell below */
+    return (int64_t)((x - lo) * inv_h) + reach;
 }
 
-/* 0 when the domain is too wide for 63-bit keys of 32-bit coordinates. */
-static int setup_grid(const sphnb_search_input *in, glsl_grid *g)
+/* Grid of cells of edge h = r / reach (inflated as below): two particles
+ * within r are at most `reach` cells apart along every axis, so the stencil
+ * is (2 reach + 1)^dims cells. 0 when the domain is too wide for 63-bit keys
+ * of 32-bit coordinates. */
+static int setup_grid(const sphnb_search_input *in, int reach, glsl_grid *g)
 {
-    double r = in->radius, extent = 0.0;
+    double r = in->radius / reach, extent = 0.0;
     for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
     double cells = extent / r;
     if (!(cells <= 0x1p30)) return 0;
-    /* As the CPU backend: h exceeds r by more than the rounding of the cell
-     * computation, so two particles within r are at most one cell apart. */
+    /* As the CPU backend: h exceeds r / reach by more than the rounding of
+     * the cell computation, so the floor of u = (x - lo) / h of two
+     * particles within r differ by at most reach. */
     g->h = r * (1.0 + (0x1p-30 + cells * 0x1p-48));
     g->inv_h = 1.0 / g->h;
-    g->max_cells = cells + 2.0;
+    g->max_cells = cells + 2.0 * reach;
+    g->reach = reach;
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
         g->lo[a] = in->lo[a];
-        max_c[a] = (uint64_t)cell_coord(in->hi[a], in->lo[a], g->inv_h);
+        g->max_hi[a] = in->hi[a];
+        max_c[a] = (uint64_t)cell_coord(in->hi[a], in->lo[a], g->inv_h, reach);
     }
     int order[3] = {0, 1, 2};
     for (int i = 0; i < 3; i++)
@@ -137,12 +147,12 @@ static int setup_grid(const sphnb_search_input *in, glsl_grid *g)
             }
     g->dims = 0;
     for (int i = 0; i < 3; i++)
-        if (max_c[order[i]] > 1) g->axis[g->dims++] = order[i];
+        if (max_c[order[i]] > (uint64_t)reach) g->axis[g->dims++] = order[i];
     int c = 0, bits = 0;
     for (int f = 0; f < g->dims; f++) {
         g->channel[c++] = g->axis[f];
         g->shift[f] = bits;
-        bits += bits_for(max_c[g->axis[f]] + 1);
+        bits += bits_for(max_c[g->axis[f]] + (uint64_t)reach); /* and a margin above */
     }
     if (bits > 63) return 0;
     g->key_bits = bits;
@@ -153,8 +163,9 @@ static int setup_grid(const sphnb_search_input *in, glsl_grid *g)
     }
     for (int f = g->dims; f < 3; f++) g->shift[f] = 0;
     /* Stencil rows: cells (d1, d2) along fields 1 and 2; each row spans
-     * field 0 from -1 to +1, one contiguous key range. */
-    int e0 = g->dims > 0, e1 = g->dims > 1, e2 = g->dims > 2;
+     * field 0 from -reach to +reach, one contiguous key range. */
+    int e0 = g->dims > 0 ? reach : 0, e1 = g->dims > 1 ? reach : 0,
+        e2 = g->dims > 2 ? reach : 0;
     uint64_t s1 = e1 ? (uint64_t)1 << g->shift[1] : 0, s2 = e2 ? (uint64_t)1 << g->shift[2] : 0;
     g->row_count = 0;
     for (int d2 = -e2; d2 <= e2; d2++)
@@ -248,8 +259,11 @@ static void fill_uploads(glsl_search *s)
             double u = (sphnb__coord(in, i, a) - g->lo[a]) * g->inv_h;
             int64_t cell = (int64_t)u;
             double f = u - (double)cell; /* exact: position inside the cell, [0, 1) */
-            if (ch < g->dims) c[ch] = (uint32_t)(cell + 1);
-            if (ch == 0 && g->dims > 0) f += (double)((cell + 1) & 3); /* field-0 cell mod 4 */
+            int64_t coord = cell + g->reach;
+            if (ch < g->dims) c[ch] = (uint32_t)coord;
+            /* field 0: the cell coordinate modulo 4 reach rides along, so the
+             * neighbour map recovers the cell offset from the position */
+            if (ch == 0 && g->dims > 0) f += (double)(coord & (4 * g->reach - 1));
             o[ch] = (float)f;
         }
         for (int ch = g->dims; ch < 3; ch++) c[ch] = 0;
@@ -346,6 +360,24 @@ static uint64_t search_long_row(const glsl_search *s, size_t slot, uint32_t *out
     return found;
 }
 
+/* Long rows split by thread: first their lengths, then their entries. */
+static void count_long_rows(void *arg, int t, int threads)
+{
+    glsl_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->long_count, threads, t, &b, &e);
+    for (size_t q = b; q < e; q++) s->long_at[q] = search_long_row(s, s->long_rows[q], NULL);
+}
+
+static void fill_long_rows(void *arg, int t, int threads)
+{
+    glsl_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->long_count, threads, t, &b, &e);
+    for (size_t q = b; q < e; q++)
+        search_long_row(s, s->long_rows[q], s->long_list + s->long_at[q]);
+}
+
 static sphnb_status complete_long_rows(glsl_search *s)
 {
     sphnb_context *ctx = s->ctx;
@@ -360,15 +392,17 @@ static sphnb_status complete_long_rows(glsl_search *s)
                         "GLSL: sorted entries disagree between read-backs (internal error)");
     }
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_at, s->long_count + 1, "long row offsets"));
+    int threads = s->threads;
+    sphnb__parallel(&threads, count_long_rows, s);
     uint64_t total = 0;
-    for (size_t q = 0; q < s->long_count; q++) {
+    for (size_t q = 0; q <= s->long_count; q++) {
+        uint64_t m = q < s->long_count ? s->long_at[q] : 0;
         s->long_at[q] = total;
-        total += search_long_row(s, s->long_rows[q], NULL);
+        total += m;
     }
-    s->long_at[s->long_count] = total;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_list, total, "long rows"));
-    for (size_t q = 0; q < s->long_count; q++)
-        search_long_row(s, s->long_rows[q], s->long_list + s->long_at[q]);
+    threads = s->threads;
+    sphnb__parallel(&threads, fill_long_rows, s);
     return SPHNB_OK;
 }
 
@@ -491,6 +525,50 @@ static sphnb_status emit(glsl_search *s)
     return SPHNB_OK;
 }
 
+/* Cells of the grid's bounding box per particle (along its axes). */
+static double cells_per_particle(const glsl_grid *g, size_t n)
+{
+    double cells = 1.0;
+    for (int f = 0; f < g->dims; f++) {
+        int a = g->axis[f];
+        cells *= fmax(1.0, (g->max_hi[a] - g->lo[a]) * g->inv_h);
+    }
+    return cells / (double)n;
+}
+
+/* Whether exact mode widens rows on this device: yes on a GPU; not on a
+ * software renderer, where the "GPU" is the CPU and completing long rows on
+ * the CPU directly was cheaper (measured on llvmpipe). SPHNB_GLSL_WIDEN=1 or
+ * 0 forces it (the tests use it). */
+static int widen_rows(const glsl_search *s)
+{
+    const char *env = getenv("SPHNB_GLSL_WIDEN");
+    if (env && *env) return strcmp(env, "0") != 0;
+    return !sphnb__gl_worker_is_software(s->worker);
+}
+
+/* Exact mode on a GPU: when many rows are longer than K, more draws (a
+ * wider row, each later draw resuming where the previous one stopped) beat
+ * the CPU: widen in steps of one draw until at most max(64, n / 256)
+ * particles are left for the CPU, up to 16 draws. */
+static uint32_t wider_rows(const glsl_search *s)
+{
+    size_t n = s->in->n, allowed = n / 256 > 64 ? n / 256 : 64;
+    uint32_t k = s->k;
+    for (;;) {
+        size_t longer = 0;
+        for (size_t slot = 0; slot < n; slot++) longer += s->total[slot] > k;
+        if (longer <= allowed || k >= 16 * SPHNB_GLSL_CHUNK) return k;
+        k = (k / SPHNB_GLSL_CHUNK + 1) * SPHNB_GLSL_CHUNK;
+    }
+}
+
+/* Whether the cell-start table over the whole key space stays small. */
+static int dense_table(const glsl_grid *g, int size_log2)
+{
+    return g->key_bits <= 26 && g->key_bits <= size_log2 + 3;
+}
+
 /* Power-of-two sort size (>= 16, one 4 x 4 tile) and texture width for n
  * slots; 0 when they do not fit in max_texture x max_texture. */
 static int texture_geometry(size_t n, int max_texture, int *size_log2, int *width_log2)
@@ -527,7 +605,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     for (int f = 0; f < 3; f++) job->field_shift[f] = (uint32_t)s->g.shift[f];
     /* Cell ranges from a dense table of cell starts when the key space is
      * small (a domain full of particles), else per occupied cell. */
-    job->dense = s->g.key_bits <= 26 && ((uint64_t)1 << s->g.key_bits) <= 8 * (uint64_t)job->size;
+    job->dense = dense_table(&s->g, size_log2);
     if (job->dense) {
         job->table_size = (uint32_t)1 << s->g.key_bits;
         job->table_width_log2 = s->g.key_bits < GLSL_WIDTH_LOG2 ? s->g.key_bits : GLSL_WIDTH_LOG2;
@@ -546,7 +624,8 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
      * of the GPU's distance (a few 2^-23 per axis) plus the double error of
      * the in-cell positions (max_cells * 2^-51 per axis). */
     double R = (in->radius * s->g.inv_h) * (in->radius * s->g.inv_h);
-    double tol = 0x1p-14 + s->g.max_cells * 0x1p-46;
+    double tol = 0x1p-14 * R + s->g.max_cells * 0x1p-44;
+    job->wrap = 4.0f * (float)s->g.reach;
     job->band_low = (float)(R - tol);
     job->band_high = (float)(R + tol);
 
@@ -594,6 +673,10 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
         s->order[slot] = i;
         s->slot_of[i] = (uint32_t)slot;
         s->total[slot] = total;
+    }
+    if (!s->capped && widen_rows(s)) s->k = wider_rows(s);
+    for (size_t slot = 0; slot < n; slot++) {
+        uint32_t total = s->total[slot];
         s->kept_at[slot] = at;
         s->kept_n[slot] = 0;
         if (total <= s->k) {
@@ -685,9 +768,18 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
     if (in->n < 16384) s.threads = 1; /* thread start-up would dominate */
     int size_log2, width_log2;
-    if (!setup_grid(in, &s.g) ||
-        !texture_geometry(in->n, sphnb__gl_worker_max_texture(s.worker), &size_log2,
-                          &width_log2)) {
+    int fits = texture_geometry(in->n, sphnb__gl_worker_max_texture(s.worker), &size_log2,
+                                &width_log2);
+    /* Cells of r, or of r / 2 (a 5^3 stencil, 58% of the 3^3 stencil's
+     * volume) where cells of r hold 12 particles or more on average and the
+     * dense cell-start table stays small: below that the 25 rows' overhead
+     * outweighs the candidates saved (measured on llvmpipe). */
+    int grid = fits && setup_grid(in, 1, &s.g);
+    if (grid && cells_per_particle(&s.g, in->n) <= 1.0 / 12.0) {
+        glsl_grid half;
+        if (setup_grid(in, 2, &half) && dense_table(&half, size_log2)) s.g = half;
+    }
+    if (!grid) {
         /* Too wide a domain for 63-bit keys of 32-bit cell coordinates (the
          * CPU backend compresses such axes), or more particles than the
          * largest textures hold: the CPU does the whole search. */

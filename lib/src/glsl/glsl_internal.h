@@ -17,8 +17,10 @@
 
 /* Neighbour ranks one neighbour-map draw writes (7 RGBA32UI attachments). */
 #define SPHNB_GLSL_CHUNK 28
-/* Stencil rows at most (3 x 3 for a 3D grid). */
-#define SPHNB_GLSL_MAX_ROWS 9
+/* Stencil rows at most (5 x 5 for a 3D grid of cells r / 2), and with the
+ * per-cell ranges of cellRanges.frag (3 x 3, cells of r). */
+#define SPHNB_GLSL_MAX_ROWS 25
+#define SPHNB_GLSL_MAX_SPARSE_ROWS 9
 
 /* ---- the GL thread (glsl_egl.c) ---- */
 
@@ -72,6 +74,7 @@ typedef struct sphnb_gl_job {
     uint32_t row_low[SPHNB_GLSL_MAX_ROWS][2], row_high[SPHNB_GLSL_MAX_ROWS][2]; /* hi, lo */
     int32_t row_cell[SPHNB_GLSL_MAX_ROWS][2];
     float band_low, band_high;
+    float wrap; /* 4 x cells per radius: field-0 cell coordinates ride along modulo this */
     /* dense cell-start table over the whole key space (else per-cell ranges) */
     int dense;
     uint32_t table_size;   /* keys in the table */

@@ -345,6 +345,7 @@ static void neighbour_map(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     glUniform2iv(glGetUniformLocation(p, "rowCell"), job->row_count, &job->row_cell[0][0]);
     glUniform1f(glGetUniformLocation(p, "bandLow"), job->band_low);
     glUniform1f(glGetUniformLocation(p, "bandHigh"), job->band_high);
+    glUniform1f(glGetUniformLocation(p, "wrap"), job->wrap);
     glUniform1ui(glGetUniformLocation(p, "firstRank"), job->chunk * SPHNB_GLSL_CHUNK);
     GLuint fbo = (job->chunk & 1) ? gs->fbo_nmap_next : gs->fbo_nmap;
     draw(gs, fbo);
