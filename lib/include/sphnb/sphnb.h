@@ -222,7 +222,8 @@ typedef struct sphnb_result {
     /** Number of non-degenerate axes found (3, 2 for a sheet, 1 for a line,
      *  0 when all particles coincide). */
     int dimensions;
-    /** Edge length of the grid cells used (>= radius). */
+    /** Edge length of the grid cells used (>= radius; radius / 2 where the
+     *  GLSL backend uses a 5-cell stencil). */
     double cell_size;
     /** GLSL backend only (0 otherwise): candidate pairs, each (i, j) seen from
      *  i, whose float squared distance fell within the rounding band around
