@@ -4,6 +4,9 @@
  *   sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]
  *                [--counts OUT] [--pairs OUT] [--format f32|f64|text] INPUT
  *
+ * With --sets / --active / --mask the particles are split into point sets
+ * (sphnb_search_sets); counts and pairs stay in INPUT's numbering.
+ *
  * Prints one JSON line with the statistics of the search; writes counts
  * (N little-endian uint32) and pairs (uint32 i, j with i < j, sorted by i
  * then j) when asked. Exit status 0 on success, 1 on bad input or a failed
@@ -20,7 +23,8 @@
 
 static const char usage[] =
     "usage: sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]\n"
-    "                    [--counts OUT] [--pairs OUT] [--format f32|f64|text] INPUT\n"
+    "                    [--counts OUT] [--pairs OUT] [--format f32|f64|text]\n"
+    "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK] INPUT\n"
     "\n"
     "Finds, for every particle of INPUT, the others within distance R\n"
     "(|xi - xj| <= R, decided exactly in double precision, self excluded).\n"
@@ -35,6 +39,13 @@ static const char usage[] =
     "  --pairs OUT      write pairs as little-endian uint32 i, j (i < j), sorted\n"
     "                   by i then j; with only --counts no pair list is built\n"
     "  --format F       f32, f64 or text (default: from the file name)\n"
+    "  --sets IDS       N little-endian uint32 set ids (0..31), one per particle\n"
+    "  --active LIST    only these (query set:candidate set) combinations are\n"
+    "                   searched, e.g. 0:0,0:1 for fluid 0 / boundary 1 without\n"
+    "                   boundary-boundary; default all\n"
+    "  --mask MASK      N bytes, 0 = inactive as query and candidate; counts then\n"
+    "                   count, for each particle, its neighbours in the sets it\n"
+    "                   is active against (0 for an inactive particle)\n"
     "  --version        print the version\n"
     "\n"
     "stdout: one JSON line {\"n\",\"radius\",\"pairs\",\"max_count\",\"mean_count\",\n"
@@ -75,6 +86,173 @@ static int write_u32(const char *path, const uint32_t *values, size_t count)
     return 0;
 }
 
+/* ---- point sets from --sets / --active / --mask ---- */
+
+typedef struct split {
+    sphnb_point_set sets[SPHNB_MAX_SETS];
+    int set_count;
+    uint8_t active[SPHNB_MAX_SETS * SPHNB_MAX_SETS];
+    uint32_t *order;   /* set-major position -> INPUT index, NULL if identity */
+    void *positions;   /* reordered copy, when order != NULL */
+    uint8_t *masks;    /* the mask, reordered like the positions */
+} split;
+
+static void free_split(split *sp)
+{
+    free(sp->order);
+    free(sp->positions);
+    free(sp->masks);
+}
+
+/* Reads exactly `bytes` from path. */
+static int read_exact(const char *path, void *out, size_t bytes, const char *what, char *error,
+                      size_t cap)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        snprintf(error, cap, "cannot open %s %s: %s", what, path, strerror(errno));
+        return 1;
+    }
+    size_t got = fread(out, 1, bytes, f);
+    int extra = fgetc(f) != EOF;
+    fclose(f);
+    if (got != bytes || extra) {
+        snprintf(error, cap, "%s %s must hold %zu bytes (one entry per particle)", what, path,
+                 bytes);
+        return 1;
+    }
+    return 0;
+}
+
+static int make_sets(const points *pts, const char *sets_path, const char *active_text,
+                     const char *mask_path, split *sp, char *error, size_t cap)
+{
+    memset(sp, 0, sizeof *sp);
+    size_t n = pts->n, scalar = pts->format == POINTS_F32 ? 4 : 8;
+    sphnb_scalar type = pts->format == POINTS_F32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64;
+    uint32_t *ids = NULL;
+    if (sets_path) {
+        ids = malloc(n * sizeof *ids + 1);
+        if (!ids) return snprintf(error, cap, "out of memory"), 1;
+        if (read_exact(sets_path, ids, n * sizeof *ids, "--sets", error, cap)) {
+            free(ids);
+            return 1;
+        }
+        for (size_t i = 0; i < n; i++) {
+            const unsigned char *b = (const unsigned char *)&ids[i];
+            ids[i] = (uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 |
+                     (uint32_t)b[3] << 24;
+            if (ids[i] >= SPHNB_MAX_SETS) {
+                snprintf(error, cap, "--sets %s: particle %zu has set %u; sets are 0..%d",
+                         sets_path, i, ids[i], SPHNB_MAX_SETS - 1);
+                free(ids);
+                return 1;
+            }
+            if ((int)ids[i] + 1 > sp->set_count) sp->set_count = (int)ids[i] + 1;
+        }
+    }
+    if (sp->set_count == 0) sp->set_count = 1;
+    if (mask_path) {
+        sp->masks = malloc(n + 1);
+        if (!sp->masks || read_exact(mask_path, sp->masks, n, "--mask", error, cap)) {
+            free(ids);
+            if (!sp->masks) snprintf(error, cap, "out of memory");
+            return 1;
+        }
+        for (size_t i = 0; i < n; i++) /* 0: out as query and candidate; else both roles */
+            sp->masks[i] = sp->masks[i] ? SPHNB_MASK_QUERY | SPHNB_MASK_CANDIDATE : 0;
+    }
+    if (active_text) {
+        const char *p = active_text;
+        while (*p) {
+            char *end;
+            long q = strtol(p, &end, 10);
+            if (end == p || *end != ':') break;
+            p = end + 1;
+            long c = strtol(p, &end, 10);
+            if (end == p || q < 0 || c < 0 || q >= sp->set_count || c >= sp->set_count) {
+                p = NULL;
+                break;
+            }
+            sp->active[q * sp->set_count + c] = 1;
+            p = end;
+            if (*p == ',') p++;
+            else if (*p) {
+                p = NULL;
+                break;
+            }
+        }
+        if (!p || *p) {
+            snprintf(error, cap,
+                     "--active '%s': expected Q:C[,Q:C...] with sets 0..%d", active_text,
+                     sp->set_count - 1);
+            free(ids);
+            return 1;
+        }
+    }
+    if (!ids) {
+        sp->sets[0].positions = (sphnb_positions){pts->data, n, type, 0};
+        sp->sets[0].mask = sp->masks;
+        return 0;
+    }
+    /* Stable split by set id into one position array per set. */
+    size_t count[SPHNB_MAX_SETS + 1] = {0};
+    for (size_t i = 0; i < n; i++) count[ids[i] + 1]++;
+    for (int s = 0; s < sp->set_count; s++) count[s + 1] += count[s];
+    sp->order = malloc(n * sizeof *sp->order + 1);
+    sp->positions = malloc(n * 3 * scalar + 1);
+    uint8_t *masks = sp->masks ? malloc(n + 1) : NULL;
+    if (!sp->order || !sp->positions || (sp->masks && !masks)) {
+        free(ids);
+        free(masks);
+        return snprintf(error, cap, "out of memory"), 1;
+    }
+    size_t at[SPHNB_MAX_SETS];
+    for (int s = 0; s < sp->set_count; s++) at[s] = count[s];
+    for (size_t i = 0; i < n; i++) {
+        size_t g = at[ids[i]]++;
+        sp->order[g] = (uint32_t)i;
+        memcpy((char *)sp->positions + g * 3 * scalar, (const char *)pts->data + i * 3 * scalar,
+               3 * scalar);
+        if (masks) masks[g] = sp->masks[i];
+    }
+    free(sp->masks);
+    sp->masks = masks;
+    for (int s = 0; s < sp->set_count; s++) {
+        sp->sets[s].positions = (sphnb_positions){(char *)sp->positions + count[s] * 3 * scalar,
+                                                  count[s + 1] - count[s], type, 0};
+        sp->sets[s].mask = masks ? masks + count[s] : NULL;
+    }
+    free(ids);
+    return 0;
+}
+
+static int compare_u64(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* Renames the pairs through `order` and sorts them by i, then j, again.
+ * Returns non-zero when out of memory. */
+static int renumber_pairs(const uint32_t *pairs, uint64_t count, const uint32_t *order,
+                          uint32_t *out)
+{
+    uint64_t *keys = (uint64_t *)malloc(count * sizeof *keys + 1);
+    if (!keys) return 1;
+    for (uint64_t k = 0; k < count; k++) {
+        uint64_t i = order[pairs[2 * k]], j = order[pairs[2 * k + 1]];
+        keys[k] = i < j ? (i << 32 | j) : (j << 32 | i);
+    }
+    qsort(keys, (size_t)count, sizeof *keys, compare_u64);
+    for (uint64_t k = 0; k < count; k++) {
+        out[2 * k] = (uint32_t)(keys[k] >> 32);
+        out[2 * k + 1] = (uint32_t)keys[k];
+    }
+    free(keys);
+    return 0;
+}
+
 static int parse_double(const char *s, double *out)
 {
     char *end;
@@ -87,6 +265,7 @@ int main(int argc, char **argv)
 {
     const char *input = NULL, *counts_path = NULL, *pairs_path = NULL;
     const char *radius_text = NULL;
+    const char *sets_path = NULL, *active_text = NULL, *mask_path = NULL;
     sphnb_backend backend = SPHNB_BACKEND_AUTO;
     int threads = 0;
     points_format format = POINTS_AUTO;
@@ -95,7 +274,9 @@ int main(int argc, char **argv)
         const char *value = i + 1 < argc ? argv[i + 1] : NULL;
         int takes_value = strcmp(a, "--radius") == 0 || strcmp(a, "--backend") == 0 ||
                           strcmp(a, "--threads") == 0 || strcmp(a, "--counts") == 0 ||
-                          strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0;
+                          strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0 ||
+                          strcmp(a, "--sets") == 0 || strcmp(a, "--active") == 0 ||
+                          strcmp(a, "--mask") == 0;
         if (takes_value && !value) {
             fprintf(stderr, "sphnb-search: %s needs a value (see --help)\n", a);
             return 2;
@@ -132,6 +313,12 @@ int main(int argc, char **argv)
             counts_path = value;
         } else if (strcmp(a, "--pairs") == 0) {
             pairs_path = value;
+        } else if (strcmp(a, "--sets") == 0) {
+            sets_path = value;
+        } else if (strcmp(a, "--active") == 0) {
+            active_text = value;
+        } else if (strcmp(a, "--mask") == 0) {
+            mask_path = value;
         } else if (strcmp(a, "--format") == 0) {
             if (strcmp(value, "f32") == 0)
                 format = POINTS_F32;
@@ -179,19 +366,40 @@ int main(int argc, char **argv)
     }
     unsigned what = SPHNB_COUNTS;
     if (pairs_path) what |= SPHNB_PAIRS;
-    sphnb_positions pos = {pts.data, pts.n, pts.format == POINTS_F32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64,
-                           0};
+    split split;
+    if (make_sets(&pts, sets_path, active_text, mask_path, &split, error, sizeof error)) {
+        sphnb_destroy(ctx);
+        free_points(&pts);
+        return fail("%s", error);
+    }
     const sphnb_result *res;
-    sphnb_status st = sphnb_search(ctx, &pos, radius, what, &res);
+    sphnb_status st = sphnb_search_sets(ctx, split.sets, split.set_count,
+                                        active_text ? split.active : NULL, radius, what, &res);
     if (st != SPHNB_OK) {
         fprintf(stderr, "sphnb-search: %s: %s\n", input, sphnb_last_error(ctx));
+        free_split(&split);
         sphnb_destroy(ctx);
         free_points(&pts);
         return 1;
     }
     int rc = 0;
-    if (counts_path) rc |= write_u32(counts_path, res->counts, res->n);
-    if (pairs_path && !rc) rc |= write_u32(pairs_path, res->pairs, 2 * (size_t)res->pair_count);
+    const uint32_t *counts = res->counts, *pairs = res->pairs;
+    uint32_t *counts_in_order = NULL, *pairs_in_order = NULL;
+    if (split.order) { /* back to INPUT's numbering */
+        counts_in_order = malloc(res->n * sizeof *counts_in_order + 1);
+        pairs_in_order = pairs_path ? malloc(2 * (size_t)res->pair_count * sizeof(uint32_t) + 1) : NULL;
+        if (!counts_in_order || (pairs_path && !pairs_in_order)) {
+            rc = fail("%s", "out of memory");
+        } else {
+            for (size_t g = 0; g < res->n; g++) counts_in_order[split.order[g]] = counts[g];
+            if (pairs_path && renumber_pairs(pairs, res->pair_count, split.order, pairs_in_order))
+                rc = fail("%s", "out of memory sorting the pairs");
+            counts = counts_in_order;
+            pairs = pairs_in_order;
+        }
+    }
+    if (counts_path && !rc) rc |= write_u32(counts_path, counts, res->n);
+    if (pairs_path && !rc) rc |= write_u32(pairs_path, pairs, 2 * (size_t)res->pair_count);
     if (!rc) {
         printf("{\"n\":%zu,\"radius\":%.17g,\"pairs\":%llu,\"max_count\":%u,\"mean_count\":%.6f,"
                "\"backend\":\"%s\",\"backend_reason\":\"%s\",\"threads\":%d,\"dimensions\":%d,"
@@ -204,6 +412,9 @@ int main(int argc, char **argv)
                res->phase_seconds[SPHNB_PHASE_SORT], res->phase_seconds[SPHNB_PHASE_COUNT],
                res->phase_seconds[SPHNB_PHASE_EMIT]);
     }
+    free(counts_in_order);
+    free(pairs_in_order);
+    free_split(&split);
     sphnb_destroy(ctx);
     free_points(&pts);
     return rc;

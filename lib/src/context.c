@@ -306,60 +306,47 @@ static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_s
     return &sphnb__cpu_backend;
 }
 
-sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double radius,
-                          unsigned what, const sphnb_result **result)
+/* Checks one position array; `name` is "positions" or "sets[1].positions". */
+static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *pos,
+                                    const char *name, sphnb_set_input *out)
 {
-    assert(ctx && "sphnb_search: ctx is NULL");
-    ctx->error[0] = '\0';
-    if (result) *result = NULL;
-    sphnb__release_result(ctx);
-    RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
-    RETURN_ERROR_IF(!pos, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: pos is NULL");
-    RETURN_ERROR_IF(what == 0 || (what & ~(unsigned)(SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)),
-                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
-                    "SPHNB_LISTS",
-                    what);
     RETURN_ERROR_IF(pos->type != SPHNB_FLOAT32 && pos->type != SPHNB_FLOAT64, ctx,
                     SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: positions type is %d, must be SPHNB_FLOAT32 or "
-                    "SPHNB_FLOAT64",
+                    "sphnb_search: %s type is %d, must be SPHNB_FLOAT32 or SPHNB_FLOAT64", name,
                     (int)pos->type);
     size_t scalar = pos->type == SPHNB_FLOAT32 ? sizeof(float) : sizeof(double);
     size_t stride = pos->stride ? pos->stride : 3 * scalar;
     RETURN_ERROR_IF(stride < 3 * scalar, ctx, SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: stride %zu is smaller than one point (%zu bytes)", stride,
-                    3 * scalar);
+                    "sphnb_search: %s stride %zu is smaller than one point (%zu bytes)", name,
+                    stride, 3 * scalar);
     RETURN_ERROR_IF(stride % scalar != 0, ctx, SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: stride %zu is not a multiple of the scalar size %zu", stride,
-                    scalar);
+                    "sphnb_search: %s stride %zu is not a multiple of the scalar size %zu", name,
+                    stride, scalar);
     RETURN_ERROR_IF(pos->count > 0 && !pos->data, ctx, SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: positions data is NULL for %zu points", pos->count);
+                    "sphnb_search: %s data is NULL for %zu points", name, pos->count);
     RETURN_ERROR_IF(pos->count > 0 && (uintptr_t)pos->data % scalar != 0, ctx,
                     SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: positions are not aligned to their scalar type");
-    RETURN_ERROR_IF(!(radius > 0.0) || radius > 1.7976931348623157e308, ctx,
-                    SPHNB_ERR_INVALID_RADIUS,
-                    "radius is %g; it must be a finite number greater than 0", radius);
+                    "sphnb_search: %s are not aligned to their scalar type", name);
     RETURN_ERROR_IF(pos->count > SPHNB_MAX_POINTS, ctx, SPHNB_ERR_TOO_MANY_POINTS,
                     "%zu particles is more than the %zu a search can index (32-bit indices)",
                     pos->count, (size_t)SPHNB_MAX_POINTS);
+    out->data = (const char *)pos->data;
+    out->n = pos->count;
+    out->type = pos->type;
+    out->stride = stride;
+    return SPHNB_OK;
+}
 
-    sphnb_search_input in;
-    memset(&in, 0, sizeof in);
-    in.data = (const char *)pos->data;
-    in.n = pos->count;
-    in.type = pos->type;
-    in.stride = stride;
-    in.radius = radius;
-    in.what = what;
-
+static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
+                               const sphnb_result **result)
+{
+    unsigned what = in->what;
     sphnb_result *res = &ctx->result;
     double start = sphnb__now();
     const char *reason = "requested";
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
-    if (in.n == 0) {
+    if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
         st = sphnb__finish_counts(ctx, res, NULL, what);
@@ -371,17 +358,28 @@ sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double
         }
     } else {
         st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
-        if (st == SPHNB_OK) st = sphnb__validate(ctx, &in);
+        if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
         res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
         if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
-        if (st == SPHNB_OK && sphnb__all_pairs_within(&in)) {
+        if (st == SPHNB_OK && !in->filtered && sphnb__all_pairs_within(in)) {
             /* The box is within r: every pair is a neighbour, no backend needed. */
             ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
             reason = "every pair is within r (bounding box)";
-            st = sphnb__all_pairs_result(ctx, &in, res);
+            st = sphnb__all_pairs_result(ctx, in, res);
+        } else if (st == SPHNB_OK && in->filtered) {
+            /* Masks and activation tables are a CPU feature for now. */
+            if (ctx->backend && ctx->backend->id != SPHNB_BACKEND_CPU)
+                st = sphnb__fail(ctx, SPHNB_ERR_BACKEND_UNAVAILABLE,
+                                 "%s: point-set activation tables and masks are only "
+                                 "supported by the CPU backend",
+                                 ctx->backend->name);
+            ops = &sphnb__cpu_backend;
+            reason = ctx->backend ? "requested" : "auto: sets with masks or inactive "
+                                                  "combinations run on the CPU";
+            if (st == SPHNB_OK) st = ops->search(ctx, in, res);
         } else if (st == SPHNB_OK) {
-            ops = choose_backend(ctx, &in, &reason);
-            st = ops->search(ctx, &in, res);
+            ops = choose_backend(ctx, in, &reason);
+            st = ops->search(ctx, in, res);
         }
     }
     if (st != SPHNB_OK) {
@@ -391,16 +389,103 @@ sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double
         memcpy(ctx->error, saved, sizeof saved);
         return st;
     }
-    res->n = in.n;
+    res->n = in->n;
     res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
     res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
     res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
     res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
     res->backend = ops->id;
     res->backend_reason = reason;
+    res->set_count = in->set_count;
+    memcpy(ctx->set_offsets, in->set_offset, sizeof(size_t) * (size_t)(in->set_count + 1));
+    res->set_offsets = ctx->set_offsets;
     res->seconds = sphnb__now() - start;
     *result = res;
     return SPHNB_OK;
+}
+
+static sphnb_status check_common(sphnb_context *ctx, double radius, unsigned what,
+                                 const sphnb_result **result)
+{
+    RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
+    RETURN_ERROR_IF(what == 0 || (what & ~(unsigned)(SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)),
+                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
+                    "SPHNB_LISTS",
+                    what);
+    RETURN_ERROR_IF(!(radius > 0.0) || radius > 1.7976931348623157e308, ctx,
+                    SPHNB_ERR_INVALID_RADIUS,
+                    "radius is %g; it must be a finite number greater than 0", radius);
+    return SPHNB_OK;
+}
+
+sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double radius,
+                          unsigned what, const sphnb_result **result)
+{
+    assert(ctx && "sphnb_search: ctx is NULL");
+    ctx->error[0] = '\0';
+    if (result) *result = NULL;
+    sphnb__release_result(ctx);
+    RETURN_ERROR_IF(!pos, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: pos is NULL");
+    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    sphnb_search_input in;
+    memset(&in, 0, sizeof in);
+    FORWARD_IF_ERROR(check_positions(ctx, pos, "positions", &in.sets[0]));
+    in.data = in.sets[0].data;
+    in.n = in.sets[0].n;
+    in.type = in.sets[0].type;
+    in.stride = in.sets[0].stride;
+    in.radius = radius;
+    in.what = what;
+    in.set_count = 1;
+    in.set_offset[1] = in.n;
+    in.active_row[0] = 1u;
+    return run_search(ctx, &in, result);
+}
+
+sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets, int set_count,
+                               const uint8_t *active, double radius, unsigned what,
+                               const sphnb_result **result)
+{
+    assert(ctx && "sphnb_search_sets: ctx is NULL");
+    ctx->error[0] = '\0';
+    if (result) *result = NULL;
+    sphnb__release_result(ctx);
+    RETURN_ERROR_IF(!sets, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search_sets: sets is NULL");
+    RETURN_ERROR_IF(set_count < 1 || set_count > SPHNB_MAX_SETS, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search_sets: set_count is %d, must be 1 .. %d", set_count,
+                    SPHNB_MAX_SETS);
+    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    sphnb_search_input in;
+    memset(&in, 0, sizeof in);
+    size_t total = 0;
+    for (int s = 0; s < set_count; s++) {
+        char name[32];
+        snprintf(name, sizeof name, "sets[%d].positions", s);
+        FORWARD_IF_ERROR(check_positions(ctx, &sets[s].positions, name, &in.sets[s]));
+        in.sets[s].mask = sets[s].mask;
+        in.set_offset[s] = total;
+        total += in.sets[s].n;
+        RETURN_ERROR_IF(total > SPHNB_MAX_POINTS, ctx, SPHNB_ERR_TOO_MANY_POINTS,
+                        "the sets hold more than the %zu particles a search can index "
+                        "(32-bit indices)",
+                        (size_t)SPHNB_MAX_POINTS);
+        if (sets[s].mask) in.filtered = 1;
+        for (int c = 0; c < set_count; c++) {
+            int on = !active || active[s * set_count + c] != 0;
+            if (on) in.active_row[s] |= 1u << c;
+            if (!on) in.filtered = 1;
+        }
+    }
+    in.set_offset[set_count] = total;
+    in.set_count = set_count;
+    in.data = in.sets[0].data;
+    in.n = total;
+    in.type = in.sets[0].type;
+    in.stride = in.sets[0].stride;
+    in.radius = radius;
+    in.what = what;
+    return run_search(ctx, &in, result);
 }
 
 /* ---- names ---- */

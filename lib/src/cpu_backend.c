@@ -112,6 +112,11 @@ typedef struct cpu_search {
     uint64_t *keys;     /* per sorted slot */
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
+    /* point sets / masks (NULL when the search is not filtered), per sorted
+     * slot: the sets a query looks into (0: not a query), and its own set
+     * bit as a candidate (0: not a candidate); per cell, their ORs */
+    uint32_t *qmask, *cbit;
+    uint32_t *cell_queries, *cell_candidates;
     sphnb_soa soa;
     size_t cells;
     uint64_t *cell_key;   /* [cells] */
@@ -374,6 +379,14 @@ static void gather_positions(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
+    if (s->qmask)
+        for (size_t k = b; k < e; k++) {
+            size_t i = s->perm[k];
+            int set = s->in->set_count > 1 ? sphnb__set_of(s->in, i) : 0;
+            unsigned role = sphnb__mask_of(s->in, i);
+            s->qmask[k] = (role & SPHNB_MASK_QUERY) ? s->in->active_row[set] : 0u;
+            s->cbit[k] = (role & SPHNB_MASK_CANDIDATE) ? 1u << set : 0u;
+        }
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {
         double *x = s->x, *y = s->y, *z = s->z;
         for (size_t k = b; k < e; k++) {
@@ -472,7 +485,23 @@ static sphnb_status find_cells(cpu_search *s)
 typedef struct half_rows {
     row_cursor own, ahead;
     size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
+    /* with point sets / masks: what the cells of each row hold (own row at
+     * index MAX_ROWS - 1): OR of their queries' target sets and of their
+     * candidates' set bits */
+    uint32_t queries[MAX_ROWS], candidates[MAX_ROWS];
 } half_rows;
+
+static inline void row_union(const cpu_search *s, size_t first, size_t last, uint32_t *queries,
+                             uint32_t *candidates)
+{
+    uint32_t q = 0, c = 0;
+    for (size_t k = first; k < last; k++) {
+        q |= s->cell_queries[k];
+        c |= s->cell_candidates[k];
+    }
+    *queries = q;
+    *candidates = c;
+}
 
 static void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
 {
@@ -487,6 +516,37 @@ static void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     size_t own_begin;
     row_ranges(s, own_row, 1, cell, &h->own, &own_begin, &h->own_end);
     row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
+    if (!s->cell_queries) return;
+    row_union(s, cell, h->own.last[0], &h->queries[MAX_ROWS - 1], &h->candidates[MAX_ROWS - 1]);
+    for (int r = 0; r < s->g.half_row_count; r++)
+        row_union(s, h->ahead.first[r], h->ahead.last[r], &h->queries[r], &h->candidates[r]);
+}
+
+/* The candidate ranges of the query in slot a: the rest of its own row and
+ * the rows ahead. With point sets or masks, a range none of whose pairs with
+ * a is active in either direction is left out (boundary rows for a boundary
+ * query when boundary-boundary is off); count, measure and emit all call
+ * this, so they agree on what was tested. */
+static inline void query_ranges(const cpu_search *s, const half_rows *h, size_t a,
+                                sphnb_ranges *ranges)
+{
+    ranges->count = 0;
+    uint32_t targets = 0, mine = 0;
+    if (s->cell_queries) {
+        targets = s->qmask[a];
+        mine = s->cbit[a];
+        if (!targets && !mine) return; /* neither query nor candidate */
+    }
+    for (int r = -1; r < s->g.half_row_count; r++) {
+        size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
+        if (b >= e) continue;
+        if (s->cell_queries) {
+            int k = r < 0 ? MAX_ROWS - 1 : r;
+            if (!(targets & h->candidates[k]) && !(h->queries[k] & mine)) continue;
+        }
+        ranges->begin[ranges->count] = b;
+        ranges->end[ranges->count++] = e;
+    }
 }
 
 static void count_chunk(void *arg, int t, int threads)
@@ -510,13 +570,7 @@ static void count_chunk(void *arg, int t, int threads)
             sphnb__make_query(&s->soa, a, &q);
             uint32_t low_a = 0;
             sphnb_ranges ranges;
-            ranges.count = 0;
-            for (int r = -1; r < s->g.half_row_count; r++) {
-                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
-                if (b >= e) continue;
-                ranges.begin[ranges.count] = b;
-                ranges.end[ranges.count++] = e;
-            }
+            query_ranges(s, &h, a, &ranges);
             uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
             cnt[a - base] += found;
             if (low) low[a - base] += low_a;
@@ -537,11 +591,12 @@ static void measure_bits(void *arg, int t, int threads)
         half_rows_init(s, c0, &h);
         for (size_t c = c0; c < c1; c++) {
             half_rows_at(s, c, &h);
-            uint64_t ahead = 0;
-            for (int r = 0; r < s->g.half_row_count; r++)
-                ahead += sphnb__mask_bits(h.end[r] - h.begin[r]);
-            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++)
-                nbits += ahead + sphnb__mask_bits(h.own_end - a - 1);
+            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+                sphnb_ranges ranges;
+                query_ranges(s, &h, a, &ranges);
+                for (int r = 0; r < ranges.count; r++)
+                    nbits += sphnb__mask_bits(ranges.end[r] - ranges.begin[r]);
+            }
         }
     }
     s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
@@ -670,12 +725,19 @@ typedef struct stage_cursor {
     uint64_t own_l, own_p; /* the query's, while it is the query */
 } stage_cursor;
 
-static inline void stage_hit(const cpu_search *s, stage_cursor *c, uint32_t pa, size_t j)
+static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uint32_t pa,
+                             size_t j)
 {
     uint32_t pj = s->perm[j];
+    int a_to_j = 1, j_to_a = 1;
+    if (s->qmask) { /* point sets / masks: which directions are active */
+        a_to_j = (s->qmask[a] & s->cbit[j]) != 0;
+        j_to_a = (s->qmask[j] & s->cbit[a]) != 0;
+        if (!a_to_j && !j_to_a) return;
+    }
     if (c->lc) {
-        s->stage_lists[c->own_l++] = pj;
-        s->stage_lists[c->lc[j - c->base]++] = pa;
+        if (a_to_j) s->stage_lists[c->own_l++] = pj;
+        if (j_to_a) s->stage_lists[c->lc[j - c->base]++] = pa;
     }
     if (c->pc) {
         if (pa < pj) /* the pair belongs to its lower original index */
@@ -720,9 +782,10 @@ static void emit_chunk(void *arg, int t, int threads)
             const uint32_t pa = s->perm[a];
             if (cur.lc) cur.own_l = cur.lc[a - base];
             if (cur.pc) cur.own_p = cur.pc[a - base];
-            for (int r = -1; r < s->g.half_row_count; r++) {
-                size_t b = r < 0 ? a + 1 : h.begin[r], e = r < 0 ? h.own_end : h.end[r];
-                if (b >= e) continue;
+            sphnb_ranges ranges;
+            query_ranges(s, &h, a, &ranges);
+            for (int r = 0; r < ranges.count; r++) {
+                size_t b = ranges.begin[r], e = ranges.end[r];
                 if (stream) { /* a range's masks are contiguous bits: a word at a time */
                     const uint64_t span = sphnb__mask_bits(e - b);
                     for (uint64_t off = 0; off < span; off += 64) {
@@ -730,7 +793,7 @@ static void emit_chunk(void *arg, int t, int threads)
                         while (word) {
                             size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
                             word &= word - 1;
-                            stage_hit(s, &cur, pa, j);
+                            stage_hit(s, &cur, a, pa, j);
                         }
                     }
                     pos += span;
@@ -739,7 +802,7 @@ static void emit_chunk(void *arg, int t, int threads)
                 for (; b < e; b += HIT_BLOCK) {
                     size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
                     size_t found = K->find(&s->soa, &q, b, len, hits);
-                    for (size_t k = 0; k < found; k++) stage_hit(s, &cur, pa, b + hits[k]);
+                    for (size_t k = 0; k < found; k++) stage_hit(s, &cur, a, pa, b + hits[k]);
                 }
             }
             if (cur.lc) cur.lc[a - base] = cur.own_l;
@@ -861,6 +924,10 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->emit_buffers);
     sphnb__free(ctx, s->list_cursor);
     sphnb__free(ctx, s->bits);
+    sphnb__free(ctx, s->qmask);
+    sphnb__free(ctx, s->cbit);
+    sphnb__free(ctx, s->cell_queries);
+    sphnb__free(ctx, s->cell_candidates);
     sphnb__free(ctx, s->pair_cursor);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
@@ -912,16 +979,39 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->soa.z = s->z;
     s->soa.perm = s->perm;
     s->soa.in = s->in;
+    if (s->in->filtered) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->qmask, s->n + 8, "query roles"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cbit, s->n + 8, "candidate roles"));
+        memset(s->qmask + s->n, 0, 8 * sizeof *s->qmask);
+        memset(s->cbit + s->n, 0, 8 * sizeof *s->cbit);
+        s->soa.qmask = s->qmask;
+        s->soa.cbit = s->cbit;
+    }
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, gather_positions, s);
     FORWARD_IF_ERROR(find_cells(s));
+    if (s->qmask) { /* what each cell holds, so whole rows can be skipped */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries, s->cells, "cell roles"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_candidates, s->cells, "cell roles"));
+        for (size_t c = 0; c < s->cells; c++) {
+            uint32_t q = 0, m = 0;
+            for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
+                q |= s->qmask[k];
+                m |= s->cbit[k];
+            }
+            s->cell_queries[c] = q;
+            s->cell_candidates[c] = m;
+        }
+    }
     sphnb__free(ctx, s->keys);
     s->keys = NULL;
     double t2 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
-    s->want_low = (in->what & SPHNB_PAIRS) != 0;
+    /* With sets or masks the pairs are not half the counts' sum (a pair may
+     * be active one way only): count pair owners to know how many there are. */
+    s->want_low = (in->what & SPHNB_PAIRS) != 0 || in->filtered;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
@@ -944,7 +1034,13 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     res->threads = s->threads;
     uint32_t *counts = s->counts;
     s->counts = NULL; /* ownership moves to the result */
-    return sphnb__finish_counts(ctx, res, counts, in->what);
+    FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
+    if (in->filtered) {
+        uint64_t pairs = 0;
+        for (size_t i = 0; i < s->n; i++) pairs += s->low[i];
+        res->pair_count = pairs;
+    }
+    return SPHNB_OK;
 }
 
 static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input *in,

@@ -14,6 +14,8 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
 {
     q->slot = slot;
     q->index = soa->perm[slot];
+    q->qmask = soa->qmask ? soa->qmask[slot] : 0u;
+    q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
@@ -63,13 +65,19 @@ static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
             unsigned mask = 0;
             for (size_t m = k; m < k + 4 && m < e; m++) {
                 uint32_t hit = (uint32_t)neighbour_scalar(soa, q, m);
-                cnt[m - base] += hit;
-                found += hit;
-                mask |= hit << (m - k);
+                uint32_t finds = hit, found_by = hit, pair = hit; /* query -> m, m -> query */
+                if (soa->qmask) {
+                    finds = hit & ((q->qmask & soa->cbit[m]) != 0);
+                    found_by = hit & ((soa->qmask[m] & q->cbit) != 0);
+                    pair = finds | found_by;
+                }
+                cnt[m - base] += found_by;
+                found += finds;
+                mask |= pair << (m - k);
                 if (low) {
                     uint32_t query_lower = soa->perm[m] > q->index;
-                    low[m - base] += hit & (query_lower ^ 1u);
-                    mine += hit & query_lower;
+                    low[m - base] += pair & (query_lower ^ 1u);
+                    mine += pair & query_lower;
                 }
             }
             if (bits) sphnb__put_bits(bits, mask, 4);
@@ -158,18 +166,32 @@ AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
     /* The query's own totals stay in vector registers (lanes of -1 per hit):
      * scalar popcount sums here spilled to the stack and serialised. */
     __m256i found = _mm256_setzero_si256(), mine = _mm256_setzero_si256();
+    const __m256i query_targets = _mm256_set1_epi32((int32_t)q->qmask);
+    const __m256i query_bit = _mm256_set1_epi32((int32_t)q->cbit);
     for (int r = 0; r < ranges->count; r++) {
         size_t b = ranges->begin[r], len = ranges->end[r] - b;
         uint32_t *c_at = cnt + (b - base), *l_at = low ? low + (b - base) : NULL;
         for (size_t k = 0; k < len; k += 8) {
             unsigned mask = hits8(soa, q, b, k, len);
-            if (bits) sphnb__put_bits(bits, mask, len - k > 4 ? 8 : 4);
             /* no early exit on an empty mask: that branch is unpredictable */
             __m256i hit = _mm256_cmpeq_epi32(
                 _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
+            __m256i finds = hit, found_by = hit; /* query -> candidate, candidate -> query */
+            if (soa->qmask) {
+                const __m256i zero = _mm256_setzero_si256();
+                __m256i cb = _mm256_loadu_si256((const __m256i *)(soa->cbit + b + k));
+                __m256i qm = _mm256_loadu_si256((const __m256i *)(soa->qmask + b + k));
+                __m256i no_ab = _mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero);
+                __m256i no_ba = _mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero);
+                finds = _mm256_andnot_si256(no_ab, hit);
+                found_by = _mm256_andnot_si256(no_ba, hit);
+                hit = _mm256_or_si256(finds, found_by); /* the pair is active */
+                mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
+            }
+            if (bits) sphnb__put_bits(bits, mask, len - k > 4 ? 8 : 4);
             __m256i c = _mm256_loadu_si256((const __m256i *)(c_at + k));
-            _mm256_storeu_si256((__m256i *)(c_at + k), _mm256_sub_epi32(c, hit));
-            found = _mm256_add_epi32(found, hit);
+            _mm256_storeu_si256((__m256i *)(c_at + k), _mm256_sub_epi32(c, found_by));
+            found = _mm256_add_epi32(found, finds);
             if (l_at) {
                 __m256i p = _mm256_xor_si256(
                     _mm256_loadu_si256((const __m256i *)(soa->perm + b + k)), sign);

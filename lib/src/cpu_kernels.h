@@ -63,10 +63,15 @@ typedef struct sphnb_soa {
     const sphnb_search_input *in; /* the caller's coordinates, for re-decisions */
     double r2;
     float r2_in, r2_out;     /* float band: <= r2_in in, > r2_out out */
+    /* point sets / masks, or NULL: per slot, the candidate sets a query
+     * looks into and the slot's own set bit as a candidate. Slot a finds b
+     * when qmask[a] & cbit[b]. */
+    const uint32_t *qmask, *cbit;
 } sphnb_soa;
 
 typedef struct sphnb_query {
     size_t slot;      /* sorted slot of the query particle */
+    uint32_t qmask, cbit; /* its roles (point sets / masks only) */
     uint32_t index;   /* its original index */
     double x, y, z;   /* its coordinates (SPHNB_SOA_DOUBLE) */
     float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
@@ -85,7 +90,9 @@ typedef struct sphnb_kernels {
      * original index is below the query's, low[k - base] += 1 (the others
      * add to *low_query: a pair belongs to its lower index). With `bits`,
      * appends the hit masks, range after range. Returns the number of
-     * neighbours. cnt and low may be rewritten up to 7 entries past a range
+     * neighbours. With soa->qmask, only active directions count: cnt[k]
+     * when k finds the query, the return value when the query finds k, low
+     * and the masks when either does. cnt and low may be rewritten up to 7 entries past a range
      * with unchanged values: callers pad them. */
     uint32_t (*count)(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
                       size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,

@@ -33,22 +33,70 @@ sphnb_status sphnb__fail(sphnb_context *ctx, sphnb_status code, const char *fmt,
 
 /* ---- The search as the backends see it (validated by the front end) ---- */
 
-typedef struct sphnb_search_input {
+typedef struct sphnb_set_input {
     const char *data;     /* first x coordinate */
-    size_t n;             /* 1 .. SPHNB_MAX_POINTS */
+    size_t n;
     sphnb_scalar type;
     size_t stride;        /* bytes, >= 3 * scalar size */
+    const uint8_t *mask;  /* SPHNB_MASK_* per particle, or NULL */
+} sphnb_set_input;
+
+typedef struct sphnb_search_input {
+    const char *data;     /* set 0's first x coordinate (the only set for sphnb_search) */
+    size_t n;             /* all sets: 1 .. SPHNB_MAX_POINTS */
+    sphnb_scalar type;
+    size_t stride;
     double radius;        /* finite, > 0 */
     unsigned what;        /* SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, non-zero */
     double lo[3], hi[3];  /* bounding box of the positions (as doubles) */
+    /* Point sets: particle i belongs to set s when set_offset[s] <= i <
+     * set_offset[s + 1]. active_row[q] has bit c set when query set q looks
+     * for neighbours in candidate set c. `filtered` is 1 when a combination
+     * is inactive or a mask is given: only then do the backends filter. */
+    int set_count;
+    sphnb_set_input sets[SPHNB_MAX_SETS];
+    size_t set_offset[SPHNB_MAX_SETS + 1];
+    uint32_t active_row[SPHNB_MAX_SETS];
+    int filtered;
 } sphnb_search_input;
+
+/* The set that particle i belongs to. */
+static inline int sphnb__set_of(const sphnb_search_input *in, size_t i)
+{
+    int lo = 0, hi = in->set_count - 1;
+    while (lo < hi) {
+        int mid = (lo + hi + 1) / 2;
+        if (in->set_offset[mid] <= i)
+            lo = mid;
+        else
+            hi = mid - 1;
+    }
+    return lo;
+}
 
 /* Reads coordinate `axis` of point `i` as a double (exact for both types). */
 static inline double sphnb__coord(const sphnb_search_input *in, size_t i, int axis)
 {
-    const char *p = in->data + i * in->stride;
-    if (in->type == SPHNB_FLOAT32) return (double)((const float *)p)[axis];
+    const char *p;
+    sphnb_scalar type;
+    if (in->set_count > 1) {
+        const sphnb_set_input *set = &in->sets[sphnb__set_of(in, i)];
+        p = set->data + (i - in->set_offset[set - in->sets]) * set->stride;
+        type = set->type;
+    } else {
+        p = in->data + i * in->stride;
+        type = in->type;
+    }
+    if (type == SPHNB_FLOAT32) return (double)((const float *)p)[axis];
     return ((const double *)p)[axis];
+}
+
+/* The mask flags of particle i (both roles when no mask was given). */
+static inline unsigned sphnb__mask_of(const sphnb_search_input *in, size_t i)
+{
+    int s = in->set_count > 1 ? sphnb__set_of(in, i) : 0;
+    const uint8_t *mask = in->sets[s].mask;
+    return mask ? mask[i - in->set_offset[s]] & 3u : 3u;
 }
 
 /* ---- Backend table, selected at create time like GLFW's platforms ---- */
@@ -90,6 +138,7 @@ struct sphnb_context {
     uint32_t *pairs;
     uint64_t *list_offsets;
     uint32_t *list_indices;
+    size_t set_offsets[SPHNB_MAX_SETS + 1];
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;

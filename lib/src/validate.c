@@ -55,9 +55,16 @@ sphnb_status sphnb__validate(sphnb_context *ctx, sphnb_search_input *in)
         if (job.bad_index[t] != SIZE_MAX) {
             size_t i = job.bad_index[t];
             double v = sphnb__coord(in, i, job.bad_axis[t]);
+            const char *what = isnan(v) ? "NaN" : (v > 0 ? "+Inf" : "-Inf");
+            char axis = "xyz"[job.bad_axis[t]];
+            if (in->set_count > 1) {
+                int set = sphnb__set_of(in, i);
+                return sphnb__fail(ctx, SPHNB_ERR_NONFINITE_POSITION,
+                                   "sets[%d].positions[%zu].%c is %s", set,
+                                   i - in->set_offset[set], axis, what);
+            }
             return sphnb__fail(ctx, SPHNB_ERR_NONFINITE_POSITION, "positions[%zu].%c is %s", i,
-                               "xyz"[job.bad_axis[t]],
-                               isnan(v) ? "NaN" : (v > 0 ? "+Inf" : "-Inf"));
+                               axis, what);
         }
         for (int a = 0; a < 3; a++) {
             if (job.lo[t][a] < in->lo[a]) in->lo[a] = job.lo[t][a];

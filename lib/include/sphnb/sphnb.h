@@ -192,6 +192,25 @@ typedef struct sphnb_positions {
     size_t stride;
 } sphnb_positions;
 
+/** Roles of a particle in sphnb_point_set::mask (combine with |). A particle
+ *  without SPHNB_MASK_QUERY gets no neighbours (count 0, empty list); one
+ *  without SPHNB_MASK_CANDIDATE is nobody's neighbour. 0 takes it out. */
+enum {
+    SPHNB_MASK_QUERY = 1u << 0,
+    SPHNB_MASK_CANDIDATE = 1u << 1
+};
+
+/** The most point sets one search takes. */
+#define SPHNB_MAX_SETS 32
+
+/** One point set of sphnb_search_sets(): its own position array (used in
+ *  place, never copied into one buffer) and an optional per-particle mask of
+ *  SPHNB_MASK_* flags (NULL: every particle is query and candidate). */
+typedef struct sphnb_point_set {
+    sphnb_positions positions;
+    const uint8_t *mask;
+} sphnb_point_set;
+
 /** The result of a search. Owned by the context: valid until the next
  *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy(). */
 typedef struct sphnb_result {
@@ -241,6 +260,13 @@ typedef struct sphnb_result {
      *  plus the few that lay within the rounding band and were not decided). */
     uint64_t glsl_truncated_particles;
     uint64_t glsl_truncated_candidates;
+    /** Point sets searched (1 for sphnb_search()) and where each starts in
+     *  the particle numbering of this result: particle k of set s is index
+     *  set_offsets[s] + k in counts, pairs and lists; set_offsets[set_count]
+     *  is n. The set of a neighbour j is the s with
+     *  set_offsets[s] <= j < set_offsets[s + 1]. */
+    int set_count;
+    const size_t *set_offsets;
 } sphnb_result;
 
 /** Fills `cfg` with the defaults documented on each field.
@@ -288,6 +314,38 @@ SPHNB_API void sphnb_reset(sphnb_context *ctx);
 SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos,
                                     double radius, unsigned what,
                                     const sphnb_result **result);
+
+/** Finds neighbours across several point sets, in the manner of
+ *  CompactNSearch's activation table: `active[q * set_count + c]` non-zero
+ *  means particles of set q (as queries) look for neighbours in set c (as
+ *  candidates). A fluid set 0 with a boundary set 1 that needs fluid-fluid and
+ *  fluid-boundary neighbours but not boundary-boundary ones passes
+ *  {1, 1, 1, 0}. `active` NULL means every combination. Masks take single
+ *  particles out as queries and/or candidates.
+ *
+ *  Particles are numbered set after set (see sphnb_result::set_offsets).
+ *  counts[i] is the number of neighbours j of i with i -> j active (set
+ *  combination and masks); list i holds those j ascending; pairs holds every
+ *  unordered pair (i, j), i < j, active in at least one direction. The
+ *  distance test is the one of sphnb_search(); with one set, no mask and
+ *  every combination active the answer is sphnb_search()'s. Pairs searched
+ *  in neither direction are never tested.
+ *
+ *  @param sets       set_count point sets (1 .. SPHNB_MAX_SETS); read during
+ *                    the call only.
+ *  @param active     set_count * set_count flags, or NULL for all.
+ *  @errors those of sphnb_search(), and SPHNB_ERR_INVALID_ARGUMENT for a
+ *          bad set count or NULL sets (mask bits other than the two flags
+ *          are ignored); the message
+ *          names the set ("sets[1].positions[7].z is NaN"). The GLSL backend
+ *          does not take masks or inactive combinations yet: asked for
+ *          explicitly it returns SPHNB_ERR_BACKEND_UNAVAILABLE, AUTO uses
+ *          the CPU.
+ *  @pointer_lifetime As sphnb_search().
+ *  @thread_safety As sphnb_search(). */
+SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets,
+                                         int set_count, const uint8_t *active, double radius,
+                                         unsigned what, const sphnb_result **result);
 
 /** The most particles one search accepts (indices are 32-bit; the largest
  *  value is reserved). */
