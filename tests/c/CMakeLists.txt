@@ -83,3 +83,12 @@ if(TARGET sphnb-search)
     message(STATUS "sphnb tests: no python3, CLI tests not added")
   endif()
 endif()
+
+# sphnb-search --sets / --active / --mask against a numpy brute force.
+find_program(SPHNB_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(SPHNB_BUILD_CLI AND SPHNB_SYSTEM_PYTHON)
+  add_test(NAME cli_sets
+    COMMAND ${SPHNB_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_sets.py
+      --cli $<TARGET_FILE:sphnb-search> --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/sets)
+  set_tests_properties(cli_sets PROPERTIES TIMEOUT 120 LABELS "cli")
+endif()
