@@ -3,22 +3,27 @@
  * fragment passes (glsl_passes.c, shaders/), made exact.
  *
  * Phases:
- *   1. grid (host, double) - the CPU backend's cell edge h >= r and key
- *              layout (degenerate axes dropped, fastest field = smallest
- *              extent). Each particle's position becomes its integer cell
- *              coordinates plus its position inside the cell in units of h,
- *              both relative to the bounding box corner: the float positions
- *              the GPU sees are accurate to ~2^-24 h wherever the data sits.
- *   2. GPU     - grid map, bitonic sort of (key, index), cell ranges,
- *              reorder into cell order, neighbour map: per particle up to
- *              K = glsl_row_width candidate indices (28 per draw) and the
- *              exact number of candidates.
+ *   1. grid (host, double) - the CPU backend's cell edge h >= r (or
+ *              h >= r / 2 and a 5-cell stencil where cells of r would hold
+ *              12 particles or more) and key layout (degenerate axes dropped,
+ *              fastest field = smallest extent). Each particle's position
+ *              becomes its integer cell coordinates plus its position inside
+ *              the cell in units of h, both relative to the bounding box
+ *              corner: the float positions the GPU sees are accurate to
+ *              ~2^-24 h wherever the data sits.
+ *   2. GPU     - grid map, bitonic sort of (key, index), cell ranges (a
+ *              dense table of cell starts, or per-cell row ranges for sparse
+ *              domains), reorder into cell order, neighbour map: per particle
+ *              up to K = glsl_row_width candidate indices (28 per draw) and
+ *              the exact number of candidates.
  *   3. complete (host) - candidates whose float squared distance lies
  *              within a band around r^2 far wider than the float error are
  *              re-decided in double with the caller's coordinates, exactly as
  *              the neighbour definition says; every other float decision is
  *              already the exact one. Particles with more than K candidates
- *              are searched again on the CPU over the GPU's sorted cells.
+ *              get wider rows (more draws, on a GPU) and past that are
+ *              searched again on the CPU over the GPU's sorted cells; in
+ *              capped mode they keep their first K candidates instead.
  *   4. emit    - counts, then per particle its neighbours sorted ascending
  *              (lists), and the pairs (i, j), i < j, in order of i.
  * The result is therefore the CPU backend's, bit for bit.

@@ -9,7 +9,8 @@
  *
  * Passes (shaders/):
  *   gridMap       cell coordinates -> (key, index) entries, padded to 2^m
- *   bitonicSort   m (m + 1) / 2 compare-exchange passes, ping-pong
+ *   bitonicSort   compare-exchange passes, ping-pong, with
+ *   bitonicTile   the in-tile steps 8, 4, 2, 1 of each stage in one pass
  *   cellStarts    dense key space: first sorted slot of every cell key, or
  *   cellRanges    sparse key space: per occupied cell, each stencil row's slots
  *   reorder       in-cell positions gathered into sorted order
