@@ -433,6 +433,43 @@ int TestSPHNeighbors(int, char*[])
       static_cast<long long>(fs->GetOutput()->GetNumberOfLines()));
   }
 
+  // 6d. Empty input, an empty multiblock and a single particle: no error,
+  // NeighborCount of the right length, no lines.
+  {
+    vtkNew<vtkPolyData> empty;
+    vtkNew<vtkMultiBlockDataSet> emptyBlocks;
+    emptyBlocks->SetNumberOfBlocks(2);
+    vtkNew<vtkPoints> one;
+    one->InsertNextPoint(1, 2, 3);
+    vtkNew<vtkPolyData> single;
+    single->SetPoints(one);
+    vtkDataObject* inputs[] = { empty, emptyBlocks, single };
+    for (vtkDataObject* in : inputs)
+    {
+      for (double radius : { 0.0, 0.1 })
+      {
+        vtkNew<vtkSPHNeighbors> fe;
+        vtkNew<ErrorCatcher> errors, executive;
+        fe->AddObserver(vtkCommand::ErrorEvent, errors);
+        fe->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+        fe->SetInputData(in);
+        fe->SetRadius(radius);
+        fe->Update();
+        const vtkIdType expected = in == single.GetPointer() ? 1 : 0;
+        vtkDataArray* c = Counts(fe->GetOutput());
+        CHECK(errors->Count == 0, "%s (radius %g): error '%s'", in->GetClassName(), radius,
+          errors->Message.c_str());
+        CHECK(c && c->GetNumberOfTuples() == expected && (expected == 0 || c->GetTuple1(0) == 0),
+          "%s (radius %g): NeighborCount", in->GetClassName(), radius);
+        CHECK(fe->GetOutput()->GetNumberOfPoints() == expected &&
+            fe->GetOutput()->GetNumberOfLines() == 0,
+          "%s (radius %g): %lld points, %lld lines", in->GetClassName(), radius,
+          static_cast<long long>(fe->GetOutput()->GetNumberOfPoints()),
+          static_cast<long long>(fe->GetOutput()->GetNumberOfLines()));
+      }
+    }
+  }
+
   // 7. Errors: NaN position (explicit and automatic radius), image block.
   vtkNew<vtkPoints> bad;
   bad->DeepCopy(pts);
