@@ -796,16 +796,6 @@ int vtkSPHNeighbors::RequestData(
   }
   output->Initialize();
   this->UpdateProgress(0.0);
-  vtkInformation* outInfo = outputVector->GetInformationObject(0);
-  if (outInfo && outInfo->Has(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) &&
-    outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) > 1)
-  {
-    vtkWarningMacro(<< "running on piece "
-                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_PIECE_NUMBER())
-                    << " of "
-                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
-                    << ": each piece is searched on its own, pairs across pieces are missed");
-  }
 
   // 1. Gather the points.
   vtkSmartPointer<vtkPoints> points;
@@ -836,6 +826,17 @@ int vtkSPHNeighbors::RequestData(
     output->GetFieldData()->PassData(input->GetFieldData());
   }
   const vtkIdType n = points ? points->GetNumberOfPoints() : 0;
+  vtkInformation* outInfo = outputVector->GetInformationObject(0);
+  if (n > 0 && outInfo && outInfo->Has(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) &&
+    outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) > 1)
+  {
+    vtkWarningMacro(<< "piece "
+                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_PIECE_NUMBER())
+                    << " of "
+                    << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
+                    << " holds " << n << " particles and is searched on its own: if other pieces "
+                    << "hold particles too, pairs across pieces are missed");
+  }
   if (!points)
   {
     points = vtkSmartPointer<vtkPoints>::New();
