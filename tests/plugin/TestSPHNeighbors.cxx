@@ -117,6 +117,17 @@ public:
   std::string Message;
 };
 
+class ProgressLog : public vtkCommand
+{
+public:
+  static ProgressLog* New() { return new ProgressLog; }
+  void Execute(vtkObject*, unsigned long, void* data) override
+  {
+    this->Values.push_back(*static_cast<double*>(data));
+  }
+  std::vector<double> Values;
+};
+
 class Aborter : public vtkCommand
 {
 public:
@@ -510,6 +521,25 @@ int TestSPHNeighbors(int, char*[])
       "image block: %d errors, '%s'", errors->Count, errors->Message.c_str());
     CHECK(fe->GetOutput()->GetNumberOfPoints() == 0, "image block: output not empty");
     std::printf("expected error (image block): %s\n", errors->Message.c_str());
+  }
+
+  // 7b. Progress: from 0 to 1, never backwards, through the search phases.
+  {
+    vtkNew<vtkSPHNeighbors> fp;
+    vtkNew<ProgressLog> log;
+    fp->AddObserver(vtkCommand::ProgressEvent, log);
+    fp->SetInputData(pd);
+    fp->SetRadius(r);
+    fp->Update();
+    const std::vector<double>& v = log->Values;
+    bool monotone = true;
+    for (size_t i = 1; i < v.size(); ++i)
+    {
+      monotone = monotone && v[i] >= v[i - 1];
+    }
+    CHECK(v.size() >= 6 && v.front() == 0.0 && v.back() == 1.0 && monotone,
+      "progress: %zu updates, first %g, last %g, monotone %d", v.size(), v.empty() ? -1 : v.front(),
+      v.empty() ? -1 : v.back(), monotone ? 1 : 0);
   }
 
   // 8. Abort during the search, then a normal run.
