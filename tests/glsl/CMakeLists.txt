@@ -4,9 +4,10 @@
 # when no EGL display can be initialised.
 
 find_package(OpenGL REQUIRED COMPONENTS EGL)
+find_package(Threads REQUIRED)
 
 add_executable(test_glsl test_glsl.c)
-target_link_libraries(test_glsl PRIVATE sphnb cmocka_lib OpenGL::EGL m)
+target_link_libraries(test_glsl PRIVATE sphnb cmocka_lib OpenGL::EGL Threads::Threads m)
 target_compile_definitions(test_glsl PRIVATE _POSIX_C_SOURCE=200809L
   SPHNB_GLSL_TEST_DATA="${SPHNB_SHARED_DATA}")
 add_test(NAME glsl.backend COMMAND test_glsl)

@@ -10,6 +10,7 @@
 #include <setjmp.h>
 #include <stdarg.h>
 #include <math.h>
+#include <pthread.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -661,6 +662,156 @@ static void real_frames(void **state)
     }
 }
 
+/* ---- allocator, progress, concurrency ---- */
+
+typedef struct counting {
+    long live, total;
+    pthread_t owner;
+    int foreign; /* calls from a thread other than the caller's */
+    long fail_at; /* fail the n-th allocation (1-based), 0 = never */
+} counting;
+
+static void *count_alloc(size_t size, void *user)
+{
+    counting *c = user;
+    if (!pthread_equal(pthread_self(), c->owner)) c->foreign++;
+    if (c->fail_at && ++c->total == c->fail_at) return NULL;
+    if (!c->fail_at) c->total++;
+    void *p = malloc(size);
+    if (p) c->live++;
+    return p;
+}
+
+static void count_free(void *block, void *user)
+{
+    counting *c = user;
+    if (!pthread_equal(pthread_self(), c->owner)) c->foreign++;
+    if (block) c->live--;
+    free(block);
+}
+
+/* Every block goes back to the allocator, which is only ever called from the
+ * caller's thread (never the GL thread); failed allocations at any point
+ * fail the search cleanly and leave the context usable. */
+static void allocator_use(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    counting c = {0, 0, pthread_self(), 0, 0};
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    cfg.allocator.allocate = count_alloc;
+    cfg.allocator.deallocate = count_free;
+    cfg.allocator.user = &c;
+    cfg.glsl_row_width = 8; /* long rows too */
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud pts = uniform_cloud(3000, 1.0, 4);
+    sphnb_positions pos = {pts.xyz, pts.n, SPHNB_FLOAT64, 0};
+    const sphnb_result *res = NULL;
+    assert_int_equal(
+        sphnb_search(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, &res), SPHNB_OK);
+    long allocations = c.total;
+    assert_true(allocations > 0);
+    for (long k = 1; k <= allocations; k += 3) {
+        c.fail_at = k;
+        c.total = 0;
+        sphnb_status st =
+            sphnb_search(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, &res);
+        if (st != SPHNB_OK) {
+            assert_int_equal(st, SPHNB_ERR_OUT_OF_MEMORY);
+            assert_null(res);
+        }
+    }
+    c.fail_at = 0;
+    compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+    sphnb_destroy(ctx);
+    assert_int_equal(c.live, 0);
+    assert_int_equal(c.foreign, 0);
+    free(pts.xyz);
+}
+
+static int stop_at_count(sphnb_phase phase, double fraction, void *user)
+{
+    (void)fraction;
+    (*(int *)user)++;
+    return phase == SPHNB_PHASE_COUNT;
+}
+
+static void progress_abort(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    int calls = 0;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    cfg.progress = stop_at_count;
+    cfg.progress_user = &calls;
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud pts = uniform_cloud(5000, 1.0, 5);
+    sphnb_positions pos = {pts.xyz, pts.n, SPHNB_FLOAT64, 0};
+    const sphnb_result *res = NULL;
+    assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_PAIRS, &res), SPHNB_ERR_ABORTED);
+    assert_null(res);
+    assert_true(calls >= 3);
+    sphnb_destroy(ctx);
+    free(pts.xyz);
+}
+
+typedef struct concurrent_job {
+    cloud pts;
+    int ok;
+} concurrent_job;
+
+static void *concurrent_search(void *arg)
+{
+    concurrent_job *job = arg;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    sphnb_context *gpu = NULL, *cpu = NULL;
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    if (sphnb_create(&cfg, &gpu) != SPHNB_OK) return NULL;
+    cfg.backend = SPHNB_BACKEND_CPU;
+    if (sphnb_create(&cfg, &cpu) != SPHNB_OK) return NULL;
+    sphnb_positions pos = {job->pts.xyz, job->pts.n, SPHNB_FLOAT64, 0};
+    job->ok = 1;
+    for (int k = 0; k < 3; k++) {
+        const sphnb_result *a = NULL, *b = NULL;
+        if (sphnb_search(gpu, &pos, 0.05, SPHNB_PAIRS, &a) != SPHNB_OK ||
+            sphnb_search(cpu, &pos, 0.05, SPHNB_PAIRS, &b) != SPHNB_OK ||
+            a->pair_count != b->pair_count ||
+            memcmp(a->pairs, b->pairs, 2 * a->pair_count * sizeof *a->pairs) != 0)
+            job->ok = 0;
+    }
+    sphnb_destroy(gpu);
+    sphnb_destroy(cpu);
+    return NULL;
+}
+
+/* Contexts on different threads search at the same time, each with its own
+ * GL thread and EGL context. */
+static void concurrent_contexts(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    concurrent_job jobs[3];
+    pthread_t threads[3];
+    for (int t = 0; t < 3; t++) {
+        jobs[t].pts = uniform_cloud(4000 + 1000 * (size_t)t, 1.0, 50 + (uint64_t)t);
+        jobs[t].ok = 0;
+    }
+    for (int t = 0; t < 3; t++)
+        assert_int_equal(pthread_create(&threads[t], NULL, concurrent_search, &jobs[t]), 0);
+    for (int t = 0; t < 3; t++) pthread_join(threads[t], NULL);
+    for (int t = 0; t < 3; t++) {
+        assert_true(jobs[t].ok);
+        free(jobs[t].pts.xyz);
+    }
+}
+
 /* AUTO picks GLSL only on a hardware GPU; on llvmpipe it runs the CPU. */
 static void auto_choice(void **state)
 {
@@ -693,7 +844,8 @@ int main(void)
         cmocka_unit_test(repeated_searches), cmocka_unit_test(foreign_context),
         cmocka_unit_test(device_selection),  cmocka_unit_test(auto_choice),
         cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
-        cmocka_unit_test(capped_rows),
+        cmocka_unit_test(capped_rows),       cmocka_unit_test(allocator_use),
+        cmocka_unit_test(progress_abort),    cmocka_unit_test(concurrent_contexts),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -44,7 +44,7 @@
 
 static sphnb_status glsl_init(sphnb_context *ctx)
 {
-    char message[256];
+    char message[SPHNB_ERROR_CAPACITY];
     sphnb_gl_worker *w = NULL;
     sphnb_status st = sphnb__gl_worker_start(ctx->config.glsl_device, &w, message,
                                              sizeof message);

@@ -40,7 +40,7 @@ struct sphnb_gl_worker {
     /* start-up */
     int device;
     int started, start_failed;
-    char message[256];
+    char message[SPHNB_ERROR_CAPACITY];
     /* owned by the thread */
     EGLDisplay display;
     EGLContext context;

@@ -93,7 +93,7 @@ typedef struct sphnb_gl_job {
     uint32_t chunk;
     /* results */
     int failed;
-    char message[256];
+    char message[SPHNB_ERROR_CAPACITY];
     double seconds[SPHNB_GLSL_PASS_COUNT_OF];
 } sphnb_gl_job;
 
