@@ -261,6 +261,9 @@ void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
     sphnb__release_result(ctx);
+    sphnb__free(ctx, ctx->reuse.order);
+    sphnb__free(ctx, ctx->reuse.keys);
+    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
 }
@@ -269,6 +272,9 @@ void sphnb_destroy(sphnb_context *ctx)
 {
     if (!ctx) return;
     sphnb__release_result(ctx);
+    sphnb__free(ctx, ctx->reuse.order);
+    sphnb__free(ctx, ctx->reuse.keys);
+    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__drop_cache(ctx);
     if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
 #if SPHNB_HAS_GLSL

@@ -66,10 +66,14 @@ static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_l
 {
     double r = in->radius, extent = 0.0;
     for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
-    double cells = extent / r; /* may be +Inf for absurd ratios: handled below */
+    /* +2: the grid origin is snapped down to a multiple of h (see build_grid) */
+    double cells = extent / r + 2.0; /* may be +Inf for absurd ratios: handled below */
     *use_long_double = !(cells <= 0x1p36);
     double delta = *use_long_double ? 0x1p-30 + 8.0 * fmin(cells, DBL_MAX) * (double)LDBL_EPSILON
                                     : 0x1p-30 + cells * 0x1p-48;
+    /* Rounded up to a power of two, so that h (and the grid origin, a multiple
+     * of h) stays the same from one step of a simulation to the next. */
+    delta = ldexp(1.0, (int)ceil(log2(delta)));
     *h = r * (1.0 + delta);
     if (!isfinite(*h)) *h = DBL_MAX;
 }
@@ -109,7 +113,9 @@ typedef struct cpu_search {
     double r2;
     int threads;
     /* sorted order */
-    uint64_t *keys;     /* per sorted slot */
+    uint64_t *keys;     /* per particle, then per sorted slot */
+    uint64_t *sorted_keys; /* the sorted keys once cells are found */
+    double origin[3];   /* grid origin */
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
     /* point sets / masks (NULL when the search is not filtered), per sorted
@@ -315,20 +321,21 @@ static sphnb_status build_grid(cpu_search *s, key_job *job, int64_t **coord_stor
     /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
-        job->lo[a] = in->lo[a];
+        /* The origin is a multiple of h below the box, not the box corner:
+         * the cell boundaries then stay put while particles move a little,
+         * so the next step's sort can start from this one's order. */
+        double origin = floor(in->lo[a] / g->h) * g->h;
+        if (!(origin <= in->lo[a]) || !isfinite(origin)) origin = in->lo[a];
+        job->lo[a] = origin;
         job->coord[a] = NULL;
-        max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], in->lo[a], job->inv_h_ld)
-                                     : cell_coord_d(in->hi[a], in->lo[a], job->inv_h));
+        max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], origin, job->inv_h_ld)
+                                     : cell_coord_d(in->hi[a], origin, job->inv_h));
     }
-    /* Axes along which everything lies in one cell layer carry no key bits. */
-    int order[3] = {0, 1, 2};
-    for (int i = 0; i < 3; i++) /* fastest field = smallest extent: small slabs */
-        for (int j = i + 1; j < 3; j++)
-            if (max_c[order[j]] < max_c[order[i]]) {
-                int t = order[i];
-                order[i] = order[j];
-                order[j] = t;
-            }
+    /* Axes along which everything lies in one cell layer carry no key bits.
+     * The others keep their natural order (x fastest): an order chosen from
+     * the extents could flip between steps and spoil the reuse of the
+     * previous step's sort. */
+    const int order[3] = {0, 1, 2};
     g->dims = 0;
     for (int i = 0; i < 3; i++)
         if (max_c[order[i]] > 1) g->axis[g->dims++] = order[i];
@@ -473,6 +480,93 @@ static sphnb_status find_cells(cpu_search *s)
         s->chunk_cell[t] = t == s->threads ? cells : lo;
     }
     return SPHNB_OK;
+}
+
+/* ---- reuse between steps ----
+ *
+ * A solver searches every step on particles that moved a little: most keep
+ * their cell. The context keeps the last search's sorted order and sorted
+ * keys; when the grid is the same (origin, key layout), the particles whose
+ * key did not change are, in that order, still sorted. Only the others (a
+ * few percent of a fluid per step) are sorted, then merged in. Too many
+ * movers, or another grid, and the full radix sort runs instead. Within a
+ * cell the order then differs from a fresh sort, which changes no output:
+ * every output segment is sorted. */
+
+#define REUSE_MOVERS_MAX 4 /* at most n / 4 movers, else a full sort is cheaper */
+
+static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin)
+{
+    const sphnb_reuse *r = &ctx->reuse;
+    if (r->dims != g->dims || r->key_bits != g->key_bits) return 0;
+    for (int f = 0; f < g->dims; f++)
+        if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
+    for (int a = 0; a < 3; a++)
+        if (r->origin[a] != origin[a]) return 0;
+    return 1;
+}
+
+/* Sorts keys / perm (in identity order on entry) starting from the previous
+ * search's order. Returns 0, with nothing changed, when that does not pay. */
+static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2, uint32_t *v2,
+                                 sphnb_result *res)
+{
+    sphnb_context *ctx = s->ctx;
+    size_t n = s->n;
+    const sphnb_reuse *r = &ctx->reuse;
+    if (!r->order || r->n != n || n < 2 || !same_grid(ctx, &s->g, origin)) return 0;
+    const uint32_t *prev = r->order;
+    const uint64_t *old = r->keys;
+    /* First pass, no writes: count the particles that changed cell. */
+    size_t movers = 0, max_movers = n / REUSE_MOVERS_MAX;
+    for (size_t k = 0; k < n; k++)
+        if (s->keys[prev[k]] != old[k] && ++movers > max_movers) return 0;
+    /* Second pass: keepers, still sorted, to k2 / v2; movers to the end of
+     * keys / perm once the keys are no longer read (so: collect them in the
+     * free tail of k2 / v2 first). */
+    size_t kept = 0, m = 0;
+    for (size_t k = 0; k < n; k++) {
+        uint32_t i = prev[k];
+        uint64_t key = s->keys[i];
+        if (key == old[k]) {
+            k2[kept] = key;
+            v2[kept++] = i;
+        } else { /* from the top of the tail down: never meets kept (kept + m < n) */
+            k2[n - 1 - m] = key;
+            v2[n - 1 - m] = i;
+            m++;
+        }
+    }
+    uint64_t *mk = s->keys;
+    uint32_t *mv = s->perm;
+    for (size_t t = 0; t < movers; t++) { /* movers to the end of keys / perm */
+        mk[n - movers + t] = k2[n - 1 - t];
+        mv[n - movers + t] = v2[n - 1 - t];
+    }
+    /* Sort the movers: their own slice, with k2/v2's free tail as scratch. */
+    uint64_t *move_keys = mk + (n - movers), *scratch_keys = k2 + kept;
+    uint32_t *move_vals = mv + (n - movers), *scratch_vals = v2 + kept;
+    sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
+                      s->g.key_bits, 1);
+    /* Merge from the front into keys / perm. The movers sit either in
+     * scratch or in place at the end of keys / perm; in place, the output
+     * slot (kept + movers consumed so far) never passes the next unread
+     * mover, so nothing unread is overwritten. */
+    size_t i = 0, j = 0, out = 0;
+    while (i < kept || j < movers) {
+        if (j == movers || (i < kept && k2[i] <= move_keys[j])) { /* stable: kept first */
+            mk[out] = k2[i];
+            mv[out++] = v2[i++];
+        } else {
+            uint64_t key = move_keys[j];
+            uint32_t val = move_vals[j++];
+            mk[out] = key;
+            mv[out++] = val;
+        }
+    }
+    res->sort_reused = 1;
+    res->sort_movers = movers;
+    return 1;
 }
 
 /* ---- phase 3: count (half stencil) ---- */
@@ -903,6 +997,7 @@ static void free_search(cpu_search *s, int64_t **coords)
 {
     sphnb_context *ctx = s->ctx;
     sphnb__free(ctx, s->keys);
+    sphnb__free(ctx, s->sorted_keys);
     sphnb__free(ctx, s->perm);
     sphnb__free(ctx, s->x);
     sphnb__free(ctx, s->y);
@@ -943,6 +1038,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->perm, s->n + 8, "sort order"));
     key_job job;
     FORWARD_IF_ERROR(build_grid(s, &job, coords));
+    for (int a = 0; a < 3; a++) s->origin[a] = job.lo[a];
     int used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, compute_keys, &job);
     for (int a = 0; a < 3; a++) {
@@ -962,7 +1058,8 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
             sphnb__free(ctx, k2);
             return st;
         }
-        sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
+        if (!resort_previous_order(s, s->origin, k2, v2, res))
+            sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
         sphnb__free(ctx, k2);
         sphnb__free(ctx, v2);
     }
@@ -1003,7 +1100,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
             s->cell_candidates[c] = m;
         }
     }
-    sphnb__free(ctx, s->keys);
+    s->sorted_keys = s->keys; /* kept for the next step's sort */
     s->keys = NULL;
     double t2 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
@@ -1035,6 +1132,22 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     uint32_t *counts = s->counts;
     s->counts = NULL; /* ownership moves to the result */
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
+    /* Keep this search's order, keys and grid as the next one's start. */
+    sphnb__free(ctx, ctx->reuse.order);
+    sphnb__free(ctx, ctx->reuse.keys);
+    sphnb_reuse *keep = &ctx->reuse;
+    keep->order = s->perm;
+    keep->keys = s->sorted_keys;
+    keep->n = s->n;
+    keep->dims = s->g.dims;
+    keep->key_bits = s->g.key_bits;
+    for (int f = 0; f < 3; f++) {
+        keep->axis[f] = s->g.axis[f];
+        keep->shift[f] = s->g.shift[f];
+        keep->origin[f] = s->origin[f];
+    }
+    s->perm = NULL;
+    s->sorted_keys = NULL;
     if (in->filtered) {
         uint64_t pairs = 0;
         for (size_t i = 0; i < s->n; i++) pairs += s->low[i];

@@ -122,6 +122,16 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 
 /* ---- The context ---- */
 
+/* CPU backend: what the last search leaves for the next one's sort (reuse
+ * between steps): its sorted order and keys, and the grid they refer to. */
+typedef struct sphnb_reuse {
+    uint32_t *order; /* sorted slot -> particle, or NULL */
+    uint64_t *keys;  /* sorted keys */
+    size_t n;
+    int dims, key_bits, axis[3], shift[3];
+    double origin[3];
+} sphnb_reuse;
+
 #define SPHNB_ERROR_CAPACITY 512
 #define SPHNB_CACHE_BLOCKS 32
 
@@ -139,6 +149,7 @@ struct sphnb_context {
     uint64_t *list_offsets;
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
+    sphnb_reuse reuse;
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;

@@ -7,6 +7,7 @@
 #                   allocation failure (counting allocator), progress abort
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   test_sets       point sets, activation tables and masks (sphnb_search_sets)
+#   test_reuse      reuse of the previous order between steps (Enright field)
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
 
 find_package(Threads REQUIRED)
@@ -18,7 +19,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets)
+set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE sphnb_test_common)

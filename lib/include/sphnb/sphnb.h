@@ -267,6 +267,11 @@ typedef struct sphnb_result {
      *  set_offsets[s] <= j < set_offsets[s + 1]. */
     int set_count;
     const size_t *set_offsets;
+    /** CPU backend: 1 when the sort started from the previous search's
+     *  order (same particle count; the particles moved little) instead of a
+     *  full radix sort, and how many particles had to be moved. */
+    int sort_reused;
+    uint64_t sort_movers;
 } sphnb_result;
 
 /** Fills `cfg` with the defaults documented on each field.

@@ -1,0 +1,124 @@
+/*
+ * Reuse between steps: a context that searches particles which moved a
+ * little starts its sort from the previous order. The result must equal a
+ * fresh context's (and the brute force's) bit for bit, whether the order was
+ * reused, partly invalid (many movers) or meaningless (a shuffled set).
+ */
+#include "test_common.h"
+
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+/* Enright's test velocity field (a shearing vortex, as in CompactNSearch's
+ * demo), one explicit Euler step of length dt. */
+static void enright_step(double *p, size_t n, double dt)
+{
+    const double pi = 3.14159265358979323846;
+    for (size_t i = 0; i < n; i++) {
+        double x = p[3 * i], y = p[3 * i + 1], z = p[3 * i + 2];
+        double u = 2.0 * sin(pi * x) * sin(pi * x) * sin(2 * pi * y) * sin(2 * pi * z);
+        double v = -sin(2 * pi * x) * sin(pi * y) * sin(pi * y) * sin(2 * pi * z);
+        double w = -sin(2 * pi * x) * sin(2 * pi * y) * sin(pi * z) * sin(pi * z);
+        p[3 * i] += dt * u;
+        p[3 * i + 1] += dt * v;
+        p[3 * i + 2] += dt * w;
+    }
+}
+
+static void advected_block(void **state)
+{
+    (void)state;
+    const int side = 24;
+    const double spacing = 0.5 / side, r = 2.0 * spacing;
+    size_t n = (size_t)side * side * side;
+    double *p = malloc(3 * n * sizeof *p);
+    rng g = {17};
+    for (size_t i = 0; i < n; i++) {
+        p[3 * i] = 0.1 + spacing * (double)(i % side) + rng_range(&g, -0.05, 0.05) * spacing;
+        p[3 * i + 1] = 0.1 + spacing * (double)((i / side) % side) + rng_range(&g, -0.05, 0.05) * spacing;
+        p[3 * i + 2] = 0.1 + spacing * (double)(i / (side * side)) + rng_range(&g, -0.05, 0.05) * spacing;
+    }
+    sphnb_context *reusing = make_context(2, NULL);
+    sphnb_positions pos = {p, n, SPHNB_FLOAT64, 0};
+    unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    int reused = 0;
+    for (int step = 0; step < 8; step++) {
+        const sphnb_result *res;
+        assert_int_equal(sphnb_search(reusing, &pos, r, what, &res), SPHNB_OK);
+        if (step > 0) reused += res->sort_reused;
+        if (getenv("SPHNB_TEST_VERBOSE"))
+            fprintf(stderr, "step %d: reused %d, movers %llu of %zu\n", step, res->sort_reused,
+                    (unsigned long long)res->sort_movers, n);
+
+        ref_result ref;
+        assert_int_equal(ref_search(&pos, r, &ref), 0);
+        char label[64];
+        snprintf(label, sizeof label, "Enright step %d (reused %d, movers %llu)", step,
+                 res->sort_reused, (unsigned long long)res->sort_movers);
+        assert_int_equal(check_result(res, &ref, what, label), 0);
+        ref_free(&ref);
+        /* and the same bits as a fresh context */
+        sphnb_context *fresh = make_context(2, NULL);
+        const sphnb_result *f;
+        assert_int_equal(sphnb_search(fresh, &pos, r, what, &f), SPHNB_OK);
+        assert_int_equal(f->sort_reused, 0);
+        assert_int_equal(compare_results(res, f, what, label), 0);
+        sphnb_destroy(fresh);
+        enright_step(p, n, 0.002);
+    }
+    assert_true(reused >= 6); /* small steps: the previous order is nearly sorted */
+    sphnb_destroy(reusing);
+    free(p);
+}
+
+static void shuffled_and_resized(void **state)
+{
+    (void)state;
+    rng g = {23};
+    size_t n = 30000;
+    double *p = malloc(3 * n * sizeof *p);
+    for (size_t i = 0; i < 3 * n; i++) p[i] = rng_uniform(&g);
+    sphnb_context *ctx = make_context(2, NULL);
+    const sphnb_result *res;
+    sphnb_positions pos = {p, n, SPHNB_FLOAT64, 0};
+    assert_int_equal(sphnb_search(ctx, &pos, 0.03, SPHNB_PAIRS, &res), SPHNB_OK);
+    /* a shuffled set: the old order is useless, the result still exact */
+    for (size_t i = n - 1; i > 0; i--) {
+        size_t j = (size_t)(rng_next(&g) % (i + 1));
+        for (int a = 0; a < 3; a++) {
+            double t = p[3 * i + a];
+            p[3 * i + a] = p[3 * j + a];
+            p[3 * j + a] = t;
+        }
+    }
+    search_all_flags(ctx, &pos, 0.03, "shuffled after a search");
+    /* fewer particles: no reuse, still exact */
+    pos.count = n / 2;
+    search_all_flags(ctx, &pos, 0.03, "half the particles");
+    /* the same set twice: reused, zero movers */
+    assert_int_equal(sphnb_search(ctx, &pos, 0.03, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(sphnb_search(ctx, &pos, 0.03, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->sort_reused, 1);
+    assert_int_equal(res->sort_movers, 0);
+    sphnb_reset(ctx); /* forgets the order */
+    assert_int_equal(sphnb_search(ctx, &pos, 0.03, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->sort_reused, 0);
+    sphnb_destroy(ctx);
+    free(p);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(advected_block),
+        cmocka_unit_test(shuffled_and_resized),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
