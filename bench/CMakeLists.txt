@@ -41,3 +41,8 @@ if(SPHNB_BUILD_TESTS)
     set_tests_properties(bench_smoke PROPERTIES TIMEOUT 120 LABELS bench)
   endif()
 endif()
+
+# Skipping (point sets) and reuse between steps, through the C API.
+add_executable(bench_steps bench_steps.c)
+target_compile_definitions(bench_steps PRIVATE _POSIX_C_SOURCE=200809L)
+target_link_libraries(bench_steps PRIVATE sphnb m)

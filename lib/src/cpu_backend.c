@@ -495,14 +495,22 @@ static sphnb_status find_cells(cpu_search *s)
 
 #define REUSE_MOVERS_MAX 4 /* at most n / 4 movers, else a full sort is cheaper */
 
-static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin)
+/* Whether the previous keys can be compared with this search's: the same key
+ * layout, and an origin moved by whole cells at most (the box grew or shrank
+ * past a multiple of h), which adds the same `delta` to every key. */
+static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
+                     uint64_t *delta)
 {
     const sphnb_reuse *r = &ctx->reuse;
-    if (r->dims != g->dims || r->key_bits != g->key_bits) return 0;
-    for (int f = 0; f < g->dims; f++)
+    if (r->dims != g->dims || r->key_bits != g->key_bits || r->h != g->h) return 0;
+    *delta = 0;
+    for (int f = 0; f < g->dims; f++) {
         if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
-    for (int a = 0; a < 3; a++)
-        if (r->origin[a] != origin[a]) return 0;
+        double cells = (r->origin[g->axis[f]] - origin[g->axis[f]]) / g->h;
+        double whole = nearbyint(cells);
+        if (fabs(cells - whole) > 1e-6 || whole < 0 || whole > 1024) return 0;
+        *delta += (uint64_t)whole << g->shift[f];
+    }
     return 1;
 }
 
@@ -514,13 +522,14 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     sphnb_context *ctx = s->ctx;
     size_t n = s->n;
     const sphnb_reuse *r = &ctx->reuse;
-    if (!r->order || r->n != n || n < 2 || !same_grid(ctx, &s->g, origin)) return 0;
+    uint64_t delta;
+    if (!r->order || r->n != n || n < 2 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
     const uint32_t *prev = r->order;
     const uint64_t *old = r->keys;
     /* First pass, no writes: count the particles that changed cell. */
     size_t movers = 0, max_movers = n / REUSE_MOVERS_MAX;
     for (size_t k = 0; k < n; k++)
-        if (s->keys[prev[k]] != old[k] && ++movers > max_movers) return 0;
+        if (s->keys[prev[k]] != old[k] + delta && ++movers > max_movers) return 0;
     /* Second pass: keepers, still sorted, to k2 / v2; movers to the end of
      * keys / perm once the keys are no longer read (so: collect them in the
      * free tail of k2 / v2 first). */
@@ -528,7 +537,7 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     for (size_t k = 0; k < n; k++) {
         uint32_t i = prev[k];
         uint64_t key = s->keys[i];
-        if (key == old[k]) {
+        if (key == old[k] + delta) {
             k2[kept] = key;
             v2[kept++] = i;
         } else { /* from the top of the tail down: never meets kept (kept + m < n) */
@@ -1141,6 +1150,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     keep->n = s->n;
     keep->dims = s->g.dims;
     keep->key_bits = s->g.key_bits;
+    keep->h = s->g.h;
     for (int f = 0; f < 3; f++) {
         keep->axis[f] = s->g.axis[f];
         keep->shift[f] = s->g.shift[f];

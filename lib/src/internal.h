@@ -129,7 +129,7 @@ typedef struct sphnb_reuse {
     uint64_t *keys;  /* sorted keys */
     size_t n;
     int dims, key_bits, axis[3], shift[3];
-    double origin[3];
+    double origin[3], h;
 } sphnb_reuse;
 
 #define SPHNB_ERROR_CAPACITY 512
