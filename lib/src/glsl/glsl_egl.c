@@ -257,7 +257,7 @@ static int create_context(sphnb_gl_worker *w)
             for (int i = 0; i < count; i++)
                 if (software[i] == pass) order[tries++] = i;
     }
-    char why[200] = "no EGL device found";
+    char why[200] = "";
     for (int t = 0; t < tries; t++) {
         EGLDisplay d = api.get_platform_display
                            ? api.get_platform_display(EGL_PLATFORM_DEVICE_EXT,
@@ -274,9 +274,16 @@ static int create_context(sphnb_gl_worker *w)
                                                 EGL_DEFAULT_DISPLAY, NULL);
         if (d != EGL_NO_DISPLAY && try_display(w, d, why, sizeof why)) return 1;
     }
-    snprintf(w->message, sizeof w->message,
-             "GLSL: no EGL display could be initialised (%s; looked for %s, %d found)", why,
-             what, count);
+    if (tries == 0)
+        snprintf(w->message, sizeof w->message,
+                 "GLSL: no EGL display could be initialised: %s (%d EGL device%s; is an EGL "
+                 "vendor library such as Mesa's libEGL_mesa or NVIDIA's installed?)",
+                 count == 0 ? "no EGL device found" : "no such device", count,
+                 count == 1 ? "" : "s");
+    else
+        snprintf(w->message, sizeof w->message,
+                 "GLSL: no EGL display could be initialised on %s (%s; %d tried)", what, why,
+                 tries);
     return 0;
 }
 
