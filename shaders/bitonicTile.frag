@@ -21,8 +21,7 @@ bool before(uvec4 a, uvec4 b)
 
 /* Local a (index ka) keeps the min or the max of (a, b), partners at
  * distance d. Written out: dynamically indexed arrays are slow on llvmpipe. */
-#define STEP(a, b, ka, d) \
-    a = (((((p ^ ka) & d) == 0u) == ascending) == before(a, b)) ? a : b
+#define STEP(a, b, ka, d) a = (((((p ^ ka) & d) == 0u) == ascending) == before(a, b)) ? a : b
 
 void main()
 {
