@@ -21,7 +21,7 @@
 // of its last candidate (where the next draw resumes).
 
 uniform usampler2D entries;   // sorted RGBA32UI: key high, key low, index, 0
-uniform usampler2D particles; // reordered RGBA32UI: float bits of the in-cell position, index
+uniform usampler2D particles; // reordered RGBA32UI, row-major: in-cell position bits, index
 uniform usampler2D ranges0;
 uniform usampler2D ranges1;
 uniform usampler2D ranges2;
@@ -120,7 +120,7 @@ void main()
     }
     if (!done) {
         uvec2 key = texelFetch(entries, texel, 0).xy;
-        uvec4 me = texelFetch(particles, texel, 0);
+        uvec4 me = texelFetch(particles, rowMajorTexel(slot), 0);
         vec3 p = uintBitsToFloat(me.xyz);
         uint total = firstRank, mask = 0u, last = 0xFFFFFFFFu;
         bool seeking = firstRank > 0u; /* looking for the resume slot */
@@ -135,7 +135,7 @@ void main()
             vec2 cell = vec2(rowCell[row]);
             for (uint j = range.x; j < range.y && !full; ++j) {
                 if (j == slot) continue;
-                uvec4 other = texelFetch(particles, texelOf(j), 0);
+                uvec4 other = texelFetch(particles, rowMajorTexel(j), 0);
                 vec3 q = uintBitsToFloat(other.xyz);
                 float dx = q.x - p.x; /* cell offset + in-cell offset, modulo wrap */
                 dx = dx >= 0.5 * wrap ? dx - wrap : (dx < -0.5 * wrap ? dx + wrap : dx);

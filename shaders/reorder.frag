@@ -8,7 +8,8 @@
 // f in [0, 1) and c0 is the cell coordinate of key field 0. Precision thus
 // depends on the cell size only, not on where the data sits.
 //
-// Output (RGBA32UI): the three floats' bits and the particle index.
+// Output (RGBA32UI): the three floats' bits and the particle index, slots in
+// row-major order (rowMajorTexel), which the neighbour map walks linearly.
 
 uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
 uniform sampler2D offsets;  // RGBA32F in the caller's order
@@ -19,12 +20,12 @@ layout(location = 0) out uvec4 particle;
 void main()
 {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    uint slot = slotOf(texel);
+    uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x); /* row-major output */
     if (slot >= particleCount) {
         particle = uvec4(0u);
         return;
     }
-    uint index = texelFetch(entries, texel, 0).z;
+    uint index = texelFetch(entries, texelOf(slot), 0).z;
     vec3 f = texelFetch(offsets, texelOf(index), 0).xyz;
     particle = uvec4(floatBitsToUint(f), index);
 }

@@ -25,3 +25,10 @@ uint slotOf(ivec2 texel)
     return (tile << 4u) | ((y & 3u) << 2u) | (x & 3u);
 }
 
+// Row-major layout, for the reordered particles that the neighbour map walks
+// slot by slot (cheaper addressing than tiles in its inner loop).
+ivec2 rowMajorTexel(uint slot)
+{
+    return ivec2(int(slot & ((1u << uint(widthLog2)) - 1u)), int(slot >> uint(widthLog2)));
+}
+
