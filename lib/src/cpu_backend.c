@@ -118,6 +118,7 @@ typedef struct cpu_search {
     double origin[3];   /* grid origin */
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
+    double *xd, *yd, *zd; /* float precision: the exact doubles too, for re-decisions */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
      * bit as a candidate (0: not a candidate); per cell, their ORs */
@@ -407,9 +408,14 @@ static void gather_positions(void *arg, int t, int threads)
         const double *lo = s->in->lo;
         for (size_t k = b; k < e; k++) {
             size_t i = s->perm[k];
-            x[k] = (float)(sphnb__coord(s->in, i, 0) - lo[0]);
-            y[k] = (float)(sphnb__coord(s->in, i, 1) - lo[1]);
-            z[k] = (float)(sphnb__coord(s->in, i, 2) - lo[2]);
+            double dx = sphnb__coord(s->in, i, 0), dy = sphnb__coord(s->in, i, 1),
+                   dz = sphnb__coord(s->in, i, 2);
+            s->xd[k] = dx;
+            s->yd[k] = dy;
+            s->zd[k] = dz;
+            x[k] = (float)(dx - lo[0]);
+            y[k] = (float)(dy - lo[1]);
+            z[k] = (float)(dz - lo[2]);
         }
     }
 }
@@ -1011,6 +1017,9 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->x);
     sphnb__free(ctx, s->y);
     sphnb__free(ctx, s->z);
+    sphnb__free(ctx, s->xd);
+    sphnb__free(ctx, s->yd);
+    sphnb__free(ctx, s->zd);
     sphnb__free(ctx, s->cell_key);
     sphnb__free(ctx, s->cell_start);
     sphnb__free(ctx, s->priv_count);
@@ -1084,7 +1093,20 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->soa.y = s->y;
     s->soa.z = s->z;
     s->soa.perm = s->perm;
-    s->soa.in = s->in;
+    if (s->soa.precision == SPHNB_SOA_FLOAT) {
+        /* Lattices put many pairs exactly at r, all re-decided: from these,
+         * in sorted order, rather than from the caller's scattered arrays. */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->xd, s->n, "sorted positions (double)"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->yd, s->n, "sorted positions (double)"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->zd, s->n, "sorted positions (double)"));
+        s->soa.xd = s->xd;
+        s->soa.yd = s->yd;
+        s->soa.zd = s->zd;
+    } else {
+        s->soa.xd = s->x;
+        s->soa.yd = s->y;
+        s->soa.zd = s->z;
+    }
     if (s->in->filtered) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->qmask, s->n + 8, "query roles"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cbit, s->n + 8, "candidate roles"));

@@ -16,26 +16,23 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->index = soa->perm[slot];
     q->qmask = soa->qmask ? soa->qmask[slot] : 0u;
     q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
+    q->x = soa->xd[slot];
+    q->y = soa->yd[slot];
+    q->z = soa->zd[slot];
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
         q->fz = ((const float *)soa->z)[slot];
-        q->x = q->y = q->z = 0.0; /* read from the input when a re-decision needs them */
     } else {
-        q->x = ((const double *)soa->x)[slot];
-        q->y = ((const double *)soa->y)[slot];
-        q->z = ((const double *)soa->z)[slot];
         q->fx = q->fy = q->fz = 0.0f;
     }
 }
 
-/* The neighbour definition itself, on the caller's coordinates. */
-static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, uint32_t j)
+/* The neighbour definition itself, on the caller's coordinates (as doubles,
+ * in sorted order), for the candidate in slot k. */
+static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
-    const sphnb_search_input *in = soa->in;
-    double dx = sphnb__coord(in, q->index, 0) - sphnb__coord(in, j, 0);
-    double dy = sphnb__coord(in, q->index, 1) - sphnb__coord(in, j, 1);
-    double dz = sphnb__coord(in, q->index, 2) - sphnb__coord(in, j, 2);
+    double dx = q->x - soa->xd[k], dy = q->y - soa->yd[k], dz = q->z - soa->zd[k];
     return (dx * dx + dy * dy + dz * dz) <= soa->r2;
 }
 
@@ -51,7 +48,7 @@ static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, s
     float d2 = dx * dx + dy * dy + dz * dz;
     if (d2 <= soa->r2_in) return 1;
     if (d2 > soa->r2_out) return 0;
-    return exact_neighbour(soa, q, soa->perm[k]);
+    return exact_neighbour(soa, q, k);
 }
 
 static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
@@ -142,7 +139,7 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
     while (maybe) { /* rare: inside the rounding band, decide in double */
         unsigned m = (unsigned)__builtin_ctz(maybe);
         maybe &= maybe - 1;
-        if (exact_neighbour(soa, q, soa->perm[at + m])) in |= 1u << m;
+        if (exact_neighbour(soa, q, at + m)) in |= 1u << m;
     }
     return in;
 }
@@ -156,45 +153,105 @@ AVX2 static inline uint32_t lane_sum(__m256i v)
     return (uint32_t)_mm_cvtsi128_si32(s);
 }
 
-AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
-                                const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
-                                uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
+/* The count kernel, specialised at compile time on the precision, on
+ * whether pair owners are counted, hit masks recorded and roles filtered:
+ * everything the inner loop needs sits in registers (a generic version
+ * re-read the context after every store, at ~14 instructions a candidate). */
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+
+AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_query *q,
+                                              const sphnb_ranges *ranges, size_t base,
+                                              uint32_t *cnt, uint32_t *low, uint32_t *low_query,
+                                              sphnb_bitwriter *bits, const int fp32,
+                                              const int with_low, const int with_bits,
+                                              const int filtered)
 {
+    const float *fx = soa->x, *fy = soa->y, *fz = soa->z;
+    const double *dx = soa->xd, *dy = soa->yd, *dz = soa->zd;
+    const uint32_t *perm = soa->perm, *qmask = soa->qmask, *cbit = soa->cbit;
+    const double r2 = soa->r2, qx = q->x, qy = q->y, qz = q->z;
+    const __m256 qfx = _mm256_set1_ps(q->fx), qfy = _mm256_set1_ps(q->fy),
+                 qfz = _mm256_set1_ps(q->fz), r2_in = _mm256_set1_ps(soa->r2_in),
+                 r2_out = _mm256_set1_ps(soa->r2_out);
+    const __m256d qdx = _mm256_set1_pd(qx), qdy = _mm256_set1_pd(qy), qdz = _mm256_set1_pd(qz),
+                  r2d = _mm256_set1_pd(r2);
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    const __m256i lane_index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256i sign = _mm256_set1_epi32(INT32_MIN);
     const __m256i query = _mm256_xor_si256(_mm256_set1_epi32((int32_t)q->index), sign);
-    /* The query's own totals stay in vector registers (lanes of -1 per hit):
-     * scalar popcount sums here spilled to the stack and serialised. */
-    __m256i found = _mm256_setzero_si256(), mine = _mm256_setzero_si256();
     const __m256i query_targets = _mm256_set1_epi32((int32_t)q->qmask);
     const __m256i query_bit = _mm256_set1_epi32((int32_t)q->cbit);
+    const __m256i zero = _mm256_setzero_si256();
+    /* The query's own totals stay in vector registers (lanes of -1 per hit). */
+    __m256i found = zero, mine = zero;
+    sphnb_bitwriter w = {0, 0, 0};
+    if (with_bits) w = *bits;
     for (int r = 0; r < ranges->count; r++) {
-        size_t b = ranges->begin[r], len = ranges->end[r] - b;
-        uint32_t *c_at = cnt + (b - base), *l_at = low ? low + (b - base) : NULL;
+        const size_t b = ranges->begin[r], len = ranges->end[r] - b;
+        uint32_t *c_at = cnt + (b - base), *l_at = with_low ? low + (b - base) : NULL;
         for (size_t k = 0; k < len; k += 8) {
-            unsigned mask = hits8(soa, q, b, k, len);
-            /* no early exit on an empty mask: that branch is unpredictable */
-            __m256i hit = _mm256_cmpeq_epi32(
-                _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
-            __m256i finds = hit, found_by = hit; /* query -> candidate, candidate -> query */
-            if (soa->qmask) {
-                const __m256i zero = _mm256_setzero_si256();
-                __m256i cb = _mm256_loadu_si256((const __m256i *)(soa->cbit + b + k));
-                __m256i qm = _mm256_loadu_si256((const __m256i *)(soa->qmask + b + k));
-                __m256i no_ab = _mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero);
-                __m256i no_ba = _mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero);
-                finds = _mm256_andnot_si256(no_ab, hit);
-                found_by = _mm256_andnot_si256(no_ba, hit);
-                hit = _mm256_or_si256(finds, found_by); /* the pair is active */
-                mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
+            const size_t at = b + k;
+            /* lanes past the range: only in a range's last block */
+            const __m256i valid =
+                len - k >= 8 ? _mm256_set1_epi32(-1)
+                             : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
+            __m256i hit;
+            if (fp32) {
+                __m256 ex = _mm256_sub_ps(qfx, _mm256_loadu_ps(fx + at));
+                __m256 ey = _mm256_sub_ps(qfy, _mm256_loadu_ps(fy + at));
+                __m256 ez = _mm256_sub_ps(qfz, _mm256_loadu_ps(fz + at));
+                __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ex, ex), _mm256_mul_ps(ey, ey)),
+                                          _mm256_mul_ps(ez, ez));
+                hit = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, r2_in, _CMP_LE_OQ)), valid);
+                __m256i band = _mm256_andnot_si256(
+                    hit, _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, r2_out, _CMP_LE_OQ)), valid));
+                unsigned maybe = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band));
+                if (maybe) { /* inside the rounding band: decide in double */
+                    unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
+                    while (maybe) {
+                        unsigned m = (unsigned)__builtin_ctz(maybe);
+                        maybe &= maybe - 1;
+                        double ux = qx - dx[at + m], uy = qy - dy[at + m], uz = qz - dz[at + m];
+                        if ((ux * ux + uy * uy + uz * uz) <= r2) mask |= 1u << m;
+                    }
+                    hit = _mm256_cmpeq_epi32(
+                        _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
+                }
+            } else {
+                __m256d half[2];
+                for (int h = 0; h < 2; h++) {
+                    size_t o = at + 4 * (size_t)h;
+                    __m256d ex = _mm256_sub_pd(qdx, _mm256_loadu_pd(dx + o));
+                    __m256d ey = _mm256_sub_pd(qdy, _mm256_loadu_pd(dy + o));
+                    __m256d ez = _mm256_sub_pd(qdz, _mm256_loadu_pd(dz + o));
+                    __m256d d2 = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey)), _mm256_mul_pd(ez, ez));
+                    half[h] = _mm256_cmp_pd(d2, r2d, _CMP_LE_OQ);
+                }
+                /* two 4 x 64-bit masks to one 8 x 32-bit mask, lanes in order */
+                __m256 packed = _mm256_shuffle_ps(_mm256_castpd_ps(half[0]), _mm256_castpd_ps(half[1]),
+                                                  _MM_SHUFFLE(2, 0, 2, 0));
+                hit = _mm256_and_si256(
+                    _mm256_castpd_si256(_mm256_permute4x64_pd(_mm256_castps_pd(packed), _MM_SHUFFLE(3, 1, 2, 0))),
+                    valid);
             }
-            if (bits) sphnb__put_bits(bits, mask, len - k > 4 ? 8 : 4);
+            /* no early exit on an empty mask: that branch is unpredictable */
+            __m256i finds = hit, found_by = hit; /* query -> candidate, candidate -> query */
+            if (filtered) {
+                __m256i cb = _mm256_loadu_si256((const __m256i *)(cbit + at));
+                __m256i qm = _mm256_loadu_si256((const __m256i *)(qmask + at));
+                finds = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero), hit);
+                found_by = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero), hit);
+                hit = _mm256_or_si256(finds, found_by); /* the pair is active */
+            }
+            if (with_bits)
+                sphnb__put_bits(&w, (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit)),
+                                len - k > 4 ? 8 : 4);
             __m256i c = _mm256_loadu_si256((const __m256i *)(c_at + k));
             _mm256_storeu_si256((__m256i *)(c_at + k), _mm256_sub_epi32(c, found_by));
             found = _mm256_add_epi32(found, finds);
-            if (l_at) {
-                __m256i p = _mm256_xor_si256(
-                    _mm256_loadu_si256((const __m256i *)(soa->perm + b + k)), sign);
+            if (with_low) {
+                __m256i p = _mm256_xor_si256(_mm256_loadu_si256((const __m256i *)(perm + at)), sign);
                 __m256i query_lower = _mm256_cmpgt_epi32(p, query);
                 __m256i l = _mm256_loadu_si256((const __m256i *)(l_at + k));
                 _mm256_storeu_si256((__m256i *)(l_at + k),
@@ -203,8 +260,39 @@ AVX2 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q,
             }
         }
     }
-    if (low) *low_query += (uint32_t)-lane_sum(mine);
+    if (with_bits) *bits = w;
+    if (with_low) *low_query += (uint32_t)-lane_sum(mine);
     return (uint32_t)-lane_sum(found);
+}
+
+#define COUNT_VARIANT(F, L, B, M)                                                              \
+    AVX2 static uint32_t count_avx2_##F##L##B##M(                                             \
+        const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
+        uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
+    {                                                                                          \
+        return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, F, L, B, M);        \
+    }
+COUNT_VARIANT(0, 0, 0, 0) COUNT_VARIANT(0, 0, 0, 1) COUNT_VARIANT(0, 0, 1, 0) COUNT_VARIANT(0, 0, 1, 1)
+COUNT_VARIANT(0, 1, 0, 0) COUNT_VARIANT(0, 1, 0, 1) COUNT_VARIANT(0, 1, 1, 0) COUNT_VARIANT(0, 1, 1, 1)
+COUNT_VARIANT(1, 0, 0, 0) COUNT_VARIANT(1, 0, 0, 1) COUNT_VARIANT(1, 0, 1, 0) COUNT_VARIANT(1, 0, 1, 1)
+COUNT_VARIANT(1, 1, 0, 0) COUNT_VARIANT(1, 1, 0, 1) COUNT_VARIANT(1, 1, 1, 0) COUNT_VARIANT(1, 1, 1, 1)
+
+typedef uint32_t (*count_fn)(const sphnb_soa *, const sphnb_query *, const sphnb_ranges *, size_t,
+                             uint32_t *, uint32_t *, uint32_t *, sphnb_bitwriter *);
+static const count_fn count_variants[16] = {
+    count_avx2_0000, count_avx2_0001, count_avx2_0010, count_avx2_0011,
+    count_avx2_0100, count_avx2_0101, count_avx2_0110, count_avx2_0111,
+    count_avx2_1000, count_avx2_1001, count_avx2_1010, count_avx2_1011,
+    count_avx2_1100, count_avx2_1101, count_avx2_1110, count_avx2_1111,
+};
+
+static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
+                           size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
+                           sphnb_bitwriter *bits)
+{
+    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 3 | (low != NULL) << 2 |
+                 (bits != NULL) << 1 | (soa->qmask != NULL);
+    return count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
 }
 
 AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,

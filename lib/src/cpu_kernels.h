@@ -60,7 +60,8 @@ typedef struct sphnb_soa {
     sphnb_precision precision;
     const void *x, *y, *z;   /* double[] or float[] */
     const uint32_t *perm;    /* sorted slot -> original index */
-    const sphnb_search_input *in; /* the caller's coordinates, for re-decisions */
+    const double *xd, *yd, *zd; /* the caller's coordinates as doubles, sorted (the
+                                  * same arrays as x, y, z for SPHNB_SOA_DOUBLE) */
     double r2;
     float r2_in, r2_out;     /* float band: <= r2_in in, > r2_out out */
     /* point sets / masks, or NULL: per slot, the candidate sets a query
@@ -73,7 +74,7 @@ typedef struct sphnb_query {
     size_t slot;      /* sorted slot of the query particle */
     uint32_t qmask, cbit; /* its roles (point sets / masks only) */
     uint32_t index;   /* its original index */
-    double x, y, z;   /* its coordinates (SPHNB_SOA_DOUBLE) */
+    double x, y, z;   /* its coordinates as doubles */
     float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
 } sphnb_query;
 
