@@ -355,6 +355,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
+        res->threads = 1; /* the calling thread, which did all there was to do */
         st = sphnb__finish_counts(ctx, res, NULL, what);
         if (st == SPHNB_OK && (what & SPHNB_PAIRS)) st = SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs");
         if (st == SPHNB_OK && (what & SPHNB_LISTS)) {

@@ -99,12 +99,13 @@ sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_inpu
 {
     size_t n = in->n;
     uint64_t pairs = (uint64_t)n * (uint64_t)(n - 1) / 2;
-    if (in->what & SPHNB_PAIRS)
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pairs, 2 * sizeof(uint32_t),
-                                                  "the pair list (every pair is within r)"));
-    if (in->what & SPHNB_LISTS)
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pairs, 2 * sizeof(uint32_t),
-                                                  "the neighbour lists (every pair is within r)"));
+    /* pairs and lists together, as for a search (no staging here) */
+    uint64_t entries = ((in->what & SPHNB_PAIRS) ? 2 * pairs : 0) + ((in->what & SPHNB_LISTS) ? 2 * pairs : 0);
+    if (entries)
+        FORWARD_IF_ERROR(sphnb__check_output_size(
+            ctx, entries, sizeof(uint32_t),
+            (in->what & SPHNB_LISTS) ? "the neighbour lists (every pair is within r)"
+                                     : "the pair list (every pair is within r)"));
     uint32_t *counts;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     for (size_t i = 0; i < n; i++) counts[i] = (uint32_t)(n - 1);

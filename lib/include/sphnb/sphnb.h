@@ -155,10 +155,12 @@ typedef struct sphnb_config {
     /** Worker threads, 0 = one per online processor (the default). The result
      *  does not depend on it. */
     int threads;
-    /** Upper bound in bytes for the outputs of one search (pairs, lists);
-     *  0 = the machine's physical memory (the default). A search whose output
-     *  would exceed it fails with SPHNB_ERR_OUTPUT_TOO_LARGE before
-     *  allocating it. */
+    /** Upper bound in bytes for the pair and list outputs of one search,
+     *  together with the staging copy the CPU backend builds them from (in
+     *  all: 12 bytes a pair, 8 bytes a list entry); 0 = the machine's
+     *  physical memory (the default). A search whose output would exceed it
+     *  fails with SPHNB_ERR_OUTPUT_TOO_LARGE before allocating it. Counts
+     *  alone are never refused. */
     uint64_t output_limit_bytes;
     /** Allocator; all members NULL (the default) means malloc / free. */
     sphnb_allocator allocator;
@@ -305,7 +307,9 @@ SPHNB_API void sphnb_reset(sphnb_context *ctx);
  *  @param radius  the search radius r, finite and > 0.
  *  @param what    SPHNB_COUNTS, SPHNB_PAIRS and/or SPHNB_LISTS (at least one).
  *  @param result  receives a pointer to the result (owned by the context).
- *  @errors SPHNB_ERR_INVALID_ARGUMENT, SPHNB_ERR_NONFINITE_POSITION,
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (also for a stride that is not a
+ *          multiple of the scalar size, or data not aligned to it),
+ *          SPHNB_ERR_NONFINITE_POSITION,
  *          SPHNB_ERR_INVALID_RADIUS, SPHNB_ERR_TOO_MANY_POINTS (count above
  *          SPHNB_MAX_POINTS), SPHNB_ERR_OUTPUT_TOO_LARGE,
  *          SPHNB_ERR_OUT_OF_MEMORY, SPHNB_ERR_BACKEND_UNAVAILABLE,
