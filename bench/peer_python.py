@@ -13,11 +13,13 @@ MODE
                  fuse), i.e. the neighbour definition itself. O(N^2): small N.
 
 Timed: from the points in memory (float64, as cKDTree keeps them) to the
-pairs / counts in memory. Prints one JSON line (seconds, phases, resident
+pairs / counts in memory. Prints one JSON line (seconds, CPU seconds and
+minor page faults of the search from getrusage, phases, resident
 memory after loading and VmHWM right after the search); then, untimed, writes
 the counts (uint32) and the pairs sorted by i then j (uint32 i, j, i < j).
 """
 import json
+import resource
 import sys
 import time
 
@@ -77,6 +79,7 @@ def main():
     rss_loaded = status_kib("VmRSS")
     phases = {}
     pairs = None
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     if mode == "brute":
         counts, pairs = brute(p, r)
@@ -93,13 +96,16 @@ def main():
             sys.exit("unknown mode %s" % mode)
         phases["query"] = time.perf_counter() - t1
     seconds = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
     hwm = status_kib("VmHWM")
     if pairs is not None:
         npairs = len(pairs)
     else:
         npairs = int(counts.sum()) // 2
     print(json.dumps({"n": n, "radius": r, "pairs": npairs, "threads": workers if mode == "kdtree-counts" else 1,
-                      "seconds": seconds, "phases": phases, "rss_loaded_kib": rss_loaded, "hwm_kib": hwm}),
+                      "seconds": seconds, "cpu_seconds": cpu,
+                      "search_faults": ru1.ru_minflt - ru0.ru_minflt, "phases": phases, "rss_loaded_kib": rss_loaded, "hwm_kib": hwm}),
           flush=True)
     if len(sys.argv) >= 6:
         if pairs is not None and len(sys.argv) == 7:

@@ -149,7 +149,7 @@ def log(msg):
 
 
 def run_child(cmd, env_extra):
-    """Runs cmd; returns (last JSON line, process wall seconds, rusage)."""
+    """Runs cmd; returns (last JSON line, process wall seconds, rusage, stderr)."""
     env = dict(os.environ)
     for k in ("SPHNB_CPU_PRECISION", "SPHNB_CPU_BAND", "SPHNB_CPU_KERNEL", "SPHNB_EGL_DEVICE"):
         env.pop(k, None)
@@ -162,12 +162,12 @@ def run_child(cmd, env_extra):
         _, status, ru = os.wait4(p.pid, 0)
         wall = time.perf_counter() - t0
         p.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        errtext = err.read().decode(errors="replace")
         if p.returncode != 0:
-            err.seek(0)
-            raise RuntimeError("%s failed (%d): %s" % (" ".join(cmd), p.returncode,
-                                                       err.read().decode(errors="replace")[-2000:]))
+            raise RuntimeError("%s failed (%d): %s" % (" ".join(cmd), p.returncode, errtext[-2000:]))
     lines = out.decode().strip().splitlines()
-    return json.loads(lines[-1]), wall, ru
+    return json.loads(lines[-1]), wall, ru, errtext
 
 
 def machine():
@@ -299,44 +299,58 @@ def median(v):
     return statistics.median(v) if v else float("nan")
 
 
-def measure(ds, bins, work, repeat, budget_s, rows, raw):
-    """Runs the reference, then every configuration of ds interleaved."""
-    with_files = ds.n <= 1100000
-    ref_c, ref_p = os.path.join(work, "ref.counts"), os.path.join(work, "ref.pairs")
-    js, _, _ = run_child(REFERENCE.command(bins, ds.path, ds.radius, ref_c if with_files else None,
-                                           ref_p if with_files else None), REFERENCE.env)
-    ref_pairs, ref_mean, ref_max = js["pairs"], js["mean_count"], js["max_count"]
-    configs = [CONFIGS[k] for k in ds.configs if not (k == "plain" and not ds.f32)]
-    runs = {c.key: [] for c in configs}
-    errors = {}
-    want = {c.key: repeat for c in configs}
-    for rep in range(repeat):
-        for c in configs:
-            if len(runs[c.key]) >= want[c.key]:
-                continue
-            files = with_files and rep == 0 and c.output != "net"
-            tc, tp = os.path.join(work, "test.counts"), os.path.join(work, "test.pairs")
-            cmd = c.command(bins, ds.path, ds.radius, tc if files else None, tp if files else None)
-            js, wall, ru = run_child(cmd, c.env)
-            runs[c.key].append((js, wall, ru.ru_maxrss, ru.ru_minflt))
-            raw.append({"dataset": ds.name, "n": ds.n, "radius": ds.radius, "config": c.key, "repeat": rep,
-                        "seconds": js["seconds"], "process_seconds": wall, "max_rss_kib": ru.ru_maxrss,
-                        "minor_faults": ru.ru_minflt, "user_s": ru.ru_utime, "sys_s": ru.ru_stime,
-                        "hwm_kib": js.get("hwm_kib"), "pairs": js.get("pairs")})
-            if rep == 0:
-                # slow configurations: fewer repeats, at least one
-                want[c.key] = max(1, min(repeat, int(budget_s / max(js["seconds"], 1e-3))))
-                if files:
-                    cmp_cmd = [bins["compare_result"], ref_c, tc]
-                    if c.output == "pairs":
-                        cmp_cmd += [ref_p, tp]
-                    errors[c.key] = json.loads(subprocess.run(cmp_cmd, capture_output=True, text=True,
-                                                              check=True).stdout)
-                    for f in (tc, tp):
-                        if os.path.exists(f):
-                            os.remove(f)
-    for c in configs:
-        rs = runs[c.key]
+TIME = "/usr/bin/time"  # peak RSS of the plain grid, which does not report its own
+
+
+def reference(ds, bins, work):
+    """The exact reference of ds: counts and pairs files (when small enough) and its statistics."""
+    ds.with_files = ds.n <= 1100000
+    stem = os.path.join(work, "ref_%d" % id(ds))
+    ds.ref_c, ds.ref_p = stem + ".counts", stem + ".pairs"
+    js, _, _, _ = run_child(REFERENCE.command(bins, ds.path, ds.radius, ds.ref_c if ds.with_files else None,
+                                              ds.ref_p if ds.with_files else None), REFERENCE.env)
+    ds.ref_pairs, ds.ref_mean, ds.ref_max = js["pairs"], js["mean_count"], js["max_count"]
+    ds.run_configs = [CONFIGS[k] for k in ds.configs if not (k == "plain" and not ds.f32)]
+    ds.runs = {c.key: [] for c in ds.run_configs}
+    ds.errors = {}
+    ds.want = {c.key: None for c in ds.run_configs}
+
+
+def run_once(ds, c, rep, bins, work, repeat, budget_s, raw):
+    """One run of configuration c on ds; the first one also checks the error."""
+    files = ds.with_files and rep == 0 and c.output != "net"
+    tc, tp = os.path.join(work, "test.counts"), os.path.join(work, "test.pairs")
+    cmd = c.command(bins, ds.path, ds.radius, tc if files else None, tp if files else None)
+    if c.tool == "plain" and os.access(TIME, os.X_OK):
+        cmd = [TIME, "-f", "TIME_MAXRSS_KIB %M"] + cmd
+    js, wall, ru, err = run_child(cmd, c.env)
+    if c.tool == "plain":
+        for line in err.splitlines():
+            if line.startswith("TIME_MAXRSS_KIB"):
+                js["hwm_kib"] = int(line.split()[1])
+    ds.runs[c.key].append((js, wall))
+    raw.append({"dataset": ds.name, "n": ds.n, "radius": ds.radius, "config": c.key, "repeat": rep,
+                "seconds": js["seconds"], "cpu_seconds": js.get("cpu_seconds", ""),
+                "search_faults": js.get("search_faults", ""), "process_seconds": wall,
+                "process_user_s": ru.ru_utime, "process_sys_s": ru.ru_stime,
+                "peak_rss_kib": js.get("hwm_kib", ""), "pairs": js.get("pairs")})
+    if rep == 0:
+        # slow configurations: fewer repeats, at least one
+        ds.want[c.key] = max(1, min(repeat, int(budget_s / max(js["seconds"], 1e-3))))
+        if files:
+            cmp_cmd = [bins["compare_result"], ds.ref_c, tc]
+            if c.output == "pairs":
+                cmp_cmd += [ds.ref_p, tp]
+            ds.errors[c.key] = json.loads(subprocess.run(cmp_cmd, capture_output=True, text=True,
+                                                         check=True).stdout)
+            for f in (tc, tp):
+                if os.path.exists(f):
+                    os.remove(f)
+
+
+def summarise(ds, rows):
+    for c in ds.run_configs:
+        rs = ds.runs[c.key]
         js0 = rs[0][0]
         phases = {}
         for name in js0.get("phases", {}):
@@ -345,24 +359,25 @@ def measure(ds, bins, work, repeat, budget_s, rows, raw):
         if c.tool == "glsl":
             for name in js0["glsl_passes"]:
                 glsl[name] = median([r[0]["glsl_passes"][name] for r in rs])
-        e = errors.get(c.key, {})
+        e = ds.errors.get(c.key, {})
         row = {
             "dataset": ds.name, "kind": ds.kind, "n": ds.n, "radius": ds.radius,
             "radius_spacings": round(ds.radius / ds.spacing, 3) if ds.spacing else "",
-            "mean_neighbours": round(ref_mean, 3), "max_neighbours": ref_max, "ref_pairs": ref_pairs,
+            "mean_neighbours": round(ds.ref_mean, 3), "max_neighbours": ds.ref_max, "ref_pairs": ds.ref_pairs,
             "config": c.key, "label": c.label, "tool": c.tool, "family": c.family,
             "exact_claimed": {True: "yes", False: "no", None: "peer"}[c.exact], "threads": c.threads,
             "repeats": len(rs), "seconds": median([r[0]["seconds"] for r in rs]),
             "seconds_min": min(r[0]["seconds"] for r in rs),
+            "cpu_seconds": median([r[0]["cpu_seconds"] for r in rs]) if "cpu_seconds" in js0 else "",
+            "search_faults": median([r[0]["search_faults"] for r in rs]) if "search_faults" in js0 else "",
             "process_seconds": median([r[1] for r in rs]),
-            "max_rss_mib": max(r[2] for r in rs) / 1024.0,
-            "minor_faults": median([r[3] for r in rs]),
-            "rss_loaded_mib": (js0.get("rss_loaded_kib", -1) / 1024.0) if "rss_loaded_kib" in js0 else "",
+            "peak_rss_mib": max(r[0]["hwm_kib"] for r in rs) / 1024.0 if "hwm_kib" in js0 else "",
+            "rss_loaded_mib": (js0["rss_loaded_kib"] / 1024.0) if "rss_loaded_kib" in js0 else "",
             "search_mem_mib": max((r[0]["hwm_kib"] - r[0]["rss_loaded_kib"]) for r in rs) / 1024.0
-            if "hwm_kib" in js0 else "",
+            if "rss_loaded_kib" in js0 else "",
             "lib_peak_mib": js0["lib_peak_bytes"] / 2 ** 20 if "lib_peak_bytes" in js0 else "",
             "pairs": js0.get("pairs"),
-            "pair_difference": js0.get("pairs") - ref_pairs if js0.get("pairs") is not None else "",
+            "pair_difference": js0.get("pairs") - ds.ref_pairs if js0.get("pairs") is not None else "",
             "error_kind": ("pairs" if "missed_pairs" in e else "counts" if e else "pair total"),
             "missed_pairs": e.get("missed_pairs", ""), "extra_pairs": e.get("extra_pairs", ""),
             "wrong_count_particles": e.get("wrong_count_particles", ""),
@@ -383,10 +398,6 @@ def measure(ds, bins, work, repeat, budget_s, rows, raw):
         if c.tool == "sphnb" or c.tool == "glsl":
             row["cell_size"] = js0.get("cell_size")
         rows.append(row)
-    for f in (ref_c, ref_p):
-        if os.path.exists(f):
-            os.remove(f)
-    return ref_pairs
 
 
 def total_error(row):
@@ -466,34 +477,37 @@ def plot_time_vs_error(rows, datasets, path):
     plt.close(fig)
 
 
-def plot_scaling(rows, xkey, xlabel, path, title, per_particle=True):
+def plot_scaling(rows, xkey, xlabel, path, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(13, 3.6))
     for key in CONFIGS:
         sub = sorted([r for r in rows if r["config"] == key], key=lambda r: r[xkey])
         if not sub:
             continue
         xs = [r[xkey] for r in sub]
         t = [r["seconds"] / r["n"] * 1e6 for r in sub]
+        c = [r["cpu_seconds"] / r["n"] * 1e6 if r["cpu_seconds"] != "" else float("nan") for r in sub]
         m = [(r["search_mem_mib"] * 2 ** 20 / r["n"]) if r["search_mem_mib"] != "" else float("nan") for r in sub]
         kw = dict(marker=MARKERS.get(CONFIGS[key].family, "o"), ms=4, lw=1, color=colour_of(key),
                   label=SHORT[key])
         a1.plot(xs, t, **kw)
-        a2.plot(xs, m, **kw)
-    for a in (a1, a2):
+        a2.plot(xs, c, **kw)
+        a3.plot(xs, m, **kw)
+    for a in (a1, a2, a3):
         if xkey == "n":
             a.set_xscale("log")
         a.set_yscale("log")
         a.grid(True, which="major", alpha=0.3)
         a.set_xlabel(xlabel, fontsize=8)
         a.tick_params(labelsize=7)
-    a1.set_ylabel("search time per particle (us)", fontsize=8)
-    a2.set_ylabel("peak memory above input, bytes per particle", fontsize=8)
-    a1.set_title(title, fontsize=9)
-    a2.set_title("memory (VmHWM - RSS after loading)", fontsize=9)
-    a2.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
+    a1.set_ylabel("us per particle", fontsize=8)
+    a1.set_title("%s: wall time (median)" % title, fontsize=9)
+    a2.set_title("CPU time, all threads (median)", fontsize=9)
+    a3.set_ylabel("bytes per particle", fontsize=8)
+    a3.set_title("peak memory above the loaded input", fontsize=9)
+    a3.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=72)
     plt.close(fig)
@@ -566,7 +580,7 @@ def phase_text(r):
 
 
 def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, command, notes, out_rel, started,
-                   finished, load, keep_cpu_section, quick):
+                   finished, load, keep_cpu_section, quick, ds_by_name):
     old = open(path, encoding="utf-8").read() if os.path.exists(path) else ""
     cpu_section = ""
     if BEGIN in old and END in old:
@@ -602,7 +616,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
       "warm-up search first (shader compilation, ~1 s on llvmpipe). Memory: *search MiB* = the process's "
       "VmHWM read right after the search minus its RSS after loading the input (what the search added at "
       "its peak), *lib MiB* = sphnb's own peak of allocated bytes through `sphnb_config::allocator`, "
-      "*max RSS* = the whole process (the Python peers carry ~50–70 MiB of interpreter, numpy and scipy). "
+      "*peak RSS* = the process's VmHWM (the Python peers carry ~50–70 MiB of interpreter, numpy and scipy; "
+      "the plain grid's comes from `/usr/bin/time`). *CPU s* = user + system seconds of the search over all "
+      "threads (getrusage around the search): on this loaded box it is steadier than the wall time. "
       "Error: counts and pairs of every run are compared with the reference by `bench/compare_result`; "
       "*missed* / *extra* pairs, particles with a *wrong count*, the *largest count error*. Where a tool gives "
       "only counts (or, for the plain grid, only a pair total) the net pair difference is shown in parentheses.")
@@ -671,15 +687,19 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
         A("### %s — N = %d, r = %g, mean / max neighbours %.1f / %d, %d pairs" % (
             name, r0["n"], r0["radius"], r0["mean_neighbours"], r0["max_neighbours"], r0["ref_pairs"]))
         A("")
-        A("| setting | exact? | runs | search s | vs CPU 2t | phases ms | search MiB | lib MiB | max RSS MiB | "
-          "missed | extra | wrong count | max count err |")
-        A("|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+        if getattr(ds_by_name.get(name), "note", ""):
+            A("*%s.*" % ds_by_name[name].note[0].upper() + ds_by_name[name].note[1:])
+            A("")
+        A("| setting | exact? | runs | search s | CPU s | vs CPU 2t | phases ms | search MiB | lib MiB | "
+          "peak RSS MiB | missed | extra | wrong count | max count err |")
+        A("|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|")
         base = next((r for r in sub if r["config"] == "cpu2"), None)
         for r in sub:
             ratio = "%.2fx" % (r["seconds"] / base["seconds"]) if base else ""
-            A("| %s | %s | %d | %s | %s | %s | %s | %s | %.0f | %s |" % (
-                r["label"], r["exact_claimed"], r["repeats"], fmt_s(r["seconds"]), ratio, phase_text(r),
-                fmt(r["search_mem_mib"]), fmt(r["lib_peak_mib"]), r["max_rss_mib"], " | ".join(err_cells(r))))
+            A("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+                r["label"], r["exact_claimed"], r["repeats"], fmt_s(r["seconds"]), fmt_s(r["cpu_seconds"]), ratio,
+                phase_text(r), fmt(r["search_mem_mib"]), fmt(r["lib_peak_mib"]), fmt(r["peak_rss_mib"], 0),
+                " | ".join(err_cells(r))))
         A("")
     A("Phases: sphnb CPU validate / grid / sort / count / emit; GLSL: GPU upload / grid map / sort / cell ranges / "
       "reorder / neighbour map / readback, then the CPU completion (band re-decided, long rows) and emit; peers "
@@ -696,7 +716,7 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("")
     keys = [k for k in CONFIGS if any(r["config"] == k for r in scale_n_rows)]
     ns = sorted({r["n"] for r in scale_n_rows})
-    A("Search seconds (median) / search MiB above the input:")
+    A("Search seconds, wall / CPU (medians), and search MiB above the input:")
     A("")
     A("| N | " + " | ".join(SHORT[k] for k in keys) + " |")
     A("|---:|" + "---:|" * len(keys))
@@ -704,13 +724,15 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
         cells = []
         for k in keys:
             r = next((x for x in scale_n_rows if x["n"] == n and x["config"] == k), None)
-            cells.append("%s / %s" % (fmt_s(r["seconds"]), fmt(r["search_mem_mib"], 0)) if r else "")
+            cells.append("%s / %s / %s" % (fmt_s(r["seconds"]), fmt_s(r["cpu_seconds"]), fmt(r["search_mem_mib"], 0))
+                         if r else "")
         A("| %d | %s |" % (n, " | ".join(cells)))
     A("")
     # linearity: time per particle relative to the size nearest 100k
     base_n = min(ns, key=lambda n: abs(math.log(n / 1e5))) if ns else None
-    A("Departure from linear: time per particle relative to N = %s (1.00 = linear; 2.00 = each particle costs "
-      "twice as much as there):" % base_n)
+    A("Departure from linear: time per particle relative to N = %s, wall / CPU (1.00 = linear; 2.00 = each "
+      "particle costs twice as much as there). CPU time (all threads, getrusage) is the steadier of the two "
+      "on this loaded machine:" % base_n)
     A("")
     A("| N | " + " | ".join(SHORT[k] for k in keys) + " |")
     A("|---:|" + "---:|" * len(keys))
@@ -719,18 +741,24 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
         for k in keys:
             r = next((x for x in scale_n_rows if x["n"] == n and x["config"] == k), None)
             b = next((x for x in scale_n_rows if x["n"] == base_n and x["config"] == k), None)
-            cells.append("%.2f" % ((r["seconds"] / n) / (b["seconds"] / base_n)) if r and b else "")
+            if not (r and b):
+                cells.append("")
+                continue
+            w = (r["seconds"] / n) / (b["seconds"] / base_n)
+            c = ((r["cpu_seconds"] / n) / (b["cpu_seconds"] / base_n)) if r["cpu_seconds"] != "" and \
+                b["cpu_seconds"] else None
+            cells.append("%.2f / %.2f" % (w, c) if c is not None else "%.2f" % w)
         A("| %d | %s |" % (n, " | ".join(cells)))
     A("")
-    A("sphnb CPU exact, 2 threads, per phase (ns per particle), the warm-context total (second search in the "
-      "same context: buffers reused, no allocation or first-touch page faults), the process's minor page "
-      "faults per particle (cold and warm process), and the pair difference of each peer against the "
-      "reference (net):")
+    A("sphnb CPU exact, 2 threads, per phase (ns per particle, wall), CPU ns per particle, the warm-context "
+      "total (second search in the same context: buffers reused), the minor page faults per particle during "
+      "the search (cold / warm context), sphnb's peak allocation per particle, and each peer's pair total "
+      "against the reference (net difference):")
     A("")
     others = [k for k in keys if k not in ("cpu2", "cpu2_warm", "cpu2_counts")]
-    A("| N | validate | grid | sort | count | emit | total | warm total | faults/particle cold / warm | "
+    A("| N | validate | grid | sort | count | emit | total | CPU | warm total | faults/particle cold / warm | "
       "lib bytes/particle | " + " | ".join("%s pairs diff" % SHORT[k] for k in others) + " |")
-    A("|---:|" + "---:|" * (9 + len(others)))
+    A("|---:|" + "---:|" * (10 + len(others)))
     for n in ns:
         r = next((x for x in scale_n_rows if x["n"] == n and x["config"] == "cpu2"), None)
         w = next((x for x in scale_n_rows if x["n"] == n and x["config"] == "cpu2_warm"), None)
@@ -738,8 +766,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
             continue
         cells = ["%.0f" % (r["phase_" + p] / n * 1e9) for p in ("validate", "grid", "sort", "count", "emit")]
         cells.append("%.0f" % (r["seconds"] / n * 1e9))
+        cells.append("%.0f" % (r["cpu_seconds"] / n * 1e9))
         cells.append("%.0f" % (w["seconds"] / n * 1e9) if w else "")
-        cells.append("%.2f / %.2f" % (r["minor_faults"] / n, w["minor_faults"] / n) if w else "")
+        cells.append("%.3f / %.3f" % (r["search_faults"] / n, w["search_faults"] / n) if w else "")
         cells.append("%.0f" % (r["lib_peak_mib"] * 2 ** 20 / n))
         for k in others:
             x = next((y for y in scale_n_rows if y["n"] == n and y["config"] == k), None)
@@ -756,8 +785,8 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("")
     keys = [k for k in CONFIGS if any(r["config"] == k for r in scale_r_rows)]
     rs = sorted({r["radius"] for r in scale_r_rows})
-    A("Search seconds (median) / search MiB; last column: sphnb CPU 2t nanoseconds per neighbour found "
-      "(directed pairs):")
+    A("Search seconds wall / CPU (medians) / search MiB; last column: sphnb CPU 2t wall and CPU nanoseconds per "
+      "neighbour found (directed pairs):")
     A("")
     A("| r (spacings) | mean neighbours | " + " | ".join(SHORT[k] for k in keys) + " | sphnb ns per neighbour |")
     A("|---:|---:|" + "---:|" * (len(keys) + 1))
@@ -768,9 +797,11 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
             r = next((x for x in scale_r_rows if x["radius"] == rad and x["config"] == k), None)
             if r:
                 mean = r["mean_neighbours"]
-            cells.append("%s / %s" % (fmt_s(r["seconds"]), fmt(r["search_mem_mib"], 0)) if r else "")
+            cells.append("%s / %s / %s" % (fmt_s(r["seconds"]), fmt_s(r["cpu_seconds"]), fmt(r["search_mem_mib"], 0))
+                         if r else "")
         c2 = next((x for x in scale_r_rows if x["radius"] == rad and x["config"] == "cpu2"), None)
-        per = "%.1f" % (c2["seconds"] / (2 * c2["ref_pairs"]) * 1e9) if c2 and c2["ref_pairs"] else ""
+        per = "%.1f / %.1f" % (c2["seconds"] / (2 * c2["ref_pairs"]) * 1e9,
+                               c2["cpu_seconds"] / (2 * c2["ref_pairs"]) * 1e9) if c2 and c2["ref_pairs"] else ""
         A("| %g | %.1f | %s | %s |" % (rad / SPACING, mean or 0, " | ".join(cells), per))
     A("")
     A("<!-- scaling-r-analysis -->")
@@ -817,6 +848,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (the ctest smoke run)")
     ap.add_argument("--build", help="build folder (default: build-bench, else build)")
+    ap.add_argument("--snapshot", nargs="?", const="HEAD", metavar="REV",
+                    help="benchmark a clean export of commit REV (default HEAD), built in a temporary folder "
+                         "(others' uncommitted changes in lib/ stay out of the numbers)")
     ap.add_argument("--out", help="results folder (default bench/results; --quick: a temporary folder)")
     ap.add_argument("--repeat", type=int, help="repeats of fast configurations (default 3, --quick 1)")
     ap.add_argument("--budget", type=float, default=12.0,
@@ -824,8 +858,12 @@ def main():
     ap.add_argument("--no-cpu-section", action="store_true", help="do not run bench_cpu.py")
     ap.add_argument("--no-glsl", action="store_true", help="leave out the GLSL backend")
     a = ap.parse_args()
-    build = a.build or next((os.path.join(ROOT, d) for d in ("build-bench", "build")
-                             if os.path.isdir(os.path.join(ROOT, d))), os.path.join(ROOT, "build"))
+    work = tempfile.mkdtemp(prefix="sphnb-bench-work-")
+    if a.snapshot:
+        build = snapshot_build(a.snapshot, work)
+    else:
+        build = a.build or next((os.path.join(ROOT, d) for d in ("build-bench", "build")
+                                 if os.path.isdir(os.path.join(ROOT, d))), os.path.join(ROOT, "build"))
     build = os.path.abspath(build)
     repeat = a.repeat or (1 if a.quick else 3)
     out = os.path.abspath(a.out or (os.path.join(HERE, "results") if not a.quick else
@@ -852,7 +890,6 @@ def main():
     started = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     load0 = "%.2f" % os.getloadavg()[0]
     t_start = time.time()
-    work = tempfile.mkdtemp(prefix="sphnb-bench-work-")
     try:
         # probe GLSL on llvmpipe once
         have_glsl = not a.no_glsl
@@ -922,13 +959,26 @@ def main():
         rows, raw = [], []
         warnings = []
         for ds, section in datasets:
-            t0 = time.time()
-            ref_pairs = measure(ds, bins, work, repeat, a.budget, rows, raw)
-            if getattr(ds, "directed", None) and 2 * ref_pairs != ds.directed:
-                warnings.append("%s: reference has %d directed pairs, ../shared/data/README.md says %d"
-                                % (ds.name, 2 * ref_pairs, ds.directed))
-            log("%-34s N=%8d r=%-7g %5.1f s  (%.0f s so far)" % (ds.name, ds.n, ds.radius, time.time() - t0,
-                                                                 time.time() - t_start))
+            reference(ds, bins, work)
+            if getattr(ds, "directed", None):
+                if 2 * ds.ref_pairs != ds.directed:
+                    warnings.append("%s: reference has %d directed pairs, ../shared/data/README.md says %d"
+                                    % (ds.name, 2 * ds.ref_pairs, ds.directed))
+                else:
+                    ds.note = "reference agrees with the directed pairs in ../shared/data/README.md (%d)" % ds.directed
+        log("references done (%.0f s)" % (time.time() - t_start))
+        # repeat passes over every dataset and configuration: load changes hit all alike
+        for rep in range(repeat):
+            for ds, section in datasets:
+                t0 = time.time()
+                for c in ds.run_configs:
+                    if ds.want[c.key] is not None and len(ds.runs[c.key]) >= ds.want[c.key]:
+                        continue
+                    run_once(ds, c, rep, bins, work, repeat, a.budget, raw)
+                log("pass %d %-34s N=%8d r=%-7g %5.1f s  (%.0f s so far)" % (
+                    rep + 1, ds.name, ds.n, ds.radius, time.time() - t0, time.time() - t_start))
+        for ds, section in datasets:
+            summarise(ds, rows)
         for r in rows:
             if r["exact_claimed"] == "yes" and (total_error(r) != 0 or r["wrong_count_particles"] not in ("", 0)):
                 warnings.append("EXACT SETTING WITH ERROR: %s on %s: missed %s extra %s wrong counts %s pair diff %s"
@@ -951,10 +1001,10 @@ def main():
         write_csv(os.path.join(out, "runs.csv"), raw)
         plot_time_vs_error(tve_rows, tve_names, os.path.join(out, "time_vs_error.png"))
         plot_scaling(scale_n_rows, "n", "N (damBreak, r = 2 spacings)", os.path.join(out, "scaling_n.png"),
-                     "time per particle against N")
+                     "against N")
         plot_phases(scale_n_rows, os.path.join(out, "phases_n.png"))
         plot_scaling(scale_r_rows, "mean_neighbours", "mean neighbours per particle (r = 1.5 .. 4 spacings)",
-                     os.path.join(out, "scaling_r.png"), "time per particle against neighbours")
+                     os.path.join(out, "scaling_r.png"), "against neighbours")
         finished = time.strftime("%H:%M", time.gmtime())
         load1 = "%.2f" % os.getloadavg()[0]
         info = machine()
@@ -963,13 +1013,14 @@ def main():
         if a.quick and os.path.exists(os.path.join(ROOT, "BENCHMARKS.md")):
             shutil.copy(os.path.join(ROOT, "BENCHMARKS.md"), md)
         command = "/usr/bin/python3 bench/run_benchmarks.py" + (" --quick" if a.quick else "") + \
-            (" --build %s" % os.path.relpath(build, ROOT) if a.build else "") + \
+            (" --snapshot" + ("" if a.snapshot == "HEAD" else " " + a.snapshot) if a.snapshot else "") + \
+            (" --build %s" % a.build if a.build and not a.snapshot else "") + \
             (" --repeat %d" % a.repeat if a.repeat else "")
         out_rel = os.path.relpath(out, os.path.dirname(md))
         elapsed = time.time() - t_start
         notes.append("measurements took %.1f minutes" % (elapsed / 60))
         write_markdown(md, rows, tve_names, scale_n_rows, scale_r_rows, info, command, notes, out_rel, started,
-                       finished, (load0, load1), True, a.quick)
+                       finished, (load0, load1), True, a.quick, {d.name: d for d, _ in datasets})
         if not a.quick and not a.no_cpu_section:
             log("bench_cpu.py for the CPU section ...")
             # damBreak only: bench_cpu.py's blobs at r = 0.02 have ~4e9 pairs at 1M (output too large)
@@ -979,6 +1030,27 @@ def main():
         return 1 if any(w.startswith("EXACT") for w in warnings) else 0
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def snapshot_build(rev, work):
+    """Exports commit rev into work/src (git archive) and builds the benchmark programs there."""
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", rev], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    src, build = os.path.join(work, "src"), os.path.join(work, "build")
+    os.makedirs(src)
+    archive = subprocess.run(["git", "-C", ROOT, "archive", commit], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", src], input=archive, check=True)
+    with open(os.path.join(src, ".sphnb-commit"), "w") as f:
+        f.write(commit + "\n")
+    log("snapshot %s: configuring and building in %s ..." % (commit, build))
+    subprocess.run(["cmake", "-S", src, "-B", build, "-DCMAKE_BUILD_TYPE=Release", "-DSPHNB_WITH_PLUGIN=OFF",
+                    "-DSPHNB_BUILD_TESTS=OFF"], check=True, stdout=subprocess.DEVNULL)
+    for target in ("sphnb-search", "sphnb_bench", "compare_result", "plain_grid", "vtk_locator_bench"):
+        r = subprocess.run(["cmake", "--build", build, "-j2", "--target", target], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+        if r.returncode != 0 and target != "vtk_locator_bench":
+            sys.exit("run_benchmarks: building %s of %s failed:\n%s" % (target, commit, r.stderr[-2000:]))
+    return build
 
 
 def human(n):

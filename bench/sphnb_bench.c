@@ -13,7 +13,8 @@
  * (SPHNB_CPU_PRECISION, SPHNB_CPU_BAND, SPHNB_EGL_DEVICE) apply as usual.
  *
  * Prints one JSON line: the result's statistics, total and per-phase seconds,
- * the GLSL per-pass seconds, the process's resident memory after loading and
+ * the GLSL per-pass seconds, the CPU seconds (all threads) and minor page
+ * faults of the search (getrusage), the process's resident memory after loading and
  * its peak (VmHWM) right after the search, and the library's own peak of
  * allocated bytes (counted through sphnb_config::allocator). Only then are
  * the counts (N uint32) and pairs (uint32 i, j, sorted by i then j; sorted
@@ -25,6 +26,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <time.h>
 
 typedef struct counting {
@@ -76,6 +78,16 @@ static double now(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* CPU seconds (user + system, all threads) and minor page faults so far. */
+static void usage_now(double *cpu, long *faults)
+{
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    *cpu = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec +
+           (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec;
+    *faults = ru.ru_minflt;
 }
 
 static int write_file(const char *path, const void *data, size_t bytes)
@@ -206,9 +218,13 @@ int main(int argc, char **argv)
         fprintf(stderr, "sphnb_bench: %s\n", sphnb_last_error(ctx));
         return 1;
     }
+    double cpu0, cpu1;
+    long faults0, faults1;
+    usage_now(&cpu0, &faults0);
     double t0 = now();
     sphnb_status st = sphnb_search(ctx, &pos, radius, what, &res);
     double wall = now() - t0;
+    usage_now(&cpu1, &faults1);
     long hwm = status_kib("VmHWM");
     if (st != SPHNB_OK) {
         fprintf(stderr, "sphnb_bench: %s: %s\n", sphnb_status_string(st), sphnb_last_error(ctx));
@@ -216,12 +232,12 @@ int main(int argc, char **argv)
     }
     printf("{\"n\":%zu,\"radius\":%.17g,\"pairs\":%llu,\"max_count\":%u,\"mean_count\":%.6f,"
            "\"backend\":\"%s\",\"threads\":%d,\"dimensions\":%d,\"cell_size\":%.17g,"
-           "\"seconds\":%.6f,\"wall_seconds\":%.6f,\"load_seconds\":%.6f,\"create_seconds\":%.6f,"
+           "\"seconds\":%.6f,\"wall_seconds\":%.6f,\"cpu_seconds\":%.6f,\"search_faults\":%ld,\"load_seconds\":%.6f,\"create_seconds\":%.6f,"
            "\"phases\":{\"validate\":%.6f,\"grid\":%.6f,\"sort\":%.6f,\"count\":%.6f,"
            "\"emit\":%.6f},",
            res->n, radius, (unsigned long long)res->pair_count, res->max_count, res->mean_count,
            sphnb_backend_name(res->backend), res->threads, res->dimensions, res->cell_size,
-           res->seconds, wall, t_load, t_create, res->phase_seconds[SPHNB_PHASE_VALIDATE],
+           res->seconds, wall, cpu1 - cpu0, faults1 - faults0, t_load, t_create, res->phase_seconds[SPHNB_PHASE_VALIDATE],
            res->phase_seconds[SPHNB_PHASE_GRID], res->phase_seconds[SPHNB_PHASE_SORT],
            res->phase_seconds[SPHNB_PHASE_COUNT], res->phase_seconds[SPHNB_PHASE_EMIT]);
     static const char *const pass_names[SPHNB_GLSL_PASS_COUNT_OF] = {

@@ -22,6 +22,8 @@
 #include <vtkSMPTools.h>
 #include <vtkStaticPointLocator.h>
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
@@ -58,6 +60,16 @@ long StatusKiB(const char* field)
   }
   std::fclose(f);
   return v;
+}
+
+// CPU seconds (user + system, all threads) and minor page faults so far.
+void UsageNow(double& cpu, long& faults)
+{
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  cpu = static_cast<double>(ru.ru_utime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_utime.tv_usec) +
+    static_cast<double>(ru.ru_stime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_stime.tv_usec);
+  faults = ru.ru_minflt;
 }
 
 struct Query
@@ -152,6 +164,9 @@ int main(int argc, char* argv[])
   data->SetPoints(points);
   const long rssLoaded = StatusKiB("VmRSS");
 
+  double cpu0, cpu1;
+  long faults0, faults1;
+  UsageNow(cpu0, faults0);
   const double t0 = Now();
   vtkNew<vtkStaticPointLocator> locator;
   locator->SetDataSet(data);
@@ -177,6 +192,7 @@ int main(int argc, char* argv[])
     std::vector<uint64_t>().swap(*it);
   }
   const double t2 = Now();
+  UsageNow(cpu1, faults1);
   const long hwm = StatusKiB("VmHWM");
   int divisions[3];
   locator->GetDivisions(divisions);
@@ -187,11 +203,12 @@ int main(int argc, char* argv[])
   }
   std::printf("{\"n\":%lld,\"radius\":%.17g,\"pairs\":%zu,\"max_count\":%u,\"threads\":%d,"
               "\"smp_backend\":\"%s\",\"smp_threads\":%d,\"points_per_bucket\":%d,"
-              "\"divisions\":[%d,%d,%d],\"seconds\":%.6f,\"phases\":{\"build\":%.6f,"
+              "\"divisions\":[%d,%d,%d],\"seconds\":%.6f,\"cpu_seconds\":%.6f,\"search_faults\":%ld,\"phases\":{\"build\":%.6f,"
               "\"query\":%.6f},\"rss_loaded_kib\":%ld,\"hwm_kib\":%ld}\n",
     static_cast<long long>(n), radius, pairs.size(), maxCount, threads,
     vtkSMPTools::GetBackend(), vtkSMPTools::GetEstimatedNumberOfThreads(),
     locator->GetNumberOfPointsPerBucket(), divisions[0], divisions[1], divisions[2], t2 - t0,
+    cpu1 - cpu0, faults1 - faults0,
     t1 - t0, t2 - t1, rssLoaded, hwm);
   std::fflush(stdout);
   if (argc == 6)
