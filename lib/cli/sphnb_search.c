@@ -64,10 +64,16 @@ static int write_u32(const char *path, const uint32_t *values, size_t count)
 {
     FILE *f = fopen(path, "wb");
     if (!f) return fail("cannot write %s", path);
-    /* Little-endian on disk whatever the host. */
-    uint32_t chunk[4096];
-    size_t done = 0;
+    /* Little-endian on disk whatever the host; a little-endian host writes
+     * the array as it is. */
+    const uint16_t one = 1;
     int ok = 1;
+    size_t done = 0;
+    if (*(const unsigned char *)&one == 1) {
+        ok = fwrite(values, sizeof(uint32_t), count, f) == count;
+        done = count;
+    }
+    uint32_t chunk[4096];
     while (ok && done < count) {
         size_t m = count - done < 4096 ? count - done : 4096;
         for (size_t k = 0; k < m; k++) {
