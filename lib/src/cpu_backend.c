@@ -4,24 +4,37 @@
  * Phases:
  *   1. grid  - cell edge h >= r, inflated just enough that rounding in the
  *              cell computation can never put two particles within r more
- *              than one cell apart; axes along which all particles share one
- *              cell layer are dropped (2D sheets get a 9-cell stencil, lines
- *              a 3-cell one); one 64-bit key per particle packs its integer
- *              cell coordinates. When the domain is too large for 63 key bits
- *              the coordinates are rank-compressed per axis (gaps kept), so
- *              memory follows N, never the domain volume / r^3.
- *   2. sort  - stable radix sort of (key, index); positions gathered into cell
- *              order as doubles (structure of arrays); unique cells found.
+ *              than one cell apart, with its origin a multiple of h so that
+ *              cells stay put from one simulation step to the next; axes
+ *              along which all particles share one cell layer are dropped (2D
+ *              sheets get a 9-cell stencil, lines a 3-cell one); one 64-bit
+ *              key per particle packs its integer cell coordinates. When the
+ *              domain is too large for 63 key bits the coordinates are
+ *              rank-compressed per axis (gaps kept), so memory follows N,
+ *              never the domain volume / r^3.
+ *   2. sort  - stable radix sort of (key, index), or, when the context still
+ *              holds the previous search's order and most particles kept their
+ *              cell, a sort of the movers merged into it; positions gathered
+ *              into cell order (structure of arrays: floats relative to the box
+ *              corner plus the exact doubles, or doubles only when the domain
+ *              is too wide for a float test); unique cells found.
  *   3. count - half stencil: for each cell, the particles after the current
  *              one in the same cell, the +x cell, and the rows of three cells
  *              ahead of it. Three cells along x are contiguous in sorted
  *              order, so each row is one range, found by a moving pointer.
- *              Every pair is tested once, in double, exactly as the neighbour
- *              definition says; each thread counts into its own array.
+ *              Every pair is tested once, in float with candidates in the
+ *              rounding band re-decided in double (see choose_precision), so
+ *              the decision is exactly the neighbour definition's; each thread
+ *              counts into its own window of counters. With point sets or
+ *              masks, rows holding no active combination are skipped whole.
+ *              The hit masks are recorded (1 bit a candidate) when pairs or
+ *              lists follow.
  *   4. emit  - only when pairs or lists are asked for, into outputs sized
- *              from the counts (the size is checked before allocating): a full
- *              stencil per particle writes its neighbours to its own output
- *              segment, sorted ascending. No two threads write one segment.
+ *              from the counts (the size is checked before allocating): the
+ *              recorded hits are replayed (or, past the mask budget, tested
+ *              again) and staged in sorted order into slots reserved per
+ *              thread; each particle's segment is then moved to its place in
+ *              the output and sorted ascending.
  *
  * Results are identical for every thread count: work is split by position in
  * the sorted order, counts are integer sums, and every segment is sorted.
