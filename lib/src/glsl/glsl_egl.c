@@ -135,6 +135,7 @@ static pthread_mutex_t glew_lock = PTHREAD_MUTEX_INITIALIZER;
 static int try_display(sphnb_gl_worker *w, EGLDisplay display, char *why, size_t why_size)
 {
     EGLint major = 0, minor = 0;
+    w->software = 0;
     if (display == EGL_NO_DISPLAY || !eglInitialize(display, &major, &minor)) {
         snprintf(why, why_size, "eglInitialize failed (0x%x)", (unsigned)eglGetError());
         return 0;
