@@ -51,7 +51,7 @@ struct sphnb_gl_state {
     GLuint tex_table, fbo_table;
     int sorted; /* which tex_sort holds the sorted entries */
     /* sort uniform locations */
-    GLint sort_entries, sort_width, sort_distance, sort_block;
+    GLint sort_entries, sort_width, sort_distance, sort_block, sort_two;
     GLint tile_entries, tile_width, tile_block;
 };
 
@@ -140,6 +140,7 @@ sphnb_gl_state *sphnb__gl_state_create(const char *version, char *message, size_
     gs->sort_width = glGetUniformLocation(sp, "widthLog2");
     gs->sort_distance = glGetUniformLocation(sp, "partnerDistance");
     gs->sort_block = glGetUniformLocation(sp, "blockSize");
+    gs->sort_two = glGetUniformLocation(sp, "twoSteps");
     GLuint tp = gs->program[P_TILE];
     gs->tile_entries = glGetUniformLocation(tp, "entries");
     gs->tile_width = glGetUniformLocation(tp, "widthLog2");
@@ -379,8 +380,8 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     draw(gs, gs->fbo_sort[0]);
     job->seconds[SPHNB_GLSL_GRID_MAP] += stamp(t);
 
-    /* bitonic sort: one pass per compare-exchange step, except that the
-     * steps 8, 4, 2, 1 of blocks >= 16 run as one pass inside each tile */
+    /* bitonic sort: the steps 8, 4, 2, 1 of blocks >= 16 run as one pass
+     * inside each tile, longer steps two per pass, the rest one per pass */
     GLuint sp = gs->program[P_SORT], tp = gs->program[P_TILE];
     glUseProgram(tp);
     glUniform1i(gs->tile_width, job->width_log2);
@@ -401,10 +402,13 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
                 src = 1 - src;
                 break;
             }
+            int two = block >= 16 && d >= 32; /* d and d / 2, both outside the tile */
             glUniform1ui(gs->sort_distance, d);
             glUniform1ui(gs->sort_block, block);
+            glUniform1i(gs->sort_two, two);
             draw(gs, gs->fbo_sort[1 - src]);
             src = 1 - src;
+            if (two) d >>= 1;
         }
     gs->sorted = src;
     job->seconds[SPHNB_GLSL_SORT] += stamp(t);
