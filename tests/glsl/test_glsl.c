@@ -662,6 +662,44 @@ static void real_frames(void **state)
     }
 }
 
+/* Point sets (sphnb_search_sets) with every combination active run on the
+ * GPU as one concatenated set; masks and inactive combinations are the CPU's
+ * and the GLSL backend says so. */
+static void point_sets(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud a = uniform_cloud(4000, 1.0, 61);
+    size_t nb = 3000;
+    float *b = malloc(3 * nb * sizeof *b);
+    assert_non_null(b);
+    rng_state = 62;
+    for (size_t i = 0; i < 3 * nb; i++) b[i] = (float)(0.5 + uniform01());
+    sphnb_point_set sets[2] = {{{a.xyz, a.n, SPHNB_FLOAT64, 0}, NULL},
+                               {{b, nb, SPHNB_FLOAT32, 0}, NULL}};
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    const sphnb_result *want = NULL, *got = NULL;
+    assert_int_equal(sphnb_search_sets(cpu, sets, 2, NULL, 0.06, what, &want), SPHNB_OK);
+    sphnb_status st = sphnb_search_sets(glsl_ctx, sets, 2, NULL, 0.06, what, &got);
+    if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(glsl_ctx));
+    assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+    assert_int_equal(got->set_count, 2);
+    check_equal(want, got, what);
+    /* an inactive combination: CPU only */
+    const uint8_t active[4] = {1, 1, 1, 0};
+    assert_int_equal(sphnb_search_sets(glsl_ctx, sets, 2, active, 0.06, what, &got),
+                     SPHNB_ERR_BACKEND_UNAVAILABLE);
+    print_message("sets with an inactive combination: %s\n", sphnb_last_error(glsl_ctx));
+    sphnb_destroy(cpu);
+    free(a.xyz);
+    free(b);
+}
+
 /* ---- allocator, progress, concurrency ---- */
 
 typedef struct counting {
@@ -846,6 +884,7 @@ int main(void)
         cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
         cmocka_unit_test(capped_rows),       cmocka_unit_test(allocator_use),
         cmocka_unit_test(progress_abort),    cmocka_unit_test(concurrent_contexts),
+        cmocka_unit_test(point_sets),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
