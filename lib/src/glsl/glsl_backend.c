@@ -251,11 +251,14 @@ static inline int exact_neighbour(const sphnb_search_input *in, size_t i, size_t
     return dx * dx + dy * dy + dz * dz <= r2;
 }
 
-static void fill_uploads(glsl_search *s)
+static void fill_uploads_part(void *arg, int t_, int threads)
 {
+    glsl_search *s = arg;
     const glsl_grid *g = &s->g;
     const sphnb_search_input *in = s->in;
-    for (size_t i = 0; i < in->n; i++) {
+    size_t b, e;
+    sphnb__split(in->n, threads, t_, &b, &e);
+    for (size_t i = b; i < e; i++) {
         size_t t = sphnb__glsl_texel(i, s->job.width_log2);
         uint32_t *c = s->cells + 4 * t;
         float *o = s->offsets + 4 * t;
@@ -275,6 +278,14 @@ static void fill_uploads(glsl_search *s)
         c[3] = 0;
         o[3] = 0.0f;
     }
+}
+
+/* Cell coordinates and in-cell positions of every particle, in double, into
+ * the upload arrays (slot i at its texel), particles split by thread. */
+static void fill_uploads(glsl_search *s)
+{
+    int threads = s->threads;
+    sphnb__parallel(&threads, fill_uploads_part, s);
 }
 
 /* Entries [from, to) of the rows in the last read-back draw (chunk c). */
