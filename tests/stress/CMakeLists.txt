@@ -30,9 +30,27 @@ sphnb_stress_test(test_metamorphic)
 add_test(NAME stress_metamorphic COMMAND test_metamorphic)
 set_tests_properties(stress_metamorphic PROPERTIES TIMEOUT 600 LABELS "stress")
 # The CPU backend's other run-time paths: scalar kernels, double throughout.
-add_test(NAME stress_metamorphic_scalar_kernels COMMAND test_metamorphic)
-add_test(NAME stress_metamorphic_double_precision COMMAND test_metamorphic)
+add_test(NAME stress_metamorphic_scalar_kernels COMMAND test_metamorphic "*_cpu")
+add_test(NAME stress_metamorphic_double_precision COMMAND test_metamorphic "*_cpu")
 set_tests_properties(stress_metamorphic_scalar_kernels PROPERTIES TIMEOUT 600 LABELS "stress"
   ENVIRONMENT "SPHNB_CPU_KERNEL=scalar")
 set_tests_properties(stress_metamorphic_double_precision PROPERTIES TIMEOUT 600 LABELS "stress"
   ENVIRONMENT "SPHNB_CPU_PRECISION=double")
+
+sphnb_stress_test(test_adversarial)
+add_test(NAME stress_adversarial COMMAND test_adversarial)
+add_test(NAME stress_adversarial_scalar_kernels COMMAND test_adversarial "*_cpu")
+add_test(NAME stress_adversarial_double_precision COMMAND test_adversarial "*_cpu")
+set_tests_properties(stress_adversarial PROPERTIES TIMEOUT 600 LABELS "stress")
+set_tests_properties(stress_adversarial_scalar_kernels PROPERTIES TIMEOUT 600 LABELS "stress"
+  ENVIRONMENT "SPHNB_CPU_KERNEL=scalar")
+set_tests_properties(stress_adversarial_double_precision PROPERTIES TIMEOUT 600 LABELS "stress"
+  ENVIRONMENT "SPHNB_CPU_PRECISION=double")
+
+# ---- known library bugs: minimal reproducers, registered but DISABLED ----
+# (enable with ctest -R stress_bug --output-on-failure after a fix; each exits
+# 0 once fixed)
+sphnb_stress_test(bug_tiny_radius)
+add_test(NAME stress_bug_tiny_radius COMMAND bug_tiny_radius)
+set_tests_properties(stress_bug_tiny_radius PROPERTIES
+  DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug" SKIP_RETURN_CODE 77)

@@ -7,8 +7,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include <cmocka.h>
+
+double sphnb_test_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 sphnb_backend stress_cpu = SPHNB_BACKEND_CPU, stress_glsl = SPHNB_BACKEND_GLSL;
 
@@ -88,8 +96,14 @@ uint64_t stress_check(sphnb_context *ctx, sphnb_backend backend, const sphnb_pos
                       double r, unsigned what, const char *label)
 {
     ref_result ref;
+    double t0 = sphnb_test_now();
     assert_int_equal(ref_search(pos, r, &ref), 0);
+    double t1 = sphnb_test_now();
     const sphnb_result *res = stress_search(ctx, backend, pos, r, what, label);
+    double t2 = sphnb_test_now();
+    if (t2 - t0 > 2.0) /* slow cases say where the time went */
+        print_message("%s [%s]: brute force %.2f s, search %.2f s (n %zu)\n", label,
+                      sphnb_backend_name(backend), t1 - t0, t2 - t1, pos->count);
     char where[200];
     snprintf(where, sizeof where, "%s [%s]", label, sphnb_backend_name(backend));
     size_t problems = check_result(res, &ref, what, where);

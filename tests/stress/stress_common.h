@@ -44,6 +44,9 @@ typedef struct result_copy {
 void result_copy_make(result_copy *c, const sphnb_result *res, unsigned what);
 void result_copy_free(result_copy *c);
 
+/* Monotonic seconds. */
+double sphnb_test_now(void);
+
 #define ALL_OUTPUTS (SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)
 
 #endif

@@ -333,11 +333,13 @@ static void determinism(void **state)
     ps_free(&ps);
 }
 
-#define BOTH(f)                                                  \
-    cmocka_unit_test_prestate(f, &stress_cpu), cmocka_unit_test_prestate(f, &stress_glsl)
+#define BOTH(f)                                                                 \
+    {#f "_cpu", f, NULL, NULL, &stress_cpu}, {#f "_glsl", f, NULL, NULL, &stress_glsl}
 
-int main(void)
+/* An optional argument selects tests by name (CMocka filter, e.g. "one_cell"). */
+int main(int argc, char **argv)
 {
+    if (argc > 1) cmocka_set_test_filter(argv[1]);
     const struct CMUnitTest tests[] = {
         BOTH(translation_dyadic), BOTH(translation_general), BOTH(permutation),
         BOTH(scaling),            BOTH(determinism),
