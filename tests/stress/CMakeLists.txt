@@ -54,3 +54,8 @@ sphnb_stress_test(bug_tiny_radius)
 add_test(NAME stress_bug_tiny_radius COMMAND bug_tiny_radius)
 set_tests_properties(stress_bug_tiny_radius PROPERTIES
   DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug" SKIP_RETURN_CODE 77)
+
+sphnb_stress_test(test_large)
+add_test(NAME stress_large COMMAND test_large)
+set_tests_properties(stress_large PROPERTIES TIMEOUT 900 LABELS "stress;large"
+  SKIP_RETURN_CODE 77)
