@@ -7,9 +7,13 @@
       <Documentation
         short_help="Neighbour count and neighbour-pair lines of SPH particles within a radius."
         long_help="Finds, for every particle, the other particles within a fixed radius (|xi - xj| &lt;= r, exact in double precision) with the sphnb library.">
-        SPH Neighbors searches all points of its input (any point set, or all
-        point-set blocks of a multiblock data set together) for the pairs of
-        particles closer than or at the search radius. The output has the
+        SPH Neighbors searches all points of its inputs (point sets, or all
+        point-set blocks of multiblock data sets together) for the pairs of
+        particles closer than or at the search radius. Point Sets divides
+        them into sets (one per block, or per value of an integer array such
+        as DualSPHysics' Type) and Active Pairs chooses which combinations
+        are searched (by default all but boundary -> boundary when the data
+        says which particles are boundary); Mask Array takes particles out. The output has the
         input points in their order, every input point and field array, the
         point array NeighborCount (colouring by it marks free surfaces,
         splashes and kernel deficiency), one vertex per particle and, with
@@ -23,7 +27,10 @@
         the particles; Surface or Wireframe shows the pair lines too.
       </Documentation>
 
-      <InputProperty name="Input" command="SetInputConnection">
+      <InputProperty name="Input"
+                     command="AddInputConnection"
+                     clean_command="RemoveAllInputs"
+                     multiple_input="1">
         <ProxyGroupDomain name="groups">
           <Group name="sources"/>
           <Group name="filters"/>
@@ -37,8 +44,10 @@
                           number_of_components="1"
                           optional="1"/>
         <Documentation>
-          The particles: a point set (polydata, unstructured grid, the output
-          of Table To Points) or a multiblock data set of point sets.
+          The particles: one or several point sets (polydata, unstructured
+          grid, the output of Table To Points) or multiblock data sets of
+          point sets (e.g. DualSPHysics PartFluid and PartBound grouped with
+          Group Datasets). Their points are appended in input order.
         </Documentation>
       </InputProperty>
 
@@ -81,6 +90,91 @@
           The backend that ran is in the field data (SPHNeighborsBackend).
         </Documentation>
       </IntVectorProperty>
+
+      <IntVectorProperty name="PointSets"
+                         command="SetPointSets"
+                         number_of_elements="1"
+                         default_values="0">
+        <EnumerationDomain name="enum">
+          <Entry value="0" text="All as one set"/>
+          <Entry value="1" text="One set per block"/>
+          <Entry value="2" text="Set id array"/>
+        </EnumerationDomain>
+        <Documentation>
+          How the particles are divided into point sets. All as one set
+          finds every pair within the radius. One set per block makes each
+          block of a multiblock (or each input) a set, with the ids 0, 1, ...
+          in input order. Set id array makes each value of the integer point
+          array Set Id Array (e.g. DualSPHysics' Type or Mk) a set whose id
+          is that value. Active Pairs then says which combinations of sets
+          are searched; the output gets the point array PointSet.
+        </Documentation>
+      </IntVectorProperty>
+
+      <StringVectorProperty name="SetIdArray"
+                            command="SetSetIdArray"
+                            number_of_elements="1"
+                            default_values="Auto">
+        <ArrayListDomain name="array_list"
+                         input_domain_name="input_array"
+                         none_string="Auto">
+          <RequiredProperties>
+            <Property name="Input" function="Input"/>
+          </RequiredProperties>
+        </ArrayListDomain>
+        <Hints>
+          <PropertyWidgetDecorator type="GenericDecorator"
+                                   mode="visibility"
+                                   property="PointSets"
+                                   value="2"/>
+        </Hints>
+        <Documentation>
+          Integer point array whose values are the set ids, used when Point
+          Sets is Set id array (at most 32 distinct values; an array with
+          non-integer values is refused with a message). Auto takes the first one named Type,
+          ParticleType, Mk or PointSet (any case).
+        </Documentation>
+      </StringVectorProperty>
+
+      <StringVectorProperty name="ActivePairs"
+                            command="SetActivePairs"
+                            number_of_elements="1"
+                            default_values="Auto">
+        <Documentation>
+          Which (query set, candidate set) combinations are searched: query
+          particles find neighbours among the candidate set. Auto searches
+          every combination except boundary -> boundary when the data says
+          which sets are boundary (a block named like *bound*, any case, or
+          DualSPHysics' Type 0 or 1 on all its particles) and at least one
+          set is not; All searches every combination; otherwise a list of
+          set ids such as "0:0, 0:1, 1:0" (fluid-fluid, fluid-boundary,
+          boundary-fluid), * standing for every set. The sets and the
+          combinations searched are written to the Output window and the
+          field data (SPHNeighborsActivePairs). NeighborCount counts the
+          neighbours in the sets a particle is active against; the lines are
+          the pairs active in at least one direction.
+        </Documentation>
+      </StringVectorProperty>
+
+      <StringVectorProperty name="MaskArray"
+                            command="SetMaskArray"
+                            number_of_elements="1"
+                            default_values="None"
+                            panel_visibility="advanced">
+        <ArrayListDomain name="array_list"
+                         input_domain_name="input_array"
+                         none_string="None">
+          <RequiredProperties>
+            <Property name="Input" function="Input"/>
+          </RequiredProperties>
+        </ArrayListDomain>
+        <Documentation>
+          Point array taking particles out of the search: where it is 0 a
+          particle is neither a query (NeighborCount 0) nor anybody's
+          neighbour; non-zero is active. None: every particle is active.
+          Searches with a mask or inactive combinations run on the CPU.
+        </Documentation>
+      </StringVectorProperty>
 
       <StringVectorProperty name="SmoothingLengthArray"
                             command="SetSmoothingLengthArray"
@@ -156,6 +250,12 @@
         <Property name="SpacingSampleSize"/>
         <Property name="Backend"/>
         <Property name="NumberOfThreads"/>
+      </PropertyGroup>
+      <PropertyGroup label="Point sets">
+        <Property name="PointSets"/>
+        <Property name="SetIdArray"/>
+        <Property name="ActivePairs"/>
+        <Property name="MaskArray"/>
       </PropertyGroup>
       <PropertyGroup label="Output">
         <Property name="GenerateLines"/>

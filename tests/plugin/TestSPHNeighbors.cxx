@@ -13,11 +13,18 @@
 //      the library's message, an empty output, no crash;
 //   8. abort from a progress observer: empty output, a later run works;
 //   9. an output stays valid after the filter runs again and is deleted;
-//  10. the GLSL backend, when compiled in and usable, gives the same answer.
+//  10. the GLSL backend, when compiled in and usable, gives the same answer;
+//  11. point sets: a multiblock fluid + "boundary" with boundary -> boundary
+//      off by default, "All", one-way tables, two inputs told apart by a
+//      DualSPHysics-like Type array, an interleaved set-id array, masks, and
+//      the errors and warnings of bad settings, each against a brute force
+//      applying the same rules.
 #include "vtkSPHNeighbors.h"
 
 #include "vtkCellArray.h"
 #include "vtkCommand.h"
+#include "vtkCompositeDataSet.h"
+#include "vtkInformation.h"
 #include "vtkDoubleArray.h"
 #include "vtkExecutive.h"
 #include "vtkFieldData.h"
@@ -32,6 +39,7 @@
 #include "vtkPolyData.h"
 #include "vtkSmartPointer.h"
 #include "vtkStringArray.h"
+#include "vtkUnsignedCharArray.h"
 #include "vtkUnstructuredGrid.h"
 
 #include "sphnb/sphnb.h"
@@ -102,6 +110,40 @@ Reference BruteForce(vtkPoints* points, double r)
     }
   }
   return ref;
+}
+
+// The rules of sphnb_search_sets(): set[i] in 0 .. S-1, active[q * S + c],
+// mask (empty: all active) 0 = neither query nor candidate.
+Reference BruteForceSets(vtkPoints* points, double r, const std::vector<int>& set, int S,
+  const std::vector<uint8_t>& active, const std::vector<uint8_t>& mask)
+{
+  const Reference all = BruteForce(points, r);
+  Reference ref;
+  ref.counts.assign(all.counts.size(), 0);
+  for (const auto& p : all.pairs)
+  {
+    const size_t i = static_cast<size_t>(p.first), j = static_cast<size_t>(p.second);
+    const bool on = mask.empty() || (mask[i] && mask[j]);
+    const bool ij = on && active[static_cast<size_t>(set[i] * S + set[j])];
+    const bool ji = on && active[static_cast<size_t>(set[j] * S + set[i])];
+    ref.counts[i] += ij ? 1 : 0;
+    ref.counts[j] += ji ? 1 : 0;
+    if (ij || ji)
+    {
+      ref.pairs.push_back(p);
+    }
+  }
+  return ref;
+}
+
+std::string PairsText(const std::vector<int>& v)
+{
+  std::string s;
+  for (int x : v)
+  {
+    s += std::to_string(x) + " ";
+  }
+  return s;
 }
 
 class ErrorCatcher : public vtkCommand
@@ -607,6 +649,210 @@ int TestSPHNeighbors(int, char*[])
   else
   {
     std::printf("GLSL backend not compiled into sphnb: GLSL case skipped\n");
+  }
+
+  // 11. Point sets. The reference applies the rules of sphnb_search_sets():
+  // i counts j when (set i, set j) is active and both are unmasked; a pair
+  // is a line when it is active in either direction.
+  {
+    // 11a. A multiblock "fluid" + "tank boundary": One set per block, Auto
+    // turns boundary -> boundary off (the block name says "bound").
+    const vtkIdType half = n / 2;
+    vtkNew<vtkPoints> pf, pb;
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      (i < half ? pf : pb)->InsertNextPoint(pts->GetPoint(i));
+    }
+    vtkNew<vtkPolyData> fluid, bound;
+    fluid->SetPoints(pf);
+    bound->SetPoints(pb);
+    vtkNew<vtkMultiBlockDataSet> group;
+    group->SetNumberOfBlocks(2);
+    group->SetBlock(0, fluid);
+    group->SetBlock(1, bound);
+    group->GetMetaData(0u)->Set(vtkCompositeDataSet::NAME(), "fluid");
+    group->GetMetaData(1u)->Set(vtkCompositeDataSet::NAME(), "tank boundary");
+    std::vector<int> setOf(static_cast<size_t>(n));
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      setOf[static_cast<size_t>(i)] = i < half ? 0 : 1;
+    }
+    const Reference autoRef = BruteForceSets(pts, r, setOf, 2, { 1, 1, 1, 0 }, {});
+    vtkNew<vtkSPHNeighbors> fs;
+    fs->SetInputData(group);
+    fs->SetRadius(r);
+    fs->SetPointSetsToBlocks();
+    fs->Update();
+    out = fs->GetOutput();
+    CompareCounts(out, autoRef, "blocks, auto");
+    CompareLines(out, autoRef, "blocks, auto");
+    CHECK(fs->GetUsedActivePairs() == std::vector<int>({ 0, 0, 0, 1, 1, 0 }),
+      "blocks, auto: active pairs %s", PairsText(fs->GetUsedActivePairs()).c_str());
+    vtkDataArray* ps = out->GetPointData()->GetArray("PointSet");
+    CHECK(ps && ps->GetTuple1(0) == 0 && ps->GetTuple1(n - 1) == 1, "blocks: PointSet array");
+    CHECK(out->GetPointData()->GetScalars() == Counts(out), "blocks: NeighborCount not active");
+    CHECK(FieldString(out, "SPHNeighborsPointSetsSummary").find("boundary: block name") !=
+        std::string::npos,
+      "blocks: summary '%s'", FieldString(out, "SPHNeighborsPointSetsSummary").c_str());
+    vtkDataArray* fa = out->GetFieldData()->GetArray("SPHNeighborsActivePairs");
+    CHECK(fa && fa->GetNumberOfTuples() == 3 && fa->GetNumberOfComponents() == 2 &&
+        fa->GetComponent(2, 0) == 1 && fa->GetComponent(2, 1) == 0,
+      "blocks: SPHNeighborsActivePairs field");
+    long long bb = 0;
+    for (vtkIdType i = half; i < n; ++i)
+    {
+      bb += autoRef.counts[static_cast<size_t>(i)];
+    }
+    CHECK(bb > 0 && bb < static_cast<long long>(ref.pairs.size()), "degenerate split");
+    std::printf("blocks, auto: %zu pairs (all: %zu), boundary counts %lld\n", autoRef.pairs.size(),
+      ref.pairs.size(), bb);
+    // "All" is the plain search; an explicit table; fluid -> boundary only.
+    fs->SetActivePairs("All");
+    fs->Update();
+    CompareCounts(fs->GetOutput(), ref, "blocks, All");
+    CompareLines(fs->GetOutput(), ref, "blocks, All");
+    fs->SetActivePairs("0:1");
+    fs->Update();
+    const Reference oneWay = BruteForceSets(pts, r, setOf, 2, { 0, 1, 0, 0 }, {});
+    CompareCounts(fs->GetOutput(), oneWay, "blocks, 0:1");
+    CompareLines(fs->GetOutput(), oneWay, "blocks, 0:1");
+
+    // 11b. Two inputs, no names: a DualSPHysics-like Type array (3 fluid,
+    // 0 / 1 boundary) marks the boundary.
+    vtkNew<vtkUnsignedCharArray> tf, tb;
+    tf->SetName("Type");
+    tb->SetName("Type");
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      (i < half ? tf : tb)->InsertNextValue(i < half ? 3 : static_cast<unsigned char>(i % 2));
+    }
+    fluid->GetPointData()->AddArray(tf);
+    bound->GetPointData()->AddArray(tb);
+    vtkNew<vtkSPHNeighbors> f2;
+    f2->AddInputData(fluid);
+    f2->AddInputData(bound);
+    f2->SetRadius(r);
+    f2->SetPointSetsToBlocks();
+    f2->Update();
+    CompareCounts(f2->GetOutput(), autoRef, "two inputs, Type");
+    CompareLines(f2->GetOutput(), autoRef, "two inputs, Type");
+    CHECK(FieldString(f2->GetOutput(), "SPHNeighborsPointSetsSummary").find("Type 0/1") !=
+        std::string::npos,
+      "two inputs: summary '%s'", FieldString(f2->GetOutput(), "SPHNeighborsPointSetsSummary").c_str());
+    // The same by the Type array of the appended points (sets 3, 0, 1).
+    f2->SetPointSetsToArray();
+    f2->Update();
+    CompareCounts(f2->GetOutput(), autoRef, "two inputs, Type as set ids");
+    CompareLines(f2->GetOutput(), autoRef, "two inputs, Type as set ids");
+    CHECK(f2->GetUsedSetIds() == std::vector<int>({ 3, 0, 1 }), "Type set ids %s",
+      PairsText(f2->GetUsedSetIds()).c_str());
+    vtkDataArray* ps2 = f2->GetOutput()->GetPointData()->GetArray("PointSet");
+    CHECK(ps2 && ps2->GetTuple1(0) == 3 && ps2->GetTuple1(n - 1) == (n - 1) % 2,
+      "Type: PointSet values");
+    // All as one set keeps today's behaviour: every pair.
+    f2->SetPointSetsToAll();
+    f2->Update();
+    CompareCounts(f2->GetOutput(), ref, "two inputs, all as one set");
+    CHECK(f2->GetOutput()->GetPointData()->GetArray("PointSet") == nullptr,
+      "all as one set: PointSet added");
+
+    // 11c. One input, a set-id array whose values interleave (regrouped for
+    // the library, answers mapped back), a table with *, and a mask.
+    vtkNew<vtkIntArray> sid;
+    sid->SetName("Mk");
+    vtkNew<vtkFloatArray> mask;
+    mask->SetName("active");
+    std::vector<int> setOf3(static_cast<size_t>(n));
+    std::vector<uint8_t> maskRef(static_cast<size_t>(n));
+    const int values[3] = { 7, 5, 9 };
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      const int k = static_cast<int>((i * 7) % 3);
+      setOf3[static_cast<size_t>(i)] = k;
+      sid->InsertNextValue(values[k]);
+      maskRef[static_cast<size_t>(i)] = i % 5 == 2 ? 0 : 1;
+      mask->InsertNextValue(i % 5 == 2 ? 0.0f : 0.5f);
+    }
+    vtkNew<vtkPolyData> pm;
+    pm->ShallowCopy(pd);
+    pm->GetPointData()->AddArray(sid);
+    pm->GetPointData()->AddArray(mask);
+    vtkNew<vtkSPHNeighbors> f3;
+    f3->SetInputData(pm);
+    f3->SetRadius(r);
+    f3->SetPointSetsToArray();
+    f3->SetSetIdArray("Mk");
+    f3->SetActivePairs("5:7; 9:*");
+    f3->Update();
+    // Sets in order of first appearance: 7 (index 0), 5 (1), 9 (2).
+    const std::vector<uint8_t> table = { 0, 0, 0, 1, 0, 0, 1, 1, 1 };
+    const Reference setRef = BruteForceSets(pts, r, setOf3, 3, table, {});
+    CompareCounts(f3->GetOutput(), setRef, "set-id array");
+    CompareLines(f3->GetOutput(), setRef, "set-id array");
+    CHECK(f3->GetUsedSetIds() == std::vector<int>({ 7, 5, 9 }), "set ids %s",
+      PairsText(f3->GetUsedSetIds()).c_str());
+    CHECK(f3->GetOutput()->GetPoints() == pts.GetPointer(), "set-id array: points not shared");
+    f3->SetMaskArray("active");
+    f3->Update();
+    const Reference maskedRef = BruteForceSets(pts, r, setOf3, 3, table, maskRef);
+    CompareCounts(f3->GetOutput(), maskedRef, "set-id array + mask");
+    CompareLines(f3->GetOutput(), maskedRef, "set-id array + mask");
+    CHECK(maskedRef.counts[2] == 0 && maskedRef.pairs.size() < setRef.pairs.size(),
+      "degenerate mask");
+    std::printf("set-id array: %zu pairs, with mask %zu\n", setRef.pairs.size(),
+      maskedRef.pairs.size());
+    // A mask alone (one set).
+    vtkNew<vtkSPHNeighbors> f4;
+    f4->SetInputData(pm);
+    f4->SetRadius(r);
+    f4->SetMaskArray("active");
+    f4->Update();
+    const Reference maskOnly =
+      BruteForceSets(pts, r, std::vector<int>(static_cast<size_t>(n), 0), 1, { 1 }, maskRef);
+    CompareCounts(f4->GetOutput(), maskOnly, "mask alone");
+    CompareLines(f4->GetOutput(), maskOnly, "mask alone");
+
+    // 11d. Errors a user can act on: unreadable ActivePairs, a non-integer
+    // set-id array, too many sets, a missing mask array. Unknown ids warn.
+    struct BadCase
+    {
+      const char* setIds;
+      const char* active;
+      const char* maskName;
+      const char* expect;
+    };
+    const BadCase bad[] = { { "Mk", "0-1", nullptr, "ActivePairs '0-1'" },
+      { "active", "Auto", nullptr, "set ids must be integers" },
+      { "id", "Auto", nullptr, "more than 32 distinct values" },
+      { "Mk", "Auto", "nothere", "MaskArray 'nothere'" } };
+    for (const BadCase& b : bad)
+    {
+      vtkNew<vtkSPHNeighbors> fe;
+      vtkNew<ErrorCatcher> errors, executive;
+      fe->AddObserver(vtkCommand::ErrorEvent, errors);
+      fe->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+      fe->SetInputData(pm);
+      fe->SetRadius(r);
+      fe->SetPointSetsToArray();
+      fe->SetSetIdArray(b.setIds);
+      fe->SetActivePairs(b.active);
+      fe->SetMaskArray(b.maskName);
+      fe->Update();
+      CHECK(errors->Count == 1 && errors->Message.find(b.expect) != std::string::npos,
+        "expected error '%s': %d errors, '%s'", b.expect, errors->Count, errors->Message.c_str());
+      CHECK(fe->GetOutput()->GetNumberOfPoints() == 0, "error '%s': output not empty", b.expect);
+    }
+    vtkNew<vtkSPHNeighbors> fw;
+    vtkNew<ErrorCatcher> warnings;
+    fw->AddObserver(vtkCommand::WarningEvent, warnings);
+    fw->SetInputData(pm);
+    fw->SetRadius(r);
+    fw->SetPointSetsToArray();
+    fw->SetActivePairs("5:7, 9:*, 4:5");
+    fw->Update(); // Auto finds "Mk"
+    CompareCounts(fw->GetOutput(), setRef, "unknown id ignored");
+    CHECK(warnings->Count == 1 && warnings->Message.find("no set 4") != std::string::npos,
+      "unknown id: %d warnings, '%s'", warnings->Count, warnings->Message.c_str());
   }
 
   // PrintSelf prints every member without crashing.

@@ -32,7 +32,11 @@
 #include "vtkInformationVector.h"
 #include "vtkIntArray.h"
 #include "vtkNew.h"
+#include "vtkMultiBlockDataSet.h"
 #include "vtkObjectFactory.h"
+#include "vtkOutputWindow.h"
+#include "vtkPartitionedDataSet.h"
+#include "vtkPartitionedDataSetCollection.h"
 #include "vtkPointData.h"
 #include "vtkPointSet.h"
 #include "vtkPoints.h"
@@ -551,55 +555,135 @@ double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
   }
   return 0.0;
 }
-// Appends the points and the common point arrays of all point-set leaves.
-// Returns false (after an error message) for a leaf that is not a point set.
-bool GatherComposite(vtkSPHNeighbors* self, vtkCompositeDataSet* cds,
-  vtkSmartPointer<vtkPoints>& points, vtkSmartPointer<vtkDataSetAttributes>& pointData,
-  std::string& error)
+// A non-empty point-set leaf of the input and the block it belongs to (a
+// leaf of a multiblock, a partitioned data set with all its partitions, or
+// one input connection): the unit of PointSets = One set per block.
+struct Leaf
 {
-  std::vector<vtkPointSet*> leaves;
-  vtkSmartPointer<vtkCompositeDataIterator> it;
-  it.TakeReference(cds->NewIterator());
-  it->SkipEmptyNodesOn();
-  for (it->InitTraversal(); !it->IsDoneWithTraversal(); it->GoToNextItem())
+  vtkPointSet* Data;
+  std::string Name; // names of the block and its parents, "/"-joined
+  int Block;
+};
+
+std::string JoinName(const std::string& parent, const char* child)
+{
+  if (!child || !*child)
   {
-    vtkDataObject* obj = it->GetCurrentDataObject();
-    vtkPointSet* ps = vtkPointSet::SafeDownCast(obj);
-    if (!ps)
-    {
-      vtkDataSet* ds = vtkDataSet::SafeDownCast(obj);
-      if (ds && ds->GetNumberOfPoints() == 0)
-      {
-        continue;
-      }
-      error = std::string("block ") + std::to_string(it->GetCurrentFlatIndex()) + " is a " +
-        obj->GetClassName() +
-        ", not a point set: SPH Neighbors needs particles (vtkPolyData, vtkUnstructuredGrid, "
-        "...); convert tables with Table To Points";
-      return false;
-    }
-    if (ps->GetNumberOfPoints() > 0)
-    {
-      leaves.push_back(ps);
-    }
+    return parent;
   }
-  (void)self;
-  if (leaves.empty())
+  return parent.empty() ? std::string(child) : parent + "/" + child;
+}
+
+const char* MetaName(vtkInformation* md)
+{
+  return md && md->Has(vtkCompositeDataSet::NAME()) ? md->Get(vtkCompositeDataSet::NAME()) : nullptr;
+}
+
+// Depth first, in vtkCompositeDataIterator's order. block < 0: every point
+// set found opens a block of its own. False (with `error`) for a leaf that
+// holds points and is not a point set.
+bool CollectLeaves(vtkDataObject* obj, const std::string& name, int block, int& nextBlock,
+  std::vector<Leaf>& leaves, std::string& error)
+{
+  if (!obj)
   {
     return true;
+  }
+  if (vtkPointSet* ps = vtkPointSet::SafeDownCast(obj))
+  {
+    const int b = block >= 0 ? block : nextBlock++;
+    if (ps->GetNumberOfPoints() > 0)
+    {
+      leaves.push_back({ ps, name, b });
+    }
+    return true;
+  }
+  if (vtkPartitionedDataSet* pds = vtkPartitionedDataSet::SafeDownCast(obj))
+  {
+    const int b = block >= 0 ? block : nextBlock++;
+    for (unsigned int i = 0; i < pds->GetNumberOfPartitions(); ++i)
+    {
+      if (!CollectLeaves(pds->GetPartitionAsDataObject(i), name, b, nextBlock, leaves, error))
+      {
+        return false;
+      }
+    }
+    return true;
+  }
+  if (vtkMultiBlockDataSet* mb = vtkMultiBlockDataSet::SafeDownCast(obj))
+  {
+    for (unsigned int i = 0; i < mb->GetNumberOfBlocks(); ++i)
+    {
+      const char* child = mb->HasMetaData(i) ? MetaName(mb->GetMetaData(i)) : nullptr;
+      if (!CollectLeaves(mb->GetBlock(i), JoinName(name, child), block, nextBlock, leaves, error))
+      {
+        return false;
+      }
+    }
+    return true;
+  }
+  if (vtkPartitionedDataSetCollection* pdc = vtkPartitionedDataSetCollection::SafeDownCast(obj))
+  {
+    for (unsigned int i = 0; i < pdc->GetNumberOfPartitionedDataSets(); ++i)
+    {
+      const char* child = pdc->HasMetaData(i) ? MetaName(pdc->GetMetaData(i)) : nullptr;
+      if (!CollectLeaves(
+            pdc->GetPartitionedDataSet(i), JoinName(name, child), block, nextBlock, leaves, error))
+      {
+        return false;
+      }
+    }
+    return true;
+  }
+  if (vtkCompositeDataSet* cds = vtkCompositeDataSet::SafeDownCast(obj))
+  {
+    vtkSmartPointer<vtkCompositeDataIterator> it;
+    it.TakeReference(cds->NewIterator());
+    it->SkipEmptyNodesOn();
+    for (it->InitTraversal(); !it->IsDoneWithTraversal(); it->GoToNextItem())
+    {
+      const char* child = it->HasCurrentMetaData() ? MetaName(it->GetCurrentMetaData()) : nullptr;
+      if (!CollectLeaves(
+            it->GetCurrentDataObject(), JoinName(name, child), block, nextBlock, leaves, error))
+      {
+        return false;
+      }
+    }
+    return true;
+  }
+  vtkDataSet* ds = vtkDataSet::SafeDownCast(obj);
+  if (ds && ds->GetNumberOfPoints() == 0)
+  {
+    return true;
+  }
+  error = std::string("block ") + (name.empty() ? std::string() : "'" + name + "' ") + "is a " +
+    obj->GetClassName() +
+    ", not a point set: SPH Neighbors needs particles (vtkPolyData, vtkUnstructuredGrid, "
+    "...); convert tables with Table To Points";
+  return false;
+}
+
+// Appends the points and the common point arrays of the leaves (one leaf is
+// used in place).
+void AppendLeaves(const std::vector<Leaf>& leaves, vtkSmartPointer<vtkPoints>& points,
+  vtkSmartPointer<vtkDataSetAttributes>& pointData)
+{
+  if (leaves.empty())
+  {
+    return;
   }
   if (leaves.size() == 1)
   {
-    points = leaves[0]->GetPoints();
-    pointData = leaves[0]->GetPointData();
-    return true;
+    points = leaves[0].Data->GetPoints();
+    pointData = leaves[0].Data->GetPointData();
+    return;
   }
   vtkIdType total = 0;
   int type = VTK_FLOAT;
-  for (vtkPointSet* ps : leaves)
+  for (const Leaf& leaf : leaves)
   {
-    total += ps->GetNumberOfPoints();
-    if (ps->GetPoints()->GetDataType() != VTK_FLOAT)
+    total += leaf.Data->GetNumberOfPoints();
+    if (leaf.Data->GetPoints()->GetDataType() != VTK_FLOAT)
     {
       type = VTK_DOUBLE;
     }
@@ -608,22 +692,485 @@ bool GatherComposite(vtkSPHNeighbors* self, vtkCompositeDataSet* cds,
   points->SetDataType(type);
   points->SetNumberOfPoints(total);
   vtkDataSetAttributes::FieldList fields(static_cast<int>(leaves.size()));
-  for (vtkPointSet* ps : leaves)
+  for (const Leaf& leaf : leaves)
   {
-    fields.IntersectFieldList(ps->GetPointData());
+    fields.IntersectFieldList(leaf.Data->GetPointData());
   }
   vtkSmartPointer<vtkPointData> pd = vtkSmartPointer<vtkPointData>::New();
   pd->CopyAllocate(fields, total);
   vtkIdType offset = 0;
   for (size_t i = 0; i < leaves.size(); ++i)
   {
-    const vtkIdType m = leaves[i]->GetNumberOfPoints();
-    points->GetData()->InsertTuples(offset, m, 0, leaves[i]->GetPoints()->GetData());
-    pd->CopyData(fields, leaves[i]->GetPointData(), static_cast<int>(i), offset, m, 0);
+    const vtkIdType m = leaves[i].Data->GetNumberOfPoints();
+    points->GetData()->InsertTuples(offset, m, 0, leaves[i].Data->GetPoints()->GetData());
+    pd->CopyData(fields, leaves[i].Data->GetPointData(), static_cast<int>(i), offset, m, 0);
     offset += m;
   }
   pointData = pd;
+}
+
+bool IsIntegerArray(vtkDataArray* a)
+{
+  switch (a->GetDataType())
+  {
+    case VTK_CHAR:
+    case VTK_SIGNED_CHAR:
+    case VTK_UNSIGNED_CHAR:
+    case VTK_SHORT:
+    case VTK_UNSIGNED_SHORT:
+    case VTK_INT:
+    case VTK_UNSIGNED_INT:
+    case VTK_LONG:
+    case VTK_UNSIGNED_LONG:
+    case VTK_LONG_LONG:
+    case VTK_UNSIGNED_LONG_LONG:
+    case VTK_ID_TYPE:
+      return true;
+    default:
+      return false;
+  }
+}
+
+// DualSPHysics' particle type array: "Type", one integer component, values
+// 0 (fixed boundary), 1 (moving boundary), 2 (floating), 3 (fluid).
+vtkDataArray* DualSPHysicsType(vtkDataSetAttributes* pd)
+{
+  if (!pd)
+  {
+    return nullptr;
+  }
+  for (int i = 0; i < pd->GetNumberOfArrays(); ++i)
+  {
+    vtkDataArray* a = pd->GetArray(i);
+    if (a && a->GetName() && Lower(a->GetName()) == "type" && a->GetNumberOfComponents() == 1 &&
+      IsIntegerArray(a) && a->GetNumberOfTuples() > 0)
+    {
+      double range[2];
+      a->GetRange(range, 0);
+      if (range[0] >= 0.0 && range[1] <= 3.0)
+      {
+        return a;
+      }
+    }
+  }
+  return nullptr;
+}
+
+// Whether particles [b, e) of `type` are all boundary (0 or 1) ones.
+bool AllBoundaryType(vtkDataArray* type, vtkIdType b, vtkIdType e, const std::vector<vtkIdType>* ids)
+{
+  if (!type || b >= e)
+  {
+    return false;
+  }
+  for (vtkIdType k = b; k < e; ++k)
+  {
+    const vtkIdType i = ids ? (*ids)[static_cast<size_t>(k)] : k;
+    if (type->GetComponent(i, 0) > 1.0)
+    {
+      return false;
+    }
+  }
   return true;
+}
+
+bool NameSaysBoundary(const std::string& name)
+{
+  return Lower(name.c_str()).find("bound") != std::string::npos;
+}
+
+// Parses ActivePairs: "", "auto" (the default rule), "all", or pairs Q:C of
+// set ids separated by commas, semicolons or blanks; * stands for every set.
+// Returns false for text it cannot read.
+bool ParseActivePairs(const char* text, bool& automatic, bool& all,
+  std::vector<std::pair<long long, long long>>& pairs)
+{
+  const long long anySet = std::numeric_limits<long long>::min();
+  automatic = all = false;
+  pairs.clear();
+  std::string s = Lower(text);
+  for (char& c : s)
+  {
+    if (c == ',' || c == ';' || c == '\t' || c == '\n')
+    {
+      c = ' ';
+    }
+  }
+  std::istringstream in(s);
+  std::string token;
+  std::vector<std::string> tokens;
+  while (in >> token)
+  {
+    tokens.push_back(token);
+  }
+  if (tokens.empty() || (tokens.size() == 1 && (tokens[0] == "auto" || tokens[0] == "(auto)")))
+  {
+    automatic = true;
+    return true;
+  }
+  if (tokens.size() == 1 && tokens[0] == "all")
+  {
+    all = true;
+    return true;
+  }
+  auto parseId = [&](const std::string& t, long long& v) {
+    if (t == "*")
+    {
+      v = anySet;
+      return true;
+    }
+    if (t.empty())
+    {
+      return false;
+    }
+    char* end = nullptr;
+    v = std::strtoll(t.c_str(), &end, 10);
+    return end && *end == '\0';
+  };
+  for (const std::string& t : tokens)
+  {
+    const size_t colon = t.find(':');
+    long long q = 0, c = 0;
+    if (colon == std::string::npos || !parseId(t.substr(0, colon), q) ||
+      !parseId(t.substr(colon + 1), c))
+    {
+      return false;
+    }
+    pairs.emplace_back(q, c);
+  }
+  return true;
+}
+// The point sets of one execution, in the library's order (blocks in input
+// order; set-id values in order of first appearance), and what is searched.
+struct SetPlan
+{
+  std::vector<int> Ids;                // set id of each set
+  std::vector<std::string> Names;      // what the set is
+  std::vector<std::string> Boundary;   // why it is boundary; "" if not
+  std::vector<vtkIdType> Sizes;        // particles in each set
+  std::vector<int> Of;                 // set of each particle, output order (empty: one set)
+  std::vector<uint8_t> Active;         // [q * S + c]
+  std::string ActiveSource;            // where the table came from
+  bool AutoOff = false;                // Auto switched boundary -> boundary off
+  std::vector<uint8_t> Mask;           // SPHNB_MASK_* per particle, output order; empty: none
+  vtkIdType MaskedOut = 0;
+  std::string Notes;                   // warnings (unknown ids in ActivePairs)
+};
+
+const char* DualSPHysicsTypeName(int v)
+{
+  switch (v)
+  {
+    case 0:
+      return "fixed boundary";
+    case 1:
+      return "moving boundary";
+    case 2:
+      return "floating";
+    case 3:
+      return "fluid";
+    default:
+      return "";
+  }
+}
+
+// Names a one-component integer point array can have as a set id (Auto).
+const char* const SetIdNames[] = { "type", "particletype", "particle_type", "mk", "pointset" };
+
+// Fills `plan` from the properties; false with `error` for a property that
+// cannot be applied.
+bool PlanSets(int mode, const char* setIdName, const char* activeText, const char* maskName,
+  const std::vector<Leaf>& leaves, vtkDataSetAttributes* pd, vtkIdType n, SetPlan& plan,
+  std::string& error)
+{
+  plan = SetPlan();
+  std::ostringstream notes;
+  if (mode == vtkSPHNeighbors::POINT_SETS_BLOCKS && !leaves.empty())
+  {
+    std::vector<int> blockSet;  // block of each set
+    std::vector<bool> typeAll; // every leaf of the set is DualSPHysics boundary
+    plan.Of.reserve(static_cast<size_t>(n));
+    for (const Leaf& leaf : leaves)
+    {
+      const vtkIdType m = leaf.Data->GetNumberOfPoints();
+      if (m == 0)
+      {
+        continue;
+      }
+      if (blockSet.empty() || leaf.Block != blockSet.back())
+      {
+        const int s = static_cast<int>(plan.Ids.size());
+        if (s >= SPHNB_MAX_SETS)
+        {
+          error = "more than " + std::to_string(SPHNB_MAX_SETS) +
+            " blocks hold particles; sphnb searches at most " + std::to_string(SPHNB_MAX_SETS) +
+            " point sets: group them, or use PointSets 'All as one set' or 'Set id array'";
+          return false;
+        }
+        blockSet.push_back(leaf.Block);
+        plan.Ids.push_back(s);
+        plan.Names.push_back(leaf.Name.empty() ? "block " + std::to_string(s) : leaf.Name);
+        plan.Sizes.push_back(0);
+        typeAll.push_back(true);
+      }
+      const size_t s = plan.Ids.size() - 1;
+      if (!AllBoundaryType(DualSPHysicsType(leaf.Data->GetPointData()), 0, m, nullptr))
+      {
+        typeAll[s] = false;
+      }
+      plan.Sizes[s] += m;
+      plan.Of.insert(plan.Of.end(), static_cast<size_t>(m), static_cast<int>(s));
+    }
+    for (size_t s = 0; s < plan.Ids.size(); ++s)
+    {
+      plan.Boundary.push_back(
+        NameSaysBoundary(plan.Names[s]) ? "block name" : typeAll[s] ? "Type 0/1" : "");
+    }
+  }
+  else if (mode == vtkSPHNeighbors::POINT_SETS_ARRAY && n > 0)
+  {
+    vtkDataArray* ids = nullptr;
+    if (!IsAutoName(setIdName))
+    {
+      ids = pd ? pd->GetArray(setIdName) : nullptr;
+      if (!ids)
+      {
+        error = std::string("SetIdArray '") + setIdName +
+          "' is not a point array of the input (for several blocks: of all of them)";
+        return false;
+      }
+    }
+    else
+    {
+      for (const char* want : SetIdNames)
+      {
+        for (int i = 0; pd && i < pd->GetNumberOfArrays() && !ids; ++i)
+        {
+          vtkDataArray* a = pd->GetArray(i);
+          if (a && a->GetName() && Lower(a->GetName()) == want && a->GetNumberOfComponents() == 1 &&
+            IsIntegerArray(a))
+          {
+            ids = a;
+          }
+        }
+      }
+      if (!ids)
+      {
+        error = "PointSets is 'Set id array' and SetIdArray is Auto, but the input has no "
+                "integer point array named Type, ParticleType, Mk or PointSet: choose SetIdArray";
+        return false;
+      }
+    }
+    if (ids->GetNumberOfComponents() != 1)
+    {
+      error = std::string("SetIdArray '") + ids->GetName() + "' has " +
+        std::to_string(ids->GetNumberOfComponents()) + " components, not 1";
+      return false;
+    }
+    plan.Of.resize(static_cast<size_t>(n));
+    long long lastValue = 0;
+    int lastSet = -1;
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      const double v = ids->GetComponent(i, 0);
+      if (!(v == std::floor(v)) || v < VTK_INT_MIN || v > VTK_INT_MAX)
+      {
+        error = std::string("SetIdArray '") + ids->GetName() + "' holds " + std::to_string(v) +
+          " at particle " + std::to_string(i) + ": set ids must be integers (use Type or Mk)";
+        return false;
+      }
+      const long long value = static_cast<long long>(v);
+      if (lastSet < 0 || value != lastValue)
+      {
+        lastSet = -1;
+        for (size_t s = 0; s < plan.Ids.size(); ++s)
+        {
+          if (plan.Ids[s] == value)
+          {
+            lastSet = static_cast<int>(s);
+            break;
+          }
+        }
+        if (lastSet < 0)
+        {
+          if (plan.Ids.size() >= SPHNB_MAX_SETS)
+          {
+            error = std::string("SetIdArray '") + ids->GetName() + "' has more than " +
+              std::to_string(SPHNB_MAX_SETS) + " distinct values; sphnb searches at most " +
+              std::to_string(SPHNB_MAX_SETS) + " point sets (Type or Mk have few)";
+            return false;
+          }
+          lastSet = static_cast<int>(plan.Ids.size());
+          plan.Ids.push_back(static_cast<int>(value));
+          plan.Sizes.push_back(0);
+        }
+        lastValue = value;
+      }
+      plan.Of[static_cast<size_t>(i)] = lastSet;
+      ++plan.Sizes[static_cast<size_t>(lastSet)];
+    }
+    vtkDataArray* type = DualSPHysicsType(pd);
+    const bool isType = type == ids;
+    std::vector<bool> boundary(plan.Ids.size(), type != nullptr);
+    for (vtkIdType i = 0; type && i < n; ++i)
+    {
+      if (type->GetComponent(i, 0) > 1.0)
+      {
+        boundary[static_cast<size_t>(plan.Of[static_cast<size_t>(i)])] = false;
+      }
+    }
+    for (size_t s = 0; s < plan.Ids.size(); ++s)
+    {
+      std::string name = std::string(ids->GetName()) + " = " + std::to_string(plan.Ids[s]);
+      if (isType && *DualSPHysicsTypeName(plan.Ids[s]))
+      {
+        name += std::string(" (") + DualSPHysicsTypeName(plan.Ids[s]) + ")";
+      }
+      plan.Names.push_back(name);
+      plan.Boundary.push_back(boundary[s] ? "Type 0/1" : "");
+    }
+  }
+  else if (n > 0)
+  {
+    plan.Ids.push_back(0);
+    plan.Names.push_back("all points");
+    plan.Sizes.push_back(n);
+    plan.Boundary.push_back(std::string());
+  }
+  const size_t S = plan.Ids.size();
+
+  // The activation table.
+  bool automatic = false, all = false;
+  std::vector<std::pair<long long, long long>> listed;
+  if (!ParseActivePairs(activeText, automatic, all, listed))
+  {
+    error = std::string("ActivePairs '") + activeText +
+      "': expected Auto, All, or query:candidate pairs of set ids such as '0:0, 0:1, 1:0' "
+      "(* = every set)";
+    return false;
+  }
+  plan.Active.assign(S * S, 1);
+  if (automatic)
+  {
+    bool anyBoundary = false, anyOther = false;
+    for (const std::string& why : plan.Boundary)
+    {
+      (why.empty() ? anyOther : anyBoundary) = true;
+    }
+    if (anyBoundary && anyOther)
+    {
+      for (size_t q = 0; q < S; ++q)
+      {
+        for (size_t c = 0; c < S; ++c)
+        {
+          if (!plan.Boundary[q].empty() && !plan.Boundary[c].empty())
+          {
+            plan.Active[q * S + c] = 0;
+          }
+        }
+      }
+      plan.AutoOff = true;
+      plan.ActiveSource = "Auto: every combination except boundary -> boundary";
+    }
+    else
+    {
+      plan.ActiveSource = "Auto: every combination (no boundary set told apart from others)";
+    }
+  }
+  else if (all)
+  {
+    plan.ActiveSource = "All: every combination";
+  }
+  else
+  {
+    const long long anySet = std::numeric_limits<long long>::min();
+    std::fill(plan.Active.begin(), plan.Active.end(), 0);
+    for (const auto& qc : listed)
+    {
+      bool qFound = false, cFound = false;
+      for (size_t q = 0; q < S; ++q)
+      {
+        if (qc.first != anySet && plan.Ids[q] != qc.first)
+        {
+          continue;
+        }
+        qFound = true;
+        for (size_t c = 0; c < S; ++c)
+        {
+          if (qc.second == anySet || plan.Ids[c] == qc.second)
+          {
+            cFound = true;
+            plan.Active[q * S + c] = 1;
+          }
+        }
+      }
+      if (!qFound || !cFound)
+      {
+        auto idText = [&](long long v) { return v == anySet ? std::string("*") : std::to_string(v); };
+        notes << "ActivePairs names " << idText(qc.first) << ":" << idText(qc.second)
+              << ", but the data has no set " << (qFound ? idText(qc.second) : idText(qc.first))
+              << "; ";
+      }
+    }
+    plan.ActiveSource = std::string("ActivePairs '") + activeText + "'";
+  }
+
+  // The mask.
+  if (!IsAutoName(maskName) && n > 0)
+  {
+    vtkDataArray* m = pd ? pd->GetArray(maskName) : nullptr;
+    if (!m)
+    {
+      error = std::string("MaskArray '") + maskName +
+        "' is not a point array of the input (for several blocks: of all of them)";
+      return false;
+    }
+    plan.Mask.resize(static_cast<size_t>(n));
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      const bool on = m->GetComponent(i, 0) != 0.0;
+      plan.Mask[static_cast<size_t>(i)] =
+        on ? static_cast<uint8_t>(SPHNB_MASK_QUERY | SPHNB_MASK_CANDIDATE) : uint8_t(0);
+      plan.MaskedOut += on ? 0 : 1;
+    }
+  }
+  plan.Notes = notes.str();
+  return true;
+}
+
+// "set 0 'fluid' (592 particles), set 1 'bound' (2193 particles, boundary:
+// block name); searched 0->0, 0->1, 1->0; not searched 1->1 [source]; mask".
+std::string DescribePlan(const SetPlan& plan, const char* maskName)
+{
+  std::ostringstream s;
+  const size_t S = plan.Ids.size();
+  s << "SPH Neighbors point sets: ";
+  for (size_t k = 0; k < S; ++k)
+  {
+    s << (k ? ", " : "") << "set " << plan.Ids[k] << " '" << plan.Names[k] << "' ("
+      << plan.Sizes[k] << " particles" << (plan.Boundary[k].empty() ? "" : ", boundary: ")
+      << plan.Boundary[k] << ")";
+  }
+  std::ostringstream on, off;
+  for (size_t q = 0; q < S; ++q)
+  {
+    for (size_t c = 0; c < S; ++c)
+    {
+      std::ostringstream& o = plan.Active[q * S + c] ? on : off;
+      o << (o.tellp() > 0 ? ", " : "") << plan.Ids[q] << "->" << plan.Ids[c];
+    }
+  }
+  s << "; searched (query->candidate): " << (on.tellp() > 0 ? on.str() : std::string("none"));
+  if (off.tellp() > 0)
+  {
+    s << "; not searched: " << off.str();
+  }
+  s << " [" << plan.ActiveSource << "]";
+  if (!plan.Mask.empty())
+  {
+    s << "; MaskArray '" << maskName << "': " << plan.MaskedOut << " particles inactive";
+  }
+  return s.str();
 }
 } // namespace
 
@@ -637,6 +1184,10 @@ vtkSPHNeighbors::vtkSPHNeighbors()
   , GenerateLines(1)
   , GenerateVertices(1)
   , SpacingSampleSize(2000)
+  , PointSets(POINT_SETS_ALL)
+  , SetIdArray(nullptr)
+  , ActivePairs(nullptr)
+  , MaskArray(nullptr)
   , UsedRadius(0.0)
   , SearchSeconds(0.0)
   , FilterSeconds(0.0)
@@ -649,6 +1200,9 @@ vtkSPHNeighbors::vtkSPHNeighbors()
 vtkSPHNeighbors::~vtkSPHNeighbors()
 {
   this->SetSmoothingLengthArray(nullptr);
+  this->SetSetIdArray(nullptr);
+  this->SetActivePairs(nullptr);
+  this->SetMaskArray(nullptr);
   delete this->Internal;
 }
 
@@ -657,6 +1211,7 @@ int vtkSPHNeighbors::FillInputPortInformation(int, vtkInformation* info)
 {
   info->Set(vtkAlgorithm::INPUT_REQUIRED_DATA_TYPE(), "vtkPointSet");
   info->Append(vtkAlgorithm::INPUT_REQUIRED_DATA_TYPE(), "vtkCompositeDataSet");
+  info->Set(vtkAlgorithm::INPUT_IS_REPEATABLE(), 1);
   return 1;
 }
 
@@ -786,6 +1341,8 @@ int vtkSPHNeighbors::RequestData(
   this->SearchSeconds = 0.0;
   this->FilterSeconds = 0.0;
   this->PairCount = 0;
+  this->UsedSetIds.clear();
+  this->UsedActivePairs.clear();
 
   vtkDataObject* input = vtkDataObject::GetData(inputVector[0], 0);
   vtkPolyData* output = vtkPolyData::GetData(outputVector, 0);
@@ -797,29 +1354,53 @@ int vtkSPHNeighbors::RequestData(
   output->Initialize();
   this->UpdateProgress(0.0);
 
-  // 1. Gather the points.
+  // 1. Gather the points of every input connection.
   vtkSmartPointer<vtkPoints> points;
   vtkSmartPointer<vtkDataSetAttributes> pointData;
-  if (vtkPointSet* ps = vtkPointSet::SafeDownCast(input))
+  std::vector<Leaf> leaves;
+  const int nInputs = inputVector[0]->GetNumberOfInformationObjects();
+  int nextBlock = 0;
+  for (int k = 0; k < nInputs; ++k)
   {
-    points = ps->GetPoints();
-    pointData = ps->GetPointData();
-  }
-  else if (vtkCompositeDataSet* cds = vtkCompositeDataSet::SafeDownCast(input))
-  {
-    std::string error;
-    if (!GatherComposite(this, cds, points, pointData, error))
+    vtkDataObject* obj = vtkDataObject::GetData(inputVector[0], k);
+    if (!obj)
     {
-      vtkErrorMacro(<< error);
+      continue;
+    }
+    const std::string name = nInputs > 1 ? "input " + std::to_string(k) : std::string("input");
+    std::string error;
+    if (vtkPointSet* ps = vtkPointSet::SafeDownCast(obj))
+    {
+      if (nInputs == 1)
+      {
+        points = ps->GetPoints(); // used in place, even when empty
+        pointData = ps->GetPointData();
+      }
+      if (ps->GetNumberOfPoints() > 0)
+      {
+        leaves.push_back({ ps, name, nextBlock });
+      }
+      ++nextBlock;
+    }
+    else if (vtkCompositeDataSet::SafeDownCast(obj))
+    {
+      if (!CollectLeaves(obj, nInputs > 1 ? name : std::string(), -1, nextBlock, leaves, error))
+      {
+        vtkErrorMacro(<< error);
+        return 0;
+      }
+    }
+    else
+    {
+      vtkErrorMacro(<< "the input is a " << obj->GetClassName()
+                    << ", not a point set: SPH Neighbors needs particles (vtkPolyData, "
+                    << "vtkUnstructuredGrid, ...); convert tables with Table To Points");
       return 0;
     }
   }
-  else
+  if (!(nInputs == 1 && vtkPointSet::SafeDownCast(input)))
   {
-    vtkErrorMacro(<< "the input is a " << input->GetClassName()
-                  << ", not a point set: SPH Neighbors needs particles (vtkPolyData, "
-                  << "vtkUnstructuredGrid, ...); convert tables with Table To Points");
-    return 0;
+    AppendLeaves(leaves, points, pointData);
   }
   if (input->GetFieldData())
   {
@@ -900,6 +1481,83 @@ int vtkSPHNeighbors::RequestData(
     }
   }
 
+  // 3b. Point sets, the activation table and the mask.
+  SetPlan plan;
+  {
+    std::string error;
+    if (!PlanSets(this->PointSets, this->SetIdArray, this->ActivePairs ? this->ActivePairs : "",
+          this->MaskArray, leaves, pointData, n, plan, error))
+    {
+      vtkErrorMacro(<< error);
+      output->Initialize();
+      return 0;
+    }
+  }
+  const size_t S = plan.Ids.size();
+  const bool everyCombination =
+    std::all_of(plan.Active.begin(), plan.Active.end(), [](uint8_t a) { return a != 0; });
+  // Every combination and no mask: one plain search (any backend) gives the
+  // same answer as the sets would.
+  const bool plain = n == 0 || (everyCombination && plan.Mask.empty());
+  // Library particle k is output particle order[k] (empty: the same): set-id
+  // values that are not in runs are regrouped, set after set.
+  std::vector<vtkIdType> order;
+  std::vector<unsigned char> grouped;
+  std::vector<uint8_t> groupedMask;
+  std::vector<sphnb_point_set> sets;
+  if (!plain)
+  {
+    bool runs = true;
+    for (size_t i = 1; i < plan.Of.size() && runs; ++i)
+    {
+      runs = plan.Of[i] >= plan.Of[i - 1];
+    }
+    const size_t item = 3 * (pos.type == SPHNB_FLOAT32 ? sizeof(float) : sizeof(double));
+    const unsigned char* base = static_cast<const unsigned char*>(pos.data);
+    const uint8_t* mask = plan.Mask.empty() ? nullptr : plan.Mask.data();
+    if (!runs)
+    {
+      std::vector<vtkIdType> next(S, 0);
+      for (size_t k = 1; k < S; ++k)
+      {
+        next[k] = next[k - 1] + plan.Sizes[k - 1];
+      }
+      order.resize(static_cast<size_t>(n));
+      for (vtkIdType i = 0; i < n; ++i)
+      {
+        order[static_cast<size_t>(next[static_cast<size_t>(plan.Of[static_cast<size_t>(i)])]++)] = i;
+      }
+      grouped.resize(static_cast<size_t>(n) * item);
+      for (vtkIdType k = 0; k < n; ++k)
+      {
+        std::memcpy(&grouped[static_cast<size_t>(k) * item],
+          base + static_cast<size_t>(order[static_cast<size_t>(k)]) * item, item);
+      }
+      base = grouped.data();
+      if (mask)
+      {
+        groupedMask.resize(static_cast<size_t>(n));
+        for (vtkIdType k = 0; k < n; ++k)
+        {
+          groupedMask[static_cast<size_t>(k)] = mask[order[static_cast<size_t>(k)]];
+        }
+        mask = groupedMask.data();
+      }
+    }
+    size_t offset = 0;
+    for (size_t k = 0; k < S; ++k)
+    {
+      sphnb_point_set set;
+      set.positions.data = base + offset * item;
+      set.positions.count = static_cast<size_t>(plan.Sizes[k]);
+      set.positions.type = pos.type;
+      set.positions.stride = 0;
+      set.mask = mask ? mask + offset : nullptr;
+      sets.push_back(set);
+      offset += static_cast<size_t>(plan.Sizes[k]);
+    }
+  }
+
   const Clock::time_point tRadius = Clock::now();
   // 4. The search.
   Internals& in = *this->Internal;
@@ -933,7 +1591,10 @@ int vtkSPHNeighbors::RequestData(
   const unsigned what =
     static_cast<unsigned>(SPHNB_COUNTS) | (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS) : 0u);
   const sphnb_result* res = nullptr;
-  const sphnb_status st = sphnb_search(in.Context, &pos, radius, what, &res);
+  const sphnb_status st = plain
+    ? sphnb_search(in.Context, &pos, radius, what, &res)
+    : sphnb_search_sets(
+        in.Context, sets.data(), static_cast<int>(S), plan.Active.data(), radius, what, &res);
   if (st == SPHNB_ERR_ABORTED)
   {
     sphnb_reset(in.Context);
@@ -953,7 +1614,9 @@ int vtkSPHNeighbors::RequestData(
     }
     else if (st == SPHNB_ERR_BACKEND_UNAVAILABLE || st == SPHNB_ERR_BACKEND_FAILURE)
     {
-      hint << "; choose Backend CPU";
+      hint << (plain ? "; choose Backend CPU"
+                     : "; inactive set combinations and masks are searched on the CPU only: "
+                       "choose Backend CPU or Auto");
     }
     vtkErrorMacro(<< "neighbour search failed (" << sphnb_status_string(st)
                   << "): " << sphnb_last_error(in.Context)
@@ -967,16 +1630,71 @@ int vtkSPHNeighbors::RequestData(
   }
   this->UpdateProgress(SearchEnd);
 
+  // Back to the output's order: counts by index, pairs (i, j), i < j, sorted
+  // by i then j again (a counting sort by i, then j within each i).
+  const uint32_t* countsPtr = res->counts;
+  const uint32_t* pairsPtr = res->pairs;
+  std::vector<uint32_t> countsBuf, pairsBuf;
+  if (!order.empty())
+  {
+    countsBuf.resize(static_cast<size_t>(n));
+    for (vtkIdType k = 0; k < n; ++k)
+    {
+      countsBuf[static_cast<size_t>(order[static_cast<size_t>(k)])] = res->counts[k];
+    }
+    countsPtr = countsBuf.data();
+    if (res->pairs)
+    {
+      const size_t np = static_cast<size_t>(res->pair_count);
+      std::vector<size_t> row(static_cast<size_t>(n) + 1, 0);
+      auto ends = [&](size_t k, uint32_t& i, uint32_t& j) {
+        const uint32_t a = static_cast<uint32_t>(order[res->pairs[2 * k]]);
+        const uint32_t b = static_cast<uint32_t>(order[res->pairs[2 * k + 1]]);
+        i = std::min(a, b);
+        j = std::max(a, b);
+      };
+      uint32_t i = 0, j = 0;
+      for (size_t k = 0; k < np; ++k)
+      {
+        ends(k, i, j);
+        ++row[static_cast<size_t>(i) + 1];
+      }
+      for (size_t k = 0; k < static_cast<size_t>(n); ++k)
+      {
+        row[k + 1] += row[k];
+      }
+      std::vector<uint32_t> js(np);
+      std::vector<size_t> fill(row.begin(), row.end() - 1);
+      for (size_t k = 0; k < np; ++k)
+      {
+        ends(k, i, j);
+        js[fill[i]++] = j;
+      }
+      pairsBuf.resize(2 * np);
+      for (size_t r = 0; r < static_cast<size_t>(n); ++r)
+      {
+        std::sort(js.begin() + static_cast<std::ptrdiff_t>(row[r]),
+          js.begin() + static_cast<std::ptrdiff_t>(row[r + 1]));
+        for (size_t k = row[r]; k < row[r + 1]; ++k)
+        {
+          pairsBuf[2 * k] = static_cast<uint32_t>(r);
+          pairsBuf[2 * k + 1] = js[k];
+        }
+      }
+      pairsPtr = pairsBuf.data();
+    }
+  }
+
   const Clock::time_point tSearched = Clock::now();
   // 5. The output.
   vtkSmartPointer<vtkDataArray> counts;
   if (res->max_count <= static_cast<uint32_t>(VTK_INT_MAX))
   {
-    counts = MakeCounts<vtkIntArray>(res->counts, n, this->NumberOfThreads);
+    counts = MakeCounts<vtkIntArray>(countsPtr, n, this->NumberOfThreads);
   }
   else
   {
-    counts = MakeCounts<vtkIdTypeArray>(res->counts, n, this->NumberOfThreads);
+    counts = MakeCounts<vtkIdTypeArray>(countsPtr, n, this->NumberOfThreads);
   }
   output->GetPointData()->AddArray(counts);
   output->GetPointData()->SetActiveScalars("NeighborCount");
@@ -1017,7 +1735,7 @@ int vtkSPHNeighbors::RequestData(
       const size_t need = static_cast<size_t>(2 * npairs) * sizeof(uint32_t);
       // The allocator block that holds the pair list (sphnb may put a small
       // header in front), adopted when the pairs fill most of it.
-      const char* p = reinterpret_cast<const char*>(res->pairs);
+      const char* p = reinterpret_cast<const char*>(pairsPtr);
       void* block = nullptr;
       for (const auto& live : in.Live)
       {
@@ -1029,7 +1747,7 @@ int vtkSPHNeighbors::RequestData(
           break;
         }
       }
-      if (offsets && npairs > 0 && block)
+      if (offsets && npairs > 0 && block && order.empty())
       {
         adopt = block;
         in.Adopted = adopt;
@@ -1038,7 +1756,7 @@ int vtkSPHNeighbors::RequestData(
       else if (offsets)
       {
         vtkSmartPointer<vtkTypeInt32Array> conn =
-          LineConnectivity<vtkTypeInt32Array>(this, res->pairs, npairs, this->NumberOfThreads);
+          LineConnectivity<vtkTypeInt32Array>(this, pairsPtr, npairs, this->NumberOfThreads);
         if (conn)
         {
           lines->SetData(offsets, conn);
@@ -1054,7 +1772,7 @@ int vtkSPHNeighbors::RequestData(
       vtkSmartPointer<vtkTypeInt64Array> offsets =
         LineOffsets<vtkTypeInt64Array>(this, npairs, this->NumberOfThreads);
       vtkSmartPointer<vtkTypeInt64Array> conn = offsets
-        ? LineConnectivity<vtkTypeInt64Array>(this, res->pairs, npairs, this->NumberOfThreads)
+        ? LineConnectivity<vtkTypeInt64Array>(this, pairsPtr, npairs, this->NumberOfThreads)
         : nullptr;
       if (conn)
       {
@@ -1142,6 +1860,76 @@ int vtkSPHNeighbors::RequestData(
   pc->SetNumberOfTuples(1);
   pc->SetValue(0, npairs);
   fd->AddArray(pc);
+
+  // The point sets: PointSet, field data and a summary in the output window.
+  this->UsedSetIds = plan.Ids;
+  this->UsedActivePairs.clear();
+  for (size_t q = 0; q < S; ++q)
+  {
+    for (size_t c = 0; c < S; ++c)
+    {
+      if (plan.Active[q * S + c])
+      {
+        this->UsedActivePairs.push_back(plan.Ids[q]);
+        this->UsedActivePairs.push_back(plan.Ids[c]);
+      }
+    }
+  }
+  if (this->PointSets != POINT_SETS_ALL || !plan.Mask.empty() || !everyCombination)
+  {
+    if (!plan.Of.empty())
+    {
+      vtkNew<vtkIntArray> setArray;
+      setArray->SetName("PointSet");
+      setArray->SetNumberOfValues(n);
+      for (vtkIdType i = 0; i < n; ++i)
+      {
+        setArray->SetValue(i, plan.Ids[static_cast<size_t>(plan.Of[static_cast<size_t>(i)])]);
+      }
+      output->GetPointData()->AddArray(setArray);
+    }
+    vtkNew<vtkIntArray> ids;
+    ids->SetName("SPHNeighborsSetIds");
+    vtkNew<vtkStringArray> names;
+    names->SetName("SPHNeighborsSetNames");
+    vtkNew<vtkStringArray> boundary;
+    boundary->SetName("SPHNeighborsSetBoundary");
+    for (size_t k = 0; k < S; ++k)
+    {
+      ids->InsertNextValue(plan.Ids[k]);
+      names->InsertNextValue(plan.Names[k]);
+      boundary->InsertNextValue(plan.Boundary[k]);
+    }
+    fd->AddArray(ids);
+    fd->AddArray(names);
+    fd->AddArray(boundary);
+    vtkNew<vtkIntArray> active;
+    active->SetName("SPHNeighborsActivePairs");
+    active->SetNumberOfComponents(2);
+    active->SetComponentName(0, "query");
+    active->SetComponentName(1, "candidate");
+    active->SetNumberOfTuples(static_cast<vtkIdType>(this->UsedActivePairs.size() / 2));
+    for (size_t k = 0; k < this->UsedActivePairs.size(); ++k)
+    {
+      active->SetValue(static_cast<vtkIdType>(k), this->UsedActivePairs[k]);
+    }
+    fd->AddArray(active);
+    const std::string summary = DescribePlan(plan, this->MaskArray);
+    AddString(fd, "SPHNeighborsActivePairsSource", plan.ActiveSource);
+    AddString(fd, "SPHNeighborsPointSetsSummary", summary);
+    if (plan.AutoOff || !plan.Notes.empty())
+    {
+      // A choice made for the user, or ids that match nothing: a warning, as
+      // for the automatic radius ("All" searches every combination).
+      vtkWarningMacro(<< plan.Notes << summary
+                      << (plan.AutoOff ? "; set ActivePairs to All to search every combination"
+                                       : ""));
+    }
+    else
+    {
+      vtkOutputWindowDisplayText((summary + "\n").c_str());
+    }
+  }
   this->UpdateProgress(1.0);
   return 1;
 }
@@ -1160,11 +1948,27 @@ void vtkSPHNeighbors::PrintSelf(ostream& os, vtkIndent indent)
   os << indent << "GenerateLines: " << (this->GenerateLines ? "On" : "Off") << "\n";
   os << indent << "GenerateVertices: " << (this->GenerateVertices ? "On" : "Off") << "\n";
   os << indent << "SpacingSampleSize: " << this->SpacingSampleSize << "\n";
+  const char* const pointSetNames[] = { "All as one set", "One set per block", "Set id array" };
+  os << indent << "PointSets: " << pointSetNames[this->PointSets] << "\n";
+  os << indent << "SetIdArray: " << (this->SetIdArray ? this->SetIdArray : "(auto)") << "\n";
+  os << indent << "ActivePairs: " << (this->ActivePairs ? this->ActivePairs : "(auto)") << "\n";
+  os << indent << "MaskArray: " << (this->MaskArray ? this->MaskArray : "(none)") << "\n";
   os << indent << "UsedRadius: " << this->UsedRadius << "\n";
   os << indent << "UsedRadiusSource: " << this->UsedRadiusSource << "\n";
   os << indent << "UsedBackend: " << this->UsedBackend << "\n";
   os << indent << "SearchSeconds: " << this->SearchSeconds << "\n";
   os << indent << "FilterSeconds: " << this->FilterSeconds << "\n";
   os << indent << "PairCount: " << this->PairCount << "\n";
+  os << indent << "UsedSetIds:";
+  for (int id : this->UsedSetIds)
+  {
+    os << " " << id;
+  }
+  os << "\n" << indent << "UsedActivePairs:";
+  for (size_t k = 0; k + 1 < this->UsedActivePairs.size(); k += 2)
+  {
+    os << " " << this->UsedActivePairs[k] << "->" << this->UsedActivePairs[k + 1];
+  }
+  os << "\n";
   os << indent << "Context: " << (this->Internal->Context ? "created" : "none") << "\n";
 }

@@ -7,9 +7,31 @@
  * the input coordinates; a point is never its own neighbour). The search
  * itself is done by the sphnb C library (CPU grid or GLSL backend).
  *
- * Input: any vtkPointSet (vtkPolyData, vtkUnstructuredGrid, ...) or a
- * composite data set whose leaves are point sets; all points of all leaves
- * are searched as one set, leaf after leaf in iteration order.
+ * Input: one or several (AddInputConnection) vtkPointSet (vtkPolyData,
+ * vtkUnstructuredGrid, ...) or composite data sets whose leaves are point
+ * sets; the points of all leaves of all inputs are appended, leaf after leaf
+ * in iteration order.
+ *
+ * Point sets (PointSets): by default all points are one set and every pair
+ * within r is found. POINT_SETS_BLOCKS makes each block (a leaf of a
+ * multiblock, a partitioned data set, or an input connection) a set with
+ * the id 0, 1, ... in input order; POINT_SETS_ARRAY makes each value of an
+ * integer point array (SetIdArray, e.g. DualSPHysics' Type or Mk) a set whose
+ * id is that value. ActivePairs says which (query set, candidate set)
+ * combinations are searched: "Auto" (default) searches all of them except
+ * boundary -> boundary when at least one set is boundary and one is not (a
+ * set is boundary when its block name contains "bound", any case, or when
+ * all its particles have DualSPHysics Type 0 or 1, fixed or moving
+ * boundary), "All" every combination, or a list "q:c, q:c, ..." of set ids
+ * (* = every set). MaskArray takes particles out: 0 = neither query nor
+ * candidate. NeighborCount then counts, for each particle, its neighbours j
+ * with i -> j active (0 for an inactive particle), and the lines are the
+ * pairs active in at least one direction. The output gets "PointSet" (int,
+ * each particle's set id) and field data "SPHNeighborsSetIds",
+ * "SPHNeighborsSetNames", "SPHNeighborsSetBoundary",
+ * "SPHNeighborsActivePairs" (the (query, candidate) combinations searched)
+ * and "SPHNeighborsActivePairsSource"; a summary goes to the output window.
+ * Searches with sets or a mask run on the CPU backend only (Auto picks it).
  *
  * Output: a vtkPolyData with the input points in their order (the input's
  * vtkPoints are shared, not copied, for a single point set), every input
@@ -51,6 +73,7 @@
 #include "vtkPolyDataAlgorithm.h"
 
 #include <string> // for std::string
+#include <vector> // for std::vector
 
 class vtkPoints;
 struct sphnb_positions;
@@ -110,6 +133,55 @@ public:
   void SetBackendToGLSL() { this->SetBackend(BACKEND_GLSL); }
   ///@}
 
+  /** How the input is divided into point sets. */
+  enum PointSetsType
+  {
+    POINT_SETS_ALL = 0,    ///< all points are one set (every pair searched)
+    POINT_SETS_BLOCKS = 1, ///< one set per block / input, ids 0, 1, ...
+    POINT_SETS_ARRAY = 2   ///< one set per value of SetIdArray
+  };
+
+  ///@{
+  /**
+   * POINT_SETS_ALL (default), POINT_SETS_BLOCKS or POINT_SETS_ARRAY.
+   */
+  vtkSetClampMacro(PointSets, int, POINT_SETS_ALL, POINT_SETS_ARRAY);
+  vtkGetMacro(PointSets, int);
+  void SetPointSetsToAll() { this->SetPointSets(POINT_SETS_ALL); }
+  void SetPointSetsToBlocks() { this->SetPointSets(POINT_SETS_BLOCKS); }
+  void SetPointSetsToArray() { this->SetPointSets(POINT_SETS_ARRAY); }
+  ///@}
+
+  ///@{
+  /**
+   * Integer point array whose values are the set ids (POINT_SETS_ARRAY).
+   * Empty (the default), "None" or "Auto": the first one-component integer
+   * point array named Type, ParticleType, Mk or PointSet (any case).
+   */
+  vtkSetStringMacro(SetIdArray);
+  vtkGetStringMacro(SetIdArray);
+  ///@}
+
+  ///@{
+  /**
+   * The (query set, candidate set) combinations searched: "Auto" or empty
+   * (default: all but boundary -> boundary when the data says which sets are
+   * boundary), "All", or "q:c, q:c, ..." with set ids (* = every set).
+   */
+  vtkSetStringMacro(ActivePairs);
+  vtkGetStringMacro(ActivePairs);
+  ///@}
+
+  ///@{
+  /**
+   * Point array; particles where it is 0 are neither queries nor
+   * candidates (count 0, nobody's neighbour). Empty or "None" (default):
+   * every particle is active.
+   */
+  vtkSetStringMacro(MaskArray);
+  vtkGetStringMacro(MaskArray);
+  ///@}
+
   ///@{
   /**
    * Worker threads of the CPU backend; 0 (default) = one per processor.
@@ -160,6 +232,15 @@ public:
   vtkGetMacro(PairCount, vtkIdType);
   ///@}
 
+  ///@{
+  /**
+   * The point sets of the last execution (their ids) and the combinations
+   * searched, two ids (query, candidate) per combination.
+   */
+  const std::vector<int>& GetUsedSetIds() const { return this->UsedSetIds; }
+  const std::vector<int>& GetUsedActivePairs() const { return this->UsedActivePairs; }
+  ///@}
+
 protected:
   vtkSPHNeighbors();
   ~vtkSPHNeighbors() override;
@@ -175,6 +256,10 @@ protected:
   vtkTypeBool GenerateLines;
   vtkTypeBool GenerateVertices;
   int SpacingSampleSize;
+  int PointSets;
+  char* SetIdArray;
+  char* ActivePairs;
+  char* MaskArray;
 
   double UsedRadius;
   std::string UsedRadiusSource;
@@ -182,6 +267,8 @@ protected:
   double SearchSeconds;
   double FilterSeconds;
   vtkIdType PairCount;
+  std::vector<int> UsedSetIds;
+  std::vector<int> UsedActivePairs;
 
 private:
   vtkSPHNeighbors(const vtkSPHNeighbors&) = delete;
