@@ -59,3 +59,28 @@ sphnb_stress_test(test_large)
 add_test(NAME stress_large COMMAND test_large)
 set_tests_properties(stress_large PROPERTIES TIMEOUT 900 LABELS "stress;large"
   SKIP_RETURN_CODE 77)
+
+# ---- fuzzing: fuzz_search.c (every input against the brute force) ----
+# The standalone driver runs everywhere: corpus replay + 20 s of mutation.
+add_executable(fuzz_search_driver fuzz_driver.c fuzz_search.c)
+target_link_libraries(fuzz_search_driver PRIVATE sphnb_stress_common)
+target_compile_options(fuzz_search_driver PRIVATE $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+set(SPHNB_FUZZ_SECONDS 20 CACHE STRING "Seconds of random mutation in ctest stress_fuzz")
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings)
+add_test(NAME stress_fuzz
+  COMMAND fuzz_search_driver --seconds ${SPHNB_FUZZ_SECONDS}
+    --save ${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
+set_tests_properties(stress_fuzz PROPERTIES TIMEOUT 300 LABELS "stress;fuzz")
+# libFuzzer when the compiler is clang (scripts/fuzz.sh configures such a build).
+if(CMAKE_C_COMPILER_ID STREQUAL "Clang" AND SPHNB_LIBFUZZER)
+  add_executable(fuzz_search_libfuzzer fuzz_search.c)
+  target_link_libraries(fuzz_search_libfuzzer PRIVATE sphnb_stress_common)
+  target_compile_options(fuzz_search_libfuzzer PRIVATE -fsanitize=fuzzer -ffp-contract=off)
+  target_link_options(fuzz_search_libfuzzer PRIVATE -fsanitize=fuzzer)
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_corpus)
+  add_test(NAME stress_libfuzzer
+    COMMAND fuzz_search_libfuzzer -max_total_time=${SPHNB_FUZZ_SECONDS} -rss_limit_mb=4096
+      -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings/
+      ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_corpus ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
+  set_tests_properties(stress_libfuzzer PROPERTIES TIMEOUT 300 LABELS "stress;fuzz")
+endif()

@@ -1,0 +1,162 @@
+/*
+ * Fuzz target of the C API: LLVMFuzzerTestOneInput decodes a search from the
+ * bytes and checks the outcome against the double-precision brute force
+ * (tests/c/test_reference.c). Built with libFuzzer under clang
+ * (scripts/fuzz.sh) and with the standalone driver fuzz_driver.c under any
+ * compiler (ctest stress_fuzz: corpus replay + bounded random mutation).
+ *
+ * Input: a 12-byte header, then coordinates.
+ *   byte 0   bits 0-1 coordinate mode: 0 raw float64, 1 lattice float64,
+ *            2 raw float32, 3 lattice float32;
+ *            bits 2-4 outputs (COUNTS/PAIRS/LISTS; 0 means all three);
+ *            bit 5 backend threads 2 (else 1); bit 6 interleaved stride
+ *            (one padding scalar per point); bit 7 raw radius.
+ *   bytes 1-8  raw radius (bit 7) or: byte 1 mantissa m, byte 2 exponent e:
+ *            r = (1 + m / 16) * 2^(e - 128) -- lattice-friendly radii.
+ *   byte 9   lattice offset index (0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1, 3e15)
+ *   byte 10  lattice exponent: unit 2^-(byte % 48)
+ *   byte 11  environment tweaks are not fuzzed (set them on the driver)
+ *   rest     raw: 8 (or 4) bytes a coordinate; lattice: int16 a coordinate,
+ *            coordinate = offset + v * unit.
+ * At most 2048 points. Outcomes checked:
+ *   radius not finite or <= 0        -> SPHNB_ERR_INVALID_RADIUS
+ *   else a non-finite coordinate     -> SPHNB_ERR_NONFINITE_POSITION naming
+ *                                       the first one (index, axis)
+ *   else                             -> SPHNB_OK and identical to the brute
+ *                                       force for the requested outputs.
+ * Known bug skipped (tests/stress/bug_tiny_radius.c): when r*r < DBL_MIN the
+ * search runs (it must not crash) but is not compared.
+ */
+#include "stress_common.h"
+
+#include <float.h>
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#define FUZZ_MAX_POINTS 2048
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+static sphnb_context *contexts[2];
+
+static sphnb_context *context_for(int threads)
+{
+    sphnb_context **c = &contexts[threads - 1];
+    if (!*c) {
+        sphnb_config cfg;
+        sphnb_config_init(&cfg);
+        cfg.backend = SPHNB_BACKEND_CPU;
+        cfg.threads = threads;
+        if (sphnb_create(&cfg, c) != SPHNB_OK) {
+            fprintf(stderr, "fuzz: sphnb_create failed: %s\n", sphnb_create_error());
+            abort();
+        }
+    }
+    return *c;
+}
+
+#define FUZZ_FAIL(...)                                                                   \
+    do {                                                                                 \
+        fprintf(stderr, "fuzz_search: ");                                                \
+        fprintf(stderr, __VA_ARGS__);                                                    \
+        fprintf(stderr, "\n");                                                           \
+        abort();                                                                         \
+    } while (0)
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    if (size < 12) return 0;
+    const unsigned mode = data[0] & 3u;
+    unsigned what = (data[0] >> 2) & 7u;
+    if (!what) what = ALL_OUTPUTS;
+    const int threads = (data[0] & 0x20) ? 2 : 1;
+    const int padded = (data[0] & 0x40) != 0;
+    double r;
+    if (data[0] & 0x80)
+        memcpy(&r, data + 1, sizeof r);
+    else
+        r = ldexp(1.0 + data[1] / 16.0, (int)data[2] - 128);
+    static const double offsets[8] = {0.0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1, 3e15};
+    const double offset = offsets[data[9] & 7u];
+    const double unit = ldexp(1.0, -(int)(data[10] % 48u));
+    const uint8_t *p = data + 12;
+    size_t rest = size - 12;
+
+    const int f32 = mode >= 2, lattice = mode & 1;
+    const size_t in_width = lattice ? 2 : (f32 ? 4 : 8);
+    size_t n = rest / (3 * in_width);
+    if (n > FUZZ_MAX_POINTS) n = FUZZ_MAX_POINTS;
+    const size_t per_point = padded ? 4 : 3;
+    const size_t scalar = f32 ? sizeof(float) : sizeof(double);
+    void *buf = calloc(n * per_point + 1, scalar);
+    double *xyz = malloc((3 * n + 1) * sizeof *xyz); /* packed doubles for the reference */
+    if (!buf || !xyz) abort();
+    for (size_t i = 0; i < n; i++)
+        for (int a = 0; a < 3; a++) {
+            const uint8_t *q = p + (3 * i + (size_t)a) * in_width;
+            double v;
+            if (lattice) {
+                int16_t s;
+                memcpy(&s, q, 2);
+                v = offset + s * unit;
+                if (f32) v = (float)v;
+            } else if (f32) {
+                float f;
+                memcpy(&f, q, 4);
+                v = f;
+            } else {
+                memcpy(&v, q, 8);
+            }
+            xyz[3 * i + a] = v;
+            if (f32)
+                ((float *)buf)[per_point * i + a] = (float)v;
+            else
+                ((double *)buf)[per_point * i + a] = v;
+        }
+    sphnb_positions pos = {buf, n, f32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, padded ? 4 * scalar : 0};
+    sphnb_context *ctx = context_for(threads);
+    const sphnb_result *res = NULL;
+    sphnb_status st = sphnb_search(ctx, &pos, r, what, &res);
+
+    size_t bad_i = SIZE_MAX;
+    int bad_a = 0;
+    for (size_t i = 0; i < n && bad_i == SIZE_MAX; i++)
+        for (int a = 0; a < 3; a++)
+            if (!isfinite(xyz[3 * i + a])) {
+                bad_i = i;
+                bad_a = a;
+                break;
+            }
+    if (!(r > 0.0) || !isfinite(r)) {
+        if (st != SPHNB_ERR_INVALID_RADIUS)
+            FUZZ_FAIL("radius %g: %s, expected SPHNB_ERR_INVALID_RADIUS", r, sphnb_status_string(st));
+        if (res) FUZZ_FAIL("result not NULL on error");
+    } else if (bad_i != SIZE_MAX) {
+        char needle[64];
+        snprintf(needle, sizeof needle, "positions[%zu].%c", bad_i, "xyz"[bad_a]);
+        if (st != SPHNB_ERR_NONFINITE_POSITION || !strstr(sphnb_last_error(ctx), needle))
+            FUZZ_FAIL("non-finite %s: %s (%s)", needle, sphnb_status_string(st),
+                      sphnb_last_error(ctx));
+    } else if (st != SPHNB_OK) {
+        FUZZ_FAIL("n %zu, r %.17g: %s: %s", n, r, sphnb_status_string(st), sphnb_last_error(ctx));
+    } else if (r * r >= DBL_MIN) { /* below: the known bug, see the header */
+        sphnb_positions ref_pos = {xyz, n, SPHNB_FLOAT64, 0};
+        ref_result ref;
+        if (ref_search_quadratic(&ref_pos, r, &ref) != 0) abort();
+        size_t problems = check_result(res, &ref, what, "fuzz");
+        ref_free(&ref);
+        if (problems)
+            FUZZ_FAIL("n %zu, r %.17g, mode %u, what %u, threads %d: %zu differences from the brute force",
+                      n, r, mode, what, threads, problems);
+    }
+    free(buf);
+    free(xyz);
+    return 0;
+}
