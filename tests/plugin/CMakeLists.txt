@@ -6,6 +6,10 @@
 #   plugin_pv_composite      DualSPHysics fluid + boundary as one multiblock
 #   plugin_pv_h5part         H5Part series (written with h5py), radius from h
 #   plugin_pv_timeseries     a 3-step .vtp series, each step recomputed
+#   plugin_pv_point_sets     sph_point_sets.py: DualSPHysics fluid + boundary as
+#                            blocks, two inputs and a Type set-id array, with
+#                            activation tables and a mask, vs a rule-applying
+#                            numpy brute force
 #   plugin_pv_plugin_path    auto-load through PV_PLUGIN_PATH
 #   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
 #
@@ -64,6 +68,8 @@ foreach(case csv vtp composite h5part)
     --work ${work})
 endforeach()
 sphnb_pv_test(timeseries ${here}/sph_timeseries.py --plugin ${plugin_so} --work ${work})
+sphnb_pv_test(point_sets ${here}/sph_point_sets.py --plugin ${plugin_so}
+  --shared-data ${SPHNB_SHARED_DATA})
 
 # Auto-load through PV_PLUGIN_PATH: no LoadPlugin in the script.
 add_test(NAME plugin_pv_plugin_path COMMAND ${SPHNB_PVBATCH} ${here}/sph_plugin_path.py)
