@@ -79,6 +79,12 @@ static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_l
 {
     double r = in->radius, extent = 0.0;
     for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
+    /* Below r = 2^-511, r*r is subnormal or zero and the definition admits
+     * every pair whose squares round down to it: each |dx| up to
+     * sqrt(r*r + 2^-1075) (subnormal sums are exact; a square is off by at
+     * most half the smallest subnormal). The grid must reach that far. */
+    double r2 = r * r;
+    if (r2 < DBL_MIN) r = fmax(r, sqrt(r2 + 0x1p-1074) * (1.0 + 0x1p-20));
     /* +2: the grid origin is snapped down to a multiple of h (see build_grid) */
     double cells = extent / r + 2.0; /* may be +Inf for absurd ratios: handled below */
     *use_long_double = !(cells <= 0x1p36);
