@@ -31,6 +31,7 @@
 #include "glsl_internal.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -59,6 +60,9 @@ static void glsl_shutdown(sphnb_context *ctx)
     ctx->backend_state = NULL;
 }
 
+static pthread_mutex_t auto_lock = PTHREAD_MUTEX_INITIALIZER;
+static int auto_start_failed;
+
 int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
                             const char **reason)
 {
@@ -75,10 +79,20 @@ int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
         *reason = "auto: fewer than 131072 particles, CPU is faster";
         return 0;
     }
-    if (!ctx->backend_state && glsl_init(ctx) != SPHNB_OK) {
-        ctx->error[0] = '\0';
-        *reason = "auto: GLSL could not start on the GPU, using CPU";
-        return 0;
+    if (!ctx->backend_state) {
+        /* A GPU that is listed but cannot be used (a container without
+         * access to it) fails once per process, not once per search. */
+        pthread_mutex_lock(&auto_lock);
+        int failed = auto_start_failed;
+        pthread_mutex_unlock(&auto_lock);
+        if (failed || glsl_init(ctx) != SPHNB_OK) {
+            ctx->error[0] = '\0';
+            pthread_mutex_lock(&auto_lock);
+            auto_start_failed = 1;
+            pthread_mutex_unlock(&auto_lock);
+            *reason = "auto: GLSL could not start on the GPU, using CPU";
+            return 0;
+        }
     }
     if (sphnb__gl_worker_is_software(ctx->backend_state)) {
         *reason = "auto: the GL context is a software renderer, CPU is faster";
