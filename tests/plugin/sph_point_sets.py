@@ -97,7 +97,9 @@ def check_case(name, f, p, sets, active, mask=None, pairs=None, set_ids=None):
             "%s: NeighborCount is not the active scalars" % name)
     for arr in ("Idp", "Vel", "Rhop", "Type"):
         t.check(out.GetPointData().GetArray(arr) is not None, "%s: point array %s not passed" % (name, arr))
-    t.check(t.field(out, "SPHNeighborsBackend") == "cpu", "%s: backend %s" % (name, t.field(out, "SPHNeighborsBackend")))
+    # Sets with inactive combinations or a mask run on the CPU; "All" may run anywhere.
+    t.check(t.field(out, "SPHNeighborsBackend") in (("cpu", "glsl") if active.all() and mask is None else ("cpu",)),
+            "%s: backend %s" % (name, t.field(out, "SPHNeighborsBackend")))
     t.check(np.array_equal(counts, ref), "%s: %d counts differ from the brute force"
             % (name, int((counts != ref).sum())))
     keys = line_keys(out)
