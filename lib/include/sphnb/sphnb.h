@@ -251,8 +251,10 @@ typedef struct sphnb_result {
      *  r*r and that were re-decided in double on the CPU. */
     uint64_t glsl_redecided;
     /** GLSL backend only: particles whose neighbours the CPU found exactly:
-     *  those with more than sphnb_config::glsl_row_width candidates, or all n
-     *  when the domain is too wide for the GPU's 63-bit cell keys. */
+     *  those with more candidates than the row holds (glsl_row_width; on a
+     *  hardware GPU the row is first widened by up to 16 draws of 28), or
+     *  all n when the domain is too wide for the GPU's 63-bit cell keys or N
+     *  for its largest textures. */
     uint64_t glsl_cpu_particles;
     /** GLSL backend only: seconds of each stage (sphnb_glsl_pass), GPU stages
      *  measured up to glFinish. */
