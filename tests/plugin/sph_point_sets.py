@@ -7,6 +7,7 @@ boundary particles, Type 0 / 1) at r = 0.034641, searched
   A. grouped (GroupDatasets, blocks named after the files), One set per block:
      boundary -> boundary off by default (the block name says "Bound");
      "All"; "0:0" (fluid alone: 46,468 directed pairs, ../shared/data/README.md);
+     grouped as a vtkPartitionedDataSetCollection too;
   B. as two inputs (no names: DualSPHysics' Type array marks the boundary);
   C. as one merged data set with a set-id array (Type: sets 3, 0, 1), then
      with a mask array (Idp % 4, 0 = inactive).
@@ -139,9 +140,12 @@ t.check(names is not None and names.GetValue(0) == "" and names.GetValue(1) == "
         "grouped: boundary reasons")
 t.check(int(ref_auto[nf:].sum()) > 0 and int(ref_auto[:nf].sum()) > FLUID_DIRECTED,
         "grouped: degenerate reference")
+# The figures plugin/README.md quotes (from the brute force).
+t.check(int(ref_auto.sum()) == 71138, "Auto: %d directed, README says 71,138" % ref_auto.sum())
 f.ActivePairs = "All"
 _, ref_all = check_case("grouped, All", f, p, blocks, every, pairs=[(0, 0), (0, 1), (1, 0), (1, 1)])
 t.check(np.array_equal(ref_all, t.brute_counts(p, R)), "rule brute force differs from plain brute force")
+t.check(int(ref_all.sum()) == 149178, "All: %d directed, README says 149,178" % ref_all.sum())
 f.ActivePairs = "0:0"
 out, ref = check_case("grouped, 0:0 (fluid alone)", f, p, blocks, np.array([[1, 0], [0, 0]], dtype=bool),
                       pairs=[(0, 0)])
@@ -150,6 +154,14 @@ t.check(int(counts.sum()) == FLUID_DIRECTED and int(counts[:nf].max()) == FLUID_
         "fluid alone: %d directed pairs, max %d; README: %d, %d"
         % (counts.sum(), counts[:nf].max(), FLUID_DIRECTED, FLUID_MAX))
 t.check(not counts[nf:].any(), "fluid alone: boundary particles have neighbours")
+
+# The same grouped as a vtkPartitionedDataSetCollection (names on its partitioned data sets).
+pdc = GroupDatasets(Input=[fluid, bound], OutputType="vtkPartitionedDataSetCollection")
+fp = SPHNeighbors(Input=pdc, Radius=R, PointSets="One set per block")
+out, _ = check_case("partitioned collection, Auto", fp, p, blocks, no_bb, pairs=[(0, 0), (0, 1), (1, 0)],
+                    set_ids=blocks)
+names = out.GetFieldData().GetAbstractArray("SPHNeighborsSetNames")
+t.check(names is not None and names.GetValue(1) == "PartBound_0060.vtk", "partitioned collection: names")
 
 # B. Two inputs: the Type array (fluid 3, boundary 0 / 1) tells them apart.
 f2 = SPHNeighbors(Input=[fluid, bound], Radius=R, PointSets="One set per block")
