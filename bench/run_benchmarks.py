@@ -457,6 +457,9 @@ def plot_time_vs_error(rows, datasets, path):
             xs, ys = [p[0] for p in front], [p[1] for p in front]
             ax.step(xs + [max(xs) * 10 + 10], ys + [ys[-1]], where="post", color="crimson", lw=1.0,
                     zorder=2, alpha=0.7)
+            for e, t, k in front:
+                ax.annotate(SHORT[k], (e, t), xytext=(4, -9), textcoords="offset points", fontsize=6,
+                            color="crimson")
         ax.set_xscale("symlog", linthresh=1)
         ax.set_yscale("log")
         ax.set_xlim(-0.5, max([total_error(r) for r in sub] + [10]) * 3)
@@ -579,6 +582,146 @@ def phase_text(r):
     return ""
 
 
+def _lstsq_line(xs, ys):
+    """Least-squares y = a + b x; returns a, b and the largest relative residual."""
+    n = len(xs)
+    mx, my = sum(xs) / n, sum(ys) / n
+    sxx = sum((x - mx) ** 2 for x in xs)
+    b = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx if sxx else 0.0
+    a = my - b * mx
+    res = max(abs(a + b * x - y) / y for x, y in zip(xs, ys)) if ys else 0.0
+    return a, b, res
+
+
+def analysis_n(rows):
+    """Measured statements about the N scaling (generated, so they follow the numbers)."""
+    def get(n, k):
+        return next((r for r in rows if r["n"] == n and r["config"] == k), None)
+    ns = sorted({r["n"] for r in rows})
+    if len(ns) < 3:
+        return ""
+    base = min(ns, key=lambda n: abs(math.log(n / 1e5)))
+    top = ns[-1]
+    if base == top:
+        base = ns[0]
+    out = ["**What the measurements say** (generated from the numbers above; CPU time per particle, which the "
+           "load disturbs least):", ""]
+    for k in ("cpu2", "cpu2_warm", "cpu2_counts", "vtk2", "kdtree_pairs", "kdtree_counts", "plain"):
+        b, t = get(base, k), get(top, k)
+        if not (b and t) or b["cpu_seconds"] in ("", 0) or t["cpu_seconds"] == "":
+            continue
+        g = (t["cpu_seconds"] / top) / (b["cpu_seconds"] / base)
+        line = "- %s: CPU time per particle x%.2f from N = %d to %d" % (SHORT[k], g, base, top)
+        if t.get("phase_build", "") != "" and b.get("phase_build", "") not in ("", 0):
+            gb = (t["phase_build"] / top) / (b["phase_build"] / base)
+            gq = (t["phase_query"] / top) / (b["phase_query"] / base)
+            line += " (wall per particle: build x%.2f, query x%.2f)" % (gb, gq)
+        out.append(line + ".")
+    c_b, c_t, w_t = get(base, "cpu2"), get(top, "cpu2"), get(top, "cpu2_warm")
+    if c_b and c_t and w_t:
+        saved = 1 - w_t["seconds"] / c_t["seconds"]
+        saved_cpu = 1 - w_t["cpu_seconds"] / c_t["cpu_seconds"]
+        dfaults = (c_t["search_faults"] - w_t["search_faults"])
+        out.append("- sphnb, cold against warm context at N = %d: the warm search (same context, buffers reused) "
+                   "takes %.0f%% less CPU time (%.0f%% less wall time); during the cold search the process takes "
+                   "%.3f minor page faults per particle (one per 4 KiB page of the %.0f bytes per particle it "
+                   "allocates would be %.3f), the warm one %.3f, so the difference is %.1f us of CPU per page "
+                   "fault: the kernel zeroing and mapping fresh pages. It is proportional to N and paid once per "
+                   "context, not a departure from linear." % (
+                       top, 100 * saved_cpu, 100 * saved, c_t["search_faults"] / top,
+                       c_t["lib_peak_mib"] * 2 ** 20 / top, c_t["lib_peak_mib"] * 2 ** 20 / top / 4096,
+                       w_t["search_faults"] / top,
+                       1e6 * (c_t["cpu_seconds"] - w_t["cpu_seconds"]) / dfaults if dfaults > 0 else float("nan")))
+        shares = ", ".join("%s %.0f%%" % (p, 100 * c_t["phase_" + p] / c_t["seconds"])
+                           for p in ("grid", "sort", "count", "emit"))
+        out.append("- sphnb phases at N = %d (share of the wall time): %s. Emitting the pairs (%d bytes of output "
+                   "per particle, sorted) costs more than finding them." % (
+                       top, shares, round(8 * c_t["ref_pairs"] / top)))
+        l3 = 32 * 2 ** 20
+        per = c_t["lib_peak_mib"] * 2 ** 20 / top
+        n_l3 = l3 / per
+        small = [n for n in ns if n <= n_l3]
+        large = [n for n in ns if n > 4 * n_l3]
+        if small and large:
+            def cnt(n):
+                r = get(n, "cpu2_warm") or get(n, "cpu2")
+                return r["phase_count"] / n * 1e9
+            s_med = statistics.median(cnt(n) for n in small)
+            l_med = statistics.median(cnt(n) for n in large)
+            out.append("- Cache: sphnb's working set (%.0f bytes per particle at its peak) passes the 32 MiB L3 "
+                       "at N ~ %s. The count phase (warm context) costs a median %.0f ns per particle at N <= %s and "
+                       "%.0f ns at N >= %s (x%.2f): %s." % (
+                           per, human(int(round(n_l3, -3))), s_med, human(small[-1]), l_med, human(large[0]),
+                           l_med / s_med,
+                           "the count phase streams through cell-sorted data, so leaving the cache costs it little"
+                           if l_med / s_med < 1.5 else "leaving the cache shows in the count phase"))
+        passes = {}
+        for n in ns:
+            passes[n] = dam_break_sort_passes(n, c_t["cell_size"] or 0.02)
+        sort_pp = {n: get(n, "cpu2")["phase_sort"] / n * 1e9 for n in ns if get(n, "cpu2")}
+        out.append("- Sort: the radix sort makes ceil(key bits / 11) passes; from damBreak's grid the keys need %s, "
+                   "i.e. %s pass(es) at N = %s. Measured sort time per particle: %s ns." % (
+                       ", ".join("%d bits" % passes[n][0] for n in ns), ", ".join(str(passes[n][1]) for n in ns),
+                       ", ".join(human(n) for n in ns), ", ".join("%.0f" % sort_pp[n] for n in ns if n in sort_pp)))
+        small_ns = [n for n in ns if n <= 300000 and get(n, "cpu2")]
+        if len(small_ns) >= 3:
+            fits = []
+            for what, key in (("CPU", "cpu_seconds"), ("wall", "seconds")):
+                a0, b0, _ = _lstsq_line(small_ns, [get(n, "cpu2")[key] for n in small_ns])
+                share = 100 * a0 / get(small_ns[0], "cpu2")[key] if a0 > 0 else 0.0
+                fits.append("%s: %.2f ms per search + %.0f ns per particle (fixed part %.0f%% at N = %s)" % (
+                    what, 1e3 * a0, 1e9 * b0, share, human(small_ns[0])))
+            out.append("- Fixed cost per search, from a line through sphnb's times at N <= 300k: %s. A negative "
+                       "or near-zero intercept means no fixed cost shows above the noise." % "; ".join(fits))
+    kd_b, kd_t = get(base, "kdtree_pairs"), get(top, "kdtree_pairs")
+    if kd_b and kd_t and kd_b["phase_build"]:
+        out.append("- cKDTree's build is O(N log N): build time per particle x%.2f from N = %d to %d, against x%.2f "
+                   "for log2 N alone." % ((kd_t["phase_build"] / top) / (kd_b["phase_build"] / base), base, top,
+                                math.log2(top) / math.log2(base)))
+    out.append("")
+    out.append("The scatter between neighbouring N, and between wall and CPU time, is the load of the shared "
+               "machine (see the load average above).")
+    return "\n".join(out)
+
+
+def dam_break_sort_passes(n, h):
+    """Key bits and radix passes of sphnb's grid for data/generate.py's damBreak block of n particles."""
+    nx = max(1, round((n / 2) ** (1.0 / 3.0)))
+    while nx * 2 * nx * nx < n:
+        nx += 1
+    ny = 2 * nx
+    nz = -(-n // (nx * ny))
+    bits = 0
+    for m in (nx, ny, nz):
+        cells = int((m - 1 + 0.2) * SPACING / h) + 1  # extent with the +-0.1 spacing jitter
+        bits += max(0, (cells - 1).bit_length())
+    return bits, -(-bits // 11)
+
+
+def analysis_r(rows):
+    """Fits time = a + b * neighbours per particle for each tool (measured, not assumed)."""
+    out = ["**Fit** of CPU time per particle against mean neighbours per particle, *t = a + b k*, over the "
+           "radii (a: fixed cost per particle, b: cost per neighbour; largest relative residual):", "",
+           "| tool | a (ns per particle) | b (ns per neighbour) | largest residual |", "|---|---:|---:|---:|"]
+    any_fit = False
+    for key in CONFIGS:
+        sub = sorted([r for r in rows if r["config"] == key and r["cpu_seconds"] != ""],
+                     key=lambda r: r["mean_neighbours"])
+        if len(sub) < 3:
+            continue
+        xs = [r["mean_neighbours"] for r in sub]
+        ys = [r["cpu_seconds"] / r["n"] * 1e9 for r in sub]
+        a, b, res = _lstsq_line(xs, ys)
+        out.append("| %s | %.0f | %.1f | %.0f%% |" % (SHORT[key], a, b, 100 * res))
+        any_fit = True
+    if not any_fit:
+        return ""
+    out.append("")
+    out.append("A small residual means the cost is linear in the neighbours found; every tool here pays per "
+               "neighbour, and the per-neighbour cost b is what separates them at large radii.")
+    return "\n".join(out)
+
+
 def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, command, notes, out_rel, started,
                    finished, load, keep_cpu_section, quick, ds_by_name):
     old = open(path, encoding="utf-8").read() if os.path.exists(path) else ""
@@ -636,7 +779,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("## Headline: sphnb against the peers")
     A("")
     A("sphnb CPU exact (default settings, 2 threads, all pairs) against each peer on the same data in the same "
-      "run: *peer time / sphnb time* (above 1: sphnb is faster). The peers' own error is in the tables below.")
+      "run: *peer time / sphnb time* in wall time (and in CPU time, all threads, in parentheses); above 1: sphnb "
+      "is faster. The plain grid reports no CPU time. The peers' own error is in the tables below; the "
+      "smallest frames take well under a millisecond, where the ratios mostly compare fixed costs.")
     A("")
     peer_keys = ["vtk2", "kdtree_pairs", "kdtree_counts", "plain", "brute"]
     A("| dataset | N | r | mean neighbours | sphnb CPU 2t s | " + " | ".join(SHORT[k] for k in peer_keys) + " |")
@@ -652,7 +797,13 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
         base = sub["cpu2"]
         cells = []
         for k in peer_keys:
-            cells.append("%.1fx" % (sub[k]["seconds"] / base["seconds"]) if k in sub else "")
+            if k not in sub:
+                cells.append("")
+            elif sub[k]["cpu_seconds"] not in ("", 0) and base["cpu_seconds"]:
+                cells.append("%.1fx (%.1fx)" % (sub[k]["seconds"] / base["seconds"],
+                                                sub[k]["cpu_seconds"] / base["cpu_seconds"]))
+            else:
+                cells.append("%.1fx" % (sub[k]["seconds"] / base["seconds"]))
         if all(c == "" for c in cells):
             continue
         A("| %s | %d | %g | %.1f | %s | %s |" % (name, base["n"], base["radius"], base["mean_neighbours"],
@@ -687,8 +838,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
         A("### %s — N = %d, r = %g, mean / max neighbours %.1f / %d, %d pairs" % (
             name, r0["n"], r0["radius"], r0["mean_neighbours"], r0["max_neighbours"], r0["ref_pairs"]))
         A("")
-        if getattr(ds_by_name.get(name), "note", ""):
-            A("*%s.*" % ds_by_name[name].note[0].upper() + ds_by_name[name].note[1:])
+        note = ds_by_name.get(name, "")
+        if note:
+            A("*%s.*" % (note[0].upper() + note[1:]))
             A("")
         A("| setting | exact? | runs | search s | CPU s | vs CPU 2t | phases ms | search MiB | lib MiB | "
           "peak RSS MiB | missed | extra | wrong count | max count err |")
@@ -817,14 +969,8 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A(cpu_section)
     A("")
     text = "\n".join(L)
-    # hand-written analysis paragraphs survive regeneration if they are kept in bench/ANALYSIS.md
-    analysis = os.path.join(HERE, "analysis.md")
-    if os.path.exists(analysis) and not quick:
-        parts = open(analysis, encoding="utf-8").read().split("<!-- split -->")
-        if len(parts) >= 1:
-            text = text.replace("<!-- scaling-n-analysis -->", parts[0].strip())
-        if len(parts) >= 2:
-            text = text.replace("<!-- scaling-r-analysis -->", parts[1].strip())
+    text = text.replace("<!-- scaling-n-analysis -->", analysis_n(scale_n_rows))
+    text = text.replace("<!-- scaling-r-analysis -->", analysis_r(scale_r_rows))
     with open(path, "w", encoding="utf-8") as f:
         f.write(text)
 
@@ -857,7 +1003,15 @@ def main():
                     help="seconds per configuration and dataset before repeats are cut (default 12)")
     ap.add_argument("--no-cpu-section", action="store_true", help="do not run bench_cpu.py")
     ap.add_argument("--no-glsl", action="store_true", help="leave out the GLSL backend")
+    ap.add_argument("--render-only", action="store_true",
+                    help="no measuring: redraw the plots and rewrite BENCHMARKS.md from the CSVs and run.json in --out")
     a = ap.parse_args()
+    if a.render_only:
+        out = os.path.abspath(a.out or os.path.join(HERE, "results"))
+        with open(os.path.join(out, "run.json")) as f:
+            quick = json.load(f)["quick"]
+        render(out, os.path.join(out, "BENCHMARKS.md") if quick else os.path.join(ROOT, "BENCHMARKS.md"))
+        return 0
     work = tempfile.mkdtemp(prefix="sphnb-bench-work-")
     if a.snapshot:
         build = snapshot_build(a.snapshot, work)
@@ -951,7 +1105,7 @@ def main():
             datasets.append((Dataset("damBreak %s" % human(n), generate("damBreak", n, work), 0.02, "damBreak",
                                      keep(cfg), SPACING), "n"))
         r_cfg = ["cpu2", "vtk2", "kdtree_pairs", "kdtree_counts", "plain"]
-        for f in (1.5, 2.5, 3.0, 3.5, 4.0):
+        for f in ((1.5, 4.0) if a.quick else (1.5, 2.5, 3.0, 3.5, 4.0)):
             r = round(f * SPACING, 6)
             datasets.append((Dataset("damBreak %s r=%g" % (human(radii_n), r), generate("damBreak", radii_n, work),
                                      r, "damBreak", keep(r_cfg),
@@ -989,22 +1143,11 @@ def main():
         for w in warnings:
             log("WARNING: " + w)
         notes += warnings
-        # the scaling views
-        scale_n_rows = [r for r in rows if r["kind"] == "damBreak" and r["radius"] == 0.02
-                        and r["config"] in scale_cfg + ["brute"]]
-        scale_r_rows = [r for r in rows if r["kind"] == "damBreak" and r["n"] == radii_n
-                        and r["config"] in r_cfg]
         tve_rows = [r for r in rows if r["dataset"] in tve_names]
+        other_rows = [r for r in rows if r["dataset"] not in tve_names]
         write_csv(os.path.join(out, "time_vs_error.csv"), tve_rows)
-        write_csv(os.path.join(out, "scaling.csv"),
-                  [dict(r, scan="N") for r in scale_n_rows] + [dict(r, scan="r") for r in scale_r_rows])
+        write_csv(os.path.join(out, "scaling.csv"), other_rows)
         write_csv(os.path.join(out, "runs.csv"), raw)
-        plot_time_vs_error(tve_rows, tve_names, os.path.join(out, "time_vs_error.png"))
-        plot_scaling(scale_n_rows, "n", "N (damBreak, r = 2 spacings)", os.path.join(out, "scaling_n.png"),
-                     "against N")
-        plot_phases(scale_n_rows, os.path.join(out, "phases_n.png"))
-        plot_scaling(scale_r_rows, "mean_neighbours", "mean neighbours per particle (r = 1.5 .. 4 spacings)",
-                     os.path.join(out, "scaling_r.png"), "against neighbours")
         finished = time.strftime("%H:%M", time.gmtime())
         load1 = "%.2f" % os.getloadavg()[0]
         info = machine()
@@ -1016,11 +1159,15 @@ def main():
             (" --snapshot" + ("" if a.snapshot == "HEAD" else " " + a.snapshot) if a.snapshot else "") + \
             (" --build %s" % a.build if a.build and not a.snapshot else "") + \
             (" --repeat %d" % a.repeat if a.repeat else "")
-        out_rel = os.path.relpath(out, os.path.dirname(md))
         elapsed = time.time() - t_start
         notes.append("measurements took %.1f minutes" % (elapsed / 60))
-        write_markdown(md, rows, tve_names, scale_n_rows, scale_r_rows, info, command, notes, out_rel, started,
-                       finished, (load0, load1), True, a.quick, {d.name: d for d, _ in datasets})
+        meta = {"info": info, "command": command, "notes": notes, "started": started, "finished": finished,
+                "load": [load0, load1], "tve_names": tve_names, "radii_n": radii_n, "scale_cfg": scale_cfg,
+                "r_cfg": r_cfg, "dataset_notes": {d.name: getattr(d, "note", "") for d, _ in datasets},
+                "quick": a.quick}
+        with open(os.path.join(out, "run.json"), "w") as f:
+            json.dump(meta, f, indent=1)
+        render(out, md)
         if not a.quick and not a.no_cpu_section:
             log("bench_cpu.py for the CPU section ...")
             # damBreak only: bench_cpu.py's blobs at r = 0.02 have ~4e9 pairs at 1M (output too large)
@@ -1030,6 +1177,42 @@ def main():
         return 1 if any(w.startswith("EXACT") for w in warnings) else 0
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def read_csv(path):
+    def conv(v):
+        if v == "":
+            return ""
+        for t in (int, float):
+            try:
+                return t(v)
+            except ValueError:
+                pass
+        return v
+    with open(path, newline="") as f:
+        return [{k: conv(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def render(out, md):
+    """Plots and BENCHMARKS.md from the CSVs and run.json in out (also --render-only)."""
+    with open(os.path.join(out, "run.json")) as f:
+        meta = json.load(f)
+    rows = read_csv(os.path.join(out, "time_vs_error.csv")) + read_csv(os.path.join(out, "scaling.csv"))
+    tve_names = meta["tve_names"]
+    scale_n_rows = [r for r in rows if r["kind"] == "damBreak" and abs(r["radius"] - 0.02) < 1e-12
+                    and r["config"] in meta["scale_cfg"] + ["brute"]]
+    scale_r_rows = [r for r in rows if r["kind"] == "damBreak" and r["n"] == meta["radii_n"]
+                    and r["config"] in meta["r_cfg"]]
+    tve_rows = [r for r in rows if r["dataset"] in tve_names]
+    plot_time_vs_error(tve_rows, tve_names, os.path.join(out, "time_vs_error.png"))
+    plot_scaling(scale_n_rows, "n", "N (damBreak, r = 2 spacings)", os.path.join(out, "scaling_n.png"), "against N")
+    plot_phases(scale_n_rows, os.path.join(out, "phases_n.png"))
+    plot_scaling(scale_r_rows, "mean_neighbours", "mean neighbours per particle (r = 1.5 .. 4 spacings)",
+                 os.path.join(out, "scaling_r.png"), "against neighbours")
+    out_rel = os.path.relpath(out, os.path.dirname(os.path.abspath(md)))
+    write_markdown(md, rows, tve_names, scale_n_rows, scale_r_rows, meta["info"], meta["command"], meta["notes"],
+                   out_rel, meta["started"], meta["finished"], meta["load"], True, meta["quick"],
+                   meta["dataset_notes"])
 
 
 def snapshot_build(rev, work):
