@@ -11,6 +11,7 @@ packages=(
   mpi-default-dev mpi-default-bin libdouble-conversion-dev liblz4-dev libutfcpp-dev
   xvfb xauth
   python3-numpy python3-scipy python3-matplotlib python3-h5py
+  time
 )
 missing=()
 for p in "${packages[@]}"; do
