@@ -84,3 +84,40 @@ if(CMAKE_C_COMPILER_ID STREQUAL "Clang" AND SPHNB_LIBFUZZER)
       ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_corpus ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
   set_tests_properties(stress_libfuzzer PROPERTIES TIMEOUT 300 LABELS "stress;fuzz")
 endif()
+
+# ---- sphnb-search: empty, truncated, malformed files; radii; mutations ----
+if(TARGET sphnb-search AND SPHNB_TEST_PYTHON)
+  foreach(c empty malformed radius mutations)
+    add_test(NAME stress_cli_${c}
+      COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/stress_cli.py
+        --cli $<TARGET_FILE:sphnb-search> --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/${c} ${c})
+    set_tests_properties(stress_cli_${c} PROPERTIES TIMEOUT 300 LABELS "stress;cli")
+  endforeach()
+endif()
+
+# ---- VTK filter and ParaView: bad input (the plugin build, as tests/plugin) ----
+if(SPHNB_WITH_PLUGIN)
+  find_package(ParaView 5.11 QUIET
+    COMPONENTS RemotingCore RemotingServerManager VTKExtensionsCore)
+endif()
+if(SPHNB_WITH_PLUGIN AND ParaView_FOUND)
+  enable_language(CXX)
+  add_executable(TestStressFilter TestStressFilter.cxx)
+  set_target_properties(TestStressFilter PROPERTIES
+    CXX_STANDARD 11 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF)
+  target_compile_options(TestStressFilter PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra>)
+  target_link_libraries(TestStressFilter PRIVATE
+    SPHNB::SPHNeighborsFilters VTK::CommonCore VTK::CommonDataModel VTK::CommonExecutionModel)
+  add_test(NAME stress_filter_bad_input COMMAND TestStressFilter)
+  set_tests_properties(stress_filter_bad_input PROPERTIES TIMEOUT 120 LABELS "stress;plugin")
+  find_program(SPHNB_PVBATCH pvbatch)
+  if(SPHNB_PVBATCH)
+    add_test(NAME stress_pv_bad_input
+      COMMAND ${SPHNB_PVBATCH} ${CMAKE_CURRENT_SOURCE_DIR}/pv_bad_input.py
+        --plugin $<TARGET_FILE:SPHNeighbors> --helpers ${PROJECT_SOURCE_DIR}/tests/plugin
+        --work ${CMAKE_CURRENT_BINARY_DIR}/pv_work)
+    set_tests_properties(stress_pv_bad_input PROPERTIES
+      TIMEOUT 180 LABELS "stress;plugin" SKIP_RETURN_CODE 77
+      ENVIRONMENT "DISPLAY=;PYTHONDONTWRITEBYTECODE=1")
+  endif()
+endif()
