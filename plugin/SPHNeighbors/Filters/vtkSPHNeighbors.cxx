@@ -4,13 +4,22 @@
  * Phases of RequestData (progress fractions in brackets):
  *   1. gather   one point set is used in place (its vtkPoints are shared
  *               with the output and handed to sphnb without a copy when
- *               they are float or double); the leaves of a composite data
- *               set are appended into one vtkPoints / vtkPointData  [0]
+ *               they are float or double); the leaves of composite data
+ *               sets and of several inputs are appended into one
+ *               vtkPoints / vtkPointData                             [0]
  *   2. radius   Radius, else SupportFactor x max(h), else 2 x the median
  *               nearest-neighbour distance of a sample of the points
- *   3. search   sphnb_search (COUNTS, plus PAIRS when GenerateLines), its
- *               phases reported through the library's progress callback,
- *               which also carries the abort request back     [0.02 - 0.8]
+ *   2b. sets    PointSets: one set, one per block (contiguous in the
+ *               appended points) or one per value of SetIdArray (regrouped
+ *               set after set when the values are not in runs); which sets
+ *               are boundary (block name, DualSPHysics Type 0/1); the
+ *               activation table from ActivePairs; the mask from MaskArray
+ *   3. search   sphnb_search (COUNTS, plus PAIRS when GenerateLines), or
+ *               sphnb_search_sets when a combination is off or a mask is
+ *               set; its phases reported through the library's progress
+ *               callback, which also carries the abort request back
+ *                                                              [0.02 - 0.8]
+ *   3b. remap   regrouped sets: counts and pairs back to the output order
  *   4. output   NeighborCount, vertex cells, line cells: the offset and
  *               connectivity arrays are filled directly in chunks (abort is
  *               checked between chunks) and handed to vtkCellArray::SetData
@@ -757,15 +766,14 @@ vtkDataArray* DualSPHysicsType(vtkDataSetAttributes* pd)
 }
 
 // Whether particles [b, e) of `type` are all boundary (0 or 1) ones.
-bool AllBoundaryType(vtkDataArray* type, vtkIdType b, vtkIdType e, const std::vector<vtkIdType>* ids)
+bool AllBoundaryType(vtkDataArray* type, vtkIdType b, vtkIdType e)
 {
   if (!type || b >= e)
   {
     return false;
   }
-  for (vtkIdType k = b; k < e; ++k)
+  for (vtkIdType i = b; i < e; ++i)
   {
-    const vtkIdType i = ids ? (*ids)[static_cast<size_t>(k)] : k;
     if (type->GetComponent(i, 0) > 1.0)
     {
       return false;
@@ -914,7 +922,7 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
         typeAll.push_back(true);
       }
       const size_t s = plan.Ids.size() - 1;
-      if (!AllBoundaryType(DualSPHysicsType(leaf.Data->GetPointData()), 0, m, nullptr))
+      if (!AllBoundaryType(DualSPHysicsType(leaf.Data->GetPointData()), 0, m))
       {
         typeAll[s] = false;
       }
@@ -1481,7 +1489,7 @@ int vtkSPHNeighbors::RequestData(
     }
   }
 
-  // 3b. Point sets, the activation table and the mask.
+  // 2b. Point sets, the activation table and the mask.
   SetPlan plan;
   {
     std::string error;
