@@ -650,6 +650,33 @@ int TestSPHNeighbors(int, char*[])
   {
     std::printf("GLSL backend not compiled into sphnb: GLSL case skipped\n");
   }
+  // Sets with an inactive combination on an explicit GLSL backend: a clear
+  // error (the library searches them on the CPU only).
+  {
+    vtkNew<vtkIntArray> half;
+    half->SetName("Mk");
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      half->InsertNextValue(i < n / 2 ? 1 : 2);
+    }
+    vtkNew<vtkPolyData> ps;
+    ps->ShallowCopy(pd);
+    ps->GetPointData()->AddArray(half);
+    vtkNew<vtkSPHNeighbors> fg;
+    vtkNew<ErrorCatcher> errors, executive;
+    fg->AddObserver(vtkCommand::ErrorEvent, errors);
+    fg->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+    fg->SetInputData(ps);
+    fg->SetRadius(r);
+    fg->SetPointSetsToArray();
+    fg->SetActivePairs("1:*");
+    fg->SetBackendToGLSL();
+    fg->Update();
+    CHECK(errors->Count == 1 &&
+        errors->Message.find("SPHNB_ERR_BACKEND_UNAVAILABLE") != std::string::npos,
+      "sets on GLSL: %d errors, '%s'", errors->Count, errors->Message.c_str());
+    std::printf("expected error (sets on GLSL): %s\n", errors->Message.c_str());
+  }
 
   // 11. Point sets. The reference applies the rules of sphnb_search_sets():
   // i counts j when (set i, set j) is active and both are unmasked; a pair
@@ -859,6 +886,10 @@ int TestSPHNeighbors(int, char*[])
   std::ostringstream os;
   f->Print(os);
   CHECK(os.str().find("SupportFactor") != std::string::npos, "PrintSelf");
+  for (const char* member : { "PointSets", "SetIdArray", "ActivePairs", "MaskArray", "UsedActivePairs" })
+  {
+    CHECK(os.str().find(member) != std::string::npos, "PrintSelf lacks %s", member);
+  }
 
   if (failures)
   {
