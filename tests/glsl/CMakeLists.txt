@@ -21,6 +21,13 @@ add_test(NAME glsl.no_egl COMMAND test_glsl_no_egl)
 set_tests_properties(glsl.no_egl PROPERTIES TIMEOUT 60
   ENVIRONMENT "__EGL_VENDOR_LIBRARY_FILENAMES=/nonexistent")
 
+# The CLI: sphnb-search --backend glsl writes what --backend cpu writes.
+if(TARGET sphnb-search)
+  add_test(NAME glsl.cli COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:sphnb-search>
+    -DWORK=${CMAKE_CURRENT_BINARY_DIR}/cli_glsl -P ${CMAKE_CURRENT_SOURCE_DIR}/cli_glsl.cmake)
+  set_tests_properties(glsl.cli PROPERTIES TIMEOUT 120 SKIP_REGULAR_EXPRESSION "skipped:")
+endif()
+
 # Per-pass timings on llvmpipe (bench/GLSL_TIMINGS.md); built, not run by ctest.
 add_executable(sphnb_glsl_timings ${PROJECT_SOURCE_DIR}/bench/glsl_timings.c)
 target_link_libraries(sphnb_glsl_timings PRIVATE sphnb m)
