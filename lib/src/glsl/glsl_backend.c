@@ -30,6 +30,7 @@
  */
 #include "glsl_internal.h"
 
+#include <float.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -804,15 +805,20 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
      * volume) where cells of r hold 12 particles or more on average and the
      * dense cell-start table stays small: below that the 25 rows' overhead
      * outweighs the candidates saved (measured on llvmpipe). */
-    int grid = fits && setup_grid(in, 1, &s.g);
+    /* r*r below DBL_MIN (subnormal or zero) admits pairs farther apart than
+     * r (see the CPU backend's choose_cell_size), which a float test scaled
+     * to r cannot see: the CPU does those searches. */
+    int tiny_radius = !(in->radius * in->radius >= DBL_MIN);
+    int grid = fits && !tiny_radius && setup_grid(in, 1, &s.g);
     if (grid && cells_per_particle(&s.g, in->n) <= 1.0 / 12.0) {
         glsl_grid half;
         if (setup_grid(in, 2, &half) && dense_table(&half, size_log2)) s.g = half;
     }
     if (!grid) {
         /* Too wide a domain for 63-bit keys of 32-bit cell coordinates (the
-         * CPU backend compresses such axes), or more particles than the
-         * largest textures hold: the CPU does the whole search. */
+         * CPU backend compresses such axes), more particles than the largest
+         * textures hold, or a radius whose square underflows: the CPU does
+         * the whole search. */
         sphnb_status st = sphnb__cpu_backend.search(ctx, in, res);
         res->glsl_cpu_particles = in->n;
         return st;
