@@ -121,3 +121,10 @@ if(SPHNB_WITH_PLUGIN AND ParaView_FOUND)
       ENVIRONMENT "DISPLAY=;PYTHONDONTWRITEBYTECODE=1")
   endif()
 endif()
+if(TARGET sphnb-search)
+  add_test(NAME stress_bug_cli_mask_leak
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/bug_cli_mask_leak.sh $<TARGET_FILE:sphnb-search>
+      ${CMAKE_CURRENT_BINARY_DIR}/bug_cli_mask_leak)
+  set_tests_properties(stress_bug_cli_mask_leak PROPERTIES
+    DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug")
+endif()

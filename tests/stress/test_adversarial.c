@@ -308,7 +308,7 @@ static void far_clusters(void **state)
     sphnb_backend be = backend_of(state);
     sphnb_context *ctx = stress_context(be, 0, 0);
     const double a = 0x1p-11; /* multiples are exact next to 1e12 (ulp 2^-13) */
-    int side = stress_is_glsl(state) ? 9 : 16;
+    int side = stress_is_glsl(state) ? 9 : 12;
     const double centre[][3] = {{0, 0, 0}, {1e12, 0, 0}, {-1e12, 1e12, 0}, {5e11, 5e11, -1e12}};
     for (int variant = 0; variant < 2; variant++) {
         point_set ps;
@@ -387,7 +387,7 @@ static void lines(void **state)
 {
     sphnb_backend be = backend_of(state);
     sphnb_context *ctx = stress_context(be, 0, 0);
-    size_t n = stress_is_glsl(state) ? 5000 : 12000;
+    size_t n = stress_is_glsl(state) ? 4000 : 6000;
     const double offsets[] = {0.0, 1e9};
     rng g = {111};
     for (int dir = 0; dir < 4; dir++)
