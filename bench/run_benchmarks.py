@@ -671,8 +671,12 @@ def analysis_n(rows):
                 share = 100 * a0 / get(small_ns[0], "cpu2")[key] if a0 > 0 else 0.0
                 fits.append("%s: %.2f ms per search + %.0f ns per particle (fixed part %.0f%% at N = %s)" % (
                     what, 1e3 * a0, 1e9 * b0, share, human(small_ns[0])))
+            a_cpu, _, _ = _lstsq_line(small_ns, [get(n, "cpu2")["cpu_seconds"] for n in small_ns])
+            a_wall, _, _ = _lstsq_line(small_ns, [get(n, "cpu2")["seconds"] for n in small_ns])
+            why = (" The wall line has a fixed part and the CPU line none: that part is waiting (threads woken and "
+                   "scheduled on the loaded cores), not work." if a_wall > 0 >= a_cpu else "")
             out.append("- Fixed cost per search, from a line through sphnb's times at N <= 300k: %s. A negative "
-                       "or near-zero intercept means no fixed cost shows above the noise." % "; ".join(fits))
+                       "or near-zero intercept means no fixed cost shows above the noise.%s" % ("; ".join(fits), why))
     kd_b, kd_t = get(base, "kdtree_pairs"), get(top, "kdtree_pairs")
     if kd_b and kd_t and kd_b["phase_build"]:
         out.append("- cKDTree's build is O(N log N): build time per particle x%.2f from N = %d to %d, against x%.2f "
@@ -720,6 +724,101 @@ def analysis_r(rows):
     out.append("A small residual means the cost is linear in the neighbours found; every tool here pays per "
                "neighbour, and the per-neighbour cost b is what separates them at large radii.")
     return "\n".join(out)
+
+
+def summary(rows):
+    """Key findings, generated from the rows."""
+    out = []
+    exact = [r for r in rows if r["exact_claimed"] == "yes"]
+    bad = [r for r in exact if total_error(r) != 0 or r["wrong_count_particles"] not in ("", 0)]
+    datasets = sorted({r["dataset"] for r in rows})
+    out.append("**Exact settings: %d setting x dataset combinations (sphnb CPU in every mode, GLSL at every K) on "
+               "%d datasets, %s.**" % (
+        len(exact), len(datasets), "all with zero error" if not bad else "%d WITH ERRORS (see the tables)" % len(bad)))
+    for k, what in (("vtk2", "VTK's vtkStaticPointLocator (2 threads)"), ("kdtree_pairs", "cKDTree.query_pairs"),
+                    ("kdtree_counts", "cKDTree.query_ball_point counts (2 workers)")):
+        ratios = []
+        for d in datasets:
+            sub = {r["config"]: r for r in rows if r["dataset"] == d}
+            if k in sub and "cpu2" in sub and sub["cpu2"]["n"] >= 10000 and sub[k]["cpu_seconds"] not in ("", 0):
+                ratios.append((sub[k]["seconds"] / sub["cpu2"]["seconds"],
+                               sub[k]["cpu_seconds"] / sub["cpu2"]["cpu_seconds"], d))
+        if ratios:
+            w = sorted(x[0] for x in ratios)
+            c = sorted(x[1] for x in ratios)
+            out.append("sphnb CPU (exact, 2 threads, all pairs) against %s, datasets with N >= 10k: median %.1fx "
+                       "faster in wall time (range %.1fx to %.1fx), %.1fx in CPU time." % (
+                           what, statistics.median(w), w[0], w[-1], statistics.median(c)))
+    pl = [r for r in rows if r["config"] == "plain"]
+    if pl:
+        ratios = []
+        for r in pl:
+            b = next((x for x in rows if x["dataset"] == r["dataset"] and x["config"] == "cpu2"), None)
+            if b and b["n"] >= 10000:
+                ratios.append(b["seconds"] / r["seconds"])
+        wrong = [r for r in pl if r["pair_difference"] not in ("", 0)]
+        if ratios:
+            out.append("The plain float grid (single thread, `d2 < r2` in float): sphnb's exact search for all "
+                       "pairs takes a median %.1fx its time (N >= 10k). It is wrong on %d of %d "
+                       "datasets: %s." % (statistics.median(ratios), len(wrong), len(pl),
+                                          ", ".join("%s %+d pairs" % (r["dataset"], r["pair_difference"])
+                                                    for r in wrong) or "none"))
+    nb = [r for r in rows if r["config"] == "cpu2_noband" and r["error_kind"] == "pairs"]
+    if nb:
+        wrong = [r for r in nb if total_error(r)]
+        ratios = []
+        for r in nb:
+            b = next((x for x in rows if x["dataset"] == r["dataset"] and x["config"] == "cpu2"), None)
+            if b and b["cpu_seconds"]:
+                ratios.append(r["cpu_seconds"] / b["cpu_seconds"])
+        med = statistics.median(ratios) if ratios else float("nan")
+        out.append("Dropping the exactness band (float test only, SPHNB_CPU_BAND=off) %s (median CPU time %.2fx "
+                   "of the exact default) and is wrong on %d of %d datasets (%s)." % (
+                       "saves no measurable time" if 0.9 <= med <= 1.1 else "changes the time", med, len(wrong),
+                       len(nb),
+                       ", ".join("%s: %d missed, %d extra" % (r["dataset"], r["missed_pairs"], r["extra_pairs"])
+                                 for r in wrong) or "none"))
+    peers_bad = [r for r in rows if r["config"] in ("vtk2", "kdtree_pairs", "kdtree_counts", "brute")
+                 and (total_error(r) or r["wrong_count_particles"] not in ("", 0))]
+    out.append("VTK's locator and cKDTree (both on double coordinates) found exactly the reference's pairs on "
+               "every dataset here%s; the numpy brute force agreed with the reference on every dataset it ran on%s." % (
+                   "" if not peers_bad else " except %s" % ", ".join(
+                       "%s on %s" % (SHORT[r["config"]], r["dataset"]) for r in peers_bad if r["config"] != "brute"),
+                   "" if not any(r["config"] == "brute" for r in peers_bad) else " EXCEPT %s" % ", ".join(
+                       r["dataset"] for r in peers_bad if r["config"] == "brute")))
+
+    def cpu2_of(r):
+        return next((x for x in rows if x["dataset"] == r["dataset"] and x["config"] == "cpu2"), None)
+    cap = [r for r in rows if r["family"] == "glsl-capped" and r["error_kind"] == "pairs"]
+    if cap:
+        faster = [r for r in cap if cpu2_of(r) and r["seconds"] < cpu2_of(r)["seconds"]]
+        wide = [r for r in cap if int(r["config"].replace("glsl_cap", "")) >= r["max_neighbours"]]
+        wide_ok = all(total_error(r) == 0 for r in wide)
+        out.append("Capped GLSL rows (Zhao's fixed-width map) lose pairs wherever a particle has more than K "
+                   "candidates (up to %d missed pairs on one dataset; %s) and were faster than the exact CPU "
+                   "search in %d of %d runs." % (
+                       max(r["missed_pairs"] for r in cap),
+                       ("no error in the %d runs where K >= the largest count" % len(wide)) if wide and wide_ok
+                       else "errors also where K >= the largest count" if wide else "K was below the largest "
+                       "count everywhere", len(faster), len(cap)))
+    gl = [r for r in rows if r["tool"] == "glsl"]
+    if gl:
+        faster = [r for r in gl if cpu2_of(r) and r["seconds"] < cpu2_of(r)["seconds"]]
+        med = statistics.median(r["seconds"] / cpu2_of(r)["seconds"] for r in gl if cpu2_of(r))
+        out.append("GLSL on llvmpipe (software, same 2 cores; no GPU here): median %.1fx the CPU backend's time, "
+                   "faster in %d of %d runs; the exact K settings differ in time only (the rows beyond K are "
+                   "completed on the CPU)." % (med, len(faster), len(gl)))
+    mt = [r for r in rows if r["config"] == "cpu2" and r["cpu_seconds"] and r["n"] >= 100000]
+    if mt:
+        pairs12 = [(r, next((x for x in rows if x["dataset"] == r["dataset"] and x["config"] == "cpu1"), None))
+                   for r in mt]
+        pairs12 = [(a2, a1) for a2, a1 in pairs12 if a1]
+        quicker = [a2 for a2, a1 in pairs12 if a2["seconds"] < 0.9 * a1["seconds"]]
+        out.append("Threads: the 2-thread sphnb runs got a median %.2f cores' worth of CPU during their search "
+                   "(CPU time / wall time) on this shared machine; 2 threads were more than 10%% faster than 1 "
+                   "in %d of %d datasets with N >= 100k." % (
+                       statistics.median(r["cpu_seconds"] / r["seconds"] for r in mt), len(quicker), len(pairs12)))
+    return out
 
 
 def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, command, notes, out_rel, started,
@@ -775,6 +874,12 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     if notes:
         A("**Notes from this run:** " + "; ".join(notes) + ".")
         A("")
+    # ---- summary (generated)
+    A("## Summary")
+    A("")
+    for line in summary(rows):
+        A("- " + line)
+    A("")
     # ---- headline
     A("## Headline: sphnb against the peers")
     A("")
@@ -965,6 +1070,10 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
       % (out_rel, out_rel, out_rel, out_rel))
     A("")
     A("## CPU backend against a plain float grid (bench/bench_cpu.py)")
+    A("")
+    A("*Written by `bench/bench_cpu.py`, which `run_benchmarks.py` runs at the end of the same run (damBreak only: "
+      "its blobs at r = 0.02 would need ~4e9 pairs at 1M); its command line names the build it was given, "
+      "here the temporary snapshot build.*")
     A("")
     A(cpu_section)
     A("")
