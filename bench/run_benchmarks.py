@@ -123,7 +123,7 @@ CONFIGS = {c.key: c for c in [
            ["--backend", "glsl", "--warmup", "--row-width", "24", "--capped"], family="glsl-capped"),
     Config("glsl_cap32", "sphnb GLSL llvmpipe capped K=32 (approximate)", "glsl", False, 2, SOFT,
            ["--backend", "glsl", "--warmup", "--row-width", "32", "--capped"], family="glsl-capped"),
-    Config("vtk2", "VTK vtkStaticPointLocator, 2 threads (STDThread)", "vtk", None, 2),
+    Config("vtk2", "VTK vtkStaticPointLocator, 2 threads (vtkSMPTools)", "vtk", None, 2),
     Config("kdtree_pairs", "scipy cKDTree query_pairs, 1 thread", "kdtree-pairs", None, 1),
     Config("kdtree_counts", "scipy cKDTree query_ball_point counts, 2 workers", "kdtree-counts", None, 2,
            output="counts"),
@@ -868,9 +868,21 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("**Reference.** sphnb's CPU backend with `SPHNB_CPU_PRECISION=double SPHNB_CPU_KERNEL=scalar` on one "
       "thread: double-precision tests through the scalar kernel, a different code path from the default "
       "(float SIMD kernels with an exact double band) that it checks. On every dataset small enough "
-      "(the real frames) the numpy brute force, which evaluates the neighbour definition literally, is "
-      "run as a peer against it; its zero error is the check of the reference.")
+      "(%s) the numpy brute force, which evaluates the neighbour definition literally, is "
+      "run as a peer against it; its error against the reference (%s) is the check of the reference." % (
+          ", ".join(r["dataset"] for r in rows if r["config"] == "brute") or "none in this run",
+          "zero on all of them" if all(total_error(r) == 0 for r in rows if r["config"] == "brute")
+          else "NOT ZERO: see the tables"))
     A("")
+    vt = [r for r in rows if r["tool"] == "vtk"]
+    if vt:
+        A("**VTK peer.** `vtkStaticPointLocator` with its defaults (%s), `BuildLocator`, then "
+          "`FindPointsWithinRadius` for every point inside `vtkSMPTools::For`; the backend vtkSMPTools "
+          "reported (`vtkSMPTools::GetBackend()`): **%s** (Debian's ParaView 5.11 VTK defaults to Sequential; "
+          "the program selects STDThread for 2 threads)." % (
+              "; ".join(sorted({r.get("note", "").split(", ", 1)[-1] for r in vt if r.get("note")})),
+              ", ".join(sorted({r.get("smp_backend", "?") for r in vt}))))
+        A("")
     if notes:
         A("**Notes from this run:** " + "; ".join(notes) + ".")
         A("")
