@@ -930,8 +930,17 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("## Time against error")
     A("")
     A("Every setting that trades accuracy for speed, or could, on each dataset. *exact?* is what the setting "
-      "claims (\"peer\" for the other tools); the error columns are what was measured. **Every exact setting "
-      "shows zero error in this run** unless a row below says otherwise (the run prints a warning too).")
+      "claims (\"peer\" for the other tools); the error columns are what was measured. %s" % (
+          "**Every exact setting shows zero error in this run.**" if not [
+              r for r in rows if r["exact_claimed"] == "yes" and (total_error(r) or r["wrong_count_particles"]
+                                                                   not in ("", 0))]
+          else "**SOME EXACT SETTINGS SHOW ERRORS IN THIS RUN: that is a bug (see the rows).**"))
+    A("")
+    A("Datasets: the real frames of `../shared/data` with each code's own radius (its README); from "
+      "`data/generate.py`: damBreak (jittered lattice, spacing 0.01), lattice (the same block without jitter: "
+      "many pairs exactly at r), sheet (2D, z = 0) at r = 0.02 = 2 spacings, and blobs (Gaussian clusters over "
+      "a uniform background) at r = %g: at r = 0.02 it has ~8,500 neighbours per particle on average "
+      "(4.3e9 pairs at 1M), no SPH setting." % BLOBS_RADIUS)
     A("")
     A("![time against error per dataset, Pareto front in red](%s/time_vs_error.png)" % out_rel)
     A("")
