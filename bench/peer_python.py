@@ -74,7 +74,8 @@ def main():
     dtype = "<f8" if path.endswith(".f64") else "<f4"
     p = np.fromfile(path, dtype=dtype).reshape(-1, 3).astype(np.float64)
     n = len(p)
-    from scipy.spatial import cKDTree
+    if mode != "brute":
+        from scipy.spatial import cKDTree
 
     rss_loaded = status_kib("VmRSS")
     phases = {}
