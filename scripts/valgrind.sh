@@ -11,18 +11,18 @@ build=$(cd "${1:-build}" && pwd)
 corpus=$PWD/tests/stress/corpus
 vg=(valgrind --error-exitcode=1 --leak-check=full --errors-for-leak-kinds=definite,indirect
     --show-leak-kinds=definite,indirect -q)
+log=$(mktemp -d)
 jobs=(
   "default|$build/tests/c/test_api"
   "default|$build/tests/c/test_search"
   "default|$build/tests/stress/test_metamorphic permutation_cpu"
-  "default|$build/tests/stress/test_adversarial ties_cpu"
-  "default|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
+  "default|$build/tests/stress/test_adversarial denormals_cpu"
+  "default|$build/tests/stress/fuzz_search_driver --seconds 20 --save $log $corpus"
   "SPHNB_CPU_KERNEL=scalar|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
   "SPHNB_CPU_PRECISION=double|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
   "SPHNB_CPU_KERNEL=scalar|$build/tests/stress/test_metamorphic scaling_cpu"
   "SPHNB_CPU_PRECISION=double|$build/tests/stress/test_adversarial cell_boundaries_cpu"
 )
-log=$(mktemp -d)
 run_one() {
   local env=${1%%|*} cmd=${1#*|} name
   name=$(echo "$env $cmd" | tr -c 'A-Za-z0-9_' '_' | tail -c 80)

@@ -50,10 +50,15 @@ set_tests_properties(stress_adversarial_double_precision PROPERTIES TIMEOUT 600 
 # ---- known library bugs: minimal reproducers, registered but DISABLED ----
 # (enable with ctest -R stress_bug --output-on-failure after a fix; each exits
 # 0 once fixed)
+sphnb_stress_test(bug_cell_size_inf)
+add_test(NAME stress_bug_cell_size_inf COMMAND bug_cell_size_inf)
+set_tests_properties(stress_bug_cell_size_inf PROPERTIES
+  DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug")
+# Fixed upstream (c16378b CPU, 55c1acf GLSL): now a regular test.
 sphnb_stress_test(bug_tiny_radius)
-add_test(NAME stress_bug_tiny_radius COMMAND bug_tiny_radius)
-set_tests_properties(stress_bug_tiny_radius PROPERTIES
-  DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug" SKIP_RETURN_CODE 77)
+add_test(NAME stress_tiny_radius COMMAND bug_tiny_radius)
+set_tests_properties(stress_tiny_radius PROPERTIES
+  TIMEOUT 60 LABELS "stress" SKIP_RETURN_CODE 77)
 
 sphnb_stress_test(test_large)
 add_test(NAME stress_large COMMAND test_large)

@@ -1,5 +1,6 @@
 /*
- * Known bug (disabled ctest stress_bug_tiny_radius): below r = 2^-511 the
+ * Was a known bug, fixed in c16378b (CPU) and 55c1acf (GLSL); now the ctest
+ * stress_tiny_radius. Below r = 2^-511 the
  * neighbour definition's r*r is subnormal or 0, and so is fl(dx*dx) for
  * pairs farther apart than r: d2 <= r*r then holds for pairs that the grid
  * (cells of about r) never compares.

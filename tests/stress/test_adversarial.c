@@ -271,13 +271,13 @@ static void denormals(void **state)
         snprintf(label, sizeof label, "subnormal coordinates, r = %g", radii[k]);
         stress_check(ctx, be, &pos, radii[k], ALL_OUTPUTS, label);
     }
-    /* b: subnormals beside normal numbers, r*r a normal number. (Below
-     * r = 2^-511, r*r is subnormal or 0 and the definition admits pairs
-     * farther apart than r: see bug_tiny_radius.c, a disabled test.) */
+    /* b: subnormals beside normal numbers. Below r = 2^-511, r*r is
+     * subnormal or 0 and the definition admits pairs farther apart than r
+     * (bug_tiny_radius.c; fixed in c16378b / 55c1acf). */
     for (int i = 0; i < 400; i++)
         ps_add(&ps, rng_uniform(&g), (double)(rng_next(&g) % 1000) * tiny, rng_uniform(&g) * 1e-300);
     pos = ps_positions(&ps, SPHNB_FLOAT64);
-    const double radii_b[] = {0x1p-510, 1e-150, 1e-100, 1e-3, 0.05};
+    const double radii_b[] = {5 * tiny, DBL_MIN, 1e-300, 1e-160, 0x1p-510, 1e-150, 1e-100, 1e-3, 0.05};
     for (size_t k = 0; k < sizeof radii_b / sizeof radii_b[0]; k++) {
         char label[64];
         snprintf(label, sizeof label, "subnormal and normal, r = %g", radii_b[k]);
@@ -290,6 +290,8 @@ static void denormals(void **state)
         ps_add(&ps, rng_uniform(&g) * 1e-150, rng_uniform(&g) * 1e-150, rng_uniform(&g) * 1e-150);
     pos = ps_positions(&ps, SPHNB_FLOAT64);
     stress_check(ctx, be, &pos, 1e-151, ALL_OUTPUTS, "coordinates 1e-150, r = 1e-151");
+    for (size_t i = 0; i < 3 * ps.n; i++) ps.xyz[i] *= 1e-10; /* d2 subnormal: r*r = 20 * 2^-1074 */
+    stress_check(ctx, be, &pos, 1e-161, ALL_OUTPUTS, "coordinates 1e-160, r = 1e-161");
     /* d: float32 subnormals (widened exactly) */
     sphnb_positions pos32 = ps_positions(&ps, SPHNB_FLOAT32); /* all round to 0 in float */
     stress_check(ctx, be, &pos32, 1e-45, ALL_OUTPUTS, "float32 zeros");
