@@ -60,6 +60,10 @@ add_test(NAME stress_tiny_radius COMMAND bug_tiny_radius)
 set_tests_properties(stress_tiny_radius PROPERTIES
   TIMEOUT 60 LABELS "stress" SKIP_RETURN_CODE 77)
 
+sphnb_stress_test(test_bad_input)
+add_test(NAME stress_bad_input COMMAND test_bad_input)
+set_tests_properties(stress_bad_input PROPERTIES TIMEOUT 300 LABELS "stress")
+
 sphnb_stress_test(test_large)
 add_test(NAME stress_large COMMAND test_large)
 set_tests_properties(stress_large PROPERTIES TIMEOUT 900 LABELS "stress;large"
