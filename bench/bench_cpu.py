@@ -4,8 +4,8 @@
     python3 bench/bench_cpu.py [--build build] [--sizes 100000,1000000,4000000]
                                [--repeat 5] [--write BENCHMARKS.md]
 
-For each dataset (made by data/generate.py: a jittered dam-break block, spacing
-0.01, r = 0.02, and clustered blobs) it runs, interleaved so that machine load
+For each dataset (made by data/generate.py: by default a jittered dam-break
+block, spacing 0.01, r = 0.02) it runs, interleaved so that machine load
 hits all alike, REPEAT times each:
   - sphnb-search --threads 2, counts only;
   - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null);
@@ -56,7 +56,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default=os.path.join(ROOT, "build"))
     ap.add_argument("--sizes", default="100000,1000000,4000000")
-    ap.add_argument("--kinds", default="damBreak,blobs")
+    # blobs at r = 0.02 hold ~8,500 neighbours a particle (4e9 pairs at 1M):
+    # not an SPH setting; run_benchmarks.py measures them at r = 0.003
+    ap.add_argument("--kinds", default="damBreak")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--radius", type=float, default=0.02)
     ap.add_argument("--write", help="replace the CPU section of this markdown file")

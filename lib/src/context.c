@@ -144,9 +144,9 @@ sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t
     format_bytes(need_text, sizeof need_text, need);
     format_bytes(limit_text, sizeof limit_text, (double)ctx->output_limit);
     return sphnb__fail(ctx, SPHNB_ERR_OUTPUT_TOO_LARGE,
-                       "%s would need %s (%llu entries) but the output limit is %s; "
-                       "ask for counts only, or raise sphnb_config.output_limit_bytes",
-                       what, need_text, (unsigned long long)items, limit_text);
+                       "%s would need %s but the output limit is %s; ask for counts only, "
+                       "or raise sphnb_config.output_limit_bytes",
+                       what, need_text, limit_text);
 }
 
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction)

@@ -44,6 +44,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -993,9 +994,17 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     }
     /* Output plus staging, checked before either is allocated: 12 bytes a
      * pair, 8 bytes a list entry. */
-    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 3 * pairs + 2 * entries, sizeof(uint32_t),
-                                              s->emit_lists ? "the neighbour lists"
-                                                            : "the pair list"));
+    char what[160];
+    if (s->emit_pairs && s->emit_lists)
+        snprintf(what, sizeof what, "%llu pairs and %llu list entries (with their staging copy)",
+                 (unsigned long long)pairs, (unsigned long long)entries);
+    else if (s->emit_pairs)
+        snprintf(what, sizeof what, "the pair list of %llu pairs (with its staging copy)",
+                 (unsigned long long)pairs);
+    else
+        snprintf(what, sizeof what, "the neighbour lists of %llu entries (with their staging copy)",
+                 (unsigned long long)entries);
+    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 3 * pairs + 2 * entries, sizeof(uint32_t), what));
     if (s->emit_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
