@@ -12,6 +12,7 @@ packages=(
   xvfb xauth
   python3-numpy python3-scipy python3-matplotlib python3-h5py
   time
+  valgrind clang libclang-rt-14-dev
 )
 missing=()
 for p in "${packages[@]}"; do
