@@ -12,7 +12,12 @@
 #                           mutation, every input against the brute force
 #   stress_cli_*            sphnb-search: malformed / truncated files
 #   stress_filter_*, stress_pv_*   VTK filter and ParaView (pvbatch) bad input
-# GLSL cases skip with the reason when no EGL display exists.
+#   stress_tiny_radius      r*r subnormal / zero (a former bug, fixed)
+#   stress_libfuzzer        libFuzzer, clang builds only (scripts/fuzz.sh)
+#   stress_bug_*            DISABLED reproducers of known bugs (LABELS known_bug)
+# GLSL cases skip with the reason when no EGL display exists. Outside ctest:
+# scripts/sanitize.sh (ASan+UBSan), scripts/valgrind.sh, scripts/fuzz.sh; a
+# test binary takes a CMocka name filter, e.g. test_adversarial "*_cpu".
 
 add_library(sphnb_stress_common STATIC stress_common.c)
 target_link_libraries(sphnb_stress_common PUBLIC sphnb_test_common)
