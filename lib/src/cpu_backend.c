@@ -342,11 +342,21 @@ static sphnb_status build_grid(cpu_search *s, key_job *job, int64_t **coord_stor
     /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
-        /* The origin is a multiple of h below the box, not the box corner:
-         * the cell boundaries then stay put while particles move a little,
-         * so the next step's sort can start from this one's order. */
-        double origin = floor(in->lo[a] / g->h) * g->h;
-        if (!(origin <= in->lo[a]) || !isfinite(origin)) origin = in->lo[a];
+        /* The box corner, or, when the context searched with this cell size
+         * before, that search's origin moved by whole cells to just below the
+         * box: the cell boundaries then stay put while particles move a
+         * little, so the next step's sort can start from this one's order.
+         * (The corner itself, not a multiple of h from 0, keeps the cells of
+         * lattice-like data clear of the lattice planes: cells cut through
+         * them cost twice the emit time measured on a jittered block.) */
+        double origin = in->lo[a];
+        const sphnb_reuse *prev = &s->ctx->reuse;
+        if (prev->order && prev->h == g->h) {
+            double shift = ceil((prev->origin[a] - in->lo[a]) / g->h);
+            double moved = prev->origin[a] - shift * g->h;
+            if (isfinite(moved) && moved <= in->lo[a] && in->lo[a] - moved < 2.0 * g->h)
+                origin = moved;
+        }
         job->lo[a] = origin;
         job->coord[a] = NULL;
         max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], origin, job->inv_h_ld)
