@@ -374,6 +374,7 @@ int main(int argc, char **argv)
     if (pairs_path) what |= SPHNB_PAIRS;
     split split;
     if (make_sets(&pts, sets_path, active_text, mask_path, &split, error, sizeof error)) {
+        free_split(&split); /* whatever it had allocated before failing */
         sphnb_destroy(ctx);
         free_points(&pts);
         return fail("%s", error);

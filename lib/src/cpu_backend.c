@@ -93,6 +93,7 @@ static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_l
                                     : 0x1p-30 + cells * 0x1p-48;
     /* Rounded up to a power of two, so that h (and the grid origin, a multiple
      * of h) stays the same from one step of a simulation to the next. */
+    if (!(delta <= 0x1p1000)) delta = 0x1p1000; /* extent / r beyond double range */
     delta = ldexp(1.0, (int)ceil(log2(delta)));
     *h = r * (1.0 + delta);
     if (!isfinite(*h)) *h = DBL_MAX;
