@@ -4,6 +4,10 @@
 # errors (--error-exitcode=1 --leak-check=full). The AVX2 kernels (picked at
 # run time on this machine), the scalar kernels (SPHNB_CPU_KERNEL=scalar) and
 # double precision throughout (SPHNB_CPU_PRECISION=double) are all run.
+# The fuzz corpus is replayed, not mutated: valgrind does x87 arithmetic in
+# 64-bit precision, so the CPU backend's long double cell coordinates (extent
+# above 2^36 r) come out less precise than LDBL_EPSILON promises and mutated
+# inputs of that kind mismatch under valgrind only (exact natively).
 # Usage: scripts/valgrind.sh [BUILD_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +21,7 @@ jobs=(
   "default|$build/tests/c/test_search"
   "default|$build/tests/stress/test_metamorphic permutation_cpu"
   "default|$build/tests/stress/test_adversarial denormals_cpu"
-  "default|$build/tests/stress/fuzz_search_driver --seconds 20 --save $log $corpus"
+  "default|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
   "SPHNB_CPU_KERNEL=scalar|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
   "SPHNB_CPU_PRECISION=double|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
   "SPHNB_CPU_KERNEL=scalar|$build/tests/stress/test_metamorphic scaling_cpu"
