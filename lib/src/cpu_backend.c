@@ -96,6 +96,8 @@ static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_l
     if (!(delta <= 0x1p1000)) delta = 0x1p1000; /* extent / r beyond double range */
     delta = ldexp(1.0, (int)ceil(log2(delta)));
     *h = r * (1.0 + delta);
+    /* Cell coordinates must fit int64 whatever extent / r is: u <= 2^58. */
+    *h = fmax(*h, extent * 0x1p-58);
     if (!isfinite(*h)) *h = DBL_MAX;
 }
 

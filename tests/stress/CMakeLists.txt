@@ -12,9 +12,10 @@
 #                           mutation, every input against the brute force
 #   stress_cli_*            sphnb-search: malformed / truncated files
 #   stress_filter_*, stress_pv_*   VTK filter and ParaView (pvbatch) bad input
-#   stress_tiny_radius      r*r subnormal / zero (a former bug, fixed)
 #   stress_libfuzzer        libFuzzer, clang builds only (scripts/fuzz.sh)
-#   stress_bug_*            DISABLED reproducers of known bugs (LABELS known_bug)
+#   stress_tiny_radius, stress_cell_size_inf, stress_cli_mask_leak
+#                           reproducers of bugs these tests found, kept as
+#                           regular tests since the fixes
 # GLSL cases skip with the reason when no EGL display exists. Outside ctest:
 # scripts/sanitize.sh (ASan+UBSan), scripts/valgrind.sh, scripts/fuzz.sh; a
 # test binary takes a CMocka name filter, e.g. test_adversarial "*_cpu".
@@ -52,13 +53,11 @@ set_tests_properties(stress_adversarial_scalar_kernels PROPERTIES TIMEOUT 600 LA
 set_tests_properties(stress_adversarial_double_precision PROPERTIES TIMEOUT 600 LABELS "stress"
   ENVIRONMENT "SPHNB_CPU_PRECISION=double")
 
-# ---- known library bugs: minimal reproducers, registered but DISABLED ----
-# (enable with ctest -R stress_bug --output-on-failure after a fix; each exits
-# 0 once fixed)
+# ---- reproducers of the library bugs these tests found (all fixed) ----
+# Fixed (c0fa13b and the int64 bound after it): now regular tests.
 sphnb_stress_test(bug_cell_size_inf)
-add_test(NAME stress_bug_cell_size_inf COMMAND bug_cell_size_inf)
-set_tests_properties(stress_bug_cell_size_inf PROPERTIES
-  DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug")
+add_test(NAME stress_cell_size_inf COMMAND bug_cell_size_inf)
+set_tests_properties(stress_cell_size_inf PROPERTIES TIMEOUT 60 LABELS "stress")
 # Fixed upstream (c16378b CPU, 55c1acf GLSL): now a regular test.
 sphnb_stress_test(bug_tiny_radius)
 add_test(NAME stress_tiny_radius COMMAND bug_tiny_radius)
@@ -136,9 +135,10 @@ if(SPHNB_WITH_PLUGIN AND ParaView_FOUND)
   endif()
 endif()
 if(TARGET sphnb-search)
-  add_test(NAME stress_bug_cli_mask_leak
+  # fixed in c0fa13b: now a regular test (valgrind)
+  add_test(NAME stress_cli_mask_leak
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/bug_cli_mask_leak.sh $<TARGET_FILE:sphnb-search>
       ${CMAKE_CURRENT_BINARY_DIR}/bug_cli_mask_leak)
-  set_tests_properties(stress_bug_cli_mask_leak PROPERTIES
-    DISABLED TRUE TIMEOUT 60 LABELS "stress;known_bug")
+  set_tests_properties(stress_cli_mask_leak PROPERTIES
+    TIMEOUT 120 LABELS "stress")
 endif()

@@ -24,9 +24,8 @@
  *                                       the first one (index, axis)
  *   else                             -> SPHNB_OK and identical to the brute
  *                                       force for the requested outputs.
- * Known bug skipped (tests/stress/bug_cell_size_inf.c): inputs whose extent / r
- * exceeds 2^1000 are not searched (the CPU backend then converts +Inf to int,
- * undefined behaviour that clang's UBSan reports).
+ * Inputs whose extent / r exceeds double range are searched too (the
+ * libFuzzer finding reproduced by tests/stress/bug_cell_size_inf.c, fixed).
  */
 #include "stress_common.h"
 
@@ -122,20 +121,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 ((double *)buf)[per_point * i + a] = v;
         }
     sphnb_positions pos = {buf, n, f32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, padded ? 4 * scalar : 0};
-    {
-        double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-        double extent = 0.0;
-        for (size_t i = 0; i < 3 * n; i++) {
-            lo[i % 3] = fmin(lo[i % 3], xyz[i]);
-            hi[i % 3] = fmax(hi[i % 3], xyz[i]);
-        }
-        for (int a = 0; a < 3 && n; a++) extent = fmax(extent, hi[a] - lo[a]);
-        if (r > 0.0 && isfinite(r) && !(extent / r <= 0x1p1000)) { /* extent may be +Inf */
-            free(buf); /* the known bug: see the header */
-            free(xyz);
-            return 0;
-        }
-    }
     sphnb_context *ctx = context_for(threads);
     const sphnb_result *res = NULL;
     sphnb_status st = sphnb_search(ctx, &pos, r, what, &res);
