@@ -82,6 +82,7 @@ static int parse_text(const char *path, char *text, points *out, char *error, si
         return 1;
     }
     int col[3] = {0, 1, 2};
+    int header_seen = 0;
     size_t line_no = 0;
     char *line = text;
     while (line && *line) {
@@ -113,7 +114,8 @@ static int parse_text(const char *path, char *text, points *out, char *error, si
             while (*p == ',' || *p == ';' || *p == ' ' || *p == '\t' || *p == '\r') p++;
         }
         if (!numeric) {
-            if (n == 0 && line_no == 1) { /* header: look for x, y, z */
+            if (n == 0 && !header_seen) { /* header (after comments): look for x, y, z */
+                header_seen = 1;
                 for (int f = 0; f < fields; f++) {
                     char name[8] = {0};
                     const char *s = field_start[f];
