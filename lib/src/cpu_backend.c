@@ -562,7 +562,10 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     size_t n = s->n;
     const sphnb_reuse *r = &ctx->reuse;
     uint64_t delta;
-    if (!r->order || r->n != n || n < 2 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
+    /* keys of up to 32 bits: (key, index) then fits one 64-bit sort key */
+    if (!r->order || r->n != n || n < 2 || s->g.key_bits > 32 ||
+        !same_grid(ctx, &s->g, origin, &delta))
+        return 0;
     const uint32_t *prev = r->order;
     const uint64_t *old = r->keys;
     /* First pass, no writes: count the particles that changed cell. */
@@ -591,18 +594,24 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
         mk[n - movers + t] = k2[n - 1 - t];
         mv[n - movers + t] = v2[n - 1 - t];
     }
-    /* Sort the movers: their own slice, with k2/v2's free tail as scratch. */
+    /* Sort the movers by (key, index), in their own slice with k2/v2's free
+     * tail as scratch: the result is then exactly a fresh sort's, ties
+     * included (a fresh sort keeps a cell's particles in index order), so
+     * later phases see the same order, and the same speed, as without reuse. */
     uint64_t *move_keys = mk + (n - movers), *scratch_keys = k2 + kept;
     uint32_t *move_vals = mv + (n - movers), *scratch_vals = v2 + kept;
+    for (size_t t = 0; t < movers; t++) move_keys[t] = move_keys[t] << 32 | move_vals[t];
     sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
-                      s->g.key_bits, 1);
+                      s->g.key_bits + 32, 1);
+    for (size_t t = 0; t < movers; t++) move_keys[t] >>= 32;
     /* Merge from the front into keys / perm. The movers sit either in
      * scratch or in place at the end of keys / perm; in place, the output
      * slot (kept + movers consumed so far) never passes the next unread
      * mover, so nothing unread is overwritten. */
     size_t i = 0, j = 0, out = 0;
     while (i < kept || j < movers) {
-        if (j == movers || (i < kept && k2[i] <= move_keys[j])) { /* stable: kept first */
+        if (j == movers ||
+            (i < kept && (k2[i] < move_keys[j] || (k2[i] == move_keys[j] && v2[i] < move_vals[j])))) {
             mk[out] = k2[i];
             mv[out++] = v2[i++];
         } else {
