@@ -59,8 +59,6 @@ typedef struct grid {
     int shift[3];      /* bit position of field f */
     int key_bits;
     double h;          /* cell edge */
-    int64_t full_rows[MAX_ROWS]; /* key offsets of the centre cell of each stencil row */
-    int full_row_count;
     int64_t half_rows[MAX_ROWS]; /* rows strictly ahead (count phase) */
     int half_row_count;
 } grid;
@@ -113,7 +111,6 @@ static inline int64_t cell_coord_ld(double x, double lo, long double inv_h)
 
 static void make_rows(grid *g)
 {
-    g->full_row_count = 0;
     g->half_row_count = 0;
     int64_t s1 = g->dims > 1 ? (int64_t)1 << g->shift[1] : 0;
     int64_t s2 = g->dims > 2 ? (int64_t)1 << g->shift[2] : 0;
@@ -121,7 +118,6 @@ static void make_rows(grid *g)
     for (int d2 = -r2; d2 <= r2; d2++)
         for (int d1 = -r1; d1 <= r1; d1++) {
             int64_t off = d1 * s1 + d2 * s2;
-            g->full_rows[g->full_row_count++] = off;
             if (d2 > 0 || (d2 == 0 && d1 > 0)) g->half_rows[g->half_row_count++] = off;
         }
 }
@@ -185,17 +181,9 @@ static inline size_t advance_to(const uint64_t *cell_key, size_t cells, size_t f
     return from;
 }
 
-static size_t lower_bound(const uint64_t *cell_key, size_t cells, uint64_t key)
+static inline size_t lower_bound(const uint64_t *cell_key, size_t cells, uint64_t key)
 {
-    size_t lo = 0, hi = cells;
-    while (lo < hi) {
-        size_t mid = lo + (hi - lo) / 2;
-        if (cell_key[mid] < key)
-            lo = mid + 1;
-        else
-            hi = mid;
-    }
-    return lo;
+    return sphnb__lower_bound_u64(cell_key, cells, key);
 }
 
 /* Row pointers of one thread: for each stencil row, the first cell at or
@@ -730,7 +718,7 @@ static void count_chunk(void *arg, int t, int threads)
     if (bits) sphnb__flush_bits(bits);
 }
 
-/* Nibbles of hit masks the count phase of thread t will record. */
+/* Bits of hit masks the count phase of thread t will record (in words). */
 static void measure_bits(void *arg, int t, int threads)
 {
     (void)threads;

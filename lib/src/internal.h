@@ -202,6 +202,20 @@ static inline void sphnb__split(size_t n, int parts, int k, size_t *b, size_t *e
     *e = (size_t)((unsigned long long)n * (unsigned)(k + 1) / (unsigned)parts);
 }
 
+/* First index k in the ascending keys[0..n) with keys[k] >= key (n if none). */
+static inline size_t sphnb__lower_bound_u64(const uint64_t *keys, size_t n, uint64_t key)
+{
+    size_t lo = 0, hi = n;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (keys[mid] < key)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
 /* ---- Radix sort (radix_sort.c) ---- */
 
 /* Stable LSD radix sort of `n` (key, value) pairs by the low `key_bits` bits

@@ -360,17 +360,9 @@ static void take_chunk(glsl_search *s, uint32_t chunk)
     for (int t = 0; t < threads; t++) s->redecided += job.redecided[t];
 }
 
-static size_t lower_bound64(const uint64_t *keys, size_t n, uint64_t key)
+static inline size_t lower_bound64(const uint64_t *keys, size_t n, uint64_t key)
 {
-    size_t lo = 0, hi = n;
-    while (lo < hi) {
-        size_t mid = lo + (hi - lo) / 2;
-        if (keys[mid] < key)
-            lo = mid + 1;
-        else
-            hi = mid;
-    }
-    return lo;
+    return sphnb__lower_bound_u64(keys, n, key);
 }
 
 /* Neighbours of the particle in `slot`, found on the CPU over the GPU's sorted
