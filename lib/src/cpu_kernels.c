@@ -102,6 +102,28 @@ static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, find_scalar
 
 #define AVX2 __attribute__((target("avx2")))
 
+/* Squared distances of four (double) or eight (float) candidates from the
+ * query, in the neighbour definition's order: sub, mul, add, add, never fused. */
+AVX2 static inline __m256d d2_pd(__m256d qx, __m256d qy, __m256d qz, const double *x,
+                                 const double *y, const double *z)
+{
+    __m256d dx = _mm256_sub_pd(qx, _mm256_loadu_pd(x));
+    __m256d dy = _mm256_sub_pd(qy, _mm256_loadu_pd(y));
+    __m256d dz = _mm256_sub_pd(qz, _mm256_loadu_pd(z));
+    return _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                         _mm256_mul_pd(dz, dz));
+}
+
+AVX2 static inline __m256 d2_ps(__m256 qx, __m256 qy, __m256 qz, const float *x, const float *y,
+                                const float *z)
+{
+    __m256 dx = _mm256_sub_ps(qx, _mm256_loadu_ps(x));
+    __m256 dy = _mm256_sub_ps(qy, _mm256_loadu_ps(y));
+    __m256 dz = _mm256_sub_ps(qz, _mm256_loadu_ps(z));
+    return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                         _mm256_mul_ps(dz, dz));
+}
+
 /* Hit mask of 8 candidates from k (lanes beyond len cleared). */
 AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t k,
                                   size_t len)
@@ -115,21 +137,14 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
         unsigned mask = 0;
         for (int half = 0; half < 2; half++) {
             size_t h = at + 4 * (size_t)half;
-            __m256d dx = _mm256_sub_pd(qx, _mm256_loadu_pd(x + h));
-            __m256d dy = _mm256_sub_pd(qy, _mm256_loadu_pd(y + h));
-            __m256d dz = _mm256_sub_pd(qz, _mm256_loadu_pd(z + h));
-            __m256d d2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+            __m256d d2 = d2_pd(qx, qy, qz, x + h, y + h, z + h);
             mask |= (unsigned)_mm256_movemask_pd(_mm256_cmp_pd(d2, r2, _CMP_LE_OQ)) << (4 * half);
         }
         return mask & valid;
     }
     const float *x = soa->x, *y = soa->y, *z = soa->z;
-    __m256 dx = _mm256_sub_ps(_mm256_set1_ps(q->fx), _mm256_loadu_ps(x + at));
-    __m256 dy = _mm256_sub_ps(_mm256_set1_ps(q->fy), _mm256_loadu_ps(y + at));
-    __m256 dz = _mm256_sub_ps(_mm256_set1_ps(q->fz), _mm256_loadu_ps(z + at));
-    __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
-                              _mm256_mul_ps(dz, dz));
+    __m256 d2 = d2_ps(_mm256_set1_ps(q->fx), _mm256_set1_ps(q->fy), _mm256_set1_ps(q->fz), x + at,
+                      y + at, z + at);
     unsigned in =
         (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_set1_ps(soa->r2_in), _CMP_LE_OQ)) &
         valid;
@@ -197,11 +212,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                              : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
             __m256i hit;
             if (fp32) {
-                __m256 ex = _mm256_sub_ps(qfx, _mm256_loadu_ps(fx + at));
-                __m256 ey = _mm256_sub_ps(qfy, _mm256_loadu_ps(fy + at));
-                __m256 ez = _mm256_sub_ps(qfz, _mm256_loadu_ps(fz + at));
-                __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ex, ex), _mm256_mul_ps(ey, ey)),
-                                          _mm256_mul_ps(ez, ez));
+                __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
                 hit = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, r2_in, _CMP_LE_OQ)), valid);
                 __m256i band = _mm256_andnot_si256(
                     hit, _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, r2_out, _CMP_LE_OQ)), valid));
@@ -221,12 +232,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 __m256d half[2];
                 for (int h = 0; h < 2; h++) {
                     size_t o = at + 4 * (size_t)h;
-                    __m256d ex = _mm256_sub_pd(qdx, _mm256_loadu_pd(dx + o));
-                    __m256d ey = _mm256_sub_pd(qdy, _mm256_loadu_pd(dy + o));
-                    __m256d ez = _mm256_sub_pd(qdz, _mm256_loadu_pd(dz + o));
-                    __m256d d2 = _mm256_add_pd(
-                        _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey)), _mm256_mul_pd(ez, ez));
-                    half[h] = _mm256_cmp_pd(d2, r2d, _CMP_LE_OQ);
+                    half[h] = _mm256_cmp_pd(d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o), r2d, _CMP_LE_OQ);
                 }
                 /* two 4 x 64-bit masks to one 8 x 32-bit mask, lanes in order */
                 __m256 packed = _mm256_shuffle_ps(_mm256_castpd_ps(half[0]), _mm256_castpd_ps(half[1]),
