@@ -415,10 +415,11 @@ static sphnb_status check_common(sphnb_context *ctx, double radius, unsigned wha
                                  const sphnb_result **result)
 {
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
-    RETURN_ERROR_IF(what == 0 || (what & ~(unsigned)(SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)),
-                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
+    const unsigned outputs = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    RETURN_ERROR_IF(!(what & outputs) || (what & ~(outputs | SPHNB_ANY_ORDER)), ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
-                    "SPHNB_LISTS",
+                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER)",
                     what);
     RETURN_ERROR_IF(!(radius > 0.0) || radius > 1.7976931348623157e308, ctx,
                     SPHNB_ERR_INVALID_RADIUS,

@@ -151,6 +151,8 @@ typedef struct cpu_search {
     size_t chunk_cell[1025];
     /* count phase */
     int want_low;
+    int sorted_output;  /* pairs by i then j (else in grid order, SPHNB_ANY_ORDER) */
+    uint64_t thread_pairs[1025], pair_total; /* pairs found by each thread, all */
     uint32_t *priv_count, *priv_low; /* per-thread windows, concatenated */
     size_t priv_begin[1025], priv_end[1025], priv_offset[1025], priv_total;
     uint32_t *count_sorted, *low_sorted;
@@ -693,6 +695,7 @@ static void count_chunk(void *arg, int t, int threads)
     (void)threads;
     cpu_search *s = arg;
     size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    s->thread_pairs[t] = 0;
     if (c0 >= c1) return;
     const sphnb_kernels *K = s->kernels;
     const size_t base = s->priv_begin[t];
@@ -700,6 +703,7 @@ static void count_chunk(void *arg, int t, int threads)
     uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
     sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
     sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
+    uint64_t finds = 0;
     half_rows h;
     half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
@@ -712,9 +716,11 @@ static void count_chunk(void *arg, int t, int threads)
             query_ranges(s, &h, a, &ranges);
             uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
             cnt[a - base] += found;
+            finds += found;
             if (low) low[a - base] += low_a;
         }
     }
+    s->thread_pairs[t] = finds; /* the pairs found, unless roles filter */
     if (bits) sphnb__flush_bits(bits);
 }
 
@@ -758,7 +764,7 @@ static void reduce_counts(void *arg, int t, int threads)
         }
         uint32_t i = s->perm[k];
         s->counts[i] = c;
-        if (s->want_low) s->low[i] = l;
+        if (s->low) s->low[i] = l;
         if (s->slot_count) s->slot_count[k] = c;
         if (s->slot_low) s->slot_low[k] = l;
         if (s->rank) s->rank[i] = (uint32_t)k;
@@ -807,13 +813,28 @@ static sphnb_status count_neighbours(cpu_search *s)
         if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
     }
     sphnb__parallel(&used, count_chunk, s);
+    /* Without roles, every hit of a query is a pair it found; with them, a
+     * pair may be active one way only, but it always adds one to a pair
+     * owner in the window of the thread that found it. */
+    s->pair_total = 0;
+    for (int t = 0; t < s->threads; t++) {
+        if (s->in->filtered) {
+            uint64_t sum = 0;
+            const uint32_t *w = s->priv_low + s->priv_offset[t];
+            for (size_t k = 0; k < s->priv_end[t] - s->priv_begin[t]; k++) sum += w[k];
+            s->thread_pairs[t] = sum;
+        }
+        s->pair_total += s->thread_pairs[t];
+    }
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
-    if (s->want_low) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
+    const int sorted_output = (s->in->what & SPHNB_PAIRS) && s->sorted_output;
+    if (sorted_output) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
+    }
     if (s->in->what & SPHNB_LISTS)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_count, s->n, "sorted counts"));
-    if (s->in->what & SPHNB_PAIRS)
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
-    if (s->in->what & (SPHNB_PAIRS | SPHNB_LISTS))
+    if ((s->in->what & SPHNB_LISTS) || sorted_output)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->rank, s->n, "inverse sort order"));
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, reduce_counts, s);
@@ -839,7 +860,7 @@ static void make_cursors(void *arg, int t, int threads)
     sphnb__split(s->n, threads, t, &b, &e);
     for (size_t k = b; k < e; k++) {
         uint64_t list_at = s->emit_lists ? s->stage_list_offsets[k] : 0;
-        uint64_t pair_at = s->emit_pairs ? s->stage_pair_offsets[k] : 0;
+        uint64_t pair_at = s->pair_cursor ? s->stage_pair_offsets[k] : 0;
         for (int w = 0; w < s->threads; w++) {
             if (k < s->priv_begin[w] || k >= s->priv_end[w]) continue;
             size_t at = s->priv_offset[w] + (k - s->priv_begin[w]);
@@ -847,7 +868,7 @@ static void make_cursors(void *arg, int t, int threads)
                 s->list_cursor[at] = list_at;
                 list_at += s->priv_count[at];
             }
-            if (s->emit_pairs) {
+            if (s->pair_cursor) {
                 s->pair_cursor[at] = pair_at;
                 pair_at += s->priv_low[at];
             }
@@ -862,6 +883,7 @@ typedef struct stage_cursor {
     uint64_t *lc, *pc;   /* window cursors, or NULL when not emitted */
     size_t base;
     uint64_t own_l, own_p; /* the query's, while it is the query */
+    uint32_t *grid_out;  /* pairs in grid order: the next pair's place, else NULL */
 } stage_cursor;
 
 static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uint32_t pa,
@@ -877,6 +899,11 @@ static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uin
     if (c->lc) {
         if (a_to_j) s->stage_lists[c->own_l++] = pj;
         if (j_to_a) s->stage_lists[c->lc[j - c->base]++] = pa;
+    }
+    if (c->grid_out) { /* in the order found: no staging, no sorting */
+        c->grid_out[0] = pa < pj ? pa : pj;
+        c->grid_out[1] = pa < pj ? pj : pa;
+        c->grid_out += 2;
     }
     if (c->pc) {
         if (pa < pj) /* the pair belongs to its lower original index */
@@ -907,7 +934,13 @@ static void emit_chunk(void *arg, int t, int threads)
     const sphnb_kernels *K = s->kernels;
     const size_t base = s->priv_begin[t];
     stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
-                        s->emit_pairs ? s->pair_cursor + s->priv_offset[t] : NULL, base, 0, 0};
+                        s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL, base, 0, 0,
+                        NULL};
+    if (s->emit_pairs && !s->sorted_output) {
+        uint64_t first = 0; /* this thread's pairs follow those of the threads before */
+        for (int w = 0; w < t; w++) first += s->thread_pairs[w];
+        cur.grid_out = s->pairs + 2 * first;
+    }
     const uint64_t *stream = s->use_bits ? s->bits + s->bits_offset[t] : NULL;
     uint64_t pos = 0; /* bit position in the stream */
     uint32_t hits[HIT_BLOCK + 8];
@@ -963,9 +996,9 @@ static void place_segments(void *arg, int t, int threads)
             uint32_t *dst = s->list_indices + s->list_offsets[i];
             size_t m = (size_t)(s->list_offsets[i + 1] - s->list_offsets[i]);
             memcpy(dst, s->stage_lists + s->stage_list_offsets[k], m * sizeof *dst);
-            sphnb__sort_u32(dst, m, scratch);
+            if (s->sorted_output) sphnb__sort_u32(dst, m, scratch);
         }
-        if (s->emit_pairs) {
+        if (s->pair_cursor) {
             uint32_t *dst = s->pairs + 2 * s->pair_offsets[i];
             size_t m = (size_t)(s->pair_offsets[i + 1] - s->pair_offsets[i]);
             memcpy(scratch, s->stage_pairs + s->stage_pair_offsets[k], m * sizeof *scratch);
@@ -993,8 +1026,9 @@ static uint64_t prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets)
 static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
 {
     sphnb_context *ctx = s->ctx;
-    uint64_t pairs = 0, entries = 0;
-    if (s->emit_pairs) {
+    const int stage_pairs = s->emit_pairs && s->sorted_output;
+    uint64_t pairs = s->pair_total, entries = 0;
+    if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
         pairs = prefix_sum(s->low, s->n, s->pair_offsets);
     }
@@ -1002,21 +1036,23 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
         entries = prefix_sum(s->counts, s->n, ctx->list_offsets);
     }
-    /* Output plus staging, checked before either is allocated: 12 bytes a
-     * pair, 8 bytes a list entry. */
+    /* Output plus staging, checked before either is allocated: 8 bytes a
+     * pair (12 when staged for sorting), 8 bytes a list entry. */
     char what[160];
+    const char *staged = stage_pairs || s->emit_lists ? " (with their staging copy)" : "";
     if (s->emit_pairs && s->emit_lists)
-        snprintf(what, sizeof what, "%llu pairs and %llu list entries (with their staging copy)",
-                 (unsigned long long)pairs, (unsigned long long)entries);
+        snprintf(what, sizeof what, "%llu pairs and %llu list entries%s",
+                 (unsigned long long)pairs, (unsigned long long)entries, staged);
     else if (s->emit_pairs)
-        snprintf(what, sizeof what, "the pair list of %llu pairs (with its staging copy)",
-                 (unsigned long long)pairs);
+        snprintf(what, sizeof what, "the pair list of %llu pairs%s", (unsigned long long)pairs,
+                 staged);
     else
-        snprintf(what, sizeof what, "the neighbour lists of %llu entries (with their staging copy)",
-                 (unsigned long long)entries);
-    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 3 * pairs + 2 * entries, sizeof(uint32_t), what));
-    if (s->emit_pairs) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
+        snprintf(what, sizeof what, "the neighbour lists of %llu entries%s",
+                 (unsigned long long)entries, staged);
+    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, (stage_pairs ? 3 : 2) * pairs + 2 * entries,
+                                              sizeof(uint32_t), what));
+    if (s->emit_pairs) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
+    if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pair_offsets, s->n + 1, "staged pair offsets"));
         prefix_sum(s->slot_low, s->n, s->stage_pair_offsets);
@@ -1032,15 +1068,20 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     s->pairs = ctx->pairs;
     s->list_offsets = ctx->list_offsets;
     s->list_indices = ctx->list_indices;
-    s->emit_buffer_size = (size_t)max_count + 1;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
-                                 (size_t)s->threads * 2 * s->emit_buffer_size, "sort scratch"));
-    int used = s->n < 65536 ? 1 : s->threads;
-    sphnb__parallel(&used, make_cursors, s);
-    used = s->threads;
+    const int staging = stage_pairs || s->emit_lists;
+    if (staging) {
+        s->emit_buffer_size = (size_t)max_count + 1;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
+                                     (size_t)s->threads * 2 * s->emit_buffer_size, "sort scratch"));
+        int used = s->n < 65536 ? 1 : s->threads;
+        sphnb__parallel(&used, make_cursors, s);
+    }
+    int used = s->threads;
     sphnb__parallel(&used, emit_chunk, s);
-    used = s->n < 65536 ? 1 : s->threads;
-    sphnb__parallel(&used, place_segments, s);
+    if (staging) {
+        used = s->n < 65536 ? 1 : s->threads;
+        sphnb__parallel(&used, place_segments, s);
+    }
     return SPHNB_OK;
 }
 
@@ -1177,7 +1218,8 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
     /* With sets or masks the pairs are not half the counts' sum (a pair may
      * be active one way only): count pair owners to know how many there are. */
-    s->want_low = (in->what & SPHNB_PAIRS) != 0 || in->filtered;
+    s->sorted_output = !(in->what & SPHNB_ANY_ORDER);
+    s->want_low = ((in->what & SPHNB_PAIRS) && s->sorted_output) || in->filtered;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
@@ -1218,11 +1260,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     }
     s->perm = NULL;
     s->sorted_keys = NULL;
-    if (in->filtered) {
-        uint64_t pairs = 0;
-        for (size_t i = 0; i < s->n; i++) pairs += s->low[i];
-        res->pair_count = pairs;
-    }
+    if (in->filtered) res->pair_count = s->pair_total;
     return SPHNB_OK;
 }
 

@@ -173,7 +173,8 @@ static void test_invalid_arguments(void **state)
     assert_true(sphnb_last_error(ctx)[0] != '\0');
     expect_failure(ctx, NULL, 0.3, SPHNB_COUNTS, SPHNB_ERR_INVALID_ARGUMENT, "pos NULL");
     expect_failure(ctx, &good, 0.3, 0, SPHNB_ERR_INVALID_ARGUMENT, "what = 0");
-    expect_failure(ctx, &good, 0.3, 1u << 3, SPHNB_ERR_INVALID_ARGUMENT, "what = 8");
+    expect_failure(ctx, &good, 0.3, SPHNB_ANY_ORDER, SPHNB_ERR_INVALID_ARGUMENT,
+                   "what = SPHNB_ANY_ORDER alone");
     expect_failure(ctx, &good, 0.3, SPHNB_COUNTS | (1u << 7), SPHNB_ERR_INVALID_ARGUMENT,
                    "what with an unknown bit");
     expect_failure(ctx, &good, 0.3, ~0u, SPHNB_ERR_INVALID_ARGUMENT, "what = ~0");

@@ -41,9 +41,54 @@ static size_t report(size_t problems, const char *label, const char *fmt, ...)
 static const char *flag_text(unsigned what)
 {
     static char buf[64];
-    snprintf(buf, sizeof buf, "%s%s%s", (what & SPHNB_COUNTS) ? "C" : "",
-             (what & SPHNB_PAIRS) ? "P" : "", (what & SPHNB_LISTS) ? "L" : "");
+    snprintf(buf, sizeof buf, "%s%s%s%s", (what & SPHNB_COUNTS) ? "C" : "",
+             (what & SPHNB_PAIRS) ? "P" : "", (what & SPHNB_LISTS) ? "L" : "",
+             (what & SPHNB_ANY_ORDER) ? " any order" : "");
     return buf;
+}
+
+static int compare_u64(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return x < y ? -1 : x > y;
+}
+
+static int compare_u32(const void *a, const void *b)
+{
+    uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
+    return x < y ? -1 : x > y;
+}
+
+/* SPHNB_ANY_ORDER: the pairs sorted by i then j, each checked to have i < j
+ * (NULL, and *bad set, if one has not), in a new array. */
+static uint32_t *canonical_pairs(const uint32_t *pairs, uint64_t count, size_t *bad)
+{
+    uint64_t *keys = malloc((count ? count : 1) * sizeof *keys);
+    uint32_t *out = malloc((count ? 2 * count : 1) * sizeof *out);
+    assert_non_null(keys);
+    assert_non_null(out);
+    for (uint64_t k = 0; k < count; k++) {
+        if (pairs[2 * k] >= pairs[2 * k + 1]) *bad = k;
+        keys[k] = (uint64_t)pairs[2 * k] << 32 | pairs[2 * k + 1];
+    }
+    qsort(keys, count, sizeof *keys, compare_u64);
+    for (uint64_t k = 0; k < count; k++) {
+        out[2 * k] = (uint32_t)(keys[k] >> 32);
+        out[2 * k + 1] = (uint32_t)keys[k];
+    }
+    free(keys);
+    return out;
+}
+
+/* SPHNB_ANY_ORDER: every list sorted ascending, in a new array. */
+static uint32_t *canonical_lists(const uint64_t *offsets, const uint32_t *indices, size_t n)
+{
+    uint32_t *out = malloc((offsets[n] ? offsets[n] : 1) * sizeof *out);
+    assert_non_null(out);
+    if (offsets[n]) memcpy(out, indices, offsets[n] * sizeof *out);
+    for (size_t i = 0; i < n; i++)
+        qsort(out + offsets[i], (size_t)(offsets[i + 1] - offsets[i]), sizeof *out, compare_u32);
+    return out;
 }
 
 size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned what,
@@ -64,6 +109,19 @@ size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned wha
                    ref->mean_count);
     if (p) return p; /* the arrays would only repeat it */
     size_t n = ref->n;
+    /* In any order: the same pairs and lists once sorted. */
+    const int any_order = (what & SPHNB_ANY_ORDER) != 0;
+    uint32_t *sorted_pairs = NULL, *sorted_lists = NULL;
+    const uint32_t *pairs = res->pairs, *list_indices = res->list_indices;
+    if (any_order && res->pairs) {
+        size_t bad = SIZE_MAX;
+        pairs = sorted_pairs = canonical_pairs(res->pairs, res->pair_count, &bad);
+        if (bad != SIZE_MAX)
+            p = report(p, where, "pairs[%zu] is (%u, %u): not i < j", bad, res->pairs[2 * bad],
+                       res->pairs[2 * bad + 1]);
+    }
+    if (any_order && res->list_offsets && res->list_indices)
+        list_indices = sorted_lists = canonical_lists(res->list_offsets, res->list_indices, n);
 
     if (what & SPHNB_COUNTS) {
         if (!res->counts && n)
@@ -87,10 +145,10 @@ size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned wha
                     uint32_t j = ref->indices[e];
                     if (j <= i) continue;
                     /* k < pair_count here: the totals agree */
-                    if (res->pairs[2 * k] != i || res->pairs[2 * k + 1] != j)
-                        p = report(p, where, "pairs[%llu] is (%u, %u), brute force (%zu, %u)",
-                                   (unsigned long long)k, res->pairs[2 * k],
-                                   res->pairs[2 * k + 1], i, j);
+                    if (pairs[2 * k] != i || pairs[2 * k + 1] != j)
+                        p = report(p, where, "%spairs[%llu] is (%u, %u), brute force (%zu, %u)",
+                                   any_order ? "sorted " : "", (unsigned long long)k,
+                                   pairs[2 * k], pairs[2 * k + 1], i, j);
                     k++;
                 }
         }
@@ -114,17 +172,20 @@ size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned wha
             if (!p)
                 for (size_t i = 0; i < n; i++)
                     for (uint64_t e = ref->offsets[i]; e < ref->offsets[i + 1]; e++)
-                        if (res->list_indices[e] != ref->indices[e]) {
+                        if (list_indices[e] != ref->indices[e]) {
                             p = report(p, where,
-                                       "neighbour %llu of particle %zu is %u, brute force %u",
+                                       "%sneighbour %llu of particle %zu is %u, brute force %u",
+                                       any_order ? "sorted " : "",
                                        (unsigned long long)(e - ref->offsets[i]), i,
-                                       res->list_indices[e], ref->indices[e]);
+                                       list_indices[e], ref->indices[e]);
                             break;
                         }
         }
     } else if (res->list_offsets || res->list_indices) {
         p = report(p, where, "lists are not NULL though not asked for");
     }
+    free(sorted_pairs);
+    free(sorted_lists);
     return p;
 }
 
@@ -150,21 +211,52 @@ size_t compare_results(const sphnb_result *a, const sphnb_result *b, unsigned wh
     return p;
 }
 
+size_t compare_any_order(const sphnb_result *sorted, const sphnb_result *any, unsigned what,
+                         const char *label)
+{
+    size_t p = 0, bad = SIZE_MAX;
+    if (sorted->n != any->n || sorted->pair_count != any->pair_count)
+        return report(p, label, "statistics differ: n %zu/%zu pairs %llu/%llu", sorted->n,
+                      any->n, (unsigned long long)sorted->pair_count,
+                      (unsigned long long)any->pair_count);
+    if ((what & SPHNB_COUNTS) && memcmp(sorted->counts, any->counts, any->n * sizeof *any->counts))
+        p = report(p, label, "counts differ");
+    if (what & SPHNB_PAIRS) {
+        uint32_t *pairs = canonical_pairs(any->pairs, any->pair_count, &bad);
+        if (bad != SIZE_MAX) p = report(p, label, "pair %zu is not i < j", bad);
+        if (memcmp(pairs, sorted->pairs, 2 * (size_t)any->pair_count * sizeof *pairs))
+            p = report(p, label, "pairs differ once sorted");
+        free(pairs);
+    }
+    if (what & SPHNB_LISTS) {
+        if (memcmp(sorted->list_offsets, any->list_offsets, (any->n + 1) * sizeof *any->list_offsets))
+            return report(p, label, "list offsets differ");
+        uint32_t *lists = canonical_lists(any->list_offsets, any->list_indices, any->n);
+        if (memcmp(lists, sorted->list_indices,
+                   (size_t)any->list_offsets[any->n] * sizeof *lists))
+            p = report(p, label, "lists differ once sorted");
+        free(lists);
+    }
+    return p;
+}
+
 void search_all_flags_ref(sphnb_context *ctx, const sphnb_positions *pos, double r,
                           const ref_result *ref, const char *label)
 {
     size_t problems = 0;
-    for (int f = 0; f < 7; f++) {
+    /* every combination, and those with pairs or lists in any order too */
+    for (int f = 0; f < 14; f++) {
+        unsigned what = all_flag_sets[f % 7] | (f >= 7 ? SPHNB_ANY_ORDER : 0u);
+        if (what == (SPHNB_COUNTS | SPHNB_ANY_ORDER)) continue;
         const sphnb_result *res = NULL;
-        sphnb_status st = sphnb_search(ctx, pos, r, all_flag_sets[f], &res);
+        sphnb_status st = sphnb_search(ctx, pos, r, what, &res);
         if (st != SPHNB_OK) {
-            print_error("[%s, what=%s] sphnb_search: %s: %s\n", label,
-                        flag_text(all_flag_sets[f]), sphnb_status_string(st),
-                        sphnb_last_error(ctx));
+            print_error("[%s, what=%s] sphnb_search: %s: %s\n", label, flag_text(what),
+                        sphnb_status_string(st), sphnb_last_error(ctx));
             problems++;
             continue;
         }
-        problems += check_result(res, ref, all_flag_sets[f], label);
+        problems += check_result(res, ref, what, label);
     }
     if (problems) fail_msg("%s: %zu mismatch(es) against the brute force", label, problems);
 }

@@ -54,6 +54,12 @@ size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned wha
 size_t compare_results(const sphnb_result *a, const sphnb_result *b, unsigned what,
                        const char *label);
 
+/* `any` (asked for with SPHNB_ANY_ORDER) holds what `sorted` holds once its
+ * pairs and lists are sorted, and its pairs have i < j. Returns the number
+ * of differences. */
+size_t compare_any_order(const sphnb_result *sorted, const sphnb_result *any, unsigned what,
+                         const char *label);
+
 /* All seven non-empty combinations of COUNTS, PAIRS, LISTS. */
 extern const unsigned all_flag_sets[7];
 

@@ -679,6 +679,60 @@ static void test_dimensions_reported(void **state)
     ps_free(&ps);
 }
 
+/* SPHNB_ANY_ORDER with point sets, masks and inactive combinations (fluid
+ * in a box of boundary particles): the same pairs and lists as the canonical
+ * order once sorted, identical for 1 and 2 threads. */
+static void test_any_order_with_sets(void **state)
+{
+    (void)state;
+    point_set fluid, wall;
+    ps_init(&fluid);
+    ps_init(&wall);
+    rng g = {77};
+    for (int i = 0; i < 30000; i++)
+        ps_add(&fluid, rng_range(&g, 0.1, 0.9), rng_range(&g, 0.1, 0.9), rng_range(&g, 0.1, 0.5));
+    for (int i = 0; i < 20000; i++) {
+        double u = rng_uniform(&g), v = rng_uniform(&g), w = rng_range(&g, 0.0, 0.1);
+        int face = i % 3;
+        ps_add(&wall, face == 0 ? w : u, face == 1 ? w : v, face == 2 ? w : (face ? u : v));
+    }
+    uint8_t *mask = malloc(fluid.n);
+    for (size_t i = 0; i < fluid.n; i++)
+        mask[i] = i % 7 == 0 ? SPHNB_MASK_CANDIDATE : i % 11 == 0 ? 0 : 3;
+    sphnb_point_set sets[2] = {{ps_positions(&fluid, SPHNB_FLOAT64), mask},
+                               {ps_positions(&wall, SPHNB_FLOAT32), NULL}};
+    const uint8_t tables[3][4] = {{1, 1, 1, 1}, {1, 1, 1, 0}, {0, 1, 0, 0}};
+    const unsigned flags[] = {SPHNB_PAIRS, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, SPHNB_LISTS};
+    sphnb_context *one = make_context(1, NULL), *two = make_context(2, NULL),
+                  *canonical = make_context(2, NULL);
+    size_t problems = 0;
+    for (int tab = 0; tab < 3; tab++)
+        for (size_t f = 0; f < sizeof flags / sizeof flags[0]; f++) {
+            const sphnb_result *want, *a, *b;
+            char label[96];
+            snprintf(label, sizeof label, "any order, table %d, what 0x%x", tab, flags[f]);
+            assert_int_equal(sphnb_search_sets(canonical, sets, 2, tables[tab], 0.03, flags[f],
+                                               &want),
+                             SPHNB_OK);
+            assert_int_equal(sphnb_search_sets(one, sets, 2, tables[tab], 0.03,
+                                               flags[f] | SPHNB_ANY_ORDER, &a),
+                             SPHNB_OK);
+            assert_int_equal(sphnb_search_sets(two, sets, 2, tables[tab], 0.03,
+                                               flags[f] | SPHNB_ANY_ORDER, &b),
+                             SPHNB_OK);
+            assert_true(want->pair_count > 1000);
+            problems += compare_any_order(want, a, flags[f], label);
+            problems += compare_results(a, b, flags[f], label);
+        }
+    sphnb_destroy(one);
+    sphnb_destroy(two);
+    sphnb_destroy(canonical);
+    free(mask);
+    ps_free(&fluid);
+    ps_free(&wall);
+    if (problems) fail_msg("%zu problem(s)", problems);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -701,6 +755,7 @@ int main(void)
         cmocka_unit_test(test_dimensions_reported),
         cmocka_unit_test(test_repeated_searches),
         cmocka_unit_test(test_auto_backend),
+        cmocka_unit_test(test_any_order_with_sets),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }

@@ -22,7 +22,10 @@
  *   - pairs are unordered pairs written once as (i, j) with i < j, sorted by
  *     i, then by j;
  *   - the neighbour list of particle i holds its neighbours in ascending
- *     index order.
+ *     index order;
+ *   - unless SPHNB_ANY_ORDER is asked for: then pairs and the entries of each
+ *     list come in the backend's own order (still identical for every thread
+ *     count), which is cheaper.
  *
  * Typical use:
  *
@@ -106,7 +109,15 @@ enum {
     /** result->pairs: every unordered pair once, (i, j) with i < j. */
     SPHNB_PAIRS = 1u << 1,
     /** result->list_offsets / list_indices: CSR neighbour lists. */
-    SPHNB_LISTS = 1u << 2
+    SPHNB_LISTS = 1u << 2,
+    /** Modifier: pairs, and the entries of each list, may come in whatever
+     *  order the backend finds them (the CPU backend: grid order, which
+     *  spares it a staging copy of the pairs and a sort of every segment);
+     *  still deterministic for a given backend, input and context, and the
+     *  same for every thread count. Pairs stay (i, j) with i < j and each
+     *  list stays at its particle's place. For callers that do not need the
+     *  canonical order: VTK lines, SPH sums over neighbours. */
+    SPHNB_ANY_ORDER = 1u << 3
 };
 
 /** Phases of a search, reported to the progress callback and timed in
