@@ -19,6 +19,11 @@
 // number of candidates (neighbours plus band; more than K means the row is
 // incomplete and the host completes it), this draw's band mask and the slot
 // of its last candidate (where the next draw resumes).
+//
+// With point sets or masks (filtered), a candidate within bandHigh enters the
+// row only if the pair is active in at least one direction (particleRoles:
+// the sets a particle queries, its own set bit as a candidate), so the rows
+// stay symmetric; the host takes each direction from them.
 
 uniform usampler2D entries;   // sorted RGBA32UI: key high, key low, index, 0
 uniform usampler2D particles; // reordered RGBA32UI, row-major: in-cell position bits, index
@@ -30,6 +35,8 @@ uniform usampler2D ranges4;
 uniform uint particleCount;
 uniform usampler2D cellStarts; // R32UI, dense mode
 uniform usampler2D previousMeta; // meta of the previous draw, for later draws
+uniform usampler2D particleRoles; // RG32UI, row-major like particles (filtered only)
+uniform bool filtered;
 uniform bool denseTable;
 uniform int tableWidthLog2;
 uniform uint tableSize;
@@ -122,6 +129,7 @@ void main()
         uvec2 key = texelFetch(entries, texel, 0).xy;
         uvec4 me = texelFetch(particles, rowMajorTexel(slot), 0);
         vec3 p = uintBitsToFloat(me.xyz);
+        uvec2 myRoles = filtered ? texelFetch(particleRoles, rowMajorTexel(slot), 0).xy : uvec2(0u);
         uint total = firstRank, mask = 0u, last = 0xFFFFFFFFu;
         bool seeking = firstRank > 0u; /* looking for the resume slot */
         bool full = false;             /* a later draw has all its 28 ranks */
@@ -143,6 +151,10 @@ void main()
                 float dz = cell.y + (q.z - p.z);
                 float d2 = dx * dx + dy * dy + dz * dz;
                 if (d2 <= bandHigh) {
+                    if (filtered) { /* the role test after the distance: few fetches */
+                        uvec2 o = texelFetch(particleRoles, rowMajorTexel(j), 0).xy;
+                        if (((myRoles.x & o.y) | (o.x & myRoles.y)) == 0u) continue;
+                    }
                     uint k = total - firstRank;
                     if (k < 28u) {
                         uint v = other.w;

@@ -373,18 +373,8 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
             ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
             reason = "every pair is within r (bounding box)";
             st = sphnb__all_pairs_result(ctx, in, res);
-        } else if (st == SPHNB_OK && in->filtered) {
-            /* Masks and activation tables are a CPU feature for now. */
-            if (ctx->backend && ctx->backend->id != SPHNB_BACKEND_CPU)
-                st = sphnb__fail(ctx, SPHNB_ERR_BACKEND_UNAVAILABLE,
-                                 "%s: point-set activation tables and masks are only "
-                                 "supported by the CPU backend",
-                                 ctx->backend->name);
-            ops = &sphnb__cpu_backend;
-            reason = ctx->backend ? "requested" : "auto: sets with masks or inactive "
-                                                  "combinations run on the CPU";
-            if (st == SPHNB_OK) st = ops->search(ctx, in, res);
         } else if (st == SPHNB_OK) {
+            /* Every backend honours point sets, activation tables and masks. */
             ops = choose_backend(ctx, in, &reason);
             st = ops->search(ctx, in, res);
         }

@@ -301,8 +301,13 @@ static void errors(void **state)
         if (sphnb_create(&cfg, &glsl) == SPHNB_OK) {
             uint8_t table[4] = {1, 1, 1, 0};
             sets[1].positions = (sphnb_positions){ok, 2, SPHNB_FLOAT64, 0};
+            /* the GLSL backend takes activation tables too */
             assert_int_equal(sphnb_search_sets(glsl, sets, 2, table, 1.0, SPHNB_COUNTS, &res),
-                             SPHNB_ERR_BACKEND_UNAVAILABLE);
+                             SPHNB_OK);
+            assert_int_equal(res->backend, SPHNB_BACKEND_GLSL);
+            assert_int_equal(res->pair_count, 5);
+            const uint32_t counts[4] = {3, 3, 2, 2};
+            assert_memory_equal(res->counts, counts, sizeof counts);
             sphnb_destroy(glsl);
         }
     }

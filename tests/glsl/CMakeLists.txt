@@ -26,6 +26,15 @@ if(TARGET sphnb-search)
   add_test(NAME glsl.cli COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:sphnb-search>
     -DWORK=${CMAKE_CURRENT_BINARY_DIR}/cli_glsl -P ${CMAKE_CURRENT_SOURCE_DIR}/cli_glsl.cmake)
   set_tests_properties(glsl.cli PROPERTIES TIMEOUT 120 SKIP_REGULAR_EXPRESSION "skipped:")
+  # ... and with --sets / --active / --mask (binary inputs: a Python script)
+  find_program(SPHNB_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(SPHNB_SYSTEM_PYTHON)
+    add_test(NAME glsl.cli_sets COMMAND ${SPHNB_SYSTEM_PYTHON}
+      ${CMAKE_CURRENT_SOURCE_DIR}/cli_glsl_sets.py --cli $<TARGET_FILE:sphnb-search>
+      --work ${CMAKE_CURRENT_BINARY_DIR}/cli_glsl_sets)
+    set_tests_properties(glsl.cli_sets PROPERTIES TIMEOUT 120
+      SKIP_REGULAR_EXPRESSION "skipped:")
+  endif()
 endif()
 
 # Per-pass timings on llvmpipe (bench/GLSL_TIMINGS.md); built, not run by ctest.

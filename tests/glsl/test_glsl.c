@@ -4,7 +4,8 @@
  * clustered, lattices with pairs at exactly r, 2D sheets, lines, coincident
  * points, offsets of 1e6 and 1e9, N = 1 and N not a power of two, rows longer
  * than K, pairs within 1e-12 r of the radius, real SPH frames from
- * ../shared/data, a caller with its own GL context current, device selection.
+ * ../shared/data, a caller with its own GL context current, device selection,
+ * point sets with activation tables and masks (sphnb_search_sets).
  * Without an EGL display every test skips with the reason.
  */
 #include <setjmp.h>
@@ -115,6 +116,20 @@ static void check_equal(const sphnb_result *a, const sphnb_result *b, unsigned w
             assert_memory_equal(a->list_indices, b->list_indices,
                                 a->list_offsets[a->n] * sizeof *a->list_indices);
     }
+}
+
+/* A GLSL context with `threads` (0: all processors) and row width K (0: the
+ * default). */
+static sphnb_context *glsl_context(int threads, int row_width)
+{
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    cfg.threads = threads;
+    if (row_width) cfg.glsl_row_width = row_width;
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    return ctx;
 }
 
 /* Searches `pos` with the CPU and with `ctx` (GLSL) and compares. */
@@ -342,12 +357,7 @@ static void row_width(void **state)
     cloud c = uniform_cloud(6000, 1.0, 21);
     const int widths[] = {1, 8, 27, 28, 29, 56, 57, 200};
     for (int k = 0; k < 8; k++) {
-        sphnb_config cfg;
-        sphnb_config_init(&cfg);
-        cfg.backend = SPHNB_BACKEND_GLSL;
-        cfg.glsl_row_width = widths[k];
-        sphnb_context *ctx = NULL;
-        assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+        sphnb_context *ctx = glsl_context(0, widths[k]);
         sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
         const sphnb_result *res =
             compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
@@ -452,12 +462,7 @@ static void repeated_searches(void **state)
     c = uniform_cloud(40000, 1.0, 2);
     sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
     for (int threads = 1; threads <= 3; threads += 2) {
-        sphnb_config cfg;
-        sphnb_config_init(&cfg);
-        cfg.backend = SPHNB_BACKEND_GLSL;
-        cfg.threads = threads;
-        sphnb_context *ctx = NULL;
-        assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+        sphnb_context *ctx = glsl_context(threads, 0);
         const sphnb_result *res =
             compare_with(ctx, &pos, 0.02, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
         assert_int_equal(res->threads, threads);
@@ -662,42 +667,334 @@ static void real_frames(void **state)
     }
 }
 
-/* Point sets (sphnb_search_sets) with every combination active run on the
- * GPU as one concatenated set; masks and inactive combinations are the CPU's
- * and the GLSL backend says so. */
-static void point_sets(void **state)
+/* ---- point sets, activation tables and masks (sphnb_search_sets) ---- */
+
+/* sphnb_search_sets on the CPU and on `ctx` (GLSL), every output together
+ * and each alone: identical results, bit for bit. Returns the GLSL result of
+ * the last search (each output alone: lists). */
+static const sphnb_result *compare_sets_with(sphnb_context *ctx, const sphnb_point_set *sets,
+                                             int count, const uint8_t *active, double r)
 {
-    (void)state;
-    REQUIRE_GLSL();
-    cloud a = uniform_cloud(4000, 1.0, 61);
-    size_t nb = 3000;
-    float *b = malloc(3 * nb * sizeof *b);
-    assert_non_null(b);
-    rng_state = 62;
-    for (size_t i = 0; i < 3 * nb; i++) b[i] = (float)(0.5 + uniform01());
-    sphnb_point_set sets[2] = {{{a.xyz, a.n, SPHNB_FLOAT64, 0}, NULL},
-                               {{b, nb, SPHNB_FLOAT32, 0}, NULL}};
     sphnb_config cfg;
     sphnb_config_init(&cfg);
     cfg.backend = SPHNB_BACKEND_CPU;
     sphnb_context *cpu = NULL;
     assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
-    const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
-    const sphnb_result *want = NULL, *got = NULL;
-    assert_int_equal(sphnb_search_sets(cpu, sets, 2, NULL, 0.06, what, &want), SPHNB_OK);
-    sphnb_status st = sphnb_search_sets(glsl_ctx, sets, 2, NULL, 0.06, what, &got);
-    if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(glsl_ctx));
-    assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
-    assert_int_equal(got->set_count, 2);
-    check_equal(want, got, what);
-    /* an inactive combination: CPU only */
-    const uint8_t active[4] = {1, 1, 1, 0};
-    assert_int_equal(sphnb_search_sets(glsl_ctx, sets, 2, active, 0.06, what, &got),
-                     SPHNB_ERR_BACKEND_UNAVAILABLE);
-    print_message("sets with an inactive combination: %s\n", sphnb_last_error(glsl_ctx));
+    const unsigned whats[4] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, SPHNB_COUNTS,
+                               SPHNB_PAIRS, SPHNB_LISTS};
+    const sphnb_result *got = NULL;
+    for (int w = 0; w < 4; w++) {
+        const sphnb_result *want = NULL;
+        assert_int_equal(sphnb_search_sets(cpu, sets, count, active, r, whats[w], &want),
+                         SPHNB_OK);
+        sphnb_status st = sphnb_search_sets(ctx, sets, count, active, r, whats[w], &got);
+        if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(ctx));
+        assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+        assert_int_equal(got->set_count, count);
+        check_equal(want, got, whats[w]);
+    }
     sphnb_destroy(cpu);
+    return got;
+}
+
+static const sphnb_result *compare_sets(const sphnb_point_set *sets, int count,
+                                        const uint8_t *active, double r)
+{
+    return compare_sets_with(glsl_ctx, sets, count, active, r);
+}
+
+/* A fluid block in a tank: fluid (jittered lattice, spacing dp) from 2 dp on
+ * along every axis, in the corner of the tank's floor and four walls (two
+ * layers thick at 0 and dp, and at cells + 2 and cells + 3 dp; height
+ * cells / 2 + 4 dp). */
+typedef struct tank {
+    cloud fluid, wall;
+} tank;
+
+static tank make_tank(int fx, int fy, int fz, int cells, double dp, uint64_t seed)
+{
+    tank t;
+    rng_state = seed;
+    t.fluid = make_cloud((size_t)fx * (size_t)fy * (size_t)fz);
+    size_t i = 0;
+    for (int z = 0; z < fz; z++)
+        for (int y = 0; y < fy; y++)
+            for (int x = 0; x < fx; x++, i++) {
+                int v[3] = {x, y, z};
+                for (int a = 0; a < 3; a++)
+                    t.fluid.xyz[3 * i + a] = dp * (2.0 + v[a] + 0.2 * (uniform01() - 0.5));
+            }
+    int height = cells / 2 + 4;
+    size_t most = (size_t)(cells + 4) * (size_t)(cells + 4) * (size_t)(height + 2);
+    t.wall = make_cloud(most);
+    i = 0;
+    for (int z = 0; z < height; z++)
+        for (int y = 0; y < cells + 4; y++)
+            for (int x = 0; x < cells + 4; x++) {
+                int inside = x >= 2 && x < cells + 2 && y >= 2 && y < cells + 2 && z >= 2;
+                if (inside) continue;
+                t.wall.xyz[3 * i] = dp * x;
+                t.wall.xyz[3 * i + 1] = dp * y;
+                t.wall.xyz[3 * i + 2] = dp * z;
+                i++;
+            }
+    t.wall.n = i;
+    return t;
+}
+
+static void tank_sets(const tank *t, sphnb_point_set sets[2])
+{
+    sets[0] = (sphnb_point_set){{t->fluid.xyz, t->fluid.n, SPHNB_FLOAT64, 0}, NULL};
+    sets[1] = (sphnb_point_set){{t->wall.xyz, t->wall.n, SPHNB_FLOAT64, 0}, NULL};
+}
+
+/* Fluid + boundary with boundary -> boundary off, one-directional tables,
+ * a set fully inactive, nothing active, and every combination active. */
+static void sets_fluid_boundary(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    tank t = make_tank(17, 13, 11, 24, 0.02, 71); /* N = 2431 + walls: not a power of two */
+    sphnb_point_set sets[2];
+    tank_sets(&t, sets);
+    static const struct {
+        uint8_t active[4];
+        const char *what;
+    } tables[] = {
+        {{1, 1, 1, 0}, "boundary-boundary off"},
+        {{0, 1, 0, 0}, "fluid -> boundary only"},
+        {{0, 0, 1, 0}, "boundary -> fluid only"},
+        {{1, 1, 0, 0}, "boundary queries nothing"},
+        {{1, 0, 0, 0}, "fluid only, boundary inactive"},
+        {{0, 0, 0, 1}, "boundary only, fluid inactive"},
+        {{0, 0, 0, 0}, "nothing active"},
+        {{1, 1, 1, 1}, "everything"},
+    };
+    for (size_t k = 0; k < sizeof tables / sizeof *tables; k++) {
+        const sphnb_result *res = compare_sets(sets, 2, tables[k].active, 0.04);
+        print_message("tank %s: n %zu, pairs %llu, max %u\n", tables[k].what, res->n,
+                      (unsigned long long)res->pair_count, res->max_count);
+        if (k == 6) assert_int_equal(res->pair_count, 0);
+        assert_int_equal(res->glsl_cpu_particles, 0); /* all on the GPU */
+    }
+    /* the sets the other way round, and h = r / 2 cells (dense fluid) */
+    sphnb_point_set swapped[2] = {sets[1], sets[0]};
+    const uint8_t off[4] = {0, 1, 1, 1};
+    compare_sets(swapped, 2, off, 0.04);
+    compare_sets(sets, 2, tables[0].active, 0.055);
+    free(t.fluid.xyz);
+    free(t.wall.xyz);
+}
+
+/* Masks: query only, candidate only and 0, mixed over the particles of one
+ * set and of two, with and without an inactive combination. */
+static void sets_masks(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud a = uniform_cloud(5003, 1.0, 81);
+    float *b = malloc(4 * 3001 * sizeof *b); /* float32, strided */
+    assert_non_null(b);
+    rng_state = 82;
+    for (size_t i = 0; i < 4 * 3001; i++) b[i] = (float)(0.4 + 0.8 * uniform01());
+    uint8_t *ma = malloc(a.n), *mb = malloc(3001);
+    assert_non_null(ma);
+    assert_non_null(mb);
+    for (int variant = 0; variant < 5; variant++) {
+        rng_state = 83 + (uint64_t)variant;
+        for (size_t i = 0; i < a.n; i++) {
+            /* 0: random; 1: query only; 2: candidate only; 3: all 0; 4: one role each */
+            uint8_t m = (uint8_t)(uniform01() * 4.0);
+            ma[i] = variant == 0 ? m
+                    : variant == 1 ? SPHNB_MASK_QUERY
+                    : variant == 2 ? SPHNB_MASK_CANDIDATE
+                    : variant == 3 ? 0
+                                   : (uint8_t)(i % 2 ? SPHNB_MASK_QUERY : SPHNB_MASK_CANDIDATE);
+        }
+        for (size_t i = 0; i < 3001; i++) mb[i] = (uint8_t)(uniform01() * 4.0) | 0xF0;
+        sphnb_point_set one = {{a.xyz, a.n, SPHNB_FLOAT64, 0}, ma};
+        const sphnb_result *res = compare_sets(&one, 1, NULL, 0.05);
+        print_message("mask variant %d, one set: pairs %llu, max %u\n", variant,
+                      (unsigned long long)res->pair_count, res->max_count);
+        if (variant >= 1 && variant <= 3) assert_int_equal(res->pair_count, 0);
+        sphnb_point_set two[2] = {{{a.xyz, a.n, SPHNB_FLOAT64, 0}, ma},
+                                  {{b, 3001, SPHNB_FLOAT32, 4 * sizeof(float)}, mb}};
+        const uint8_t all[4] = {1, 1, 1, 1}, off[4] = {1, 1, 1, 0};
+        compare_sets(two, 2, all, 0.05);
+        compare_sets(two, 2, off, 0.05);
+        two[1].mask = NULL;
+        compare_sets(two, 2, off, 0.05);
+    }
     free(a.xyz);
     free(b);
+    free(ma);
+    free(mb);
+}
+
+/* 3, 5 and 32 sets with random tables and masks, mixed types; threaded host
+ * completion at N >= 16384. */
+static void sets_many(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const int counts[3] = {3, 5, SPHNB_MAX_SETS};
+    const size_t total[3] = {7777, 20011, 9000};
+    for (int k = 0; k < 3; k++) {
+        int count = counts[k];
+        cloud c = uniform_cloud(total[k], 1.0, 91 + (uint64_t)k);
+        float *f = malloc(3 * c.n * sizeof *f);
+        uint8_t *mask = malloc(c.n);
+        assert_non_null(f);
+        assert_non_null(mask);
+        for (size_t i = 0; i < 3 * c.n; i++) f[i] = (float)c.xyz[i];
+        for (size_t i = 0; i < c.n; i++) mask[i] = (uint8_t)(1 + uniform01() * 3.0);
+        sphnb_point_set sets[SPHNB_MAX_SETS];
+        size_t at = 0;
+        for (int s = 0; s < count; s++) {
+            size_t m = s == count - 1 ? c.n - at : c.n / (size_t)count - (size_t)(s % 3);
+            if (s % 2)
+                sets[s] = (sphnb_point_set){{f + 3 * at, m, SPHNB_FLOAT32, 0}, mask + at};
+            else
+                sets[s] = (sphnb_point_set){{c.xyz + 3 * at, m, SPHNB_FLOAT64, 0},
+                                            s == 2 ? NULL : mask + at};
+            at += m;
+        }
+        uint8_t active[SPHNB_MAX_SETS * SPHNB_MAX_SETS];
+        for (int q = 0; q < count * count; q++) active[q] = uniform01() < 0.4;
+        active[1] = active[count] = active[count + 2] = 1; /* 0 -> 1, 1 -> 0, 1 -> 2 */
+        active[0] = active[2 * count + 1] = 0;             /* not 0 -> 0, not 2 -> 1 */
+        for (int c2 = 0; c2 < count; c2++) active[(count - 1) * count + c2] = 0;
+        for (int q2 = 0; q2 < count; q2++) active[q2 * count + count - 1] = 0; /* last: out */
+        double r = 0.8 / cbrt((double)c.n);
+        const sphnb_result *res = compare_sets(sets, count, active, r);
+        print_message("%d sets, n %zu: pairs %llu, max %u\n", count, c.n,
+                      (unsigned long long)res->pair_count, res->max_count);
+        for (int threads = 1; threads <= 3; threads += 2) {
+            sphnb_context *ctx = glsl_context(threads, 0);
+            compare_sets_with(ctx, sets, count, active, r);
+            sphnb_destroy(ctx);
+        }
+        free(c.xyz);
+        free(f);
+        free(mask);
+    }
+}
+
+/* Rows longer than K under filtering: completed on the CPU, widened to more
+ * draws, and capped (kept rows a subset of the exact ones, counts alone
+ * agreeing with the full search); a sparse domain (per-cell ranges). */
+static void sets_long_rows(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    tank t = make_tank(15, 15, 12, 20, 0.02, 101);
+    sphnb_point_set sets[2];
+    tank_sets(&t, sets);
+    uint8_t *mask = malloc(t.fluid.n);
+    assert_non_null(mask);
+    for (size_t i = 0; i < t.fluid.n; i++) mask[i] = (uint8_t)(i % 7 ? 3 : 1);
+    sets[0].mask = mask;
+    const uint8_t off[4] = {1, 1, 1, 0};
+    const int widths[] = {1, 8, 28, 30};
+    for (int w = 0; w < 4; w++) {
+        sphnb_context *ctx = glsl_context(0, widths[w]);
+        const sphnb_result *res = compare_sets_with(ctx, sets, 2, off, 0.05);
+        print_message("K = %d: completed on CPU %llu\n", widths[w],
+                      (unsigned long long)res->glsl_cpu_particles);
+        if (widths[w] < 20) assert_true(res->glsl_cpu_particles > 0);
+        setenv("SPHNB_GLSL_WIDEN", "1", 1);
+        compare_sets_with(ctx, sets, 2, off, 0.05);
+        unsetenv("SPHNB_GLSL_WIDEN");
+        sphnb_destroy(ctx);
+    }
+    /* capped */
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL, *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    cfg.glsl_capped = 1;
+    cfg.glsl_row_width = 12;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    const unsigned all = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    const sphnb_result *want = NULL, *got = NULL;
+    assert_int_equal(sphnb_search_sets(cpu, sets, 2, off, 0.05, all, &want), SPHNB_OK);
+    assert_int_equal(sphnb_search_sets(ctx, sets, 2, off, 0.05, all, &got), SPHNB_OK);
+    assert_true(got->glsl_truncated_particles > 0);
+    for (size_t i = 0; i < got->n; i++) {
+        uint64_t e0 = want->list_offsets[i], e1 = want->list_offsets[i + 1];
+        assert_int_equal(got->list_offsets[i + 1] - got->list_offsets[i], got->counts[i]);
+        for (uint64_t q = got->list_offsets[i], p = e0; q < got->list_offsets[i + 1]; q++) {
+            while (p < e1 && want->list_indices[p] < got->list_indices[q]) p++;
+            assert_true(p < e1 && want->list_indices[p] == got->list_indices[q]);
+        }
+    }
+    for (uint64_t q = 0, p = 0; q < got->pair_count; q++) { /* pairs: a subset */
+        while (p < want->pair_count &&
+               (want->pairs[2 * p] < got->pairs[2 * q] ||
+                (want->pairs[2 * p] == got->pairs[2 * q] &&
+                 want->pairs[2 * p + 1] < got->pairs[2 * q + 1])))
+            p++;
+        assert_true(p < want->pair_count && want->pairs[2 * p] == got->pairs[2 * q] &&
+                    want->pairs[2 * p + 1] == got->pairs[2 * q + 1]);
+    }
+    uint64_t pairs = got->pair_count;
+    uint32_t *counts = malloc(got->n * sizeof *counts);
+    assert_non_null(counts);
+    memcpy(counts, got->counts, got->n * sizeof *counts);
+    assert_int_equal(sphnb_search_sets(ctx, sets, 2, off, 0.05, SPHNB_COUNTS, &got), SPHNB_OK);
+    assert_int_equal(got->pair_count, pairs);
+    assert_memory_equal(got->counts, counts, got->n * sizeof *counts);
+    free(counts);
+    sphnb_destroy(ctx);
+    sphnb_destroy(cpu);
+    /* sparse: two tanks far apart (per-cell ranges instead of the dense table) */
+    tank far = make_tank(6, 6, 6, 8, 0.02, 102);
+    for (size_t i = 0; i < 3 * far.fluid.n; i++) far.fluid.xyz[i] += 50.0;
+    sphnb_point_set apart[3];
+    tank_sets(&t, apart);
+    apart[2] = (sphnb_point_set){{far.fluid.xyz, far.fluid.n, SPHNB_FLOAT64, 0}, NULL};
+    const uint8_t table[9] = {1, 1, 0, 1, 0, 0, 0, 0, 1};
+    const sphnb_result *res = compare_sets(apart, 3, table, 0.05);
+    print_message("sparse domain: pairs %llu\n", (unsigned long long)res->pair_count);
+    free(mask);
+    free(t.fluid.xyz);
+    free(t.wall.xyz);
+    free(far.fluid.xyz);
+    free(far.wall.xyz);
+}
+
+/* The DualSPHysics frame: fluid + boundary with boundary -> boundary off,
+ * fluid only, and every combination. */
+static void sets_real_frame(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud fluid = {0, NULL}, bound = {0, NULL};
+    char path[1024];
+    snprintf(path, sizeof path, "%s/dualsphysics/PartFluid_0060.vtk", data_folder());
+    int ok = read_vtk_points(path, &fluid);
+    snprintf(path, sizeof path, "%s/dualsphysics/PartBound_0060.vtk", data_folder());
+    ok = ok && read_vtk_points(path, &bound);
+    if (!ok) {
+        free(fluid.xyz);
+        free(bound.xyz);
+        print_message("skipped: no DualSPHysics frame under %s\n", data_folder());
+        skip();
+    }
+    sphnb_point_set sets[2] = {{{fluid.xyz, fluid.n, SPHNB_FLOAT64, 0}, NULL},
+                               {{bound.xyz, bound.n, SPHNB_FLOAT64, 0}, NULL}};
+    const uint8_t tables[3][4] = {{1, 1, 1, 0}, {1, 0, 0, 0}, {1, 1, 1, 1}};
+    for (int k = 0; k < 3; k++) {
+        const sphnb_result *res = compare_sets(sets, 2, tables[k], 0.034641);
+        print_message("DualSPHysics %s: pairs %llu, max %u\n",
+                      k == 0 ? "bb off" : k == 1 ? "fluid only" : "all", 
+                      (unsigned long long)res->pair_count, res->max_count);
+        if (k == 1) assert_int_equal(2 * res->pair_count, 46468); /* the README's count */
+    }
+    free(fluid.xyz);
+    free(bound.xyz);
 }
 
 /* ---- allocator, progress, concurrency ---- */
@@ -884,7 +1181,9 @@ int main(void)
         cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
         cmocka_unit_test(capped_rows),       cmocka_unit_test(allocator_use),
         cmocka_unit_test(progress_abort),    cmocka_unit_test(concurrent_contexts),
-        cmocka_unit_test(point_sets),
+        cmocka_unit_test(sets_fluid_boundary), cmocka_unit_test(sets_masks),
+        cmocka_unit_test(sets_many),         cmocka_unit_test(sets_long_rows),
+        cmocka_unit_test(sets_real_frame),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

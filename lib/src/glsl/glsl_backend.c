@@ -228,9 +228,17 @@ typedef struct glsl_search {
     uint64_t *long_at;   /* [long_count + 1] */
     uint32_t *long_list;
     uint64_t *sorted_keys;
-    uint32_t *counts;
+    uint32_t *counts;   /* row lengths (both directions), by original index */
+    /* point sets / masks (all NULL when the search is not filtered), by
+     * original index: the candidate sets a particle queries, its own set bit
+     * as a candidate; the particles that take part in an active relation
+     * (compact slot -> original index) and how many; directed counts */
+    uint32_t *qrow, *cbit;
+    uint32_t *ids;
+    size_t active;
+    uint32_t *roles;    /* upload */
+    uint32_t *directed;
     uint64_t redecided;
-    uint64_t capped_pairs;
     int threads;
     uint64_t *pair_at;      /* [n + 1] first pair of each particle */
     uint32_t *emit_buffers; /* 2 * emit_buffer_size per thread */
@@ -258,6 +266,20 @@ static sphnb_status gl_job(glsl_search *s, int op, uint32_t chunk)
     return SPHNB_OK;
 }
 
+/* The original index of the particle uploaded as `c` (the GPU sees only
+ * the particles that take part in an active relation). */
+static inline uint32_t original(const glsl_search *s, uint32_t c)
+{
+    return s->ids ? s->ids[c] : c;
+}
+
+/* Whether i and j are searched at all: the pair is active in at least one
+ * direction (always, unfiltered). */
+static inline int pair_active(const glsl_search *s, uint32_t i, uint32_t j)
+{
+    return !s->qrow || ((s->qrow[i] & s->cbit[j]) | (s->qrow[j] & s->cbit[i])) != 0;
+}
+
 static inline int exact_neighbour(const sphnb_search_input *in, size_t i, size_t j, double r2)
 {
     double dx = sphnb__coord(in, i, 0) - sphnb__coord(in, j, 0);
@@ -272,9 +294,14 @@ static void fill_uploads_part(void *arg, int t_, int threads)
     const glsl_grid *g = &s->g;
     const sphnb_search_input *in = s->in;
     size_t b, e;
-    sphnb__split(in->n, threads, t_, &b, &e);
-    for (size_t i = b; i < e; i++) {
-        size_t t = sphnb__glsl_texel(i, s->job.width_log2);
+    sphnb__split(s->active, threads, t_, &b, &e);
+    for (size_t slot = b; slot < e; slot++) {
+        size_t t = sphnb__glsl_texel(slot, s->job.width_log2);
+        uint32_t i = original(s, (uint32_t)slot);
+        if (s->roles) {
+            s->roles[2 * t] = s->qrow[i];
+            s->roles[2 * t + 1] = s->cbit[i];
+        }
         uint32_t *c = s->cells + 4 * t;
         float *o = s->offsets + 4 * t;
         for (int ch = 0; ch < 3; ch++) {
@@ -295,8 +322,9 @@ static void fill_uploads_part(void *arg, int t_, int threads)
     }
 }
 
-/* Cell coordinates and in-cell positions of every particle, in double, into
- * the upload arrays (slot i at its texel), particles split by thread. */
+/* Cell coordinates and in-cell positions (and roles) of every particle that
+ * the GPU sees, in double, into the upload arrays (uploaded particle c at
+ * its texel), particles split by thread. */
 static void fill_uploads(glsl_search *s)
 {
     int threads = s->threads;
@@ -338,7 +366,7 @@ static void take_chunk_part(void *arg, int t, int threads)
         uint32_t *out = s->kept + s->kept_at[slot];
         uint32_t w = s->kept_n[slot];
         for (uint32_t q = 0; q < last; q++) {
-            uint32_t j = s->readback[q >> 2][4 * tx + (q & 3)];
+            uint32_t j = original(s, s->readback[q >> 2][4 * tx + (q & 3)]);
             if ((mask >> q) & 1u) {
                 redecided++;
                 if (!exact_neighbour(s->in, i, j, s->r2)) continue;
@@ -365,17 +393,20 @@ static inline size_t lower_bound64(const uint64_t *keys, size_t n, uint64_t key)
     return sphnb__lower_bound_u64(keys, n, key);
 }
 
-/* Neighbours of the particle in `slot`, found on the CPU over the GPU's sorted
- * cells and decided in double; written to out (if not NULL), counted. */
+/* Neighbours of the particle in `slot` (pairs active in either direction),
+ * found on the CPU over the GPU's sorted cells and decided in double; written
+ * to out (if not NULL), counted. */
 static uint64_t search_long_row(const glsl_search *s, size_t slot, uint32_t *out)
 {
     uint64_t key = s->sorted_keys[slot], found = 0;
     uint32_t i = s->order[slot];
     for (int r = 0; r < s->g.row_count; r++) {
-        size_t b = lower_bound64(s->sorted_keys, s->in->n, key + s->g.row_low[r]);
-        size_t e = lower_bound64(s->sorted_keys, s->in->n, key + s->g.row_high[r]);
+        size_t b = lower_bound64(s->sorted_keys, s->active, key + s->g.row_low[r]);
+        size_t e = lower_bound64(s->sorted_keys, s->active, key + s->g.row_high[r]);
         for (size_t j = b; j < e; j++) {
-            if (j == slot || !exact_neighbour(s->in, i, s->order[j], s->r2)) continue;
+            if (j == slot || !pair_active(s, i, s->order[j]) ||
+                !exact_neighbour(s->in, i, s->order[j], s->r2))
+                continue;
             if (out) out[found] = s->order[j];
             found++;
         }
@@ -404,14 +435,14 @@ static void fill_long_rows(void *arg, int t, int threads)
 static sphnb_status complete_long_rows(glsl_search *s)
 {
     sphnb_context *ctx = s->ctx;
-    size_t n = s->in->n;
     s->job.sorted = s->readback[0]; /* free again after the last draw */
     FORWARD_IF_ERROR(gl_job(s, 2, 0));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->sorted_keys, n, "sorted keys"));
-    for (size_t k = 0; k < n; k++) {
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->sorted_keys, s->active, "sorted keys"));
+    for (size_t k = 0; k < s->active; k++) {
         const uint32_t *e = s->readback[0] + 4 * sphnb__glsl_texel(k, s->job.width_log2);
         s->sorted_keys[k] = (uint64_t)e[0] << 32 | e[1];
-        RETURN_ERROR_IF(e[2] != s->order[k], ctx, SPHNB_ERR_BACKEND_FAILURE,
+        RETURN_ERROR_IF(e[2] >= s->active || original(s, e[2]) != s->order[k], ctx,
+                        SPHNB_ERR_BACKEND_FAILURE,
                         "GLSL: sorted entries disagree between read-backs (internal error)");
     }
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->long_at, s->long_count + 1, "long row offsets"));
@@ -450,9 +481,18 @@ static const uint32_t *neighbours_of(const glsl_search *s, uint32_t i, size_t *m
     return s->long_list + s->long_at[lo];
 }
 
+/* Whether i looks for neighbours in j's set and j is a candidate (always,
+ * unfiltered): j then belongs in i's list and count. */
+static inline int looks_at(const glsl_search *s, uint32_t i, uint32_t j)
+{
+    return !s->qrow || (s->qrow[i] & s->cbit[j]) != 0;
+}
+
 /* Emit, particles split by thread: each writes its own list segment and
  * pair segment (offsets from the counts), so the output is the same for
- * every thread count. */
+ * every thread count. A row holds i's neighbours j with the pair active in
+ * either direction: the pairs are its entries above i, the list and count of
+ * i the entries that i looks at. */
 static void low_counts_part(void *arg, int t, int threads)
 {
     glsl_search *s = arg;
@@ -464,7 +504,32 @@ static void low_counts_part(void *arg, int t, int threads)
         uint64_t low = 0;
         for (size_t q = 0; q < m; q++) low += list[q] > i;
         s->pair_at[i] = low;
+        if (s->directed) {
+            uint32_t seen = 0;
+            if (s->qrow[i])
+                for (size_t q = 0; q < m; q++) seen += looks_at(s, (uint32_t)i, list[q]);
+            s->directed[i] = seen;
+        }
     }
+}
+
+/* Each particle's first pair (s->pair_at) and, filtered, its count of the
+ * neighbours it looks at (s->directed); the number of pairs. */
+static sphnb_status pair_offsets(glsl_search *s, uint64_t *pair_total)
+{
+    size_t n = s->in->n;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->pair_at, n + 1, "pair offsets"));
+    if (s->qrow) FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->directed, n, "counts"));
+    int threads = s->threads;
+    sphnb__parallel(&threads, low_counts_part, s);
+    uint64_t total = 0;
+    for (size_t i = 0; i <= n; i++) {
+        uint64_t low = i < n ? s->pair_at[i] : 0;
+        s->pair_at[i] = total;
+        total += low;
+    }
+    *pair_total = total;
+    return SPHNB_OK;
 }
 
 static void emit_part(void *arg, int t, int threads)
@@ -481,8 +546,13 @@ static void emit_part(void *arg, int t, int threads)
         const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
         memcpy(buf, list, m * sizeof *buf);
         sphnb__sort_u32(buf, m, scratch);
-        if (what & SPHNB_LISTS)
+        if ((what & SPHNB_LISTS) && !s->qrow) {
             memcpy(ctx->list_indices + ctx->list_offsets[i], buf, m * sizeof *buf);
+        } else if (what & SPHNB_LISTS) {
+            uint32_t *out = ctx->list_indices + ctx->list_offsets[i];
+            for (size_t q = 0; q < m; q++)
+                if (looks_at(s, (uint32_t)i, buf[q])) *out++ = buf[q];
+        }
         if (what & SPHNB_PAIRS) {
             size_t q = 0;
             while (q < m && buf[q] < i) q++;
@@ -495,57 +565,104 @@ static void emit_part(void *arg, int t, int threads)
     }
 }
 
-static sphnb_status emit(glsl_search *s)
+/* Pairs and lists, after pair_offsets(). */
+static sphnb_status emit(glsl_search *s, uint64_t pair_total)
 {
     sphnb_context *ctx = s->ctx;
     size_t n = s->in->n;
     unsigned what = s->in->what;
-    uint64_t entries = 0;
-    uint32_t max_count = 0;
+    const uint32_t *listed = s->directed ? s->directed : s->counts;
+    uint64_t entries = 0, listed_total = 0; /* row entries (both directions), list entries */
+    uint32_t widest = 0;
     for (size_t i = 0; i < n; i++) {
         entries += s->counts[i];
-        if (s->counts[i] > max_count) max_count = s->counts[i];
+        listed_total += listed[i];
+        if (s->counts[i] > widest) widest = s->counts[i];
     }
-    RETURN_ERROR_IF(entries % 2 != 0 && !s->capped, ctx, SPHNB_ERR_BACKEND_FAILURE,
+    RETURN_ERROR_IF(!s->capped && (entries % 2 != 0 || pair_total != entries / 2), ctx,
+                    SPHNB_ERR_BACKEND_FAILURE,
                     "GLSL: neighbour relation is not symmetric (internal error)");
-    /* pair segment of each particle: its neighbours above it */
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_at, n + 1, "pair offsets"));
-    int threads = s->threads;
-    sphnb__parallel(&threads, low_counts_part, s);
-    uint64_t pair_total = 0;
-    for (size_t i = 0; i <= n; i++) {
-        uint64_t low = i < n ? s->pair_at[i] : 0;
-        s->pair_at[i] = pair_total;
-        pair_total += low;
-    }
-    RETURN_ERROR_IF(!s->capped && pair_total != entries / 2, ctx, SPHNB_ERR_BACKEND_FAILURE,
-                    "GLSL: neighbour relation is not symmetric (internal error)");
-    s->capped_pairs = pair_total;
     if (what & SPHNB_PAIRS) {
         FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
                                                   "the pair list"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
     }
     if (what & SPHNB_LISTS) {
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, entries, sizeof(uint32_t),
+        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, listed_total, sizeof(uint32_t),
                                                   "the neighbour lists"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, listed_total, "list indices"));
         uint64_t at = 0;
         for (size_t i = 0; i < n; i++) {
             ctx->list_offsets[i] = at;
-            at += s->counts[i];
+            at += listed[i];
         }
         ctx->list_offsets[n] = at;
     }
-    if (!(what & (SPHNB_PAIRS | SPHNB_LISTS))) return SPHNB_OK;
-    s->emit_buffer_size = (size_t)max_count + 1;
+    s->emit_buffer_size = (size_t)widest + 1;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
                                  (size_t)s->threads * 2 * s->emit_buffer_size,
                                  "neighbour buffers"));
-    threads = s->threads;
+    int threads = s->threads;
     sphnb__parallel(&threads, emit_part, s);
     return SPHNB_OK;
+}
+
+/* Roles of every particle of a filtered search: the candidate sets it
+ * queries, its own set bit as a candidate, and whether it takes part in an
+ * active relation at all (it queries a set that offers candidates, or is a
+ * candidate of a set that some particle queries). Only those go to the GPU,
+ * in ascending index order; the others never enter a pass. */
+static sphnb_status prepare_roles(glsl_search *s)
+{
+    const sphnb_search_input *in = s->in;
+    size_t n = in->n;
+    s->active = n;
+    if (!in->filtered) return SPHNB_OK;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->qrow, n, "query roles"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->cbit, n, "candidate roles"));
+    uint32_t queried = 0, offered = 0;
+    for (int set = 0; set < in->set_count; set++) {
+        const uint8_t *mask = in->sets[set].mask;
+        size_t first = in->set_offset[set];
+        for (size_t i = first; i < in->set_offset[set + 1]; i++) {
+            unsigned role = mask ? mask[i - first] & 3u : 3u;
+            s->qrow[i] = (role & SPHNB_MASK_QUERY) ? in->active_row[set] : 0u;
+            s->cbit[i] = (role & SPHNB_MASK_CANDIDATE) ? 1u << set : 0u;
+            queried |= s->qrow[i];
+            offered |= s->cbit[i];
+        }
+    }
+    size_t active = 0;
+    for (size_t i = 0; i < n; i++)
+        active += ((s->qrow[i] & offered) | (s->cbit[i] & queried)) != 0;
+    s->active = active;
+    if (active == n) return SPHNB_OK; /* uploaded particle c is particle c */
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->ids, active ? active : 1, "active particles"));
+    for (size_t i = 0, c = 0; i < n; i++)
+        if ((s->qrow[i] & offered) | (s->cbit[i] & queried)) s->ids[c++] = (uint32_t)i;
+    return SPHNB_OK;
+}
+
+/* No particle takes part in an active relation: no neighbours, no pairs. */
+static sphnb_status empty_result(glsl_search *s, sphnb_result *res)
+{
+    sphnb_context *ctx = s->ctx;
+    size_t n = s->in->n;
+    unsigned what = s->in->what;
+    uint32_t *counts = NULL;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    memset(counts, 0, n * sizeof *counts);
+    if (what & SPHNB_PAIRS) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs"));
+    if (what & SPHNB_LISTS) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
+        memset(ctx->list_offsets, 0, (n + 1) * sizeof *ctx->list_offsets);
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices"));
+    }
+    res->n = n;
+    res->dimensions = 0;
+    res->threads = 1;
+    return sphnb__finish_counts(ctx, res, counts, what);
 }
 
 /* Cells of the grid's bounding box per particle (along its axes). */
@@ -611,19 +728,19 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
 {
     sphnb_context *ctx = s->ctx;
     const sphnb_search_input *in = s->in;
-    size_t n = in->n;
+    size_t n = in->n, active = s->active; /* the GPU sees `active` particles */
     double t0 = sphnb__now();
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_GRID, 0.0));
 
     int size_log2, width_log2;
-    texture_geometry(n, sphnb__gl_worker_max_texture(s->worker), &size_log2, &width_log2);
+    texture_geometry(active, sphnb__gl_worker_max_texture(s->worker), &size_log2, &width_log2);
     sphnb_gl_job *job = &s->job;
-    job->n = (uint32_t)n;
+    job->n = (uint32_t)active;
     job->size = (uint32_t)1 << size_log2;
     job->width_log2 = width_log2;
     job->height = job->size >> width_log2;
     size_t width = (size_t)1 << width_log2;
-    job->used_rows = (uint32_t)(((((n - 1) >> 4) >> (width_log2 - 2)) + 1) * 4);
+    job->used_rows = (uint32_t)(((((active - 1) >> 4) >> (width_log2 - 2)) + 1) * 4);
     s->texels = (size_t)job->used_rows * width;
     for (int f = 0; f < 3; f++) job->field_shift[f] = (uint32_t)s->g.shift[f];
     /* Cell ranges from a dense table of cell starts when the key space is
@@ -660,6 +777,9 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     job->meta = s->readback[7];
     job->cell_coords = s->cells;
     job->offsets = s->offsets;
+    job->filtered = s->qrow != NULL;
+    if (job->filtered) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->roles, 2 * s->texels, "roles"));
+    job->roles = s->roles;
     fill_uploads(s);
     double t1 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_GRID] = t1 - t0;
@@ -668,8 +788,10 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     FORWARD_IF_ERROR(gl_job(s, 0, 0));
     sphnb__free(ctx, s->cells);
     sphnb__free(ctx, s->offsets);
+    sphnb__free(ctx, s->roles);
     s->cells = NULL;
     s->offsets = NULL;
+    s->roles = NULL;
     double t2 = sphnb__now();
     const double *js = job->seconds;
     res->phase_seconds[SPHNB_PHASE_GRID] += js[SPHNB_GLSL_UPLOAD] + js[SPHNB_GLSL_GRID_MAP];
@@ -687,15 +809,26 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     uint64_t at = 0;
     uint32_t widest = 0;
     const uint32_t *meta = s->readback[7];
-    for (size_t slot = 0; slot < n; slot++) {
+    for (size_t slot = 0; slot < active; slot++) {
         size_t t = sphnb__glsl_texel(slot, width_log2);
-        uint32_t i = meta[4 * t], total = meta[4 * t + 1];
-        RETURN_ERROR_IF(i >= n, ctx, SPHNB_ERR_BACKEND_FAILURE,
-                        "GLSL: the neighbour map names particle %u of %zu (internal error)", i,
-                        n);
+        uint32_t c = meta[4 * t], total = meta[4 * t + 1];
+        RETURN_ERROR_IF(c >= active, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                        "GLSL: the neighbour map names particle %u of %zu (internal error)", c,
+                        active);
+        uint32_t i = original(s, c);
         s->order[slot] = i;
         s->slot_of[i] = (uint32_t)slot;
         s->total[slot] = total;
+    }
+    /* the particles in no active relation follow, with empty rows */
+    for (size_t i = 0, c = 0, slot = active; slot < n; i++) {
+        if (c < active && s->ids[c] == i) {
+            c++;
+            continue;
+        }
+        s->order[slot] = (uint32_t)i;
+        s->slot_of[i] = (uint32_t)slot;
+        s->total[slot++] = 0;
     }
     if (!s->capped && widen_rows(s)) s->k = wider_rows(s);
     for (size_t slot = 0; slot < n; slot++) {
@@ -743,6 +876,7 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     }
     double t3 = sphnb__now();
     res->glsl_pass_seconds[SPHNB_GLSL_COMPLETE] = t3 - tc - gpu;
+    uint64_t pair_total = 0;
     res->phase_seconds[SPHNB_PHASE_COUNT] = first_map + (t3 - t2);
     for (int p = 0; p < SPHNB_GLSL_COMPLETE; p++) res->glsl_pass_seconds[p] = js[p];
     res->glsl_redecided = s->redecided;
@@ -750,30 +884,55 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     res->glsl_truncated_particles = s->truncated;
     res->glsl_truncated_candidates = s->cut;
 
-    if (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) {
-        FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
-        FORWARD_IF_ERROR(emit(s));
+    /* filtered, counts and pairs count one direction, pairs either: both
+     * come from the rows' owners, as in capped mode */
+    int emitting = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
+    if (emitting) FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));
+    if (emitting || s->capped || s->qrow) FORWARD_IF_ERROR(pair_offsets(s, &pair_total));
+    if (emitting) {
+        FORWARD_IF_ERROR(emit(s, pair_total));
         res->phase_seconds[SPHNB_PHASE_EMIT] = sphnb__now() - t3;
+    } else {
+        res->phase_seconds[SPHNB_PHASE_COUNT] += sphnb__now() - t3;
     }
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0));
     res->n = n;
     res->dimensions = s->g.dims;
     res->cell_size = s->g.h;
     res->threads = s->threads;
-    uint32_t *counts = s->counts;
-    s->counts = NULL;
+    uint32_t **owned = s->directed ? &s->directed : &s->counts;
+    uint32_t *counts = *owned;
+    *owned = NULL;
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
-    if (s->capped) {
-        if (!(in->what & (SPHNB_PAIRS | SPHNB_LISTS))) {
-            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_at, n + 1, "pair offsets"));
-            int threads = s->threads;
-            sphnb__parallel(&threads, low_counts_part, s);
-            s->capped_pairs = 0;
-            for (size_t i = 0; i < n; i++) s->capped_pairs += s->pair_at[i];
-        }
-        res->pair_count = s->capped_pairs;
-    }
+    if (s->capped || s->qrow) res->pair_count = pair_total;
     return SPHNB_OK;
+}
+
+/* Frees what a search allocated (NULL pointers included). */
+static void free_search(glsl_search *s)
+{
+    sphnb_context *ctx = s->ctx;
+    sphnb__free(ctx, s->cells);
+    sphnb__free(ctx, s->offsets);
+    for (int a = 0; a < 8; a++) sphnb__free(ctx, s->readback[a]);
+    sphnb__free(ctx, s->total);
+    sphnb__free(ctx, s->order);
+    sphnb__free(ctx, s->kept_at);
+    sphnb__free(ctx, s->kept_n);
+    sphnb__free(ctx, s->kept);
+    sphnb__free(ctx, s->slot_of);
+    sphnb__free(ctx, s->long_rows);
+    sphnb__free(ctx, s->long_at);
+    sphnb__free(ctx, s->long_list);
+    sphnb__free(ctx, s->sorted_keys);
+    sphnb__free(ctx, s->counts);
+    sphnb__free(ctx, s->pair_at);
+    sphnb__free(ctx, s->emit_buffers);
+    sphnb__free(ctx, s->qrow);
+    sphnb__free(ctx, s->cbit);
+    sphnb__free(ctx, s->ids);
+    sphnb__free(ctx, s->roles);
+    sphnb__free(ctx, s->directed);
 }
 
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
@@ -790,8 +949,14 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.capped = ctx->config.glsl_capped != 0;
     s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
     if (in->n < 16384) s.threads = 1; /* thread start-up would dominate */
+    sphnb_status st = prepare_roles(&s);
+    if (st == SPHNB_OK && s.active == 0) st = empty_result(&s, res);
+    if (st != SPHNB_OK || s.active == 0) {
+        free_search(&s);
+        return st;
+    }
     int size_log2, width_log2;
-    int fits = texture_geometry(in->n, sphnb__gl_worker_max_texture(s.worker), &size_log2,
+    int fits = texture_geometry(s.active, sphnb__gl_worker_max_texture(s.worker), &size_log2,
                                 &width_log2);
     /* Cells of r, or of r / 2 (a 5^3 stencil, 58% of the 3^3 stencil's
      * volume) where cells of r hold 12 particles or more on average and the
@@ -802,7 +967,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
      * to r cannot see: the CPU does those searches. */
     int tiny_radius = !(in->radius * in->radius >= DBL_MIN);
     int grid = fits && !tiny_radius && setup_grid(in, 1, &s.g);
-    if (grid && cells_per_particle(&s.g, in->n) <= 1.0 / 12.0) {
+    if (grid && cells_per_particle(&s.g, s.active) <= 1.0 / 12.0) {
         glsl_grid half;
         if (setup_grid(in, 2, &half) && dense_table(&half, size_log2)) s.g = half;
     }
@@ -811,27 +976,13 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
          * CPU backend compresses such axes), more particles than the largest
          * textures hold, or a radius whose square underflows: the CPU does
          * the whole search. */
-        sphnb_status st = sphnb__cpu_backend.search(ctx, in, res);
+        free_search(&s);
+        st = sphnb__cpu_backend.search(ctx, in, res);
         res->glsl_cpu_particles = in->n;
         return st;
     }
-    sphnb_status st = run(&s, res);
-    sphnb__free(ctx, s.cells);
-    sphnb__free(ctx, s.offsets);
-    for (int a = 0; a < 8; a++) sphnb__free(ctx, s.readback[a]);
-    sphnb__free(ctx, s.total);
-    sphnb__free(ctx, s.order);
-    sphnb__free(ctx, s.kept_at);
-    sphnb__free(ctx, s.kept_n);
-    sphnb__free(ctx, s.kept);
-    sphnb__free(ctx, s.slot_of);
-    sphnb__free(ctx, s.long_rows);
-    sphnb__free(ctx, s.long_at);
-    sphnb__free(ctx, s.long_list);
-    sphnb__free(ctx, s.sorted_keys);
-    sphnb__free(ctx, s.counts);
-    sphnb__free(ctx, s.pair_at);
-    sphnb__free(ctx, s.emit_buffers);
+    st = run(&s, res);
+    free_search(&s);
     return st;
 }
 

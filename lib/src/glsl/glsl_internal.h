@@ -83,6 +83,12 @@ typedef struct sphnb_gl_job {
     /* uploads, [used_rows * width * 4] each (slots >= n may hold anything) */
     const uint32_t *cell_coords;
     const float *offsets;
+    /* point sets / masks: `filtered` 1 when roles matter; roles then holds
+     * [used_rows * width * 2]: per slot the candidate sets it queries (its
+     * activation row, 0 without the query role) and its own set bit (0
+     * without the candidate role) */
+    int filtered;
+    const uint32_t *roles;
     /* read back: [used_rows * width * 4] per attachment */
     uint32_t *indices[7];
     uint32_t *meta;

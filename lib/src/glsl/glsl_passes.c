@@ -13,7 +13,8 @@
  *   bitonicTile   the in-tile steps 8, 4, 2, 1 of each stage in one pass
  *   cellStarts    dense key space: first sorted slot of every cell key, or
  *   cellRanges    sparse key space: per occupied cell, each stencil row's slots
- *   reorder       in-cell positions gathered into sorted order
+ *   reorder       in-cell positions (and, with point sets or masks, the
+ *                 particles' roles) gathered into sorted order
  *   neighbourMap  per particle, neighbour ranks [28 c, 28 c + 28) and meta
  */
 #include "glsl_internal.h"
@@ -45,6 +46,8 @@ struct sphnb_gl_state {
     uint32_t height;
     GLuint tex_cells, tex_offsets, tex_sort[2], tex_ranges[5], tex_particles, tex_nmap[8];
     GLuint fbo_sort[2], fbo_ranges, fbo_particles, fbo_nmap;
+    GLuint tex_roles, tex_particle_roles[2]; /* RG32UI: roles uploaded, roles in slot order */
+    GLuint fbo_particles_roles;              /* reorder with roles: two attachments */
     GLuint tex_meta_next, fbo_nmap_next; /* draws after the first keep draw 0's meta */
     uint32_t table_size;
     int table_width_log2;
@@ -161,6 +164,11 @@ static void release_targets(sphnb_gl_state *gs)
     glDeleteTextures(5, tex);
     glDeleteTextures(5, gs->tex_ranges);
     glDeleteTextures(8, gs->tex_nmap);
+    glDeleteTextures(1, &gs->tex_roles);
+    glDeleteTextures(1, &gs->tex_particle_roles[1]);
+    glDeleteFramebuffers(1, &gs->fbo_particles_roles);
+    gs->tex_roles = gs->tex_particle_roles[0] = gs->tex_particle_roles[1] = 0;
+    gs->fbo_particles_roles = 0;
     glDeleteFramebuffers(2, gs->fbo_sort);
     glDeleteFramebuffers(1, &gs->fbo_ranges);
     glDeleteFramebuffers(1, &gs->fbo_particles);
@@ -236,6 +244,9 @@ static int ensure_targets(sphnb_gl_state *gs, const sphnb_gl_job *job)
     gs->tex_particles = uint_texture(w, h);
     for (int i = 0; i < 8; i++) gs->tex_nmap[i] = uint_texture(w, h);
     gs->tex_meta_next = uint_texture(w, h);
+    gs->tex_roles = texture(GL_RG32UI, GL_RG_INTEGER, GL_UNSIGNED_INT, w, h);
+    gs->tex_particle_roles[0] = gs->tex_particles;
+    gs->tex_particle_roles[1] = texture(GL_RG32UI, GL_RG_INTEGER, GL_UNSIGNED_INT, w, h);
     GLuint next[8];
     memcpy(next, gs->tex_nmap, 7 * sizeof *next);
     next[7] = gs->tex_meta_next;
@@ -243,6 +254,7 @@ static int ensure_targets(sphnb_gl_state *gs, const sphnb_gl_job *job)
              framebuffer(&gs->fbo_sort[1], &gs->tex_sort[1], 1) &&
              framebuffer(&gs->fbo_ranges, gs->tex_ranges, 5) &&
              framebuffer(&gs->fbo_particles, &gs->tex_particles, 1) &&
+             framebuffer(&gs->fbo_particles_roles, gs->tex_particle_roles, 2) &&
              framebuffer(&gs->fbo_nmap, gs->tex_nmap, 8) &&
              framebuffer(&gs->fbo_nmap_next, next, 8);
     gs->size = job->size;
@@ -337,7 +349,9 @@ static void neighbour_map(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
                       : (job->chunk & 1) ? gs->tex_nmap[7]
                                          : gs->tex_meta_next;
     bind_texture(p, "previousMeta", 8, previous);
+    bind_texture(p, "particleRoles", 9, gs->tex_particle_roles[1]);
     common_uniforms(p, job);
+    glUniform1i(glGetUniformLocation(p, "filtered"), job->filtered);
     glUniform1i(glGetUniformLocation(p, "denseTable"), job->dense);
     glUniform1i(glGetUniformLocation(p, "tableWidthLog2"), job->table_width_log2);
     glUniform1ui(glGetUniformLocation(p, "tableSize"), job->table_size);
@@ -368,6 +382,11 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     glBindTexture(GL_TEXTURE_2D, gs->tex_offsets);
     glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, w, (GLsizei)job->used_rows, GL_RGBA, GL_FLOAT,
                     job->offsets);
+    if (job->filtered) {
+        glBindTexture(GL_TEXTURE_2D, gs->tex_roles);
+        glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, w, (GLsizei)job->used_rows, GL_RG_INTEGER,
+                        GL_UNSIGNED_INT, job->roles);
+    }
     job->seconds[SPHNB_GLSL_UPLOAD] += stamp(t);
 
     /* grid map */
@@ -440,8 +459,10 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     glUseProgram(p);
     bind_texture(p, "entries", 0, gs->tex_sort[src]);
     bind_texture(p, "offsets", 1, gs->tex_offsets);
+    bind_texture(p, "roles", 2, gs->tex_roles);
     common_uniforms(p, job);
-    draw(gs, gs->fbo_particles);
+    glUniform1i(glGetUniformLocation(p, "filtered"), job->filtered);
+    draw(gs, job->filtered ? gs->fbo_particles_roles : gs->fbo_particles);
     job->seconds[SPHNB_GLSL_REORDER] += stamp(t);
 
     job->chunk = 0;
@@ -456,7 +477,7 @@ void sphnb__gl_run_job(sphnb_gl_state *gs, sphnb_gl_job *job)
     if (job->op == 0 && (!ensure_targets(gs, job) || !ensure_table(gs, job))) {
         job->failed = 1;
         snprintf(job->message, sizeof job->message,
-                 "GLSL: could not create 17 RGBA32UI render targets of %u x %u texels",
+                 "GLSL: could not create the render targets of %u x %u texels",
                  1u << job->width_log2, job->height);
         return;
     }
