@@ -41,3 +41,7 @@ endif()
 add_executable(sphnb_glsl_timings ${PROJECT_SOURCE_DIR}/bench/glsl_timings.c)
 target_link_libraries(sphnb_glsl_timings PRIVATE sphnb m)
 target_compile_definitions(sphnb_glsl_timings PRIVATE _POSIX_C_SOURCE=200809L)
+
+# Filtered against unfiltered GLSL searches (bench/GLSL_SETS.md); built, not run by ctest.
+add_executable(sphnb_glsl_sets ${PROJECT_SOURCE_DIR}/bench/glsl_sets.c)
+target_link_libraries(sphnb_glsl_sets PRIVATE sphnb)
