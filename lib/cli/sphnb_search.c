@@ -2,14 +2,15 @@
  * sphnb-search: fixed-radius neighbour search from the command line.
  *
  *   sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]
- *                [--counts OUT] [--pairs OUT] [--format f32|f64|text] INPUT
+ *                [--counts OUT] [--pairs OUT] [--order sorted|any]
+ *                [--format f32|f64|text] INPUT
  *
  * With --sets / --active / --mask the particles are split into point sets
  * (sphnb_search_sets); counts and pairs stay in INPUT's numbering.
  *
  * Prints one JSON line with the statistics of the search; writes counts
  * (N little-endian uint32) and pairs (uint32 i, j with i < j, sorted by i
- * then j) when asked. Exit status 0 on success, 1 on bad input or a failed
+ * then j, or with --order any in the backend's order) when asked. Exit status 0 on success, 1 on bad input or a failed
  * search (one line on stderr says why), 2 on bad usage.
  */
 #include "read_points.h"
@@ -23,7 +24,8 @@
 
 static const char usage[] =
     "usage: sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]\n"
-    "                    [--counts OUT] [--pairs OUT] [--format f32|f64|text]\n"
+    "                    [--counts OUT] [--pairs OUT] [--order sorted|any]\n"
+    "                    [--format f32|f64|text]\n"
     "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK] INPUT\n"
     "\n"
     "Finds, for every particle of INPUT, the others within distance R\n"
@@ -38,6 +40,9 @@ static const char usage[] =
     "  --counts OUT     write N little-endian uint32 neighbour counts\n"
     "  --pairs OUT      write pairs as little-endian uint32 i, j (i < j), sorted\n"
     "                   by i then j; with only --counts no pair list is built\n"
+    "  --order O        sorted (default): pairs by i then j; any: in the order the\n"
+    "                   backend finds them (the CPU's grid order, faster), the\n"
+    "                   same for every thread count\n"
     "  --format F       f32, f64 or text (default: from the file name)\n"
     "  --sets IDS       N little-endian uint32 set ids (0..31), one per particle\n"
     "  --active LIST    only these (query set:candidate set) combinations are\n"
@@ -60,12 +65,10 @@ static int fail(const char *fmt, const char *arg)
     return 1;
 }
 
-static int write_u32(const char *path, const uint32_t *values, size_t count)
+/* Writes `count` values little-endian, whatever the host (a little-endian
+ * host writes the array as it is). Returns 1 on success. */
+static int put_u32(FILE *f, const uint32_t *values, size_t count)
 {
-    FILE *f = fopen(path, "wb");
-    if (!f) return fail("cannot write %s", path);
-    /* Little-endian on disk whatever the host; a little-endian host writes
-     * the array as it is. */
     const uint16_t one = 1;
     int ok = 1;
     size_t done = 0;
@@ -87,9 +90,31 @@ static int write_u32(const char *path, const uint32_t *values, size_t count)
         ok = fwrite(chunk, sizeof(uint32_t), m, f) == m;
         done += m;
     }
+    return ok;
+}
+
+static int write_u32(const char *path, const uint32_t *values, size_t count)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f) return fail("cannot write %s", path);
+    int ok = put_u32(f, values, count);
     if (fclose(f) != 0) ok = 0;
     if (!ok) return fail("cannot write %s", path);
     return 0;
+}
+
+/* Pairs go straight from the search to the file (sphnb_set_pair_sink), so
+ * the pair list is never held in memory as a whole. */
+typedef struct pair_file {
+    FILE *f;
+    int ok;
+} pair_file;
+
+static int write_pairs(const uint32_t *pairs, size_t count, void *user)
+{
+    pair_file *out = user;
+    out->ok = out->ok && put_u32(out->f, pairs, 2 * count);
+    return !out->ok; /* stops the search when the file cannot take more */
 }
 
 /* ---- point sets from --sets / --active / --mask ---- */
@@ -239,11 +264,19 @@ static int compare_u64(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-/* Renames the pairs through `order` and sorts them by i, then j, again.
- * Returns non-zero when out of memory. */
+/* Renames the pairs through `order` and, unless `any_order`, sorts them by
+ * i, then j, again. Returns non-zero when out of memory. */
 static int renumber_pairs(const uint32_t *pairs, uint64_t count, const uint32_t *order,
-                          uint32_t *out)
+                          int any_order, uint32_t *out)
 {
+    if (any_order) {
+        for (uint64_t k = 0; k < count; k++) {
+            uint32_t i = order[pairs[2 * k]], j = order[pairs[2 * k + 1]];
+            out[2 * k] = i < j ? i : j;
+            out[2 * k + 1] = i < j ? j : i;
+        }
+        return 0;
+    }
     uint64_t *keys = (uint64_t *)malloc(count * sizeof *keys + 1);
     if (!keys) return 1;
     for (uint64_t k = 0; k < count; k++) {
@@ -273,7 +306,7 @@ int main(int argc, char **argv)
     const char *radius_text = NULL;
     const char *sets_path = NULL, *active_text = NULL, *mask_path = NULL;
     sphnb_backend backend = SPHNB_BACKEND_AUTO;
-    int threads = 0;
+    int threads = 0, any_order = 0;
     points_format format = POINTS_AUTO;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -282,7 +315,7 @@ int main(int argc, char **argv)
                           strcmp(a, "--threads") == 0 || strcmp(a, "--counts") == 0 ||
                           strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0 ||
                           strcmp(a, "--sets") == 0 || strcmp(a, "--active") == 0 ||
-                          strcmp(a, "--mask") == 0;
+                          strcmp(a, "--mask") == 0 || strcmp(a, "--order") == 0;
         if (takes_value && !value) {
             fprintf(stderr, "sphnb-search: %s needs a value (see --help)\n", a);
             return 2;
@@ -319,6 +352,13 @@ int main(int argc, char **argv)
             counts_path = value;
         } else if (strcmp(a, "--pairs") == 0) {
             pairs_path = value;
+        } else if (strcmp(a, "--order") == 0) {
+            if (strcmp(value, "sorted") == 0 || strcmp(value, "any") == 0) {
+                any_order = strcmp(value, "any") == 0;
+            } else {
+                fprintf(stderr, "sphnb-search: unknown order '%s' (sorted, any)\n", value);
+                return 2;
+            }
         } else if (strcmp(a, "--sets") == 0) {
             sets_path = value;
         } else if (strcmp(a, "--active") == 0) {
@@ -372,6 +412,7 @@ int main(int argc, char **argv)
     }
     unsigned what = SPHNB_COUNTS;
     if (pairs_path) what |= SPHNB_PAIRS;
+    if (any_order) what |= SPHNB_ANY_ORDER;
     split split;
     if (make_sets(&pts, sets_path, active_text, mask_path, &split, error, sizeof error)) {
         free_split(&split); /* whatever it had allocated before failing */
@@ -379,11 +420,27 @@ int main(int argc, char **argv)
         free_points(&pts);
         return fail("%s", error);
     }
+    /* In INPUT's numbering already (no --sets reordering): stream the pairs. */
+    pair_file streamed = {NULL, 1};
+    if (pairs_path && !split.order) {
+        streamed.f = fopen(pairs_path, "wb");
+        if (!streamed.f) {
+            free_split(&split);
+            sphnb_destroy(ctx);
+            free_points(&pts);
+            return fail("cannot write %s", pairs_path);
+        }
+        sphnb_set_pair_sink(ctx, write_pairs, &streamed);
+    }
     const sphnb_result *res;
     sphnb_status st = sphnb_search_sets(ctx, split.sets, split.set_count,
                                         active_text ? split.active : NULL, radius, what, &res);
-    if (st != SPHNB_OK) {
-        fprintf(stderr, "sphnb-search: %s: %s\n", input, sphnb_last_error(ctx));
+    if (streamed.f && fclose(streamed.f) != 0) streamed.ok = 0;
+    if (st != SPHNB_OK || !streamed.ok) {
+        if (!streamed.ok)
+            fprintf(stderr, "sphnb-search: cannot write %s\n", pairs_path);
+        else
+            fprintf(stderr, "sphnb-search: %s: %s\n", input, sphnb_last_error(ctx));
         free_split(&split);
         sphnb_destroy(ctx);
         free_points(&pts);
@@ -399,14 +456,16 @@ int main(int argc, char **argv)
             rc = fail("%s", "out of memory");
         } else {
             for (size_t g = 0; g < res->n; g++) counts_in_order[split.order[g]] = counts[g];
-            if (pairs_path && renumber_pairs(pairs, res->pair_count, split.order, pairs_in_order))
+            if (pairs_path && renumber_pairs(pairs, res->pair_count, split.order, any_order,
+                                           pairs_in_order))
                 rc = fail("%s", "out of memory sorting the pairs");
             counts = counts_in_order;
             pairs = pairs_in_order;
         }
     }
     if (counts_path && !rc) rc |= write_u32(counts_path, counts, res->n);
-    if (pairs_path && !rc) rc |= write_u32(pairs_path, pairs, 2 * (size_t)res->pair_count);
+    if (pairs_path && !streamed.f && !rc)
+        rc |= write_u32(pairs_path, pairs, 2 * (size_t)res->pair_count);
     if (!rc) {
         printf("{\"n\":%zu,\"radius\":%.17g,\"pairs\":%llu,\"max_count\":%u,\"mean_count\":%.6f,"
                "\"backend\":\"%s\",\"backend_reason\":\"%s\",\"threads\":%d,\"dimensions\":%d,"

@@ -157,6 +157,26 @@ sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fract
     return SPHNB_OK;
 }
 
+sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count)
+{
+    ctx->pairs_streamed = 1;
+    if (count == 0) return SPHNB_OK;
+    RETURN_ERROR_IF(ctx->pair_sink(pairs, (size_t)count, ctx->pair_sink_user), ctx,
+                    SPHNB_ERR_ABORTED, "search stopped by the pair sink");
+    return SPHNB_OK;
+}
+
+/* Pairs a backend left in an array go to the sink in blocks of this many. */
+#define SINK_BLOCK_PAIRS ((uint64_t)1 << 16)
+
+sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, void *user)
+{
+    assert(ctx && "sphnb_set_pair_sink: ctx is NULL");
+    ctx->pair_sink = sink;
+    ctx->pair_sink_user = sink ? user : NULL;
+    return SPHNB_OK;
+}
+
 /* ---- configuration and lifecycle ---- */
 
 void sphnb_config_init(sphnb_config *cfg)
@@ -352,6 +372,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     const char *reason = "requested";
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
+    ctx->pairs_streamed = 0;
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
@@ -378,6 +399,18 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
             ops = choose_backend(ctx, in, &reason);
             st = ops->search(ctx, in, res);
         }
+    }
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {
+        /* Pairs the backend built as an array go to the sink in blocks. */
+        for (uint64_t k = 0; !ctx->pairs_streamed && k < res->pair_count && st == SPHNB_OK;
+             k += SINK_BLOCK_PAIRS) {
+            uint64_t m = res->pair_count - k < SINK_BLOCK_PAIRS ? res->pair_count - k
+                                                                 : SINK_BLOCK_PAIRS;
+            if (ctx->pair_sink(ctx->pairs + 2 * k, (size_t)m, ctx->pair_sink_user))
+                st = sphnb__fail(ctx, SPHNB_ERR_ABORTED, "search stopped by the pair sink");
+        }
+        sphnb__free(ctx, ctx->pairs);
+        ctx->pairs = NULL;
     }
     if (st != SPHNB_OK) {
         char saved[SPHNB_ERROR_CAPACITY];

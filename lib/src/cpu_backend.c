@@ -174,6 +174,15 @@ typedef struct cpu_search {
     int use_bits;
     uint64_t *bits;
     size_t bits_offset[1025]; /* in words */
+    uint64_t thread_bits[1025];
+    /* a pair sink: pairs handed out in parts, a round of one part a thread */
+    int stream;              /* this search streams its pairs */
+    size_t part_count;
+    /* grid order: parts are runs of cells, sub_cell[k] .. sub_cell[k + 1],
+     * each within one thread's chunk (thread t's are sub_first[t] ..), with
+     * the bit position of their first hit mask and their pair count */
+    size_t *sub_cell, sub_first[1026];
+    uint64_t *sub_bitpos, *sub_pairs;
 } cpu_search;
 
 /* First cell whose key is >= key, starting at `from` (moving pointer). */
@@ -731,10 +740,13 @@ static void measure_bits(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
     uint64_t nbits = 0;
+    size_t sub = s->sub_cell ? s->sub_first[t] : 0;
     if (c0 < c1) {
         half_rows h;
         half_rows_init(s, c0, &h);
         for (size_t c = c0; c < c1; c++) {
+            if (s->sub_cell && sub < s->sub_first[t + 1] && s->sub_cell[sub] == c)
+                s->sub_bitpos[sub++] = nbits; /* made absolute later */
             half_rows_at(s, c, &h);
             for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
                 sphnb_ranges ranges;
@@ -744,6 +756,7 @@ static void measure_bits(void *arg, int t, int threads)
             }
         }
     }
+    s->thread_bits[t] = nbits;
     s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
 }
 
@@ -769,6 +782,53 @@ static void reduce_counts(void *arg, int t, int threads)
         if (s->slot_low) s->slot_low[k] = l;
         if (s->rank) s->rank[i] = (uint32_t)k;
     }
+}
+
+/* Bits [pos, pos + count) of the stream, count in 1..64. */
+static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t count)
+{
+    size_t w = (size_t)(pos >> 6);
+    unsigned shift = (unsigned)(pos & 63);
+    uint64_t v = stream[w] >> shift;
+    if (shift && shift + count > 64) v |= stream[w + 1] << (64 - shift);
+    return count == 64 ? v : v & ((UINT64_C(1) << count) - 1);
+}
+
+/* Slots of one part of a streamed search (a round hands T parts out). */
+#define PART_SLOTS 16384
+
+/* Grid-order parts for a pair sink: runs of cells of about PART_SLOTS
+ * particles, none crossing a thread's chunk (measure_bits records where
+ * each one's hit masks begin in its thread's stream). */
+static sphnb_status make_cell_parts(cpu_search *s)
+{
+    size_t most = s->n / PART_SLOTS + (size_t)s->threads + 1;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_cell, most + 1, "grid-order parts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_bitpos, most, "grid-order parts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_pairs, most, "grid-order parts"));
+    size_t parts = 0;
+    for (int t = 0; t < s->threads; t++) {
+        s->sub_first[t] = parts;
+        for (size_t c = s->chunk_cell[t]; c < s->chunk_cell[t + 1]; c++)
+            if (c == s->chunk_cell[t] ||
+                s->cell_start[c] - s->cell_start[s->sub_cell[parts - 1]] >= PART_SLOTS)
+                s->sub_cell[parts++] = c;
+    }
+    s->sub_first[s->threads] = parts;
+    s->sub_cell[parts] = s->cells;
+    s->part_count = parts;
+    return SPHNB_OK;
+}
+
+/* Set bits in [b, e) of a hit-mask stream. */
+static uint64_t count_bits(const uint64_t *stream, uint64_t b, uint64_t e)
+{
+    uint64_t count = 0;
+    for (; b < e; b += 64) {
+        uint64_t m = e - b < 64 ? e - b : 64;
+        count += (uint64_t)__builtin_popcountll(take_bits(stream, b, m));
+    }
+    return count;
 }
 
 static sphnb_status count_neighbours(cpu_search *s)
@@ -801,6 +861,8 @@ static sphnb_status count_neighbours(cpu_search *s)
         memset(s->priv_low, 0, total * sizeof *s->priv_low);
     }
     int used = s->threads;
+    if (s->use_bits && s->ctx->pair_sink && (s->in->what & SPHNB_PAIRS) && !s->sorted_output)
+        FORWARD_IF_ERROR(make_cell_parts(s));
     if (s->use_bits) {
         /* Record hit masks for the emit phase when they fit a modest budget
          * (~15 MB for 1M particles of a fluid block); dense clusters, where
@@ -812,7 +874,15 @@ static sphnb_status count_neighbours(cpu_search *s)
         s->use_bits = words <= (size_t)8 << 20 || words <= 4 * s->n;
         if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
     }
+    if (!s->use_bits) s->part_count = 0; /* grid-order parts replay the masks */
     sphnb__parallel(&used, count_chunk, s);
+    for (int t = 0; t < s->threads && s->part_count && s->sub_cell; t++)
+        for (size_t k = s->sub_first[t]; k < s->sub_first[t + 1]; k++) {
+            s->sub_bitpos[k] += 64 * (uint64_t)s->bits_offset[t];
+            uint64_t end = k + 1 < s->sub_first[t + 1] ? s->sub_bitpos[k + 1] + 64 * (uint64_t)s->bits_offset[t]
+                                                      : 64 * (uint64_t)s->bits_offset[t] + s->thread_bits[t];
+            s->sub_pairs[k] = count_bits(s->bits, s->sub_bitpos[k], end);
+        }
     /* Without roles, every hit of a query is a pair it found; with them, a
      * pair may be active one way only, but it always adds one to a pair
      * owner in the window of the thread that found it. */
@@ -913,36 +983,14 @@ static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uin
     }
 }
 
-/* Bits [pos, pos + count) of the stream, count in 1..64. */
-static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t count)
-{
-    size_t w = (size_t)(pos >> 6);
-    unsigned shift = (unsigned)(pos & 63);
-    uint64_t v = stream[w] >> shift;
-    if (shift && shift + count > 64) v |= stream[w + 1] << (64 - shift);
-    return count == 64 ? v : v & ((UINT64_C(1) << count) - 1);
-}
 
 /* Thread t's emission: replays the hit masks it recorded when counting, or,
  * when they did not fit the budget, tests the distances again. */
-static void emit_chunk(void *arg, int t, int threads)
+static void emit_cells(const cpu_search *s, size_t c0, size_t c1, const uint64_t *stream,
+                       uint64_t pos, stage_cursor *cur)
 {
-    (void)threads;
-    cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
-    if (c0 >= c1) return;
     const sphnb_kernels *K = s->kernels;
-    const size_t base = s->priv_begin[t];
-    stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
-                        s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL, base, 0, 0,
-                        NULL};
-    if (s->emit_pairs && !s->sorted_output) {
-        uint64_t first = 0; /* this thread's pairs follow those of the threads before */
-        for (int w = 0; w < t; w++) first += s->thread_pairs[w];
-        cur.grid_out = s->pairs + 2 * first;
-    }
-    const uint64_t *stream = s->use_bits ? s->bits + s->bits_offset[t] : NULL;
-    uint64_t pos = 0; /* bit position in the stream */
+    const size_t base = cur->base;
     uint32_t hits[HIT_BLOCK + 8];
     half_rows h;
     half_rows_init(s, c0, &h);
@@ -952,8 +1000,8 @@ static void emit_chunk(void *arg, int t, int threads)
             sphnb_query q;
             if (!stream) sphnb__make_query(&s->soa, a, &q);
             const uint32_t pa = s->perm[a];
-            if (cur.lc) cur.own_l = cur.lc[a - base];
-            if (cur.pc) cur.own_p = cur.pc[a - base];
+            if (cur->lc) cur->own_l = cur->lc[a - base];
+            if (cur->pc) cur->own_p = cur->pc[a - base];
             sphnb_ranges ranges;
             query_ranges(s, &h, a, &ranges);
             for (int r = 0; r < ranges.count; r++) {
@@ -965,7 +1013,7 @@ static void emit_chunk(void *arg, int t, int threads)
                         while (word) {
                             size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
                             word &= word - 1;
-                            stage_hit(s, &cur, a, pa, j);
+                            stage_hit(s, cur, a, pa, j);
                         }
                     }
                     pos += span;
@@ -974,21 +1022,38 @@ static void emit_chunk(void *arg, int t, int threads)
                 for (; b < e; b += HIT_BLOCK) {
                     size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
                     size_t found = K->find(&s->soa, &q, b, len, hits);
-                    for (size_t k = 0; k < found; k++) stage_hit(s, &cur, a, pa, b + hits[k]);
+                    for (size_t k = 0; k < found; k++) stage_hit(s, cur, a, pa, b + hits[k]);
                 }
             }
-            if (cur.lc) cur.lc[a - base] = cur.own_l;
-            if (cur.pc) cur.pc[a - base] = cur.own_p;
+            if (cur->lc) cur->lc[a - base] = cur->own_l;
+            if (cur->pc) cur->pc[a - base] = cur->own_p;
         }
     }
 }
 
-/* Moves each particle's staged segment to its place in the output, sorted. */
-static void place_segments(void *arg, int t, int threads)
+static void emit_chunk(void *arg, int t, int threads)
 {
+    (void)threads;
     cpu_search *s = arg;
-    size_t b, e;
-    sphnb__split(s->n, threads, t, &b, &e);
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    if (c0 >= c1) return;
+    stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
+                        s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL,
+                        s->priv_begin[t], 0, 0, NULL};
+    if (s->emit_pairs && !s->sorted_output && !s->stream) {
+        uint64_t first = 0; /* this thread's pairs follow those of the threads before */
+        for (int w = 0; w < t; w++) first += s->thread_pairs[w];
+        cur.grid_out = s->pairs + 2 * first;
+    }
+    emit_cells(s, c0, c1, s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, &cur);
+}
+
+/* Moves the staged segments of particles [b, e) to their place in the
+ * output, sorted; their pairs go to `pairs_out`, which holds pair
+ * pairs_first on. */
+static void place_range(const cpu_search *s, int t, size_t b, size_t e, uint32_t *pairs_out,
+                        uint64_t pairs_first)
+{
     uint32_t *scratch = s->emit_buffers + (size_t)t * 2 * s->emit_buffer_size;
     for (size_t i = b; i < e; i++) {
         size_t k = s->rank[i];
@@ -999,7 +1064,7 @@ static void place_segments(void *arg, int t, int threads)
             if (s->sorted_output) sphnb__sort_u32(dst, m, scratch);
         }
         if (s->pair_cursor) {
-            uint32_t *dst = s->pairs + 2 * s->pair_offsets[i];
+            uint32_t *dst = pairs_out + 2 * (s->pair_offsets[i] - pairs_first);
             size_t m = (size_t)(s->pair_offsets[i + 1] - s->pair_offsets[i]);
             memcpy(scratch, s->stage_pairs + s->stage_pair_offsets[k], m * sizeof *scratch);
             sphnb__sort_u32(scratch, m, scratch + s->emit_buffer_size);
@@ -1009,6 +1074,78 @@ static void place_segments(void *arg, int t, int threads)
             }
         }
     }
+}
+
+static void place_segments(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    place_range(s, t, b, e, s->pairs, 0);
+}
+
+/* Streaming to a pair sink: a round gives each thread one part, which it
+ * writes into its own buffer; the calling thread then hands the buffers to
+ * the sink in order. Parts are ranges of PART_SLOTS original indices
+ * (sorted order: their segments are placed) or runs of cells (grid order:
+ * their hit masks are replayed). */
+typedef struct sink_round {
+    cpu_search *s;
+    size_t first;             /* this round's first part */
+    uint32_t *buffers;        /* 2 * capacity indices a thread */
+    uint64_t capacity;        /* pairs of the largest part */
+    uint64_t filled[1025];
+} sink_round;
+
+static void fill_part(void *arg, int t, int threads)
+{
+    (void)threads;
+    sink_round *round = arg;
+    cpu_search *s = round->s;
+    size_t k = round->first + (size_t)t;
+    uint32_t *out = round->buffers + 2 * round->capacity * (size_t)t;
+    round->filled[t] = 0;
+    if (k >= s->part_count) return;
+    if (s->sorted_output) {
+        size_t b = k * PART_SLOTS, e = b + PART_SLOTS < s->n ? b + PART_SLOTS : s->n;
+        place_range(s, t, b, e, out, s->pair_offsets[b]);
+        round->filled[t] = s->pair_offsets[e] - s->pair_offsets[b];
+    } else {
+        stage_cursor cur = {NULL, NULL, 0, 0, 0, out};
+        emit_cells(s, s->sub_cell[k], s->sub_cell[k + 1], s->bits, s->sub_bitpos[k], &cur);
+        round->filled[t] = (uint64_t)(cur.grid_out - out) / 2;
+    }
+}
+
+static sphnb_status stream_pairs(cpu_search *s)
+{
+    sink_round round;
+    memset(&round, 0, sizeof round);
+    round.s = s;
+    for (size_t k = 0; k < s->part_count; k++) {
+        uint64_t m;
+        if (s->sorted_output) {
+            size_t b = k * PART_SLOTS, e = b + PART_SLOTS < s->n ? b + PART_SLOTS : s->n;
+            m = s->pair_offsets[e] - s->pair_offsets[b];
+        } else {
+            m = s->sub_pairs[k];
+        }
+        round.capacity = m > round.capacity ? m : round.capacity;
+    }
+    sphnb_status st = SPHNB_ALLOC(s->ctx, round.buffers,
+                                  2 * (size_t)round.capacity * (size_t)s->threads + 1,
+                                  "pair sink buffers");
+    for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {
+        round.first = k;
+        int used = s->threads;
+        sphnb__parallel(&used, fill_part, &round);
+        for (int t = 0; t < used && st == SPHNB_OK; t++)
+            st = sphnb__sink_pairs(s->ctx, round.buffers + 2 * round.capacity * (size_t)t,
+                                   round.filled[t]);
+    }
+    sphnb__free(s->ctx, round.buffers);
+    if (st == SPHNB_OK) sphnb__sink_pairs(s->ctx, NULL, 0); /* streamed, even if empty */
+    return st;
 }
 
 /* Exclusive prefix sums of `n` counts into offsets[0..n]. */
@@ -1028,6 +1165,11 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     sphnb_context *ctx = s->ctx;
     const int stage_pairs = s->emit_pairs && s->sorted_output;
     uint64_t pairs = s->pair_total, entries = 0;
+    /* A pair sink takes the pairs part by part: no pair array (in grid order
+     * only when the hit masks were recorded; otherwise the front end hands
+     * the array over). */
+    s->stream = ctx->pair_sink && s->emit_pairs && (s->sorted_output || s->part_count);
+    if (s->stream && s->sorted_output) s->part_count = (s->n + PART_SLOTS - 1) / PART_SLOTS;
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
         pairs = prefix_sum(s->low, s->n, s->pair_offsets);
@@ -1049,9 +1191,11 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     else
         snprintf(what, sizeof what, "the neighbour lists of %llu entries%s",
                  (unsigned long long)entries, staged);
-    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, (stage_pairs ? 3 : 2) * pairs + 2 * entries,
+    uint64_t pair_words = (s->stream ? 0 : 2) + (stage_pairs ? 1 : 0);
+    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pair_words * pairs + 2 * entries,
                                               sizeof(uint32_t), what));
-    if (s->emit_pairs) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
+    if (s->emit_pairs && !s->stream)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pair_offsets, s->n + 1, "staged pair offsets"));
@@ -1077,11 +1221,12 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
         sphnb__parallel(&used, make_cursors, s);
     }
     int used = s->threads;
-    sphnb__parallel(&used, emit_chunk, s);
-    if (staging) {
+    if (staging || !s->stream) sphnb__parallel(&used, emit_chunk, s);
+    if (staging && !(s->stream && s->sorted_output)) {
         used = s->n < 65536 ? 1 : s->threads;
         sphnb__parallel(&used, place_segments, s);
     }
+    if (s->stream) FORWARD_IF_ERROR(stream_pairs(s));
     return SPHNB_OK;
 }
 
@@ -1121,6 +1266,9 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->cell_queries);
     sphnb__free(ctx, s->cell_candidates);
     sphnb__free(ctx, s->pair_cursor);
+    sphnb__free(ctx, s->sub_cell);
+    sphnb__free(ctx, s->sub_bitpos);
+    sphnb__free(ctx, s->sub_pairs);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
 

@@ -153,6 +153,9 @@ struct sphnb_context {
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
+    sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
+    void *pair_sink_user;
+    int pairs_streamed;                /* the backend handed this search's pairs to the sink */
 };
 
 /* ---- Allocation through the configured allocator ---- */
@@ -176,6 +179,10 @@ void sphnb__release_result(sphnb_context *ctx);
 /* Checks that `bytes` of output fit the limit before anything is allocated. */
 sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
                                       const char *what);
+
+/* Hands `count` pairs to the pair sink (which must be set) and marks the
+ * search's pairs as streamed; SPHNB_ERR_ABORTED if the sink asks to stop. */
+sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count);
 
 /* Calls the progress callback; returns SPHNB_ERR_ABORTED if it asks to stop. */
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction);

@@ -8,6 +8,7 @@
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   test_sets       point sets, activation tables and masks (sphnb_search_sets)
 #   test_reuse      reuse of the previous order between steps (Enright field)
+#   test_sink       pairs handed to a pair sink equal the pair array
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
 
 find_package(Threads REQUIRED)
@@ -19,7 +20,8 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse)
+set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse
+  test_sink)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE sphnb_test_common)
@@ -71,7 +73,7 @@ if(TARGET sphnb-search)
     find_program(SPHNB_TEST_PYTHON NAMES python3)
   endif()
   if(SPHNB_TEST_PYTHON)
-    set(_cli_cases text_input raw_input outputs json errors usage_errors)
+    set(_cli_cases text_input raw_input outputs json errors usage_errors order)
     foreach(c IN LISTS _cli_cases)
       add_test(NAME cli_${c}
         COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py

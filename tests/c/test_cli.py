@@ -52,6 +52,26 @@ def brute_force(points, r):
     return counts, pairs
 
 
+def sweep_pairs(points, r):
+    """brute_force's pairs, for thousands of points: sorted by x, a row
+    stops once dx * dx > r * r (adding squares never lowers the sum)."""
+    r2 = r * r
+    by_x = sorted(range(len(points)), key=lambda i: points[i][0])
+    pairs = []
+    for a, i in enumerate(by_x):
+        xi, yi, zi = points[i]
+        for j in by_x[a + 1:]:
+            xj, yj, zj = points[j]
+            dx = xi - xj
+            if dx * dx > r2:
+                break
+            dy = yi - yj
+            dz = zi - zj
+            if dx * dx + dy * dy + dz * dz <= r2:
+                pairs.append((i, j) if i < j else (j, i))
+    return sorted(pairs)
+
+
 def to_f32(v):
     return struct.unpack("<f", struct.pack("<f", v))[0]
 
@@ -218,6 +238,43 @@ def case_outputs():
         search_ok(inp, r, pts, extra=extra, label=" ".join(extra))
 
 
+def case_order():
+    # --order any: the same pairs as the brute force once sorted, each i < j,
+    # and the same file for every thread count (large enough to be threaded
+    # and streamed in several parts).
+    pts = sample_points(8, 6000)  # 6219 points: threaded
+    r = 0.03
+    inp = write_raw("order.f64", pts, "d")
+    pairs = sweep_pairs(pts, r)
+    files = []
+    for threads in ("1", "2", "3"):
+        pp = path("any_%s.u32" % threads)
+        rc, out, err = run(["--radius", repr(r), "--order", "any", "--threads", threads,
+                            "--pairs", pp, inp])
+        check(rc == 0, "--order any: exit %d: %s" % (rc, err.strip()))
+        flat = read_u32(pp)
+        got = list(zip(flat[0::2], flat[1::2]))
+        check(all(i < j for i, j in got), "--order any: a pair without i < j")
+        check(sorted(got) == pairs, "--order any, %s threads: pairs differ from brute force "
+              "once sorted (%d vs %d)" % (threads, len(got), len(pairs)))
+        check(parse_json(out, "--order any")["pairs"] == len(pairs), "--order any: JSON pairs")
+        files.append(flat)
+    check(files[0] == files[1] == files[2], "--order any: files differ between thread counts")
+    # --order sorted is the default
+    sp = path("sorted.u32")
+    rc, out, err = run(["--radius", repr(r), "--order", "sorted", "--pairs", sp, inp])
+    check(rc == 0, "--order sorted: exit %d: %s" % (rc, err.strip()))
+    flat = read_u32(sp)
+    check(list(zip(flat[0::2], flat[1::2])) == pairs, "--order sorted: pairs differ")
+    expect_error(["--radius", repr(r), "--order", "random", inp], "--order random")
+    # The pairs go to the file while the search runs: a file that cannot be
+    # written (a full device) is an error, not a silent truncation.
+    if os.path.exists("/dev/full"):
+        for order in ("sorted", "any"):
+            expect_error(["--radius", repr(r), "--order", order, "--pairs", "/dev/full", inp],
+                         "--pairs /dev/full (%s)" % order)
+
+
 def case_json():
     pts = sample_points(4)
     inp = write_raw("points.f64", pts, "d")
@@ -288,6 +345,7 @@ CASES = {
     "raw_input": case_raw_input,
     "outputs": case_outputs,
     "json": case_json,
+    "order": case_order,
     "errors": case_errors,
     "usage_errors": case_usage_errors,
 }

@@ -158,6 +158,12 @@ typedef struct sphnb_allocator {
  *  returns SPHNB_ERR_ABORTED. */
 typedef int (*sphnb_progress_fn)(sphnb_phase phase, double fraction, void *user);
 
+/** Pair sink (see sphnb_set_pair_sink()): receives `count` pairs, 2 * count
+ *  indices (i, j), valid during the call only. Called from the thread that
+ *  called the search, never from worker threads. Return non-zero to stop the
+ *  search, which then returns SPHNB_ERR_ABORTED. */
+typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
+
 /** Context configuration. Always fill it with sphnb_config_init() first, then
  *  change the fields you need; that keeps code working when fields are added. */
 typedef struct sphnb_config {
@@ -313,6 +319,23 @@ SPHNB_API void sphnb_destroy(sphnb_context *ctx);
  *  allocation once); the context stays usable.
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_reset(sphnb_context *ctx);
+
+/** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
+ *  instead of one array: result->pairs is then NULL and pair_count still
+ *  says how many there were. The blocks come in the order result->pairs
+ *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
+ *  writes them out in turn writes what the array would hold. The CPU backend
+ *  never holds all pairs at once then (1M particles, 14M pairs: 110 MB less
+ *  memory), so a tool writing pairs to a file, or a solver folding them into
+ *  its own structure, skips building the array. NULL `sink` goes back to
+ *  arrays (the default). A search whose sink stops it has delivered only a
+ *  part of its pairs.
+ *  @errors SPHNB_OK always.
+ *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
+ *          until changed or the context is destroyed.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
+                                           void *user);
 
 /** Finds the neighbours of every particle within `radius`.
  *  @param ctx     the context.
