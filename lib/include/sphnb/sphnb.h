@@ -382,10 +382,10 @@ SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *p
  *  @errors those of sphnb_search(), and SPHNB_ERR_INVALID_ARGUMENT for a
  *          bad set count or NULL sets (mask bits other than the two flags
  *          are ignored); the message
- *          names the set ("sets[1].positions[7].z is NaN"). The GLSL backend
- *          does not take masks or inactive combinations yet: asked for
- *          explicitly it returns SPHNB_ERR_BACKEND_UNAVAILABLE, AUTO uses
- *          the CPU.
+ *          names the set ("sets[1].positions[7].z is NaN"). Both backends
+ *          take tables and masks and give the same result, bit for bit;
+ *          the GLSL backend leaves the particles in no active relation out
+ *          of its passes.
  *  @pointer_lifetime As sphnb_search().
  *  @thread_safety As sphnb_search(). */
 SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets,
