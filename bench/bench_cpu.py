@@ -8,7 +8,10 @@ For each dataset (made by data/generate.py: by default a jittered dam-break
 block, spacing 0.01, r = 0.02) it runs, interleaved so that machine load
 hits all alike, REPEAT times each:
   - sphnb-search --threads 2, counts only;
-  - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null);
+  - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null),
+    sorted (the default) and --order any;
+  - bench/sphnb_bench --warmup: the same searches repeated on a warm context
+    (what a solver searching every step sees; search time only);
   - bench/plain_grid: single-threaded float grid with counting sort (the usual
     hand-written search; d2 < r2 in float).
 It reports medians of the search time (as each program reports it) and of
@@ -65,7 +68,8 @@ def main():
     a = ap.parse_args()
     search = os.path.join(a.build, "lib", "sphnb-search")
     plain = os.path.join(a.build, "bench", "plain_grid")
-    for exe in (search, plain):
+    bench = os.path.join(a.build, "bench", "sphnb_bench")
+    for exe in (search, plain, bench):
         if not os.access(exe, os.X_OK):
             sys.exit("missing %s: build first (cmake --build %s)" % (exe, a.build))
     rows = []
@@ -81,9 +85,18 @@ def main():
                                                "--pairs", "/dev/null", path],
                     "sphnb pairs, 1 thread": [search, "--radius", repr(a.radius), "--threads", "1",
                                               "--pairs", "/dev/null", path],
+                    "sphnb pairs --order any, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2",
+                                                           "--order", "any", "--pairs", "/dev/null", path],
+                    "sphnb pairs --order any, 1 thread": [search, "--radius", repr(a.radius), "--threads", "1",
+                                                          "--order", "any", "--pairs", "/dev/null", path],
+                    "sphnb pairs, 2 threads, warm context": [bench, "--radius", repr(a.radius), "--threads", "2",
+                                                             "--warmup", path],
+                    "sphnb pairs any order, 2 threads, warm context": [
+                        bench, "--radius", repr(a.radius), "--threads", "2", "--warmup", "--any-order", path],
                     "plain float grid, 1 thread": [plain, repr(a.radius), path],
                 }
                 results = {k: ([], [], None) for k in runs}
+                warm = [k for k in runs if "warm" in k]  # no process time: the search alone
                 for _ in range(a.repeat):
                     for name, cmd in runs.items():
                         js, wall = run_json(cmd)
@@ -95,7 +108,10 @@ def main():
                 exact = results["sphnb pairs, 2 threads"][2]
                 for name, (secs, walls, pairs) in results.items():
                     s, w = statistics.median(secs), statistics.median(walls)
-                    rows.append((kind, n, name, s, w, base / s, base_wall / w, pairs, exact - pairs))
+                    if name in warm:
+                        w = float("nan")
+                    rows.append((kind, n, name, s, min(secs), w, base / s, base_wall / w, pairs,
+                                 exact - pairs))
     lines = [
         "Machine: %s. Radius %g; data from `data/generate.py` (damBreak: jittered lattice, spacing 0.01, "
         "jitter +-0.1 spacing; blobs: Gaussian clusters over a uniform background). Medians of %d interleaved "
@@ -103,11 +119,14 @@ def main():
         "(reading the file, writing pairs to /dev/null). Ratios are plain-grid time / this time, from the same run."
         % (machine(), a.radius, a.repeat),
         "",
-        "| data | N | program | search s | process s | search speed-up | process speed-up | pairs | pairs missed |",
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
+        "| data | N | program | search s | search s (min) | process s | search speed-up | process speed-up | pairs | pairs missed |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for kind, n, name, s, w, rs, rw, pairs, missed in rows:
-        lines.append("| %s | %d | %s | %.4f | %.3f | %.2fx | %.2fx | %d | %d |" % (kind, n, name, s, w, rs, rw, pairs, missed))
+    for kind, n, name, s, smin, w, rs, rw, pairs, missed in rows:
+        proc = "-" if w != w else "%.3f" % w
+        proc_up = "-" if w != w else "%.2fx" % rw
+        lines.append("| %s | %d | %s | %.4f | %.4f | %s | %.2fx | %s | %d | %d |"
+                     % (kind, n, name, s, smin, proc, rs, proc_up, pairs, missed))
     lines += ["", "Command: `python3 bench/bench_cpu.py --build %s --sizes %s --kinds %s --repeat %d`"
               % (os.path.relpath(a.build, ROOT), a.sizes, a.kinds, a.repeat)]
     table = "\n".join(lines)

@@ -3,8 +3,8 @@
  * bench/run_benchmarks.py (the CLI has no flag for every setting measured).
  *
  *   sphnb_bench --radius R [--backend cpu|glsl] [--threads T] [--row-width K]
- *               [--capped] [--what counts|pairs] [--warmup] [--counts-out F]
- *               [--pairs-out F] INPUT.f32|INPUT.f64
+ *               [--capped] [--what counts|pairs] [--any-order] [--warmup]
+ *               [--counts-out F] [--pairs-out F] INPUT.f32|INPUT.f64
  *
  * Loads INPUT (little-endian x y z triples), then runs one search from the
  * positions in memory (a fresh context: allocation included; with --warmup
@@ -19,7 +19,8 @@
  * allocated bytes (counted through sphnb_config::allocator). Only then are
  * the counts (N uint32) and pairs (uint32 i, j, sorted by i then j; sorted
  * here if the backend's order was different) written, when asked for.
- * --capped sets sphnb_config::glsl_capped (Zhao's fixed-width rows).
+ * --capped sets sphnb_config::glsl_capped (Zhao's fixed-width rows);
+ * --any-order adds SPHNB_ANY_ORDER to the search.
  */
 #include "sphnb/sphnb.h"
 
@@ -131,7 +132,8 @@ static int write_pairs(const char *path, const uint32_t *pairs, size_t count)
 static int usage(void)
 {
     fprintf(stderr, "usage: sphnb_bench --radius R [--backend cpu|glsl] [--threads T] "
-                    "[--row-width K] [--capped] [--what counts|pairs] [--warmup] [--counts-out F] "
+                    "[--row-width K] [--capped] [--what counts|pairs] [--any-order] [--warmup] "
+                    "[--counts-out F] "
                     "[--pairs-out F] INPUT.f32|INPUT.f64\n");
     return 2;
 }
@@ -144,12 +146,15 @@ int main(int argc, char **argv)
     sphnb_config_init(&cfg);
     cfg.backend = SPHNB_BACKEND_CPU;
     unsigned what = SPHNB_COUNTS | SPHNB_PAIRS;
-    int warmup = 0;
+    int warmup = 0, any_order = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (strcmp(a, "--warmup") == 0 || strcmp(a, "--capped") == 0) {
+        if (strcmp(a, "--warmup") == 0 || strcmp(a, "--capped") == 0 ||
+            strcmp(a, "--any-order") == 0) {
             if (a[2] == 'w')
                 warmup = 1;
+            else if (a[2] == 'a')
+                any_order = 1;
             else
                 cfg.glsl_capped = 1;
             continue;
@@ -214,6 +219,7 @@ int main(int argc, char **argv)
     t_create = now() - t_create;
     sphnb_positions pos = {xyz, n, f64 ? SPHNB_FLOAT64 : SPHNB_FLOAT32, 0};
     const sphnb_result *res;
+    if (any_order) what |= SPHNB_ANY_ORDER;
     if (warmup && sphnb_search(ctx, &pos, radius, what, &res) != SPHNB_OK) {
         fprintf(stderr, "sphnb_bench: %s\n", sphnb_last_error(ctx));
         return 1;

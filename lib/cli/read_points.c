@@ -6,6 +6,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <fcntl.h>
+#include <unistd.h>
 
 static int ends_with(const char *s, const char *suffix)
 {
@@ -20,7 +24,12 @@ static int read_all(const char *path, char **buf, size_t *len, char *error, size
         snprintf(error, cap, "cannot open %s: %s", path, strerror(errno));
         return 1;
     }
+    /* a regular file: its size, so the buffer is allocated (and touched) once */
+    struct stat st;
     size_t size = 0, capacity = 1 << 20;
+    if (fstat(fileno(f), &st) == 0 && S_ISREG(st.st_mode) && st.st_size > 0 &&
+        (uint64_t)st.st_size < SIZE_MAX / 4)
+        capacity = (size_t)st.st_size + 1; /* + 1: the read that finds the end */
     char *data = malloc(capacity + 1);
     while (data) {
         size_t got = fread(data + size, 1, capacity - size, f);
@@ -52,6 +61,26 @@ static int read_all(const char *path, char **buf, size_t *len, char *error, size
     *buf = data;
     *len = size;
     return 0;
+}
+
+/* Raw input from a regular file is mapped rather than read: its pages come
+ * from the page cache, with no copy into fresh memory. Copy-on-write, so
+ * a big-endian host can still swap bytes in place. Returns 1 if mapped. */
+static int map_file(const char *path, char **buf, size_t *len)
+{
+    if (strcmp(path, "-") == 0) return 0;
+    int fd = open(path, O_RDONLY);
+    if (fd < 0) return 0;
+    struct stat st;
+    void *p = MAP_FAILED;
+    if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size > 0 &&
+        (uint64_t)st.st_size <= SIZE_MAX / 2)
+        p = mmap(NULL, (size_t)st.st_size, PROT_READ | PROT_WRITE, MAP_PRIVATE, fd, 0);
+    close(fd);
+    if (p == MAP_FAILED) return 0;
+    *buf = p;
+    *len = (size_t)st.st_size;
+    return 1;
 }
 
 static int is_little_endian(void)
@@ -176,7 +205,11 @@ int read_points(const char *path, points_format format, points *out, char *error
     }
     char *buf;
     size_t len;
-    if (read_all(path, &buf, &len, error, cap)) return 1;
+    if (format != POINTS_TEXT && map_file(path, &buf, &len)) {
+        out->mapped = len;
+    } else if (read_all(path, &buf, &len, error, cap)) {
+        return 1;
+    }
     if (format == POINTS_TEXT) {
         if (memchr(buf, '\0', len)) {
             free(buf);
@@ -189,7 +222,8 @@ int read_points(const char *path, points_format format, points *out, char *error
     }
     size_t width = format == POINTS_F32 ? 4 : 8;
     if (len % (3 * width) != 0) {
-        free(buf);
+        free_points(&(points){buf, 0, format, out->mapped});
+        out->mapped = 0;
         snprintf(error, cap,
                  "%s is truncated: %zu bytes is not a whole number of %zu-byte xyz triples",
                  path, len, 3 * width);
@@ -204,7 +238,11 @@ int read_points(const char *path, points_format format, points *out, char *error
 
 void free_points(points *p)
 {
-    free(p->data);
+    if (p->mapped)
+        munmap(p->data, p->mapped);
+    else
+        free(p->data);
+    p->mapped = 0;
     p->data = NULL;
     p->n = 0;
 }

@@ -12,6 +12,7 @@ typedef struct points {
     void *data;        /* float[3*n] for F32, double[3*n] otherwise */
     size_t n;
     points_format format; /* what was read: F32, F64 (text reads as F64) */
+    size_t mapped;     /* bytes mapped from the file (raw input), 0: data is malloc'ed */
 } points;
 
 /* Reads `path`. On failure returns non-zero and writes a one-line reason
