@@ -34,10 +34,17 @@
  *              recorded hits are replayed (or, past the mask budget, tested
  *              again) and staged in sorted order into slots reserved per
  *              thread; each particle's segment is then moved to its place in
- *              the output and sorted ascending.
+ *              the output and sorted ascending. With SPHNB_ANY_ORDER the pairs
+ *              skip the staging: each thread writes them as it replays, after
+ *              the pairs of the threads before it (grid order). With a pair
+ *              sink there is no pair array: a round gives each thread one
+ *              part (a range of particles whose segments it places, or a run
+ *              of cells whose hits it replays) to write into its own buffer,
+ *              and the calling thread hands the buffers to the sink in order.
  *
  * Results are identical for every thread count: work is split by position in
- * the sorted order, counts are integer sums, and every segment is sorted.
+ * the sorted order, counts are integer sums, every segment is sorted, and
+ * grid-order pairs follow the cells, whichever thread replays them.
  */
 #include "internal.h"
 #include "cpu_kernels.h"

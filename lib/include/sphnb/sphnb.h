@@ -174,7 +174,8 @@ typedef struct sphnb_config {
     int threads;
     /** Upper bound in bytes for the pair and list outputs of one search,
      *  together with the staging copy the CPU backend builds them from (in
-     *  all: 12 bytes a pair, 8 bytes a list entry); 0 = the machine's
+     *  all: 12 bytes a pair, 8 with SPHNB_ANY_ORDER, 4 or 0 with a pair
+     *  sink; 8 bytes a list entry); 0 = the machine's
      *  physical memory (the default). A search whose output would exceed it
      *  fails with SPHNB_ERR_OUTPUT_TOO_LARGE before allocating it. Counts
      *  alone are never refused. */
