@@ -172,7 +172,6 @@
           Point array taking particles out of the search: where it is 0 a
           particle is neither a query (NeighborCount 0) nor anybody's
           neighbour; non-zero is active. None: every particle is active.
-          Searches with a mask or inactive combinations run on the CPU.
         </Documentation>
       </StringVectorProperty>
 

@@ -1,7 +1,7 @@
 // TestSPHNeighbors: vtkSPHNeighbors against a double-precision brute force.
 //
 // Every check failing makes the test fail. Cases:
-//   1. double polydata: counts, pairs (= lines, same order), arrays passed
+//   1. double polydata: counts, pairs (= lines, as a set), arrays passed
 //      through, input points shared, field data, active scalars;
 //   2. GenerateLines off: the same counts and no lines;
 //   3. float unstructured grid (SPlisHSPlasH-like input);
@@ -239,18 +239,30 @@ void CompareLines(vtkPolyData* out, const Reference& ref, const char* what)
   CHECK(out->GetNumberOfLines() == static_cast<vtkIdType>(ref.pairs.size()),
     "%s: %lld lines, %zu pairs", what, static_cast<long long>(out->GetNumberOfLines()),
     ref.pairs.size());
+  // Lines come in the search's order (unspecified): compare them sorted,
+  // each as (i, j) with i < j.
   vtkCellArray* lines = out->GetLines();
   vtkNew<vtkIdList> ids;
+  std::vector<std::pair<vtkIdType, vtkIdType>> got;
   int bad = 0;
-  for (vtkIdType k = 0; k < lines->GetNumberOfCells() && k < static_cast<vtkIdType>(ref.pairs.size());
-       ++k)
+  for (vtkIdType k = 0; k < lines->GetNumberOfCells(); ++k)
   {
     lines->GetCellAtId(k, ids);
-    const auto& p = ref.pairs[static_cast<size_t>(k)];
-    if ((ids->GetNumberOfIds() != 2 || ids->GetId(0) != p.first || ids->GetId(1) != p.second) &&
-      bad++ < 5)
+    if ((ids->GetNumberOfIds() != 2 || ids->GetId(0) >= ids->GetId(1)) && bad++ < 5)
     {
-      CHECK(false, "%s: line %lld differs from pair (%lld, %lld)", what, static_cast<long long>(k),
+      CHECK(false, "%s: line %lld is not a pair (i, j) with i < j", what,
+        static_cast<long long>(k));
+    }
+    got.emplace_back(ids->GetId(0), ids->GetNumberOfIds() > 1 ? ids->GetId(1) : -1);
+  }
+  std::sort(got.begin(), got.end());
+  for (size_t k = 0; k < got.size() && k < ref.pairs.size(); ++k)
+  {
+    const auto& p = ref.pairs[k];
+    if (got[k] != p && bad++ < 5)
+    {
+      CHECK(false, "%s: sorted line %zu is (%lld, %lld), pair (%lld, %lld)", what, k,
+        static_cast<long long>(got[k].first), static_cast<long long>(got[k].second),
         static_cast<long long>(p.first), static_cast<long long>(p.second));
     }
   }
@@ -650,8 +662,8 @@ int TestSPHNeighbors(int, char*[])
   {
     std::printf("GLSL backend not compiled into sphnb: GLSL case skipped\n");
   }
-  // Sets with an inactive combination on an explicit GLSL backend: a clear
-  // error (the library searches them on the CPU only).
+  // Sets with an inactive combination on an explicit GLSL backend: the
+  // library takes them on the GPU too, with the CPU's counts and lines.
   {
     vtkNew<vtkIntArray> half;
     half->SetName("Mk");
@@ -662,20 +674,53 @@ int TestSPHNeighbors(int, char*[])
     vtkNew<vtkPolyData> ps;
     ps->ShallowCopy(pd);
     ps->GetPointData()->AddArray(half);
-    vtkNew<vtkSPHNeighbors> fg;
-    vtkNew<ErrorCatcher> errors, executive;
-    fg->AddObserver(vtkCommand::ErrorEvent, errors);
-    fg->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
-    fg->SetInputData(ps);
-    fg->SetRadius(r);
-    fg->SetPointSetsToArray();
-    fg->SetActivePairs("1:*");
-    fg->SetBackendToGLSL();
-    fg->Update();
-    CHECK(errors->Count == 1 &&
-        errors->Message.find("SPHNB_ERR_BACKEND_UNAVAILABLE") != std::string::npos,
-      "sets on GLSL: %d errors, '%s'", errors->Count, errors->Message.c_str());
-    std::printf("expected error (sets on GLSL): %s\n", errors->Message.c_str());
+    auto sortedLines = [](vtkPolyData* out) {
+      std::vector<std::pair<vtkIdType, vtkIdType>> v;
+      vtkNew<vtkIdList> ids;
+      for (vtkIdType k = 0; k < out->GetLines()->GetNumberOfCells(); ++k)
+      {
+        out->GetLines()->GetCellAtId(k, ids);
+        v.emplace_back(ids->GetId(0), ids->GetId(1));
+      }
+      std::sort(v.begin(), v.end());
+      return v;
+    };
+    vtkSmartPointer<vtkPolyData> outs[2];
+    for (int b = 0; b < 2; ++b)
+    {
+      vtkNew<vtkSPHNeighbors> fg;
+      vtkNew<ErrorCatcher> errors, executive;
+      fg->AddObserver(vtkCommand::ErrorEvent, errors);
+      fg->GetExecutive()->AddObserver(vtkCommand::ErrorEvent, executive);
+      fg->SetInputData(ps);
+      fg->SetRadius(r);
+      fg->SetPointSetsToArray();
+      fg->SetActivePairs("1:*");
+      if (b == 0)
+        fg->SetBackendToGLSL();
+      else
+        fg->SetBackendToCPU();
+      fg->Update();
+      CHECK(errors->Count == 0, "sets on %s: %d errors, '%s'", b ? "CPU" : "GLSL", errors->Count,
+        errors->Message.c_str());
+      outs[b] = fg->GetOutput();
+    }
+    CHECK(FieldString(outs[0], "SPHNeighborsBackend") == "glsl", "sets on GLSL: backend %s",
+      FieldString(outs[0], "SPHNeighborsBackend").c_str());
+    vtkDataArray* cg = outs[0]->GetPointData()->GetArray("NeighborCount");
+    vtkDataArray* cc = outs[1]->GetPointData()->GetArray("NeighborCount");
+    int bad = 0;
+    for (vtkIdType i = 0; cg && cc && i < n; ++i)
+    {
+      bad += cg->GetTuple1(i) != cc->GetTuple1(i);
+    }
+    CHECK(cg && cc && bad == 0, "sets on GLSL: %d counts differ from the CPU's", bad);
+    CHECK(outs[1]->GetNumberOfLines() > 0 && sortedLines(outs[0]) == sortedLines(outs[1]),
+      "sets on GLSL: lines differ from the CPU's (%lld vs %lld)",
+      static_cast<long long>(outs[0]->GetNumberOfLines()),
+      static_cast<long long>(outs[1]->GetNumberOfLines()));
+    std::printf("sets on GLSL: %lld lines, as on the CPU\n",
+      static_cast<long long>(outs[0]->GetNumberOfLines()));
   }
 
   // 11. Point sets. The reference applies the rules of sphnb_search_sets():

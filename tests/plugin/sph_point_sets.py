@@ -78,7 +78,9 @@ def line_keys(out):
     if lines is None or lines.GetNumberOfCells() == 0:
         return np.zeros(0, dtype=np.int64)
     c = vtk_to_numpy(lines.GetConnectivityArray()).astype(np.int64).reshape(-1, 2)
-    return c[:, 0] * out.GetNumberOfPoints() + c[:, 1]
+    if (c[:, 0] >= c[:, 1]).any():
+        return np.full(1, -1, dtype=np.int64)  # a line that is not (i, j), i < j
+    return np.sort(c[:, 0] * out.GetNumberOfPoints() + c[:, 1])  # lines come in any order
 
 
 def field_pairs(out):
@@ -98,13 +100,13 @@ def check_case(name, f, p, sets, active, mask=None, pairs=None, set_ids=None):
             "%s: NeighborCount is not the active scalars" % name)
     for arr in ("Idp", "Vel", "Rhop", "Type"):
         t.check(out.GetPointData().GetArray(arr) is not None, "%s: point array %s not passed" % (name, arr))
-    # Sets with inactive combinations or a mask run on the CPU; "All" may run anywhere.
-    t.check(t.field(out, "SPHNeighborsBackend") in (("cpu", "glsl") if active.all() and mask is None else ("cpu",)),
+    # Both backends take sets, tables and masks (Auto picks one).
+    t.check(t.field(out, "SPHNeighborsBackend") in ("cpu", "glsl"),
             "%s: backend %s" % (name, t.field(out, "SPHNeighborsBackend")))
     t.check(np.array_equal(counts, ref), "%s: %d counts differ from the brute force"
             % (name, int((counts != ref).sum())))
     keys = line_keys(out)
-    t.check(np.array_equal(keys, ref_keys), "%s: %d lines, brute force %d pairs (or order differs)"
+    t.check(np.array_equal(keys, ref_keys), "%s: %d lines, brute force %d pairs (or they differ)"
             % (name, len(keys), len(ref_keys)))
     pc = t.field(out, "SPHNeighborsPairCount")
     t.check(pc is not None and int(pc) == len(ref_keys), "%s: SPHNeighborsPairCount %s" % (name, pc))

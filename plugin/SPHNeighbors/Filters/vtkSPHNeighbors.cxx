@@ -1596,8 +1596,9 @@ int vtkSPHNeighbors::RequestData(
     in.ContextBackend = this->Backend;
     in.ContextThreads = this->NumberOfThreads;
   }
-  const unsigned what =
-    static_cast<unsigned>(SPHNB_COUNTS) | (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS) : 0u);
+  // Lines need no particular order: the search skips sorting them.
+  const unsigned what = static_cast<unsigned>(SPHNB_COUNTS) |
+    (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS | SPHNB_ANY_ORDER) : 0u);
   const sphnb_result* res = nullptr;
   const sphnb_status st = plain
     ? sphnb_search(in.Context, &pos, radius, what, &res)

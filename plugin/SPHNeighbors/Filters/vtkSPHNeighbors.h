@@ -31,7 +31,6 @@
  * "SPHNeighborsSetNames", "SPHNeighborsSetBoundary",
  * "SPHNeighborsActivePairs" (the (query, candidate) combinations searched)
  * and "SPHNeighborsActivePairsSource"; a summary goes to the output window.
- * Searches with sets or a mask run on the CPU backend only (Auto picks it).
  *
  * Output: a vtkPolyData with the input points in their order (the input's
  * vtkPoints are shared, not copied, for a single point set), every input
@@ -41,9 +40,10 @@
  *     point scalars;
  *   - one vertex cell per point (GenerateVertices, default on) so that the
  *     particles render in every representation;
- *   - one line cell (i, j), i < j, per unordered neighbour pair, sorted by
- *     i then j (GenerateLines, default on; off = counts only: no pair list
- *     is ever built);
+ *   - one line cell (i, j), i < j, per unordered neighbour pair, in the
+ *     search's own order (SPHNB_ANY_ORDER: not sorted, which the search
+ *     skips; the same for every thread count) (GenerateLines, default on;
+ *     off = counts only: no pair list is ever built);
  *   - field data "SPHNeighborsRadius", "SPHNeighborsRadiusSource",
  *     "SPHNeighborsBackend", "SPHNeighborsSearchSeconds" (the library's own
  *     timing), "SPHNeighborsFilterSeconds" (whole RequestData) and
