@@ -140,9 +140,11 @@ typedef struct cpu_search {
     double *xd, *yd, *zd; /* float precision: the exact doubles too, for re-decisions */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
-     * bit as a candidate (0: not a candidate); per cell, their ORs */
+     * bit as a candidate (0: not a candidate); per cell, their ORs, the AND
+     * of the queries' target sets and whether every particle is a candidate
+     * (~0u) or not (0) */
     uint32_t *qmask, *cbit;
-    uint32_t *cell_queries, *cell_candidates;
+    uint32_t *cell_queries, *cell_candidates, *cell_queries_and, *cell_all_candidates;
     sphnb_soa soa;
     size_t cells;
     uint64_t *cell_key;   /* [cells] */
@@ -151,6 +153,7 @@ typedef struct cpu_search {
     size_t chunk_cell[1025];
     /* count phase */
     int want_low;
+    uint64_t pair_total[1024]; /* per thread, filtered counts-only searches */
     uint32_t *priv_count, *priv_low; /* per-thread windows, concatenated */
     size_t priv_begin[1025], priv_end[1025], priv_offset[1025], priv_total;
     uint32_t *count_sorted, *low_sorted;
@@ -408,14 +411,17 @@ static void gather_positions(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
-    if (s->qmask)
+    if (s->qmask) {
+        const sphnb_search_input *in = s->in;
         for (size_t k = b; k < e; k++) {
             size_t i = s->perm[k];
-            int set = s->in->set_count > 1 ? sphnb__set_of(s->in, i) : 0;
-            unsigned role = sphnb__mask_of(s->in, i);
-            s->qmask[k] = (role & SPHNB_MASK_QUERY) ? s->in->active_row[set] : 0u;
+            int set = in->set_count > 1 ? sphnb__set_of(in, i) : 0;
+            const uint8_t *mask = in->sets[set].mask;
+            unsigned role = mask ? mask[i - in->set_offset[set]] : 3u;
+            s->qmask[k] = (role & SPHNB_MASK_QUERY) ? in->active_row[set] : 0u;
             s->cbit[k] = (role & SPHNB_MASK_CANDIDATE) ? 1u << set : 0u;
         }
+    }
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {
         double *x = s->x, *y = s->y, *z = s->z;
         for (size_t k = b; k < e; k++) {
@@ -438,6 +444,29 @@ static void gather_positions(void *arg, int t, int threads)
             y[k] = (float)(dy - lo[1]);
             z[k] = (float)(dz - lo[2]);
         }
+    }
+}
+
+/* Per cell, what its particles do (point sets / masks): OR of the queries'
+ * target sets and of the candidate bits, AND of the target sets, and ~0u
+ * when every particle is a candidate. */
+static void summarise_cells(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->cells, threads, t, &b, &e);
+    for (size_t c = b; c < e; c++) {
+        uint32_t q = 0, m = 0, q_and = ~0u, all = ~0u;
+        for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
+            q |= s->qmask[k];
+            m |= s->cbit[k];
+            q_and &= s->qmask[k];
+            all &= s->cbit[k] ? ~0u : 0u;
+        }
+        s->cell_queries[c] = q;
+        s->cell_candidates[c] = m;
+        s->cell_queries_and[c] = q_and;
+        s->cell_all_candidates[c] = all;
     }
 }
 
@@ -624,23 +653,19 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
 typedef struct half_rows {
     row_cursor own, ahead;
     size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
-    /* with point sets / masks: what the cells of each row hold (own row at
-     * index MAX_ROWS - 1): OR of their queries' target sets and of their
-     * candidates' set bits */
-    uint32_t queries[MAX_ROWS], candidates[MAX_ROWS];
+    /* With point sets / masks, the rows as queries of one role see them
+     * (index 0: own row, 1 + r: row ahead r), worked out from the cell
+     * summaries for the first query of the cell with these roles and kept
+     * for the next ones (a cell's particles are grouped by set): each row
+     * trimmed to its first and last cell that can form an active pair with
+     * such a query (empty when none), and in `filter` the rows that still
+     * hold a pair inactive in some direction. */
+    size_t cell; /* the query cell */
+    int roles_known;
+    uint32_t roles_targets, roles_mine;
+    size_t role_begin[MAX_ROWS + 1], role_end[MAX_ROWS + 1];
+    unsigned role_filter;
 } half_rows;
-
-static inline void row_union(const cpu_search *s, size_t first, size_t last, uint32_t *queries,
-                             uint32_t *candidates)
-{
-    uint32_t q = 0, c = 0;
-    for (size_t k = first; k < last; k++) {
-        q |= s->cell_queries[k];
-        c |= s->cell_candidates[k];
-    }
-    *queries = q;
-    *candidates = c;
-}
 
 static void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
 {
@@ -655,34 +680,72 @@ static void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     size_t own_begin;
     row_ranges(s, own_row, 1, cell, &h->own, &own_begin, &h->own_end);
     row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
-    if (!s->cell_queries) return;
-    row_union(s, cell, h->own.last[0], &h->queries[MAX_ROWS - 1], &h->candidates[MAX_ROWS - 1]);
-    for (int r = 0; r < s->g.half_row_count; r++)
-        row_union(s, h->ahead.first[r], h->ahead.last[r], &h->queries[r], &h->candidates[r]);
+    h->cell = cell;
+    h->roles_known = 0;
 }
 
-/* The candidate ranges of the query in slot a: the rest of its own row and
- * the rows ahead. With point sets or masks, a range none of whose pairs with
- * a is active in either direction is left out (boundary rows for a boundary
- * query when boundary-boundary is off); count, measure and emit all call
- * this, so they agree on what was tested. */
-static inline void query_ranges(const cpu_search *s, const half_rows *h, size_t a,
+/* Fills h's role view for queries with target sets `targets` and candidate
+ * bit `mine` (one bit or 0). */
+static void role_view(const cpu_search *s, half_rows *h, uint32_t targets, uint32_t mine)
+{
+    const size_t cell = h->cell;
+    h->roles_known = 1;
+    h->roles_targets = targets;
+    h->roles_mine = mine;
+    h->role_filter = 0;
+    for (int r = 0; r <= s->g.half_row_count; r++) {
+        size_t first = r ? h->ahead.first[r - 1] : cell, last = r ? h->ahead.last[r - 1] : h->own.last[0];
+        /* a cell can pair with the query if the query looks into one of
+         * its candidates' sets or one of its queries looks into the query's */
+        while (first < last && !(targets & s->cell_candidates[first]) &&
+               !(s->cell_queries[first] & mine))
+            first++;
+        while (last > first && !(targets & s->cell_candidates[last - 1]) &&
+               !(s->cell_queries[last - 1] & mine))
+            last--;
+        h->role_begin[r] = s->cell_start[first];
+        h->role_end[r] = s->cell_start[last];
+        /* all active both ways: every particle a candidate in one of the
+         * query's target sets, and looking into the query's set */
+        int all_active = mine != 0;
+        for (size_t c = first; c < last && all_active; c++)
+            all_active = !(mine & ~s->cell_queries_and[c]) && s->cell_all_candidates[c] &&
+                         !(s->cell_candidates[c] & ~targets);
+        if (!all_active) h->role_filter |= 1u << r;
+    }
+}
+
+/* The candidate ranges of the query in slot a (in cell h->cell): the rest of
+ * its own row and the rows ahead. With point sets or masks, the rows are
+ * trimmed to the cells that can form an active pair with a (a row of
+ * boundary cells for a boundary query when boundary-boundary is off goes
+ * whole), and a row whose pairs with a are all active in both directions is
+ * not marked in ranges->filter: the kernels test it without per-candidate
+ * role tests. Count, measure and emit all call this, so they agree on what
+ * was tested. */
+static inline void query_ranges(const cpu_search *s, half_rows *h, size_t a,
                                 sphnb_ranges *ranges)
 {
     ranges->count = 0;
-    uint32_t targets = 0, mine = 0;
-    if (s->cell_queries) {
-        targets = s->qmask[a];
-        mine = s->cbit[a];
-        if (!targets && !mine) return; /* neither query nor candidate */
-    }
-    for (int r = -1; r < s->g.half_row_count; r++) {
-        size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
-        if (b >= e) continue;
-        if (s->cell_queries) {
-            int k = r < 0 ? MAX_ROWS - 1 : r;
-            if (!(targets & h->candidates[k]) && !(h->queries[k] & mine)) continue;
+    ranges->filter = 0;
+    if (!s->cell_queries) {
+        for (int r = -1; r < s->g.half_row_count; r++) {
+            size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
+            if (b >= e) continue;
+            ranges->begin[ranges->count] = b;
+            ranges->end[ranges->count++] = e;
         }
+        return;
+    }
+    uint32_t targets = s->qmask[a], mine = s->cbit[a];
+    if (!targets && !mine) return; /* neither query nor candidate */
+    if (!h->roles_known || h->roles_targets != targets || h->roles_mine != mine)
+        role_view(s, h, targets, mine);
+    for (int r = 0; r <= s->g.half_row_count; r++) {
+        size_t b = h->role_begin[r], e = h->role_end[r];
+        if (r == 0 && b < a + 1) b = a + 1;
+        if (b >= e) continue;
+        if (h->role_filter >> r & 1u) ranges->filter |= 1u << ranges->count;
         ranges->begin[ranges->count] = b;
         ranges->end[ranges->count++] = e;
     }
@@ -700,6 +763,7 @@ static void count_chunk(void *arg, int t, int threads)
     uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
     sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
     sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
+    uint64_t pairs = 0;
     half_rows h;
     half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
@@ -712,9 +776,13 @@ static void count_chunk(void *arg, int t, int threads)
             query_ranges(s, &h, a, &ranges);
             uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
             cnt[a - base] += found;
-            if (low) low[a - base] += low_a;
+            if (low)
+                low[a - base] += low_a;
+            else
+                pairs += low_a; /* filtered counts only: the active pairs */
         }
     }
+    s->pair_total[t] = pairs;
     if (bits) sphnb__flush_bits(bits);
 }
 
@@ -1079,6 +1147,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->cbit);
     sphnb__free(ctx, s->cell_queries);
     sphnb__free(ctx, s->cell_candidates);
+    sphnb__free(ctx, s->cell_queries_and);
+    sphnb__free(ctx, s->cell_all_candidates);
     sphnb__free(ctx, s->pair_cursor);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
@@ -1159,15 +1229,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     if (s->qmask) { /* what each cell holds, so whole rows can be skipped */
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries, s->cells, "cell roles"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_candidates, s->cells, "cell roles"));
-        for (size_t c = 0; c < s->cells; c++) {
-            uint32_t q = 0, m = 0;
-            for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
-                q |= s->qmask[k];
-                m |= s->cbit[k];
-            }
-            s->cell_queries[c] = q;
-            s->cell_candidates[c] = m;
-        }
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries_and, s->cells, "cell roles"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_all_candidates, s->cells, "cell roles"));
+        used = s->n < 65536 ? 1 : s->threads;
+        sphnb__parallel(&used, summarise_cells, s);
     }
     s->sorted_keys = s->keys; /* kept for the next step's sort */
     s->keys = NULL;
@@ -1175,9 +1240,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
-    /* With sets or masks the pairs are not half the counts' sum (a pair may
-     * be active one way only): count pair owners to know how many there are. */
-    s->want_low = (in->what & SPHNB_PAIRS) != 0 || in->filtered;
+    /* Pair owners are counted only for the pair list. With sets or masks the
+     * pairs are not half the counts' sum (a pair may be active one way only):
+     * the kernels then add up the active pairs they test (pair_total). */
+    s->want_low = (in->what & SPHNB_PAIRS) != 0;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
@@ -1220,7 +1286,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->sorted_keys = NULL;
     if (in->filtered) {
         uint64_t pairs = 0;
-        for (size_t i = 0; i < s->n; i++) pairs += s->low[i];
+        if (s->want_low)
+            for (size_t i = 0; i < s->n; i++) pairs += s->low[i];
+        else
+            for (int t = 0; t < s->threads; t++) pairs += s->pair_total[t];
         res->pair_count = pairs;
     }
     return SPHNB_OK;

@@ -58,12 +58,13 @@ static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
     uint32_t found = 0, mine = 0;
     for (int r = 0; r < ranges->count; r++) {
         size_t b = ranges->begin[r], e = ranges->end[r];
+        const int test_roles = soa->qmask && (ranges->filter >> r & 1u);
         for (size_t k = b; k < e; k += 4) {
             unsigned mask = 0;
             for (size_t m = k; m < k + 4 && m < e; m++) {
                 uint32_t hit = (uint32_t)neighbour_scalar(soa, q, m);
                 uint32_t finds = hit, found_by = hit, pair = hit; /* query -> m, m -> query */
-                if (soa->qmask) {
+                if (test_roles) {
                     finds = hit & ((q->qmask & soa->cbit[m]) != 0);
                     found_by = hit & ((soa->qmask[m] & q->cbit) != 0);
                     pair = finds | found_by;
@@ -75,12 +76,14 @@ static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
                     uint32_t query_lower = soa->perm[m] > q->index;
                     low[m - base] += pair & (query_lower ^ 1u);
                     mine += pair & query_lower;
+                } else if (soa->qmask) {
+                    mine += pair; /* counts only: the active pairs */
                 }
             }
             if (bits) sphnb__put_bits(bits, mask, 4);
         }
     }
-    if (low) *low_query += mine;
+    if (low || soa->qmask) *low_query += mine;
     return found;
 }
 
@@ -204,6 +207,8 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     for (int r = 0; r < ranges->count; r++) {
         const size_t b = ranges->begin[r], len = ranges->end[r] - b;
         uint32_t *c_at = cnt + (b - base), *l_at = with_low ? low + (b - base) : NULL;
+        /* constant along the range, so the branch below predicts well */
+        const int test_roles = filtered && (ranges->filter >> r & 1u);
         for (size_t k = 0; k < len; k += 8) {
             const size_t at = b + k;
             /* lanes past the range: only in a range's last block */
@@ -243,7 +248,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
             }
             /* no early exit on an empty mask: that branch is unpredictable */
             __m256i finds = hit, found_by = hit; /* query -> candidate, candidate -> query */
-            if (filtered) {
+            if (test_roles) {
                 __m256i cb = _mm256_loadu_si256((const __m256i *)(cbit + at));
                 __m256i qm = _mm256_loadu_si256((const __m256i *)(qmask + at));
                 finds = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero), hit);
@@ -263,11 +268,13 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 _mm256_storeu_si256((__m256i *)(l_at + k),
                                     _mm256_sub_epi32(l, _mm256_andnot_si256(query_lower, hit)));
                 mine = _mm256_add_epi32(mine, _mm256_and_si256(hit, query_lower));
+            } else if (filtered) {
+                mine = _mm256_add_epi32(mine, hit); /* counts only: the active pairs */
             }
         }
     }
     if (with_bits) *bits = w;
-    if (with_low) *low_query += (uint32_t)-lane_sum(mine);
+    if (with_low || filtered) *low_query += (uint32_t)-lane_sum(mine);
     return (uint32_t)-lane_sum(found);
 }
 
@@ -296,9 +303,14 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
                            size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                            sphnb_bitwriter *bits)
 {
+    /* Filtered, but every range all active: the unfiltered variant, whose
+     * neighbours are then also the active pairs. */
+    const int filtered = soa->qmask != NULL && ranges->filter != 0;
     unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 3 | (low != NULL) << 2 |
-                 (bits != NULL) << 1 | (soa->qmask != NULL);
-    return count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
+                 (bits != NULL) << 1 | (unsigned)filtered;
+    uint32_t found = count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
+    if (soa->qmask && !filtered && !low) *low_query += found;
+    return found;
 }
 
 AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,

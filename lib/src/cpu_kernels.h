@@ -78,10 +78,15 @@ typedef struct sphnb_query {
     float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
 } sphnb_query;
 
-/* The candidate ranges of one query: slots [begin[r], end[r]) for r < count. */
+/* The candidate ranges of one query: slots [begin[r], end[r]) for r < count.
+ * With point sets / masks, bit r of `filter` is set when range r needs the
+ * per-candidate role tests; a range whose pairs with the query are all active
+ * in both directions (every candidate is in a set the query looks into and
+ * looks into the query's set) is tested as in an unfiltered search. */
 typedef struct sphnb_ranges {
     size_t begin[10], end[10];
     int count;
+    unsigned filter;
 } sphnb_ranges;
 
 typedef struct sphnb_kernels {
@@ -93,8 +98,12 @@ typedef struct sphnb_kernels {
      * appends the hit masks, range after range. Returns the number of
      * neighbours. With soa->qmask, only active directions count: cnt[k]
      * when k finds the query, the return value when the query finds k, low
-     * and the masks when either does. cnt and low may be rewritten up to 7 entries past a range
-     * with unchanged values: callers pad them. */
+     * and the masks when either does, and only in the ranges marked in
+     * ranges->filter (the others are all active). With soa->qmask and no
+     * `low`, *low_query += the number of active pairs tested (the pair count
+     * of a counts-only search, without per-candidate owner counts). cnt and
+     * low may be rewritten up to 7 entries past a range with unchanged
+     * values: callers pad them. */
     uint32_t (*count)(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
                       size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                       sphnb_bitwriter *bits);

@@ -110,7 +110,7 @@ static void check_sets(const sphnb_result *res, scene *sc, double r, unsigned wh
             fprintf(stderr, "%s: list %zu ends at %llu, expected %llu\n", label, i,
                     (unsigned long long)res->list_offsets[i + 1], (unsigned long long)list_at);
     }
-    if ((what & SPHNB_PAIRS) && res->pair_count != pairs && problems++ < 50)
+    if (res->pair_count != pairs && problems++ < 50) /* filled for counts alone too */
         fprintf(stderr, "%s: %llu pairs, expected %llu\n", label,
                 (unsigned long long)res->pair_count, (unsigned long long)pairs);
     free(xyz);
@@ -246,6 +246,49 @@ static void three_sets_mixed_types(void **state)
     scene_free(&sc);
 }
 
+/* Cells that mix sets and roles: the per-cell role summaries let rows be
+ * trimmed to the cells that can pair with a query, and rows whose pairs are
+ * all active are tested without role tests. Here boundary and fluid share
+ * cells (one boundary layer inside each fluid cell layer), a third set is
+ * sprinkled over everything, and some particles are masked, so every kind
+ * of row occurs: all active, trimmed, mixed, skipped whole. */
+static void mixed_cells(void **state)
+{
+    (void)state;
+    rng g = {19};
+    scene sc;
+    fluid_in_tank(&sc, &g, 0.05, 12, 3); /* spacing r / 2: walls 1.5 cells thick */
+    sc.set_count = 3;
+    ps_init(&sc.ps[2]);
+    sc.type[2] = SPHNB_FLOAT32;
+    for (int k = 0; k < 400; k++)
+        ps_add(&sc.ps[2], rng_range(&g, -0.15, 0.75), rng_range(&g, -0.15, 0.75),
+               rng_range(&g, -0.15, 0.6));
+    const double r = 0.1; /* two lattice spacings */
+    sphnb_context *ctx = make_context(2, NULL);
+    static const uint8_t tables[][9] = {
+        {1, 1, 1, 1, 0, 1, 1, 1, 1}, /* boundary -> boundary off */
+        {1, 0, 0, 0, 0, 0, 0, 0, 1}, /* each set only with itself, boundary not at all */
+        {0, 1, 0, 1, 0, 0, 0, 0, 0}, /* fluid <-> boundary only */
+        {1, 1, 1, 0, 0, 1, 0, 0, 0}, /* one way: boundary never a query of fluid */
+    };
+    for (size_t t = 0; t < sizeof tables / sizeof tables[0]; t++) {
+        memcpy(sc.active, tables[t], 9);
+        char label[64];
+        snprintf(label, sizeof label, "mixed cells, table %zu", t);
+        check_all_flags(ctx, &sc, r, label);
+        /* masks on part of the fluid: mixed roles inside uniform-set cells */
+        sc.mask[0] = malloc(sc.ps[0].n);
+        for (size_t k = 0; k < sc.ps[0].n; k++) sc.mask[0][k] = (uint8_t)(k % 7 == 0 ? k % 4 : 3);
+        snprintf(label, sizeof label, "mixed cells, table %zu, fluid masks", t);
+        check_all_flags(ctx, &sc, r, label);
+        free(sc.mask[0]);
+        sc.mask[0] = NULL;
+    }
+    sphnb_destroy(ctx);
+    scene_free(&sc);
+}
+
 static void threads_identical(void **state)
 {
     (void)state;
@@ -315,6 +358,7 @@ int main(void)
         cmocka_unit_test(boundary_boundary_off),
         cmocka_unit_test(masks),
         cmocka_unit_test(three_sets_mixed_types),
+        cmocka_unit_test(mixed_cells),
         cmocka_unit_test(threads_identical),
         cmocka_unit_test(errors),
     };
