@@ -39,8 +39,15 @@ double sphnb__now(void)
  * request of about its size takes it again: a solver searching every step,
  * or a benchmark repeating a search, then pays neither the allocator nor the
  * kernel's zeroing of fresh pages (15% of a 1M-particle pair search).
- * sphnb_reset() and sphnb_destroy() empty the cache.
+ * Many sizes change a little from one step to the next (the pair list, the
+ * cells): a large block is allocated with an eighth more capacity than
+ * asked for, so that the next step's slightly larger request still finds it
+ * instead of faulting in a fresh block (the slack is never touched, so it
+ * costs address space, not memory). sphnb_reset() and sphnb_destroy() empty
+ * the cache.
  */
+
+#define SLACK_FROM ((size_t)64 << 10) /* blocks from 64 KiB get slack */
 
 typedef struct block_header {
     size_t capacity;
@@ -81,13 +88,20 @@ void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size)
         return h + 1;
     }
     if (bytes > SIZE_MAX - sizeof(block_header)) return NULL;
-    block_header *h = raw_alloc(ctx, sizeof(block_header) + bytes);
+    size_t capacity = bytes;
+    if (bytes >= SLACK_FROM && bytes / 8 <= SIZE_MAX - sizeof(block_header) - bytes - 4096)
+        capacity = (bytes + bytes / 8 + 4095) & ~(size_t)4095;
+    block_header *h = raw_alloc(ctx, sizeof(block_header) + capacity);
+    if (!h && capacity > bytes) { /* no room for the slack: exactly what was asked */
+        capacity = bytes;
+        h = raw_alloc(ctx, sizeof(block_header) + capacity);
+    }
     if (!h) {
         sphnb__drop_cache(ctx); /* give the cached memory back and try once more */
-        h = raw_alloc(ctx, sizeof(block_header) + bytes);
+        h = raw_alloc(ctx, sizeof(block_header) + capacity);
         if (!h) return NULL;
     }
-    h->capacity = bytes;
+    h->capacity = capacity;
     return h + 1;
 }
 
