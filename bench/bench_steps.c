@@ -10,9 +10,12 @@
  *    only fluid->fluid). Each filtered result is checked against the
  *    unfiltered pair list with the same rules applied.
  * 2. Steps: the fluid block advected by Enright's velocity field for S
- *    steps; each step searched by a fresh context and by one context that
- *    keeps its order between steps. Both results are compared.
- * Prints markdown tables (medians of 5 for the tank).
+ *    steps; each step searched by a fresh context, by one context kept
+ *    between steps, and by another kept one with the reuse of the order
+ *    switched off (SPHNB_CPU_REUSE=off), in an order that rotates from step
+ *    to step. Every result is compared with the first of the step.
+ * Prints markdown tables: medians (and CPU seconds of the process, both
+ * threads, which the other users of a shared machine disturb less).
  */
 #include <sphnb/sphnb.h>
 
@@ -22,12 +25,29 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <sys/resource.h>
 
 static double now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+#define REPS 7
+
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static long page_faults(void)
+{
+    struct rusage u;
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_minflt + u.ru_majflt;
 }
 
 static uint64_t rng_state = 42;
@@ -103,22 +123,30 @@ int main(int argc, char **argv)
     uint32_t *ref_pairs = malloc(2 * pairs_all * sizeof *ref_pairs);
     memcpy(ref_pairs, res->pairs, 2 * pairs_all * sizeof *ref_pairs);
     printf("### Skipping: fluid in a tank\n\n%zu fluid + %zu boundary particles (%d boundary layers, "
-           "%.0f%% boundary), r = %g, %d threads; medians of 5. Pairs are checked against the "
-           "unfiltered pair list with the same rules applied.\n\n", nf, nb, layers,
-           100.0 * (double)nb / (double)(nf + nb), r, threads);
-    printf("| searched | counts only s | pairs s | pairs | vs everything | exact |\n|---|---:|---:|---:|---:|---|\n");
-    double base_pairs = 0;
+           "%.0f%% boundary), r = %g, %d threads; medians of %d (wall; CPU: seconds of the process, "
+           "all threads). Pairs are checked against the unfiltered pair list with the same rules "
+           "applied.\n\n", nf, nb, layers, 100.0 * (double)nb / (double)(nf + nb), r, threads, REPS);
+    printf("| searched | counts only s | counts only CPU s | pairs s | pairs CPU s | pairs | "
+           "counts vs everything | pairs vs everything | exact |\n"
+           "|---|---:|---:|---:|---:|---:|---:|---:|---|\n");
+    double base_counts = 0, base_pairs = 0;
     for (int c = 0; c < 3; c++) {
-        double tc[5], tp[5];
-        uint64_t pc = 0;
+        double tc[REPS], tp[REPS], cc[REPS], cp[REPS];
+        uint64_t pc = 0, pc_counts = 0;
         int exact = 1;
-        for (int rep = 0; rep < 5; rep++) {
+        for (int rep = 0; rep < REPS; rep++) {
+            double c0 = cpu_now();
             if (sphnb_search_sets(ctx, sets, 2, configs[c].table, r, SPHNB_COUNTS, &res) != SPHNB_OK) die(ctx, "tank");
+            cc[rep] = cpu_now() - c0;
             tc[rep] = res->seconds;
+            pc_counts = res->pair_count;
+            c0 = cpu_now();
             if (sphnb_search_sets(ctx, sets, 2, configs[c].table, r, SPHNB_PAIRS, &res) != SPHNB_OK) die(ctx, "tank");
+            cp[rep] = cpu_now() - c0;
             tp[rep] = res->seconds;
             pc = res->pair_count;
         }
+        if (pc_counts != pc) exact = 0; /* counts alone report the same pair count */
         /* exactness: the reference pairs passing the rules, in order */
         size_t k = 0;
         for (size_t p = 0; p < pairs_all; p++) {
@@ -128,10 +156,14 @@ int main(int argc, char **argv)
             k++;
         }
         if (k != pc) exact = 0;
-        double mp = median(tp, 5), mc = median(tc, 5);
-        if (c == 0) base_pairs = mp;
-        printf("| %s | %.4f | %.4f | %llu | %.2fx | %s |\n", configs[c].name, mc, mp,
-               (unsigned long long)pc, base_pairs / mp, exact ? "yes" : "NO");
+        double mp = median(tp, REPS), mc = median(tc, REPS);
+        if (c == 0) {
+            base_counts = mc;
+            base_pairs = mp;
+        }
+        printf("| %s | %.4f | %.4f | %.4f | %.4f | %llu | %.2fx | %.2fx | %s |\n", configs[c].name,
+               mc, median(cc, REPS), mp, median(cp, REPS), (unsigned long long)pc,
+               base_counts / mc, base_pairs / mp, exact ? "yes" : "NO");
     }
     (void)n;
     free(ref_pairs);
@@ -139,39 +171,76 @@ int main(int argc, char **argv)
     /* ---- 2. steps ---- */
     printf("\n### Reuse between steps: Enright's vortex\n\n%zu particles advected for %d steps "
            "(dt = 0.002, domain scaled to the unit cube), r = %g, all pairs each step, %d threads. "
-           "Fresh: a new context every step; reused: one context, which starts its sort from the "
-           "previous order.\n\n", nf, steps, r, threads);
+           "Fresh: a new context every step (created and destroyed outside the timing); kept: one "
+           "context for all steps, which starts its sort from the previous order; kept, no reuse: "
+           "another kept context with SPHNB_CPU_REUSE=off (only its memory is reused). The three "
+           "run in an order that rotates from step to step; per step: median (min) of the %d "
+           "steps after the first.\n\n", nf, steps, r, threads, steps - 1);
     double scale = 1.0 / (spacing * side) * 0.5; /* block to [0, 0.5]^3, offset 0.25 */
     for (size_t i = 0; i < 3 * nf; i++) fluid[i] = 0.25 + fluid[i] * scale;
     double rr = r * scale;
     const double pi = 3.14159265358979323846;
-    sphnb_context *keep;
-    if (sphnb_create(&cfg, &keep) != SPHNB_OK) die(NULL, sphnb_create_error());
-    double fresh_total = 0, fresh_sort = 0, kept_total = 0, kept_sort = 0;
+    enum { FRESH, KEPT, NO_REUSE, KINDS };
+    static const char *kind_name[KINDS] = {"fresh each step", "kept between steps",
+                                           "kept, no reuse"};
+    sphnb_context *kept[KINDS] = {NULL, NULL, NULL};
+    for (int k = KEPT; k < KINDS; k++)
+        if (sphnb_create(&cfg, &kept[k]) != SPHNB_OK) die(NULL, sphnb_create_error());
+    int m = steps > 1 ? steps - 1 : 1;
+    double *wall[KINDS], *cpu[KINDS], *sort[KINDS], *count[KINDS];
+    for (int k = 0; k < KINDS; k++) {
+        wall[k] = calloc((size_t)m, sizeof(double));
+        cpu[k] = calloc((size_t)m, sizeof(double));
+        sort[k] = calloc((size_t)m, sizeof(double));
+        count[k] = calloc((size_t)m, sizeof(double));
+    }
+    long faults[KINDS] = {0, 0, 0};
     uint64_t movers = 0;
     int reused = 0, same = 1;
+    uint32_t *first = NULL;
+    size_t first_cap = 0;
+    uint64_t first_count = 0;
     sphnb_positions pos = {fluid, nf, SPHNB_FLOAT64, 0};
     for (int s = 0; s < steps; s++) {
-        sphnb_context *fresh;
-        if (sphnb_create(&cfg, &fresh) != SPHNB_OK) die(NULL, sphnb_create_error());
-        const sphnb_result *a, *b;
-        double t0 = now();
-        if (sphnb_search(fresh, &pos, rr, SPHNB_PAIRS, &a) != SPHNB_OK) die(fresh, "fresh");
-        double t1 = now();
-        if (sphnb_search(keep, &pos, rr, SPHNB_PAIRS, &b) != SPHNB_OK) die(keep, "kept");
-        double t2 = now();
-        if (s > 0) { /* step 0 has nothing to reuse */
-            fresh_total += t1 - t0;
-            kept_total += t2 - t1;
-            fresh_sort += a->phase_seconds[SPHNB_PHASE_SORT];
-            kept_sort += b->phase_seconds[SPHNB_PHASE_SORT];
-            reused += b->sort_reused;
-            movers += b->sort_movers;
+        for (int o = 0; o < KINDS; o++) {
+            int k = (s + o) % KINDS;
+            sphnb_context *c = kept[k];
+            if (k == FRESH && sphnb_create(&cfg, &c) != SPHNB_OK) die(NULL, sphnb_create_error());
+            if (k == NO_REUSE) setenv("SPHNB_CPU_REUSE", "off", 1);
+            const sphnb_result *res;
+            long f0 = page_faults();
+            double c0 = cpu_now(), t0 = now();
+            if (sphnb_search(c, &pos, rr, SPHNB_PAIRS, &res) != SPHNB_OK) die(c, kind_name[k]);
+            double t1 = now(), c1 = cpu_now();
+            long f1 = page_faults();
+            if (k == NO_REUSE) unsetenv("SPHNB_CPU_REUSE");
+            if (s > 0) { /* step 0 has nothing to reuse */
+                wall[k][s - 1] = t1 - t0;
+                cpu[k][s - 1] = c1 - c0;
+                sort[k][s - 1] = res->phase_seconds[SPHNB_PHASE_SORT];
+                count[k][s - 1] = res->phase_seconds[SPHNB_PHASE_COUNT];
+                faults[k] += f1 - f0;
+                if (k == KEPT) {
+                    reused += res->sort_reused;
+                    movers += res->sort_movers;
+                }
+            }
+            size_t words = 2 * (size_t)res->pair_count;
+            if (o == 0) { /* the step's first result: kept for the others */
+                if (words > first_cap) {
+                    first_cap = words + words / 4;
+                    free(first);
+                    first = malloc(first_cap * sizeof *first);
+                    if (!first) die(NULL, "out of memory");
+                }
+                memcpy(first, res->pairs, words * sizeof *first);
+                first_count = res->pair_count;
+            } else if (res->pair_count != first_count ||
+                       memcmp(first, res->pairs, words * sizeof *first) != 0) {
+                same = 0;
+            }
+            if (k == FRESH) sphnb_destroy(c);
         }
-        if (a->pair_count != b->pair_count ||
-            memcmp(a->pairs, b->pairs, 2 * (size_t)a->pair_count * sizeof(uint32_t)) != 0)
-            same = 0;
-        sphnb_destroy(fresh);
         for (size_t i = 0; i < nf; i++) {
             double x = fluid[3 * i], y = fluid[3 * i + 1], z = fluid[3 * i + 2];
             fluid[3 * i] += 0.002 * 2.0 * sin(pi * x) * sin(pi * x) * sin(2 * pi * y) * sin(2 * pi * z);
@@ -179,15 +248,37 @@ int main(int argc, char **argv)
             fluid[3 * i + 2] -= 0.002 * sin(2 * pi * x) * sin(2 * pi * y) * sin(pi * z) * sin(pi * z);
         }
     }
-    int m = steps - 1;
-    printf("| context | search s / step (incl. allocation) | sort phase s / step | steps reused | movers / step |\n|---|---:|---:|---:|---:|\n");
-    printf("| fresh each step | %.4f | %.4f | 0 | - |\n", fresh_total / m, fresh_sort / m);
-    printf("| kept between steps | %.4f | %.4f | %d of %d | %.0f (%.1f%%) |\n", kept_total / m,
-           kept_sort / m, reused, m, (double)movers / (m > 0 ? m : 1),
-           100.0 * (double)movers / (double)(m > 0 ? m : 1) / (double)nf);
-    printf("\nResults of both identical every step: %s. Speed-up of a kept context: %.2fx "
-           "(sort phase %.2fx).\n", same ? "yes" : "NO", fresh_total / kept_total, fresh_sort / kept_sort);
-    sphnb_destroy(keep);
+    printf("| context | search s / step | CPU s / step | sort phase s | count phase s | "
+           "page faults / step | steps reused | movers / step |\n"
+           "|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    double med_wall[KINDS], med_cpu[KINDS], med_sort[KINDS];
+    for (int k = 0; k < KINDS; k++) {
+        double min_wall = wall[k][0];
+        for (int i = 1; i < m; i++) min_wall = wall[k][i] < min_wall ? wall[k][i] : min_wall;
+        med_wall[k] = median(wall[k], m);
+        med_cpu[k] = median(cpu[k], m);
+        med_sort[k] = median(sort[k], m);
+        printf("| %s | %.4f (%.4f) | %.4f | %.4f | %.4f | %.0f | ", kind_name[k], med_wall[k],
+               min_wall, med_cpu[k], med_sort[k], median(count[k], m), (double)faults[k] / m);
+        if (k == KEPT)
+            printf("%d of %d | %.0f (%.1f%%) |\n", reused, m, (double)movers / m,
+                   100.0 * (double)movers / m / (double)nf);
+        else
+            printf("0 | - |\n");
+    }
+    printf("\nResults identical every step: %s. A kept context against a fresh one: %.2fx "
+           "(CPU %.2fx, sort phase %.2fx); without reuse of the order: %.2fx (CPU %.2fx).\n",
+           same ? "yes" : "NO", med_wall[FRESH] / med_wall[KEPT], med_cpu[FRESH] / med_cpu[KEPT],
+           med_sort[FRESH] / med_sort[KEPT], med_wall[FRESH] / med_wall[NO_REUSE],
+           med_cpu[FRESH] / med_cpu[NO_REUSE]);
+    for (int k = 0; k < KINDS; k++) {
+        free(wall[k]);
+        free(cpu[k]);
+        free(sort[k]);
+        free(count[k]);
+    }
+    free(first);
+    for (int k = KEPT; k < KINDS; k++) sphnb_destroy(kept[k]);
     sphnb_destroy(ctx);
     free(fluid);
     free(bound);

@@ -579,6 +579,9 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     size_t n = s->n;
     const sphnb_reuse *r = &ctx->reuse;
     uint64_t delta;
+    /* SPHNB_CPU_REUSE=off: always the full sort (benchmarks compare). */
+    const char *reuse_env = getenv("SPHNB_CPU_REUSE");
+    if (reuse_env && strcmp(reuse_env, "off") == 0) return 0;
     /* keys of up to 32 bits: (key, index) then fits one 64-bit sort key */
     if (!r->order || r->n != n || n < 2 || s->g.key_bits > 32 ||
         !same_grid(ctx, &s->g, origin, &delta))
