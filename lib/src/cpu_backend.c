@@ -552,8 +552,10 @@ static sphnb_status find_cells(cpu_search *s)
 #define REUSE_MOVERS_MAX 4 /* at most n / 4 movers, else a full sort is cheaper */
 
 /* Whether the previous keys can be compared with this search's: the same key
- * layout, and an origin moved by whole cells at most (the box grew or shrank
- * past a multiple of h), which adds the same `delta` to every key. */
+ * layout, and an origin moved by whole cells at most (the box grew, shrank or
+ * moved past a multiple of h), which adds the same `delta` to every key of a
+ * particle that kept its cell (modulo 2^64: a cell coordinate of such a
+ * particle stays >= 1, so the sum is its new key when the origin rose). */
 static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
                      uint64_t *delta)
 {
@@ -564,14 +566,15 @@ static int same_grid(const sphnb_context *ctx, const grid *g, const double *orig
         if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
         double cells = (r->origin[g->axis[f]] - origin[g->axis[f]]) / g->h;
         double whole = nearbyint(cells);
-        if (fabs(cells - whole) > 1e-6 || whole < 0 || whole > 1024) return 0;
-        *delta += (uint64_t)whole << g->shift[f];
+        if (fabs(cells - whole) > 1e-6 || whole < -1024 || whole > 1024) return 0;
+        *delta += (uint64_t)((int64_t)whole * ((int64_t)1 << g->shift[f]));
     }
     return 1;
 }
 
 /* Sorts keys / perm (in identity order on entry) starting from the previous
- * search's order. Returns 0, with nothing changed, when that does not pay. */
+ * search's order. Returns 0, with keys / perm unchanged, when that does not
+ * pay. */
 static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2, uint32_t *v2,
                                  sphnb_result *res)
 {
@@ -582,65 +585,61 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     /* SPHNB_CPU_REUSE=off: always the full sort (benchmarks compare). */
     const char *reuse_env = getenv("SPHNB_CPU_REUSE");
     if (reuse_env && strcmp(reuse_env, "off") == 0) return 0;
-    /* keys of up to 32 bits: (key, index) then fits one 64-bit sort key */
-    if (!r->order || r->n != n || n < 2 || s->g.key_bits > 32 ||
-        !same_grid(ctx, &s->g, origin, &delta))
-        return 0;
+    if (!r->order || r->n != n || n < 2) return 0;
+    /* the movers are sorted by (key, index) packed into one 64-bit word */
+    const int index_bits = bits_for((uint64_t)(n - 1));
+    if (s->g.key_bits + index_bits > 64 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
     const uint32_t *prev = r->order;
     const uint64_t *old = r->keys;
-    /* First pass, no writes: count the particles that changed cell. */
-    size_t movers = 0, max_movers = n / REUSE_MOVERS_MAX;
-    for (size_t k = 0; k < n; k++)
-        if (s->keys[prev[k]] != old[k] + delta && ++movers > max_movers) return 0;
-    /* Second pass: keepers, still sorted, to k2 / v2; movers to the end of
-     * keys / perm once the keys are no longer read (so: collect them in the
-     * free tail of k2 / v2 first). */
-    size_t kept = 0, m = 0;
+    /* One pass, writing only k2 / v2 (so that giving up leaves keys / perm
+     * as they were): keepers, still sorted, from the front; movers, packed,
+     * from the back (never meeting the keepers: kept + movers <= n). */
+    size_t kept = 0, movers = 0, max_movers = n / REUSE_MOVERS_MAX;
     for (size_t k = 0; k < n; k++) {
         uint32_t i = prev[k];
         uint64_t key = s->keys[i];
         if (key == old[k] + delta) {
             k2[kept] = key;
             v2[kept++] = i;
-        } else { /* from the top of the tail down: never meets kept (kept + m < n) */
-            k2[n - 1 - m] = key;
-            v2[n - 1 - m] = i;
-            m++;
+        } else {
+            if (++movers > max_movers) return 0;
+            k2[n - movers] = key << index_bits | i;
         }
     }
-    uint64_t *mk = s->keys;
-    uint32_t *mv = s->perm;
-    for (size_t t = 0; t < movers; t++) { /* movers to the end of keys / perm */
-        mk[n - movers + t] = k2[n - 1 - t];
-        mv[n - movers + t] = v2[n - 1 - t];
-    }
-    /* Sort the movers by (key, index), in their own slice with k2/v2's free
-     * tail as scratch: the result is then exactly a fresh sort's, ties
-     * included (a fresh sort keeps a cell's particles in index order), so
-     * later phases see the same order, and the same speed, as without reuse. */
-    uint64_t *move_keys = mk + (n - movers), *scratch_keys = k2 + kept;
-    uint32_t *move_vals = mv + (n - movers), *scratch_vals = v2 + kept;
-    for (size_t t = 0; t < movers; t++) move_keys[t] = move_keys[t] << 32 | move_vals[t];
+    /* Sort the movers by (key, index) in the tail of keys / perm, with the
+     * head of perm as value scratch: the result is then exactly a fresh
+     * sort's, ties included (a fresh sort keeps a cell's particles in index
+     * order), so later phases see the same order, and the same speed, as
+     * without reuse. */
+    uint64_t *mk = s->keys, *move_keys = mk + (n - movers), *scratch_keys = mk;
+    uint32_t *mv = s->perm, *move_vals = mv + (n - movers), *scratch_vals = mv;
+    memcpy(move_keys, k2 + (n - movers), movers * sizeof *move_keys);
     sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
-                      s->g.key_bits + 32, 1);
-    for (size_t t = 0; t < movers; t++) move_keys[t] >>= 32;
-    /* Merge from the front into keys / perm. The movers sit either in
-     * scratch or in place at the end of keys / perm; in place, the output
-     * slot (kept + movers consumed so far) never passes the next unread
-     * mover, so nothing unread is overwritten. */
+                      s->g.key_bits + index_bits, s->threads);
+    /* The sorted movers sit either in the tail or in the head of keys: to
+     * the tail of k2 / v2, then merge from the front into keys / perm. */
+    const uint64_t index_mask = ((uint64_t)1 << index_bits) - 1;
+    uint64_t *tail_keys = k2 + (n - movers);
+    uint32_t *tail_vals = v2 + (n - movers);
+    for (size_t t = 0; t < movers; t++) {
+        tail_keys[t] = move_keys[t] >> index_bits;
+        tail_vals[t] = (uint32_t)(move_keys[t] & index_mask);
+    }
     size_t i = 0, j = 0, out = 0;
-    while (i < kept || j < movers) {
-        if (j == movers ||
-            (i < kept && (k2[i] < move_keys[j] || (k2[i] == move_keys[j] && v2[i] < move_vals[j])))) {
+    while (i < kept && j < movers) {
+        if (k2[i] < tail_keys[j] || (k2[i] == tail_keys[j] && v2[i] < tail_vals[j])) {
             mk[out] = k2[i];
             mv[out++] = v2[i++];
         } else {
-            uint64_t key = move_keys[j];
-            uint32_t val = move_vals[j++];
-            mk[out] = key;
-            mv[out++] = val;
+            mk[out] = tail_keys[j];
+            mv[out++] = tail_vals[j++];
         }
     }
+    memcpy(mk + out, k2 + i, (kept - i) * sizeof *mk);
+    memcpy(mv + out, v2 + i, (kept - i) * sizeof *mv);
+    out += kept - i;
+    memcpy(mk + out, tail_keys + j, (movers - j) * sizeof *mk);
+    memcpy(mv + out, tail_vals + j, (movers - j) * sizeof *mv);
     res->sort_reused = 1;
     res->sort_movers = movers;
     return 1;

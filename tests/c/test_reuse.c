@@ -114,11 +114,87 @@ static void shuffled_and_resized(void **state)
     free(p);
 }
 
+/* One search of a kept context, checked against the brute force and a
+ * fresh context; returns whether it reused the previous order. */
+static int step_exact(sphnb_context *ctx, const sphnb_positions *pos, double r, const char *label)
+{
+    const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    const sphnb_result *res;
+    assert_int_equal(sphnb_search(ctx, pos, r, what, &res), SPHNB_OK);
+    int reused = res->sort_reused;
+    ref_result ref;
+    assert_int_equal(ref_search(pos, r, &ref), 0);
+    assert_int_equal(check_result(res, &ref, what, label), 0);
+    ref_free(&ref);
+    sphnb_context *fresh = make_context(2, NULL);
+    const sphnb_result *f;
+    assert_int_equal(sphnb_search(fresh, pos, r, what, &f), SPHNB_OK);
+    assert_int_equal(compare_results(res, f, what, label), 0);
+    sphnb_destroy(fresh);
+    return reused;
+}
+
+/* Particles leaving the box on either side (the origin then moves by whole
+ * cells, down or up: every kept particle's key shifts by the same amount),
+ * every particle a mover, a fifth jumping, and sets searched by a kept
+ * context. */
+static void leaving_the_box_and_all_movers(void **state)
+{
+    (void)state;
+    rng g = {29};
+    const size_t n = 20000;
+    const double r = 0.05;
+    double *p = malloc(3 * n * sizeof *p);
+    for (size_t i = 0; i < 3 * n; i++) p[i] = rng_uniform(&g);
+    sphnb_positions pos = {p, n, SPHNB_FLOAT64, 0};
+    sphnb_context *ctx = make_context(2, NULL);
+    assert_int_equal(step_exact(ctx, &pos, r, "first"), 0);
+    for (size_t i = 0; i < n; i += 40) p[3 * i] += 0.31; /* beyond the top of the box */
+    assert_int_equal(step_exact(ctx, &pos, r, "2.5% leave the box upwards"), 1);
+    for (size_t i = 7; i < n; i += 50) p[3 * i + 1] -= 0.26; /* below it: the origin moves */
+    assert_int_equal(step_exact(ctx, &pos, r, "2% leave the box downwards"), 1);
+    for (size_t i = 0; i < 3 * n; i += 3) p[i] += 1.5 * r; /* everything changes cell */
+    assert_int_equal(step_exact(ctx, &pos, r, "all movers"), 0);
+    /* the lowest particles rise: the box bottom, and with it the origin, goes
+     * up by whole cells, and the keys of the others go down */
+    double lo_y = 1e9;
+    for (size_t i = 0; i < n; i++) lo_y = fmin(lo_y, p[3 * i + 1]);
+    for (size_t i = 0; i < n; i++)
+        if (p[3 * i + 1] < lo_y + 2.5 * r) p[3 * i + 1] += 0.4;
+    assert_int_equal(step_exact(ctx, &pos, r, "box bottom rose by cells"), 1);
+    for (size_t i = 0; i < n / 5; i++) { /* 20%: still reused (at most a quarter) */
+        size_t k = (size_t)(rng_next(&g) % n);
+        p[3 * k + 2] = 4.0 * r + rng_uniform(&g);
+    }
+    step_exact(ctx, &pos, r, "20% jumped");
+    /* a kept context searching sets with boundary -> boundary off between steps */
+    uint8_t table[4] = {1, 1, 1, 0};
+    sphnb_point_set sets[2] = {{{p, n / 2, SPHNB_FLOAT64, 0}, NULL},
+                               {{p + 3 * (n / 2), n - n / 2, SPHNB_FLOAT64, 0}, NULL}};
+    const sphnb_result *a;
+    assert_int_equal(sphnb_search_sets(ctx, sets, 2, table, r, SPHNB_PAIRS, &a), SPHNB_OK);
+    uint64_t pairs = a->pair_count;
+    for (size_t i = 0; i < n; i += 97) p[3 * i] += 0.3 * r;
+    assert_int_equal(sphnb_search_sets(ctx, sets, 2, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &a),
+                     SPHNB_OK);
+    assert_int_equal(a->sort_reused, 1);
+    sphnb_context *fresh = make_context(2, NULL);
+    const sphnb_result *f;
+    assert_int_equal(sphnb_search_sets(fresh, sets, 2, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &f),
+                     SPHNB_OK);
+    assert_int_equal(compare_results(a, f, SPHNB_COUNTS | SPHNB_PAIRS, "sets, reused"), 0);
+    assert_true(pairs > 0);
+    sphnb_destroy(fresh);
+    sphnb_destroy(ctx);
+    free(p);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(advected_block),
         cmocka_unit_test(shuffled_and_resized),
+        cmocka_unit_test(leaving_the_box_and_all_movers),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
