@@ -303,13 +303,13 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
                            size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                            sphnb_bitwriter *bits)
 {
+    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 3 | (low != NULL) << 2 | (bits != NULL) << 1;
+    if (!soa->qmask) return count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
     /* Filtered, but every range all active: the unfiltered variant, whose
      * neighbours are then also the active pairs. */
-    const int filtered = soa->qmask != NULL && ranges->filter != 0;
-    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 3 | (low != NULL) << 2 |
-                 (bits != NULL) << 1 | (unsigned)filtered;
+    if (ranges->filter) return count_variants[v | 1u](soa, q, ranges, base, cnt, low, low_query, bits);
     uint32_t found = count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
-    if (soa->qmask && !filtered && !low) *low_query += found;
+    if (!low) *low_query += found;
     return found;
 }
 
