@@ -147,9 +147,11 @@ typedef struct cpu_search {
     double *xd, *yd, *zd; /* float precision: the exact doubles too, for re-decisions */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
-     * bit as a candidate (0: not a candidate); per cell, their ORs */
+     * bit as a candidate (0: not a candidate); per cell, their ORs, the AND
+     * of the queries' target sets and whether every particle is a candidate
+     * (~0u) or not (0) */
     uint32_t *qmask, *cbit;
-    uint32_t *cell_queries, *cell_candidates;
+    uint32_t *cell_queries, *cell_candidates, *cell_queries_and, *cell_all_candidates;
     sphnb_soa soa;
     size_t cells;
     uint64_t *cell_key;   /* [cells] */
@@ -426,14 +428,17 @@ static void gather_positions(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->n, threads, t, &b, &e);
-    if (s->qmask)
+    if (s->qmask) {
+        const sphnb_search_input *in = s->in;
         for (size_t k = b; k < e; k++) {
             size_t i = s->perm[k];
-            int set = s->in->set_count > 1 ? sphnb__set_of(s->in, i) : 0;
-            unsigned role = sphnb__mask_of(s->in, i);
-            s->qmask[k] = (role & SPHNB_MASK_QUERY) ? s->in->active_row[set] : 0u;
+            int set = in->set_count > 1 ? sphnb__set_of(in, i) : 0;
+            const uint8_t *mask = in->sets[set].mask;
+            unsigned role = mask ? mask[i - in->set_offset[set]] : 3u;
+            s->qmask[k] = (role & SPHNB_MASK_QUERY) ? in->active_row[set] : 0u;
             s->cbit[k] = (role & SPHNB_MASK_CANDIDATE) ? 1u << set : 0u;
         }
+    }
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {
         double *x = s->x, *y = s->y, *z = s->z;
         for (size_t k = b; k < e; k++) {
@@ -456,6 +461,29 @@ static void gather_positions(void *arg, int t, int threads)
             y[k] = (float)(dy - lo[1]);
             z[k] = (float)(dz - lo[2]);
         }
+    }
+}
+
+/* Per cell, what its particles do (point sets / masks): OR of the queries'
+ * target sets and of the candidate bits, AND of the target sets, and ~0u
+ * when every particle is a candidate. */
+static void summarise_cells(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->cells, threads, t, &b, &e);
+    for (size_t c = b; c < e; c++) {
+        uint32_t q = 0, m = 0, q_and = ~0u, all = ~0u;
+        for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
+            q |= s->qmask[k];
+            m |= s->cbit[k];
+            q_and &= s->qmask[k];
+            all &= s->cbit[k] ? ~0u : 0u;
+        }
+        s->cell_queries[c] = q;
+        s->cell_candidates[c] = m;
+        s->cell_queries_and[c] = q_and;
+        s->cell_all_candidates[c] = all;
     }
 }
 
@@ -541,8 +569,10 @@ static sphnb_status find_cells(cpu_search *s)
 #define REUSE_MOVERS_MAX 4 /* at most n / 4 movers, else a full sort is cheaper */
 
 /* Whether the previous keys can be compared with this search's: the same key
- * layout, and an origin moved by whole cells at most (the box grew or shrank
- * past a multiple of h), which adds the same `delta` to every key. */
+ * layout, and an origin moved by whole cells at most (the box grew, shrank or
+ * moved past a multiple of h), which adds the same `delta` to every key of a
+ * particle that kept its cell (modulo 2^64: a cell coordinate of such a
+ * particle stays >= 1, so the sum is its new key when the origin rose). */
 static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
                      uint64_t *delta)
 {
@@ -553,14 +583,15 @@ static int same_grid(const sphnb_context *ctx, const grid *g, const double *orig
         if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
         double cells = (r->origin[g->axis[f]] - origin[g->axis[f]]) / g->h;
         double whole = nearbyint(cells);
-        if (fabs(cells - whole) > 1e-6 || whole < 0 || whole > 1024) return 0;
-        *delta += (uint64_t)whole << g->shift[f];
+        if (fabs(cells - whole) > 1e-6 || whole < -1024 || whole > 1024) return 0;
+        *delta += (uint64_t)((int64_t)whole * ((int64_t)1 << g->shift[f]));
     }
     return 1;
 }
 
 /* Sorts keys / perm (in identity order on entry) starting from the previous
- * search's order. Returns 0, with nothing changed, when that does not pay. */
+ * search's order. Returns 0, with keys / perm unchanged, when that does not
+ * pay. */
 static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2, uint32_t *v2,
                                  sphnb_result *res)
 {
@@ -568,65 +599,64 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     size_t n = s->n;
     const sphnb_reuse *r = &ctx->reuse;
     uint64_t delta;
-    /* keys of up to 32 bits: (key, index) then fits one 64-bit sort key */
-    if (!r->order || r->n != n || n < 2 || s->g.key_bits > 32 ||
-        !same_grid(ctx, &s->g, origin, &delta))
-        return 0;
+    /* SPHNB_CPU_REUSE=off: always the full sort (benchmarks compare). */
+    const char *reuse_env = getenv("SPHNB_CPU_REUSE");
+    if (reuse_env && strcmp(reuse_env, "off") == 0) return 0;
+    if (!r->order || r->n != n || n < 2) return 0;
+    /* the movers are sorted by (key, index) packed into one 64-bit word */
+    const int index_bits = bits_for((uint64_t)(n - 1));
+    if (s->g.key_bits + index_bits > 64 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
     const uint32_t *prev = r->order;
     const uint64_t *old = r->keys;
-    /* First pass, no writes: count the particles that changed cell. */
-    size_t movers = 0, max_movers = n / REUSE_MOVERS_MAX;
-    for (size_t k = 0; k < n; k++)
-        if (s->keys[prev[k]] != old[k] + delta && ++movers > max_movers) return 0;
-    /* Second pass: keepers, still sorted, to k2 / v2; movers to the end of
-     * keys / perm once the keys are no longer read (so: collect them in the
-     * free tail of k2 / v2 first). */
-    size_t kept = 0, m = 0;
+    /* One pass, writing only k2 / v2 (so that giving up leaves keys / perm
+     * as they were): keepers, still sorted, from the front; movers, packed,
+     * from the back (never meeting the keepers: kept + movers <= n). */
+    size_t kept = 0, movers = 0, max_movers = n / REUSE_MOVERS_MAX;
     for (size_t k = 0; k < n; k++) {
         uint32_t i = prev[k];
         uint64_t key = s->keys[i];
         if (key == old[k] + delta) {
             k2[kept] = key;
             v2[kept++] = i;
-        } else { /* from the top of the tail down: never meets kept (kept + m < n) */
-            k2[n - 1 - m] = key;
-            v2[n - 1 - m] = i;
-            m++;
+        } else {
+            if (++movers > max_movers) return 0;
+            k2[n - movers] = key << index_bits | i;
         }
     }
-    uint64_t *mk = s->keys;
-    uint32_t *mv = s->perm;
-    for (size_t t = 0; t < movers; t++) { /* movers to the end of keys / perm */
-        mk[n - movers + t] = k2[n - 1 - t];
-        mv[n - movers + t] = v2[n - 1 - t];
-    }
-    /* Sort the movers by (key, index), in their own slice with k2/v2's free
-     * tail as scratch: the result is then exactly a fresh sort's, ties
-     * included (a fresh sort keeps a cell's particles in index order), so
-     * later phases see the same order, and the same speed, as without reuse. */
-    uint64_t *move_keys = mk + (n - movers), *scratch_keys = k2 + kept;
-    uint32_t *move_vals = mv + (n - movers), *scratch_vals = v2 + kept;
-    for (size_t t = 0; t < movers; t++) move_keys[t] = move_keys[t] << 32 | move_vals[t];
+    /* Sort the movers by (key, index) in the tail of keys / perm, with the
+     * head of perm as value scratch: the result is then exactly a fresh
+     * sort's, ties included (a fresh sort keeps a cell's particles in index
+     * order), so later phases see the same order, and the same speed, as
+     * without reuse. */
+    uint64_t *mk = s->keys, *move_keys = mk + (n - movers), *scratch_keys = mk;
+    uint32_t *mv = s->perm, *move_vals = mv + (n - movers), *scratch_vals = mv;
+    memcpy(move_keys, k2 + (n - movers), movers * sizeof *move_keys);
     sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
-                      s->g.key_bits + 32, 1);
-    for (size_t t = 0; t < movers; t++) move_keys[t] >>= 32;
-    /* Merge from the front into keys / perm. The movers sit either in
-     * scratch or in place at the end of keys / perm; in place, the output
-     * slot (kept + movers consumed so far) never passes the next unread
-     * mover, so nothing unread is overwritten. */
+                      s->g.key_bits + index_bits, s->threads);
+    /* The sorted movers sit either in the tail or in the head of keys: to
+     * the tail of k2 / v2, then merge from the front into keys / perm. */
+    const uint64_t index_mask = ((uint64_t)1 << index_bits) - 1;
+    uint64_t *tail_keys = k2 + (n - movers);
+    uint32_t *tail_vals = v2 + (n - movers);
+    for (size_t t = 0; t < movers; t++) {
+        tail_keys[t] = move_keys[t] >> index_bits;
+        tail_vals[t] = (uint32_t)(move_keys[t] & index_mask);
+    }
     size_t i = 0, j = 0, out = 0;
-    while (i < kept || j < movers) {
-        if (j == movers ||
-            (i < kept && (k2[i] < move_keys[j] || (k2[i] == move_keys[j] && v2[i] < move_vals[j])))) {
+    while (i < kept && j < movers) {
+        if (k2[i] < tail_keys[j] || (k2[i] == tail_keys[j] && v2[i] < tail_vals[j])) {
             mk[out] = k2[i];
             mv[out++] = v2[i++];
         } else {
-            uint64_t key = move_keys[j];
-            uint32_t val = move_vals[j++];
-            mk[out] = key;
-            mv[out++] = val;
+            mk[out] = tail_keys[j];
+            mv[out++] = tail_vals[j++];
         }
     }
+    memcpy(mk + out, k2 + i, (kept - i) * sizeof *mk);
+    memcpy(mv + out, v2 + i, (kept - i) * sizeof *mv);
+    out += kept - i;
+    memcpy(mk + out, tail_keys + j, (movers - j) * sizeof *mk);
+    memcpy(mv + out, tail_vals + j, (movers - j) * sizeof *mv);
     res->sort_reused = 1;
     res->sort_movers = movers;
     return 1;
@@ -642,23 +672,19 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
 typedef struct half_rows {
     row_cursor own, ahead;
     size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
-    /* with point sets / masks: what the cells of each row hold (own row at
-     * index MAX_ROWS - 1): OR of their queries' target sets and of their
-     * candidates' set bits */
-    uint32_t queries[MAX_ROWS], candidates[MAX_ROWS];
+    /* With point sets / masks, the rows as queries of one role see them
+     * (index 0: own row, 1 + r: row ahead r), worked out from the cell
+     * summaries for the first query of the cell with these roles and kept
+     * for the next ones (a cell's particles are grouped by set): each row
+     * trimmed to its first and last cell that can form an active pair with
+     * such a query (empty when none), and in `filter` the rows that still
+     * hold a pair inactive in some direction. */
+    size_t cell; /* the query cell */
+    int roles_known;
+    uint32_t roles_targets, roles_mine;
+    size_t role_begin[MAX_ROWS + 1], role_end[MAX_ROWS + 1];
+    unsigned role_filter;
 } half_rows;
-
-static inline void row_union(const cpu_search *s, size_t first, size_t last, uint32_t *queries,
-                             uint32_t *candidates)
-{
-    uint32_t q = 0, c = 0;
-    for (size_t k = first; k < last; k++) {
-        q |= s->cell_queries[k];
-        c |= s->cell_candidates[k];
-    }
-    *queries = q;
-    *candidates = c;
-}
 
 static void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
 {
@@ -673,34 +699,72 @@ static void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     size_t own_begin;
     row_ranges(s, own_row, 1, cell, &h->own, &own_begin, &h->own_end);
     row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
-    if (!s->cell_queries) return;
-    row_union(s, cell, h->own.last[0], &h->queries[MAX_ROWS - 1], &h->candidates[MAX_ROWS - 1]);
-    for (int r = 0; r < s->g.half_row_count; r++)
-        row_union(s, h->ahead.first[r], h->ahead.last[r], &h->queries[r], &h->candidates[r]);
+    h->cell = cell;
+    h->roles_known = 0;
 }
 
-/* The candidate ranges of the query in slot a: the rest of its own row and
- * the rows ahead. With point sets or masks, a range none of whose pairs with
- * a is active in either direction is left out (boundary rows for a boundary
- * query when boundary-boundary is off); count, measure and emit all call
- * this, so they agree on what was tested. */
-static inline void query_ranges(const cpu_search *s, const half_rows *h, size_t a,
+/* Fills h's role view for queries with target sets `targets` and candidate
+ * bit `mine` (one bit or 0). */
+static void role_view(const cpu_search *s, half_rows *h, uint32_t targets, uint32_t mine)
+{
+    const size_t cell = h->cell;
+    h->roles_known = 1;
+    h->roles_targets = targets;
+    h->roles_mine = mine;
+    h->role_filter = 0;
+    for (int r = 0; r <= s->g.half_row_count; r++) {
+        size_t first = r ? h->ahead.first[r - 1] : cell, last = r ? h->ahead.last[r - 1] : h->own.last[0];
+        /* a cell can pair with the query if the query looks into one of
+         * its candidates' sets or one of its queries looks into the query's */
+        while (first < last && !(targets & s->cell_candidates[first]) &&
+               !(s->cell_queries[first] & mine))
+            first++;
+        while (last > first && !(targets & s->cell_candidates[last - 1]) &&
+               !(s->cell_queries[last - 1] & mine))
+            last--;
+        h->role_begin[r] = s->cell_start[first];
+        h->role_end[r] = s->cell_start[last];
+        /* all active both ways: every particle a candidate in one of the
+         * query's target sets, and looking into the query's set */
+        int all_active = mine != 0;
+        for (size_t c = first; c < last && all_active; c++)
+            all_active = !(mine & ~s->cell_queries_and[c]) && s->cell_all_candidates[c] &&
+                         !(s->cell_candidates[c] & ~targets);
+        if (!all_active) h->role_filter |= 1u << r;
+    }
+}
+
+/* The candidate ranges of the query in slot a (in cell h->cell): the rest of
+ * its own row and the rows ahead. With point sets or masks, the rows are
+ * trimmed to the cells that can form an active pair with a (a row of
+ * boundary cells for a boundary query when boundary-boundary is off goes
+ * whole), and a row whose pairs with a are all active in both directions is
+ * not marked in ranges->filter: the kernels test it without per-candidate
+ * role tests. Count, measure and emit all call this, so they agree on what
+ * was tested. */
+static inline void query_ranges(const cpu_search *s, half_rows *h, size_t a,
                                 sphnb_ranges *ranges)
 {
     ranges->count = 0;
-    uint32_t targets = 0, mine = 0;
-    if (s->cell_queries) {
-        targets = s->qmask[a];
-        mine = s->cbit[a];
-        if (!targets && !mine) return; /* neither query nor candidate */
-    }
-    for (int r = -1; r < s->g.half_row_count; r++) {
-        size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
-        if (b >= e) continue;
-        if (s->cell_queries) {
-            int k = r < 0 ? MAX_ROWS - 1 : r;
-            if (!(targets & h->candidates[k]) && !(h->queries[k] & mine)) continue;
+    ranges->filter = 0;
+    if (!s->cell_queries) {
+        for (int r = -1; r < s->g.half_row_count; r++) {
+            size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
+            if (b >= e) continue;
+            ranges->begin[ranges->count] = b;
+            ranges->end[ranges->count++] = e;
         }
+        return;
+    }
+    uint32_t targets = s->qmask[a], mine = s->cbit[a];
+    if (!targets && !mine) return; /* neither query nor candidate */
+    if (!h->roles_known || h->roles_targets != targets || h->roles_mine != mine)
+        role_view(s, h, targets, mine);
+    for (int r = 0; r <= s->g.half_row_count; r++) {
+        size_t b = h->role_begin[r], e = h->role_end[r];
+        if (r == 0 && b < a + 1) b = a + 1;
+        if (b >= e) continue;
+        if (h->role_filter >> r & 1u) ranges->filter |= 1u << ranges->count;
         ranges->begin[ranges->count] = b;
         ranges->end[ranges->count++] = e;
     }
@@ -719,7 +783,7 @@ static void count_chunk(void *arg, int t, int threads)
     uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
     sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
     sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
-    uint64_t finds = 0;
+    uint64_t pairs = 0;
     half_rows h;
     half_rows_init(s, c0, &h);
     for (size_t c = c0; c < c1; c++) {
@@ -732,11 +796,13 @@ static void count_chunk(void *arg, int t, int threads)
             query_ranges(s, &h, a, &ranges);
             uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
             cnt[a - base] += found;
-            finds += found;
-            if (low) low[a - base] += low_a;
+            if (low)
+                low[a - base] += low_a; /* the pairs are counted by owner instead */
+            else
+                pairs += s->qmask ? low_a : found; /* filtered: the active pairs tested */
         }
     }
-    s->thread_pairs[t] = finds; /* the pairs found, unless roles filter */
+    s->thread_pairs[t] = pairs;
     if (bits) sphnb__flush_bits(bits);
 }
 
@@ -890,31 +956,22 @@ static sphnb_status count_neighbours(cpu_search *s)
                                                       : 64 * (uint64_t)s->bits_offset[t] + s->thread_bits[t];
             s->sub_pairs[k] = count_bits(s->bits, s->sub_bitpos[k], end);
         }
-    /* Without roles, every hit of a query is a pair it found; with them, a
-     * pair may be active one way only, but it always adds one to a pair
-     * owner in the window of the thread that found it. */
-    s->pair_total = 0;
-    for (int t = 0; t < s->threads; t++) {
-        if (s->in->filtered) {
-            uint64_t sum = 0;
-            const uint32_t *w = s->priv_low + s->priv_offset[t];
-            for (size_t k = 0; k < s->priv_end[t] - s->priv_begin[t]; k++) sum += w[k];
-            s->thread_pairs[t] = sum;
-        }
-        s->pair_total += s->thread_pairs[t];
-    }
+    s->pair_total = 0; /* with pair owners counted: their sum, below */
+    for (int t = 0; t < s->threads; t++) s->pair_total += s->thread_pairs[t];
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
-    const int sorted_output = (s->in->what & SPHNB_PAIRS) && s->sorted_output;
-    if (sorted_output) {
+    const int sorted_pairs = s->want_low;
+    if (sorted_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
     }
     if (s->in->what & SPHNB_LISTS)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_count, s->n, "sorted counts"));
-    if ((s->in->what & SPHNB_LISTS) || sorted_output)
+    if ((s->in->what & SPHNB_LISTS) || sorted_pairs)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->rank, s->n, "inverse sort order"));
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, reduce_counts, s);
+    if (s->low)
+        for (size_t i = 0; i < s->n; i++) s->pair_total += s->low[i];
     return SPHNB_OK;
 }
 
@@ -1272,6 +1329,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->cbit);
     sphnb__free(ctx, s->cell_queries);
     sphnb__free(ctx, s->cell_candidates);
+    sphnb__free(ctx, s->cell_queries_and);
+    sphnb__free(ctx, s->cell_all_candidates);
     sphnb__free(ctx, s->pair_cursor);
     sphnb__free(ctx, s->sub_cell);
     sphnb__free(ctx, s->sub_bitpos);
@@ -1355,15 +1414,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     if (s->qmask) { /* what each cell holds, so whole rows can be skipped */
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries, s->cells, "cell roles"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_candidates, s->cells, "cell roles"));
-        for (size_t c = 0; c < s->cells; c++) {
-            uint32_t q = 0, m = 0;
-            for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
-                q |= s->qmask[k];
-                m |= s->cbit[k];
-            }
-            s->cell_queries[c] = q;
-            s->cell_candidates[c] = m;
-        }
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries_and, s->cells, "cell roles"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_all_candidates, s->cells, "cell roles"));
+        used = s->n < 65536 ? 1 : s->threads;
+        sphnb__parallel(&used, summarise_cells, s);
     }
     s->sorted_keys = s->keys; /* kept for the next step's sort */
     s->keys = NULL;
@@ -1371,10 +1425,12 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
-    /* With sets or masks the pairs are not half the counts' sum (a pair may
-     * be active one way only): count pair owners to know how many there are. */
+    /* Pair owners are counted only for the sorted pair list. Otherwise each
+     * thread adds up the pairs it finds (with sets or masks the pairs are not
+     * half the counts' sum: a pair may be active one way only; the kernels
+     * then add up the active pairs they test). */
     s->sorted_output = !(in->what & SPHNB_ANY_ORDER);
-    s->want_low = ((in->what & SPHNB_PAIRS) && s->sorted_output) || in->filtered;
+    s->want_low = (in->what & SPHNB_PAIRS) && s->sorted_output;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
