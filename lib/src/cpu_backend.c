@@ -41,6 +41,9 @@
  *              part (a range of particles whose segments it places, or a run
  *              of cells whose hits it replays) to write into its own buffer,
  *              and the calling thread hands the buffers to the sink in order.
+ *              A sink taking pairs in any order, without lists, needs no
+ *              second pass at all: the count kernel writes each pair as it
+ *              finds it (count_and_stream), part by part.
  *
  * Results are identical for every thread count: work is split by position in
  * the sorted order, counts are integer sums, every segment is sorted, and
@@ -192,6 +195,10 @@ typedef struct cpu_search {
      * the bit position of their first hit mask and their pair count */
     size_t *sub_cell, sub_first[1026];
     uint64_t *sub_bitpos, *sub_pairs;
+    /* one pass (a sink, any order, no lists): each part's counter window ends
+     * at fused_window_end[k]; counts gathered in sorted order first */
+    size_t *fused_window_end;
+    uint32_t *count_sorted_all;
 } cpu_search;
 
 /* First cell whose key is >= key, starting at `from` (moving pointer). */
@@ -1294,6 +1301,150 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     return SPHNB_OK;
 }
 
+/* ---- count and emit in one pass: a pair sink, any order ----
+ *
+ * When the pairs go to a sink in grid order and no lists are asked for, the
+ * hits need not be recorded and replayed: the count kernel writes each pair
+ * as it finds it. Parts are runs of cells of about PART_SLOTS particles,
+ * the same for every thread count; a round gives each thread one part, which
+ * it counts into its own window of counters (the part's slots up to the
+ * furthest row ahead) while writing its pairs to its own buffer. The calling
+ * thread then adds the windows into the counts and hands the buffers to the
+ * sink, in part order. No hit masks, no pair array. */
+
+typedef struct fused_round {
+    cpu_search *s;
+    size_t first;       /* this round's first part */
+    uint32_t *buffers;  /* per thread: 2 * pair_capacity */
+    uint64_t pair_capacity;
+    uint32_t *windows;  /* per thread: window_capacity counters */
+    size_t window_capacity;
+    uint64_t filled[1025];
+} fused_round;
+
+/* The last slot (exclusive) any query in cells [.., last] can pair with. */
+static size_t reach_end(const cpu_search *s, size_t last)
+{
+    uint64_t key = s->cell_key[last], reach = key + (s->g.dims ? 1 : 0);
+    for (int r = 0; r < s->g.half_row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, key, s->g.half_rows[r], &lo, &hi);
+        if (hi > reach) reach = hi;
+    }
+    return s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+}
+
+static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
+                                     uint64_t *pair_capacity)
+{
+    size_t most = s->n / PART_SLOTS + 2, parts = 0;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_cell, most + 1, "grid-order parts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->fused_window_end, most, "grid-order parts"));
+    for (size_t c = 0; c < s->cells; c++)
+        if (c == 0 || s->cell_start[c] - s->cell_start[s->sub_cell[parts - 1]] >= PART_SLOTS)
+            s->sub_cell[parts++] = c;
+    s->sub_cell[parts] = s->cells;
+    s->part_count = parts;
+    /* Room a part needs: its window, and a pair for every candidate it tests
+     * (a bound; the pages a buffer does not fill are never touched). */
+    *window_capacity = 0;
+    *pair_capacity = 0;
+    half_rows h;
+    half_rows_init(s, 0, &h);
+    for (size_t k = 0; k < parts; k++) {
+        size_t c0 = s->sub_cell[k], c1 = s->sub_cell[k + 1];
+        s->fused_window_end[k] = reach_end(s, c1 - 1);
+        size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
+        *window_capacity = window > *window_capacity ? window : *window_capacity;
+        uint64_t candidates = 0;
+        for (size_t c = c0; c < c1; c++) {
+            half_rows_at(s, c, &h);
+            uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
+            for (int r = 0; r < s->g.half_row_count; r++) ahead += h.end[r] - h.begin[r];
+            /* own row: the rest of the cell and the +x cell */
+            candidates += m * (ahead + (h.own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
+        }
+        *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
+    }
+    return SPHNB_OK;
+}
+
+static void fused_part(void *arg, int t, int threads)
+{
+    (void)threads;
+    fused_round *round = arg;
+    cpu_search *s = round->s;
+    size_t k = round->first + (size_t)t;
+    round->filled[t] = 0;
+    if (k >= s->part_count) return;
+    const sphnb_kernels *K = s->kernels;
+    size_t c0 = s->sub_cell[k], c1 = s->sub_cell[k + 1], base = s->cell_start[c0];
+    uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
+    memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
+    uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t, *at = out;
+    half_rows h;
+    half_rows_init(s, c0, &h);
+    for (size_t c = c0; c < c1; c++) {
+        half_rows_at(s, c, &h);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            sphnb_query q;
+            sphnb__make_query(&s->soa, a, &q);
+            uint32_t active = 0;
+            sphnb_ranges ranges;
+            query_ranges(s, &h, a, &ranges);
+            cnt[a - base] += K->count_emit(&s->soa, &q, &ranges, base, cnt, &active, &at);
+        }
+    }
+    round->filled[t] = (uint64_t)(at - out) / 2;
+}
+
+static void fused_counts(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) s->counts[s->perm[k]] = s->count_sorted_all[k];
+}
+
+static sphnb_status count_and_stream(cpu_search *s)
+{
+    sphnb_context *ctx = s->ctx;
+    fused_round round;
+    memset(&round, 0, sizeof round);
+    round.s = s;
+    FORWARD_IF_ERROR(make_fused_parts(s, &round.window_capacity, &round.pair_capacity));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->count_sorted_all, s->n + 8, "sorted counts"));
+    memset(s->count_sorted_all, 0, (s->n + 8) * sizeof *s->count_sorted_all);
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
+                                 "per-part counts"));
+    sphnb_status st = SPHNB_ALLOC(ctx, round.buffers,
+                                  2 * (size_t)round.pair_capacity * (size_t)s->threads + 1,
+                                  "pair sink buffers");
+    s->pair_total = 0;
+    for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {
+        round.first = k;
+        int used = s->threads;
+        sphnb__parallel(&used, fused_part, &round);
+        for (int t = 0; t < used && st == SPHNB_OK && k + (size_t)t < s->part_count; t++) {
+            size_t part = k + (size_t)t, base = s->cell_start[s->sub_cell[part]];
+            const uint32_t *w = round.windows + round.window_capacity * (size_t)t;
+            for (size_t i = 0; i < s->fused_window_end[part] - base; i++)
+                s->count_sorted_all[base + i] += w[i];
+            s->pair_total += round.filled[t];
+            st = sphnb__sink_pairs(ctx, round.buffers + 2 * round.pair_capacity * (size_t)t,
+                                   round.filled[t]);
+        }
+    }
+    sphnb__free(ctx, round.windows);
+    sphnb__free(ctx, round.buffers);
+    FORWARD_IF_ERROR(st);
+    sphnb__sink_pairs(ctx, NULL, 0); /* streamed, even if empty */
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
+    int used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, fused_counts, s);
+    return SPHNB_OK;
+}
+
 /* ---- the whole search ---- */
 
 static void free_search(cpu_search *s, int64_t **coords)
@@ -1335,6 +1486,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->sub_cell);
     sphnb__free(ctx, s->sub_bitpos);
     sphnb__free(ctx, s->sub_pairs);
+    sphnb__free(ctx, s->fused_window_end);
+    sphnb__free(ctx, s->count_sorted_all);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
 
@@ -1432,13 +1585,19 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->sorted_output = !(in->what & SPHNB_ANY_ORDER);
     s->want_low = (in->what & SPHNB_PAIRS) && s->sorted_output;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
-    FORWARD_IF_ERROR(count_neighbours(s));
+    /* A sink taking the pairs in any order, and no lists: one pass. */
+    const int one_pass = ctx->pair_sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
+                         !(in->what & SPHNB_LISTS);
+    if (one_pass)
+        FORWARD_IF_ERROR(count_and_stream(s));
+    else
+        FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_COUNT] = t3 - t2;
 
     uint32_t max_count = 0;
     for (size_t i = 0; i < s->n; i++) max_count = s->counts[i] > max_count ? s->counts[i] : max_count;
-    s->emit_pairs = (in->what & SPHNB_PAIRS) != 0;
+    s->emit_pairs = (in->what & SPHNB_PAIRS) != 0 && !one_pass;
     s->emit_lists = (in->what & SPHNB_LISTS) != 0;
     if (s->emit_pairs || s->emit_lists) {
         FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0));

@@ -51,11 +51,13 @@ static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, s
     return exact_neighbour(soa, q, k);
 }
 
-static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
-                             const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
-                             uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
+static uint32_t count_scalar_impl(const sphnb_soa *soa, const sphnb_query *q,
+                                  const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                                  uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits,
+                                  uint32_t **pairs)
 {
     uint32_t found = 0, mine = 0;
+    uint32_t *out = pairs ? *pairs : NULL;
     for (int r = 0; r < ranges->count; r++) {
         size_t b = ranges->begin[r], e = ranges->end[r];
         const int test_roles = soa->qmask && (ranges->filter >> r & 1u);
@@ -79,12 +81,32 @@ static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
                 } else if (soa->qmask) {
                     mine += pair; /* counts only: the active pairs */
                 }
+                if (out && pair) {
+                    uint32_t pj = soa->perm[m];
+                    *out++ = q->index < pj ? q->index : pj;
+                    *out++ = q->index < pj ? pj : q->index;
+                }
             }
             if (bits) sphnb__put_bits(bits, mask, 4);
         }
     }
     if (low || soa->qmask) *low_query += mine;
+    if (pairs) *pairs = out;
     return found;
+}
+
+static uint32_t count_scalar(const sphnb_soa *soa, const sphnb_query *q,
+                             const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                             uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)
+{
+    return count_scalar_impl(soa, q, ranges, base, cnt, low, low_query, bits, NULL);
+}
+
+static uint32_t count_emit_scalar(const sphnb_soa *soa, const sphnb_query *q,
+                                  const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                                  uint32_t *low_query, uint32_t **pairs)
+{
+    return count_scalar_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs);
 }
 
 static size_t find_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
@@ -98,7 +120,8 @@ static size_t find_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t b, 
     return found;
 }
 
-static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, find_scalar};
+static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, count_emit_scalar,
+                                             find_scalar};
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
@@ -180,10 +203,13 @@ AVX2 static inline uint32_t lane_sum(__m256i v)
 AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_query *q,
                                               const sphnb_ranges *ranges, size_t base,
                                               uint32_t *cnt, uint32_t *low, uint32_t *low_query,
-                                              sphnb_bitwriter *bits, const int fp32,
-                                              const int with_low, const int with_bits,
-                                              const int filtered)
+                                              sphnb_bitwriter *bits, uint32_t **pairs,
+                                              const int fp32, const int with_low,
+                                              const int with_bits, const int filtered,
+                                              const int with_emit)
 {
+    uint32_t *out = with_emit ? *pairs : NULL;
+    const uint32_t query_index = q->index;
     const float *fx = soa->x, *fy = soa->y, *fz = soa->z;
     const double *dx = soa->xd, *dy = soa->yd, *dz = soa->zd;
     const uint32_t *perm = soa->perm, *qmask = soa->qmask, *cbit = soa->cbit;
@@ -271,8 +297,19 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
             } else if (filtered) {
                 mine = _mm256_add_epi32(mine, hit); /* counts only: the active pairs */
             }
+            if (with_emit) { /* the pairs found, in candidate order */
+                unsigned m = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
+                while (m) {
+                    uint32_t pj = perm[at + (size_t)__builtin_ctz(m)];
+                    m &= m - 1;
+                    out[0] = query_index < pj ? query_index : pj;
+                    out[1] = query_index < pj ? pj : query_index;
+                    out += 2;
+                }
+            }
         }
     }
+    if (with_emit) *pairs = out;
     if (with_bits) *bits = w;
     if (with_low || filtered) *low_query += (uint32_t)-lane_sum(mine);
     return (uint32_t)-lane_sum(found);
@@ -283,8 +320,18 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
         const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
         uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
     {                                                                                          \
-        return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, F, L, B, M);        \
+        return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, NULL, F, L, B, M,   \
+                          0);                                                                  \
     }
+#define COUNT_EMIT_VARIANT(F, M)                                                               \
+    AVX2 static uint32_t count_emit_avx2_##F##M(                                              \
+        const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
+        uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
+    {                                                                                          \
+        return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
+                          1);                                                                  \
+    }
+COUNT_EMIT_VARIANT(0, 0) COUNT_EMIT_VARIANT(0, 1) COUNT_EMIT_VARIANT(1, 0) COUNT_EMIT_VARIANT(1, 1)
 COUNT_VARIANT(0, 0, 0, 0) COUNT_VARIANT(0, 0, 0, 1) COUNT_VARIANT(0, 0, 1, 0) COUNT_VARIANT(0, 0, 1, 1)
 COUNT_VARIANT(0, 1, 0, 0) COUNT_VARIANT(0, 1, 0, 1) COUNT_VARIANT(0, 1, 1, 0) COUNT_VARIANT(0, 1, 1, 1)
 COUNT_VARIANT(1, 0, 0, 0) COUNT_VARIANT(1, 0, 0, 1) COUNT_VARIANT(1, 0, 1, 0) COUNT_VARIANT(1, 0, 1, 1)
@@ -327,7 +374,25 @@ AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t 
     return found;
 }
 
-static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, find_avx2};
+typedef uint32_t (*count_emit_fn)(const sphnb_soa *, const sphnb_query *, const sphnb_ranges *,
+                                  size_t, uint32_t *, uint32_t *, uint32_t **);
+static const count_emit_fn count_emit_variants[4] = {
+    count_emit_avx2_00, count_emit_avx2_01, count_emit_avx2_10, count_emit_avx2_11};
+
+/* As count_avx2: filtered ranges only where roles differ. */
+static uint32_t count_emit_avx2(const sphnb_soa *soa, const sphnb_query *q,
+                                const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                                uint32_t *low_query, uint32_t **pairs)
+{
+    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 1;
+    if (!soa->qmask) return count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);
+    if (ranges->filter) return count_emit_variants[v | 1u](soa, q, ranges, base, cnt, low_query, pairs);
+    uint32_t found = count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);
+    *low_query += found;
+    return found;
+}
+
+static const sphnb_kernels avx2_kernels = {"avx2", count_avx2, count_emit_avx2, find_avx2};
 
 const sphnb_kernels *sphnb__cpu_kernels(void)
 {

@@ -107,6 +107,13 @@ typedef struct sphnb_kernels {
     uint32_t (*count)(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
                       size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                       sphnb_bitwriter *bits);
+    /* count() without owner counts or masks that also writes every pair it
+     * finds (active in either direction), as (min, max) of the two original
+     * indices, candidates in order, at *pairs, and moves *pairs past them:
+     * the search and its output in one pass (grid order). */
+    uint32_t (*count_emit)(const sphnb_soa *soa, const sphnb_query *q,
+                           const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
+                           uint32_t *low_query, uint32_t **pairs);
     /* Writes the offsets k - b of the neighbours in [b, b+len) to hits,
      * ascending (hits holds len + 8 entries); returns their number. */
     size_t (*find)(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
