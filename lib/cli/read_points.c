@@ -1,3 +1,5 @@
+/* MAP_POPULATE (glibc exposes it with the BSD/SVID extensions) */
+#define _DEFAULT_SOURCE
 #include "read_points.h"
 
 #include <errno.h>
@@ -63,6 +65,12 @@ static int read_all(const char *path, char **buf, size_t *len, char *error, size
     return 0;
 }
 
+#ifdef MAP_POPULATE
+#define POPULATE MAP_POPULATE /* Linux: the whole file mapped at once, not a fault a page */
+#else
+#define POPULATE 0
+#endif
+
 /* Raw input from a regular file is mapped rather than read: its pages come
  * from the page cache, with no copy into fresh memory. Copy-on-write, so
  * a big-endian host can still swap bytes in place. Returns 1 if mapped. */
@@ -75,7 +83,7 @@ static int map_file(const char *path, char **buf, size_t *len)
     void *p = MAP_FAILED;
     if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size > 0 &&
         (uint64_t)st.st_size <= SIZE_MAX / 2)
-        p = mmap(NULL, (size_t)st.st_size, PROT_READ | PROT_WRITE, MAP_PRIVATE, fd, 0);
+        p = mmap(NULL, (size_t)st.st_size, PROT_READ | PROT_WRITE, MAP_PRIVATE | POPULATE, fd, 0);
     close(fd);
     if (p == MAP_FAILED) return 0;
     *buf = p;

@@ -1417,8 +1417,9 @@ static sphnb_status count_and_stream(cpu_search *s)
     memset(s->count_sorted_all, 0, (s->n + 8) * sizeof *s->count_sorted_all);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
                                  "per-part counts"));
+    round.pair_capacity += SPHNB_EMIT_SLACK; /* the kernel stores whole groups of 8 */
     sphnb_status st = SPHNB_ALLOC(ctx, round.buffers,
-                                  2 * (size_t)round.pair_capacity * (size_t)s->threads + 1,
+                                  2 * (size_t)round.pair_capacity * (size_t)s->threads,
                                   "pair sink buffers");
     s->pair_total = 0;
     for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {

@@ -7,6 +7,7 @@
  */
 #include "cpu_kernels.h"
 
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -126,7 +127,7 @@ static const sphnb_kernels scalar_kernels = {"scalar", count_scalar, count_emit_
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
 
-#define AVX2 __attribute__((target("avx2")))
+#define AVX2 __attribute__((target("avx2,popcnt")))
 
 /* Squared distances of four (double) or eight (float) candidates from the
  * query, in the neighbour definition's order: sub, mul, add, add, never fused. */
@@ -194,6 +195,20 @@ AVX2 static inline uint32_t lane_sum(__m256i v)
     return (uint32_t)_mm_cvtsi128_si32(s);
 }
 
+/* Lane indices of the set bits of every 8-bit mask, packed to the front:
+ * the left-pack of a hit mask by _mm256_permutevar8x32_epi32. */
+static uint32_t left_pack[256][8];
+static pthread_once_t left_pack_once = PTHREAD_ONCE_INIT;
+
+static void make_left_pack(void)
+{
+    for (unsigned m = 0; m < 256; m++) {
+        unsigned k = 0;
+        for (unsigned bit = 0; bit < 8; bit++)
+            if ((m >> bit) & 1u) left_pack[m][k++] = bit;
+    }
+}
+
 /* The count kernel, specialised at compile time on the precision, on
  * whether pair owners are counted, hit masks recorded and roles filtered:
  * everything the inner loop needs sits in registers (a generic version
@@ -209,7 +224,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                                               const int with_emit)
 {
     uint32_t *out = with_emit ? *pairs : NULL;
-    const uint32_t query_index = q->index;
+    const __m256i query_plain = _mm256_set1_epi32((int32_t)q->index);
     const float *fx = soa->x, *fy = soa->y, *fz = soa->z;
     const double *dx = soa->xd, *dy = soa->yd, *dz = soa->zd;
     const uint32_t *perm = soa->perm, *qmask = soa->qmask, *cbit = soa->cbit;
@@ -297,15 +312,21 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
             } else if (filtered) {
                 mine = _mm256_add_epi32(mine, hit); /* counts only: the active pairs */
             }
-            if (with_emit) { /* the pairs found, in candidate order */
+            if (with_emit) {
+                /* The pairs found, in candidate order, without a branch per
+                 * hit (hits come at no regular place, so such a branch
+                 * mispredicts): the hits' indices packed to the front,
+                 * paired as (min, max) with the query's, all eight pairs
+                 * stored, the cursor moved by the number of hits. */
                 unsigned m = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
-                while (m) {
-                    uint32_t pj = perm[at + (size_t)__builtin_ctz(m)];
-                    m &= m - 1;
-                    out[0] = query_index < pj ? query_index : pj;
-                    out[1] = query_index < pj ? pj : query_index;
-                    out += 2;
-                }
+                __m256i pj = _mm256_permutevar8x32_epi32(
+                    _mm256_loadu_si256((const __m256i *)(perm + at)),
+                    _mm256_loadu_si256((const __m256i *)left_pack[m]));
+                __m256i lo = _mm256_min_epu32(pj, query_plain), hi = _mm256_max_epu32(pj, query_plain);
+                __m256i p0 = _mm256_unpacklo_epi32(lo, hi), p1 = _mm256_unpackhi_epi32(lo, hi);
+                _mm256_storeu_si256((__m256i *)out, _mm256_permute2x128_si256(p0, p1, 0x20));
+                _mm256_storeu_si256((__m256i *)(out + 8), _mm256_permute2x128_si256(p0, p1, 0x31));
+                out += 2 * (unsigned)__builtin_popcount(m);
             }
         }
     }
@@ -399,7 +420,9 @@ const sphnb_kernels *sphnb__cpu_kernels(void)
     const char *force = getenv("SPHNB_CPU_KERNEL");
     if (force && strcmp(force, "scalar") == 0) return &scalar_kernels;
     __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") ? &avx2_kernels : &scalar_kernels;
+    if (!__builtin_cpu_supports("avx2") || !__builtin_cpu_supports("popcnt")) return &scalar_kernels;
+    pthread_once(&left_pack_once, make_left_pack);
+    return &avx2_kernels;
 }
 #else
 const sphnb_kernels *sphnb__cpu_kernels(void) { return &scalar_kernels; }

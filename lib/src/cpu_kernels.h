@@ -110,7 +110,9 @@ typedef struct sphnb_kernels {
     /* count() without owner counts or masks that also writes every pair it
      * finds (active in either direction), as (min, max) of the two original
      * indices, candidates in order, at *pairs, and moves *pairs past them:
-     * the search and its output in one pass (grid order). */
+     * the search and its output in one pass (grid order). It may write up
+     * to SPHNB_EMIT_SLACK pairs past the last one, and reads perm in whole
+     * groups of 8 past a range (callers pad both). */
     uint32_t (*count_emit)(const sphnb_soa *soa, const sphnb_query *q,
                            const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
                            uint32_t *low_query, uint32_t **pairs);
@@ -119,6 +121,9 @@ typedef struct sphnb_kernels {
     size_t (*find)(const sphnb_soa *soa, const sphnb_query *q, size_t b, size_t len,
                    uint32_t *hits);
 } sphnb_kernels;
+
+/* Pairs count_emit may write past its last one. */
+#define SPHNB_EMIT_SLACK 8
 
 /* The fastest variant this processor runs. SPHNB_CPU_KERNEL=scalar in the
  * environment forces the portable one (tests compare them). */
