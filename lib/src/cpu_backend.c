@@ -16,8 +16,9 @@
  *              holds the previous search's order and most particles kept their
  *              cell, a sort of the movers merged into it; positions gathered
  *              into cell order (structure of arrays: floats relative to the box
- *              corner plus the exact doubles, or doubles only when the domain
- *              is too wide for a float test); unique cells found.
+ *              corner plus the caller's exact coordinates, kept as floats for
+ *              float32 input and as doubles otherwise, or doubles only when the
+ *              domain is too wide for a float test); unique cells found.
  *   3. count - half stencil: for each cell, the particles after the current
  *              one in the same cell, the +x cell, and the rows of three cells
  *              ahead of it. Three cells along x are contiguous in sorted
@@ -148,6 +149,7 @@ typedef struct cpu_search {
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
     double *xd, *yd, *zd; /* float precision: the exact doubles too, for re-decisions */
+    float *xo, *yo, *zo;  /* ... or the caller's floats, when every set is float32 */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
      * bit as a candidate (0: not a candidate); per cell, their ORs, the AND
@@ -461,9 +463,15 @@ static void gather_positions(void *arg, int t, int threads)
             size_t i = s->perm[k];
             double dx = sphnb__coord(s->in, i, 0), dy = sphnb__coord(s->in, i, 1),
                    dz = sphnb__coord(s->in, i, 2);
-            s->xd[k] = dx;
-            s->yd[k] = dy;
-            s->zd[k] = dz;
+            if (s->xo) { /* float32 input: exactly the caller's floats */
+                s->xo[k] = (float)dx;
+                s->yo[k] = (float)dy;
+                s->zo[k] = (float)dz;
+            } else {
+                s->xd[k] = dx;
+                s->yd[k] = dy;
+                s->zd[k] = dz;
+            }
             x[k] = (float)(dx - lo[0]);
             y[k] = (float)(dy - lo[1]);
             z[k] = (float)(dz - lo[2]);
@@ -1460,6 +1468,9 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->xd);
     sphnb__free(ctx, s->yd);
     sphnb__free(ctx, s->zd);
+    sphnb__free(ctx, s->xo);
+    sphnb__free(ctx, s->yo);
+    sphnb__free(ctx, s->zo);
     sphnb__free(ctx, s->cell_key);
     sphnb__free(ctx, s->cell_start);
     sphnb__free(ctx, s->priv_count);
@@ -1543,12 +1554,24 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     if (s->soa.precision == SPHNB_SOA_FLOAT) {
         /* Lattices put many pairs exactly at r, all re-decided: from these,
          * in sorted order, rather than from the caller's scattered arrays. */
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->xd, s->n, "sorted positions (double)"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->yd, s->n, "sorted positions (double)"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->zd, s->n, "sorted positions (double)"));
-        s->soa.xd = s->xd;
-        s->soa.yd = s->yd;
-        s->soa.zd = s->zd;
+        int all_float32 = 1;
+        for (int set = 0; set < in->set_count; set++)
+            all_float32 &= in->sets[set].type == SPHNB_FLOAT32;
+        if (all_float32) { /* exact as floats: 12 bytes a particle, not 24 */
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->xo, s->n, "sorted positions (exact)"));
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->yo, s->n, "sorted positions (exact)"));
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->zo, s->n, "sorted positions (exact)"));
+            s->soa.xo = s->xo;
+            s->soa.yo = s->yo;
+            s->soa.zo = s->zo;
+        } else {
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->xd, s->n, "sorted positions (double)"));
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->yd, s->n, "sorted positions (double)"));
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->zd, s->n, "sorted positions (double)"));
+            s->soa.xd = s->xd;
+            s->soa.yd = s->yd;
+            s->soa.zd = s->zd;
+        }
     } else {
         s->soa.xd = s->x;
         s->soa.yd = s->y;

@@ -17,9 +17,7 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->index = soa->perm[slot];
     q->qmask = soa->qmask ? soa->qmask[slot] : 0u;
     q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
-    q->x = soa->xd[slot];
-    q->y = soa->yd[slot];
-    q->z = soa->zd[slot];
+    sphnb__exact_xyz(soa, slot, &q->x, &q->y, &q->z);
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
@@ -33,7 +31,9 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
  * in sorted order), for the candidate in slot k. */
 static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
-    double dx = q->x - soa->xd[k], dy = q->y - soa->yd[k], dz = q->z - soa->zd[k];
+    double xk, yk, zk;
+    sphnb__exact_xyz(soa, k, &xk, &yk, &zk);
+    double dx = q->x - xk, dy = q->y - yk, dz = q->z - zk;
     return (dx * dx + dy * dy + dz * dz) <= soa->r2;
 }
 
@@ -226,7 +226,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     uint32_t *out = with_emit ? *pairs : NULL;
     const __m256i query_plain = _mm256_set1_epi32((int32_t)q->index);
     const float *fx = soa->x, *fy = soa->y, *fz = soa->z;
-    const double *dx = soa->xd, *dy = soa->yd, *dz = soa->zd;
+    const double *dx = soa->xd, *dy = soa->yd, *dz = soa->zd; /* double precision */
     const uint32_t *perm = soa->perm, *qmask = soa->qmask, *cbit = soa->cbit;
     const double r2 = soa->r2, qx = q->x, qy = q->y, qz = q->z;
     const __m256 qfx = _mm256_set1_ps(q->fx), qfy = _mm256_set1_ps(q->fy),
@@ -268,7 +268,9 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                     while (maybe) {
                         unsigned m = (unsigned)__builtin_ctz(maybe);
                         maybe &= maybe - 1;
-                        double ux = qx - dx[at + m], uy = qy - dy[at + m], uz = qz - dz[at + m];
+                        double xk, yk, zk;
+                        sphnb__exact_xyz(soa, at + m, &xk, &yk, &zk);
+                        double ux = qx - xk, uy = qy - yk, uz = qz - zk;
                         if ((ux * ux + uy * uy + uz * uz) <= r2) mask |= 1u << m;
                     }
                     hit = _mm256_cmpeq_epi32(

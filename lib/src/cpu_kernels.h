@@ -60,6 +60,9 @@ typedef struct sphnb_soa {
     sphnb_precision precision;
     const void *x, *y, *z;   /* double[] or float[] */
     const uint32_t *perm;    /* sorted slot -> original index */
+    /* float32 input: the caller's coordinates as given, sorted (half the
+     * memory of doubles, and as exact); else NULL and xd .. zd below */
+    const float *xo, *yo, *zo;
     const double *xd, *yd, *zd; /* the caller's coordinates as doubles, sorted (the
                                   * same arrays as x, y, z for SPHNB_SOA_DOUBLE) */
     double r2;
@@ -69,6 +72,21 @@ typedef struct sphnb_soa {
      * when qmask[a] & cbit[b]. */
     const uint32_t *qmask, *cbit;
 } sphnb_soa;
+
+/* The caller's coordinates of slot k, as doubles (exact for both types). */
+static inline void sphnb__exact_xyz(const sphnb_soa *soa, size_t k, double *x, double *y,
+                                    double *z)
+{
+    if (soa->xo) {
+        *x = (double)soa->xo[k];
+        *y = (double)soa->yo[k];
+        *z = (double)soa->zo[k];
+    } else {
+        *x = soa->xd[k];
+        *y = soa->yd[k];
+        *z = soa->zd[k];
+    }
+}
 
 typedef struct sphnb_query {
     size_t slot;      /* sorted slot of the query particle */
