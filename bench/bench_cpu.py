@@ -11,7 +11,8 @@ hits all alike, REPEAT times each:
   - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null),
     sorted (the default) and --order any;
   - bench/sphnb_bench --warmup: the same searches repeated on a warm context
-    (what a solver searching every step sees; search time only);
+    (what a solver searching every step sees; search time only), sorted, in
+    any order, and in any order to a pair sink (the one-pass path);
   - bench/plain_grid: single-threaded float grid with counting sort (the usual
     hand-written search; d2 < r2 in float).
 It reports medians of the search time (as each program reports it) and of
@@ -93,6 +94,9 @@ def main():
                                                              "--warmup", path],
                     "sphnb pairs any order, 2 threads, warm context": [
                         bench, "--radius", repr(a.radius), "--threads", "2", "--warmup", "--any-order", path],
+                    "sphnb pairs any order to a sink, 2 threads, warm context": [
+                        bench, "--radius", repr(a.radius), "--threads", "2", "--warmup", "--any-order", "--sink",
+                        path],
                     "plain float grid, 1 thread": [plain, repr(a.radius), path],
                 }
                 results = {k: ([], [], None) for k in runs}

@@ -3,13 +3,13 @@
  * bench/run_benchmarks.py (the CLI has no flag for every setting measured).
  *
  *   sphnb_bench --radius R [--backend cpu|glsl] [--threads T] [--row-width K]
- *               [--capped] [--what counts|pairs] [--any-order] [--warmup]
+ *               [--capped] [--what counts|pairs] [--any-order] [--sink] [--warmup]
  *               [--counts-out F] [--pairs-out F] INPUT.f32|INPUT.f64
  *
  * Loads INPUT (little-endian x y z triples), then runs one search from the
  * positions in memory (a fresh context: allocation included; with --warmup
- * a first, untimed search on the same context comes before, e.g. for the
- * GLSL backend's shader compilation). Environment switches of the library
+ * two untimed searches on the same context come before, e.g. for the GLSL
+ * backend's shader compilation and the context's block cache). Environment switches of the library
  * (SPHNB_CPU_PRECISION, SPHNB_CPU_BAND, SPHNB_EGL_DEVICE) apply as usual.
  *
  * Prints one JSON line: the result's statistics, total and per-phase seconds,
@@ -20,7 +20,9 @@
  * the counts (N uint32) and pairs (uint32 i, j, sorted by i then j; sorted
  * here if the backend's order was different) written, when asked for.
  * --capped sets sphnb_config::glsl_capped (Zhao's fixed-width rows);
- * --any-order adds SPHNB_ANY_ORDER to the search.
+ * --any-order adds SPHNB_ANY_ORDER to the search; --sink hands the pairs to a
+ * pair sink that only counts them (no pair array; --pairs-out then writes
+ * nothing).
  */
 #include "sphnb/sphnb.h"
 
@@ -29,6 +31,13 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <time.h>
+
+static int count_pairs(const uint32_t *pairs, size_t count, void *user)
+{
+    (void)pairs;
+    *(uint64_t *)user += count;
+    return 0;
+}
 
 typedef struct counting {
     size_t current, peak;
@@ -132,7 +141,7 @@ static int write_pairs(const char *path, const uint32_t *pairs, size_t count)
 static int usage(void)
 {
     fprintf(stderr, "usage: sphnb_bench --radius R [--backend cpu|glsl] [--threads T] "
-                    "[--row-width K] [--capped] [--what counts|pairs] [--any-order] [--warmup] "
+                    "[--row-width K] [--capped] [--what counts|pairs] [--any-order] [--sink] [--warmup] "
                     "[--counts-out F] "
                     "[--pairs-out F] INPUT.f32|INPUT.f64\n");
     return 2;
@@ -146,15 +155,17 @@ int main(int argc, char **argv)
     sphnb_config_init(&cfg);
     cfg.backend = SPHNB_BACKEND_CPU;
     unsigned what = SPHNB_COUNTS | SPHNB_PAIRS;
-    int warmup = 0, any_order = 0;
+    int warmup = 0, any_order = 0, use_sink = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(a, "--warmup") == 0 || strcmp(a, "--capped") == 0 ||
-            strcmp(a, "--any-order") == 0) {
+            strcmp(a, "--any-order") == 0 || strcmp(a, "--sink") == 0) {
             if (a[2] == 'w')
                 warmup = 1;
             else if (a[2] == 'a')
                 any_order = 1;
+            else if (a[2] == 's')
+                use_sink = 1;
             else
                 cfg.glsl_capped = 1;
             continue;
@@ -220,10 +231,16 @@ int main(int argc, char **argv)
     sphnb_positions pos = {xyz, n, f64 ? SPHNB_FLOAT64 : SPHNB_FLOAT32, 0};
     const sphnb_result *res;
     if (any_order) what |= SPHNB_ANY_ORDER;
-    if (warmup && sphnb_search(ctx, &pos, radius, what, &res) != SPHNB_OK) {
-        fprintf(stderr, "sphnb_bench: %s\n", sphnb_last_error(ctx));
-        return 1;
-    }
+    uint64_t sunk = 0;
+    if (use_sink) sphnb_set_pair_sink(ctx, count_pairs, &sunk);
+    /* Two untimed searches: the second lets the context's block cache settle
+     * (the first search's blocks are handed out anew once), as in a solver's
+     * steady state. */
+    for (int w = 0; w < 2 * warmup; w++)
+        if (sphnb_search(ctx, &pos, radius, what, &res) != SPHNB_OK) {
+            fprintf(stderr, "sphnb_bench: %s\n", sphnb_last_error(ctx));
+            return 1;
+        }
     double cpu0, cpu1;
     long faults0, faults1;
     usage_now(&cpu0, &faults0);
