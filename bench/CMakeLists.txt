@@ -4,6 +4,8 @@
 #   sphnb_bench         one timed search through the C API, every setting
 #   compare_result      error of a result against the exact reference
 #   vtk_locator_bench   VTK's vtkStaticPointLocator peer (only with ParaView)
+#   bench_steps         point sets in a tank, reuse between steps (bench_sets.sh)
+#   bench_reuse         reuse_order against a fresh sort by share of movers
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
 # test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
@@ -46,3 +48,7 @@ endif()
 add_executable(bench_steps bench_steps.c)
 target_compile_definitions(bench_steps PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(bench_steps PRIVATE sphnb m)
+
+# sphnb_config::reuse_order against a fresh sort, by share of movers (bench_sets.sh).
+add_executable(bench_reuse bench_reuse.c)
+target_link_libraries(bench_reuse PRIVATE sphnb m)

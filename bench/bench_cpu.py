@@ -81,14 +81,14 @@ def main():
                 subprocess.run([sys.executable, os.path.join(ROOT, "data", "generate.py"), kind, str(n), path],
                                check=True, capture_output=True)
                 runs = {
-                    "sphnb counts, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2", path],
-                    "sphnb pairs, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2",
+                    "sphnb counts, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2", path],
+                    "sphnb pairs, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2",
                                                "--pairs", "/dev/null", path],
-                    "sphnb pairs, 1 thread": [search, "--radius", repr(a.radius), "--threads", "1",
+                    "sphnb pairs, 1 thread": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "1",
                                               "--pairs", "/dev/null", path],
-                    "sphnb pairs --order any, 2 threads": [search, "--radius", repr(a.radius), "--threads", "2",
+                    "sphnb pairs --order any, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2",
                                                            "--order", "any", "--pairs", "/dev/null", path],
-                    "sphnb pairs --order any, 1 thread": [search, "--radius", repr(a.radius), "--threads", "1",
+                    "sphnb pairs --order any, 1 thread": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "1",
                                                           "--order", "any", "--pairs", "/dev/null", path],
                     "sphnb pairs, 2 threads, warm context": [bench, "--radius", repr(a.radius), "--threads", "2",
                                                              "--warmup", path],
@@ -131,6 +131,27 @@ def main():
         proc_up = "-" if w != w else "%.2fx" % rw
         lines.append("| %s | %d | %s | %.4f | %.4f | %s | %.2fx | %s | %d | %d |"
                      % (kind, n, name, s, smin, proc, rs, proc_up, pairs, missed))
+    # The foundation issue's targets, read off this run's own rows (1M).
+    by = {(k, n, name): (s, smin, w, rw) for k, n, name, s, smin, w, rs, rw, _, _ in rows}
+    def row(name):
+        return by.get(("damBreak", 1000000, name))
+    if row("plain float grid, 1 thread"):
+        lines += ["", "Targets at N = 1M (damBreak): all pairs in <= 0.10 s of search on 2 threads, and a whole "
+                  "`sphnb-search` process at least 2x faster than the plain grid. In this run:", ""]
+        for name in ("sphnb pairs any order to a sink, 2 threads, warm context",
+                     "sphnb pairs any order, 2 threads, warm context",
+                     "sphnb pairs, 2 threads, warm context",
+                     "sphnb pairs --order any, 2 threads",
+                     "sphnb pairs, 2 threads"):
+            r = row(name)
+            if not r:
+                continue
+            s, smin, w, rw = r
+            verdict = "met" if s <= 0.10 else ("met by the fastest run only" if smin <= 0.10 else "not met")
+            text = "- %s: search %.3f s median (%.3f s fastest): %s" % (name, s, smin, verdict)
+            if w == w:
+                text += "; whole process %.2fx faster than the plain grid: %s" % (rw, "met" if rw >= 2 else "not met")
+            lines.append(text)
     lines += ["", "Command: `python3 bench/bench_cpu.py --build %s --sizes %s --kinds %s --repeat %d`"
               % (os.path.relpath(a.build, ROOT), a.sizes, a.kinds, a.repeat)]
     table = "\n".join(lines)

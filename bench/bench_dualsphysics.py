@@ -63,7 +63,9 @@ def main():
         ids.tofile(idf)
         for name, active in (("everything", None), ("boundary-boundary off", "0:0,0:1,1:0"),
                              ("fluid-fluid only", "0:0")):
-            cmd = [search, "--radius", repr(r), "--threads", "2", "--sets", idf,
+            # --backend cpu: with the GLSL backend built, AUTO's first search in a
+            # process also probes EGL (~1 ms here), which is not what is measured
+            cmd = [search, "--backend", "cpu", "--radius", repr(r), "--threads", "2", "--sets", idf,
                    "--counts", os.path.join(tmp, "c"), "--pairs", os.path.join(tmp, "pp"), pts]
             if active:
                 cmd[-1:-1] = ["--active", active]

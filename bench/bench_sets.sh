@@ -14,9 +14,31 @@ out=bench/SETS_AND_REUSE.md
   echo
   "$build/bench/bench_steps" --fluid 60 --layers 3 --steps 50 --threads 2
   echo
+  echo "### Reuse of the order, by share of movers"
+  echo
+  "$build/bench/bench_reuse" 216000 15
+  echo
   echo "### Skipping on real output"
   echo
   /usr/bin/python3 bench/bench_dualsphysics.py --build "$build"
 } > "$out.tmp"
+# The same tables go into BENCHMARKS.md, between its sets markers.
+/usr/bin/python3 - "$out.tmp" BENCHMARKS.md <<'PY'
+import sys
+tables, target = open(sys.argv[1]).read(), sys.argv[2]
+begin, end = "<!-- sets-benchmark:begin -->", "<!-- sets-benchmark:end -->"
+text = open(target).read()
+if begin not in text:
+    text += "\n## Point sets, masks and reuse between steps (bench/bench_sets.sh)\n\n%s\n%s\n" % (begin, end)
+head, rest = text.split(begin, 1)
+_, tail = rest.split(end, 1)
+body = tables.split("\n", 2)[2]  # without the file's own title
+open(target, "w").write(head + begin + "\n" + body.strip() + "\n\nReading: [bench/SETS_AND_REUSE.md](bench/SETS_AND_REUSE.md).\n" + end + tail)
+PY
+# What follows the reading marker in the old file is written by hand: kept.
+marker="<!-- reading: written by hand, kept by bench_sets.sh -->"
+if [ -f "$out" ] && grep -qF "$marker" "$out"; then
+  { echo; sed -n "/$marker/,\$p" "$out"; } >> "$out.tmp"
+fi
 mv "$out.tmp" "$out"
 cat "$out"

@@ -11,9 +11,8 @@
  *    unfiltered pair list with the same rules applied.
  * 2. Steps: the fluid block advected by Enright's velocity field for S
  *    steps; each step searched by a fresh context, by one context kept
- *    between steps, and by another kept one with the reuse of the order
- *    switched off (SPHNB_CPU_REUSE=off), in an order that rotates from step
- *    to step. Every result is compared with the first of the step.
+ *    between steps with sphnb_config::reuse_order, and by another kept one
+ *    without it, in an order that rotates from step to step. Every result is compared with the first of the step.
  * Prints markdown tables: medians (and CPU seconds of the process, both
  * threads, which the other users of a shared machine disturb less).
  */
@@ -173,7 +172,7 @@ int main(int argc, char **argv)
            "(dt = 0.002, domain scaled to the unit cube), r = %g, all pairs each step, %d threads. "
            "Fresh: a new context every step (created and destroyed outside the timing); kept: one "
            "context for all steps, which starts its sort from the previous order; kept, no reuse: "
-           "another kept context with SPHNB_CPU_REUSE=off (only its memory is reused). The three "
+           "another kept context without sphnb_config::reuse_order (only its memory is reused). The three "
            "run in an order that rotates from step to step; per step: median (min) of the %d "
            "steps after the first.\n\n", nf, steps, r, threads, steps - 1);
     double scale = 1.0 / (spacing * side) * 0.5; /* block to [0, 0.5]^3, offset 0.25 */
@@ -184,8 +183,11 @@ int main(int argc, char **argv)
     static const char *kind_name[KINDS] = {"fresh each step", "kept between steps",
                                            "kept, no reuse"};
     sphnb_context *kept[KINDS] = {NULL, NULL, NULL};
-    for (int k = KEPT; k < KINDS; k++)
-        if (sphnb_create(&cfg, &kept[k]) != SPHNB_OK) die(NULL, sphnb_create_error());
+    for (int k = KEPT; k < KINDS; k++) {
+        sphnb_config kc = cfg;
+        kc.reuse_order = k == KEPT; /* the other kept context reuses memory only */
+        if (sphnb_create(&kc, &kept[k]) != SPHNB_OK) die(NULL, sphnb_create_error());
+    }
     int m = steps > 1 ? steps - 1 : 1;
     double *wall[KINDS], *cpu[KINDS], *sort[KINDS], *count[KINDS];
     for (int k = 0; k < KINDS; k++) {
@@ -206,14 +208,12 @@ int main(int argc, char **argv)
             int k = (s + o) % KINDS;
             sphnb_context *c = kept[k];
             if (k == FRESH && sphnb_create(&cfg, &c) != SPHNB_OK) die(NULL, sphnb_create_error());
-            if (k == NO_REUSE) setenv("SPHNB_CPU_REUSE", "off", 1);
             const sphnb_result *res;
             long f0 = page_faults();
             double c0 = cpu_now(), t0 = now();
             if (sphnb_search(c, &pos, rr, SPHNB_PAIRS, &res) != SPHNB_OK) die(c, kind_name[k]);
             double t1 = now(), c1 = cpu_now();
             long f1 = page_faults();
-            if (k == NO_REUSE) unsetenv("SPHNB_CPU_REUSE");
             if (s > 0) { /* step 0 has nothing to reuse */
                 wall[k][s - 1] = t1 - t0;
                 cpu[k][s - 1] = c1 - c0;

@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 static const char usage[] =
     "usage: sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]\n"
@@ -54,8 +55,9 @@ static const char usage[] =
     "  --version        print the version\n"
     "\n"
     "stdout: one JSON line {\"n\",\"radius\",\"pairs\",\"max_count\",\"mean_count\",\n"
-    "\"backend\",\"backend_reason\",\"threads\",\"seconds\",\"phases\"}; seconds is the\n"
-    "search alone.\n";
+    "\"backend\",\"backend_reason\",\"threads\",\"seconds\",\"write_seconds\",\"phases\"};\n"
+    "seconds is the search alone: pairs are written to OUT while it runs, and the\n"
+    "time spent writing them (write_seconds) is not counted in it.\n";
 
 static int fail(const char *fmt, const char *arg)
 {
@@ -108,12 +110,22 @@ static int write_u32(const char *path, const uint32_t *values, size_t count)
 typedef struct pair_file {
     FILE *f;
     int ok;
+    double seconds; /* spent writing, taken out of the search's time */
 } pair_file;
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static int write_pairs(const uint32_t *pairs, size_t count, void *user)
 {
     pair_file *out = user;
+    double start = now();
     out->ok = out->ok && put_u32(out->f, pairs, 2 * count);
+    out->seconds += now() - start;
     return !out->ok; /* stops the search when the file cannot take more */
 }
 
@@ -421,7 +433,7 @@ int main(int argc, char **argv)
         return fail("%s", error);
     }
     /* In INPUT's numbering already (no --sets reordering): stream the pairs. */
-    pair_file streamed = {NULL, 1};
+    pair_file streamed = {NULL, 1, 0.0};
     if (pairs_path && !split.order) {
         streamed.f = fopen(pairs_path, "wb");
         if (!streamed.f) {
@@ -467,16 +479,22 @@ int main(int argc, char **argv)
     if (pairs_path && !streamed.f && !rc)
         rc |= write_u32(pairs_path, pairs, 2 * (size_t)res->pair_count);
     if (!rc) {
+        /* Streamed pairs were written while the search ran (in its last
+         * phase): that time is the file's, not the search's. */
+        double phase[SPHNB_PHASE_COUNT_OF];
+        memcpy(phase, res->phase_seconds, sizeof phase);
+        int last = phase[SPHNB_PHASE_EMIT] > 0.0 ? SPHNB_PHASE_EMIT : SPHNB_PHASE_COUNT;
+        phase[last] = phase[last] > streamed.seconds ? phase[last] - streamed.seconds : 0.0;
+        double seconds = res->seconds > streamed.seconds ? res->seconds - streamed.seconds : 0.0;
         printf("{\"n\":%zu,\"radius\":%.17g,\"pairs\":%llu,\"max_count\":%u,\"mean_count\":%.6f,"
                "\"backend\":\"%s\",\"backend_reason\":\"%s\",\"threads\":%d,\"dimensions\":%d,"
-               "\"seconds\":%.6f,\"phases\":{\"validate\":%.6f,\"grid\":%.6f,\"sort\":%.6f,"
-               "\"count\":%.6f,\"emit\":%.6f}}\n",
+               "\"seconds\":%.6f,\"write_seconds\":%.6f,\"phases\":{\"validate\":%.6f,"
+               "\"grid\":%.6f,\"sort\":%.6f,\"count\":%.6f,\"emit\":%.6f}}\n",
                res->n, radius, (unsigned long long)res->pair_count, res->max_count,
                res->mean_count, sphnb_backend_name(res->backend), res->backend_reason,
-               res->threads, res->dimensions, res->seconds,
-               res->phase_seconds[SPHNB_PHASE_VALIDATE], res->phase_seconds[SPHNB_PHASE_GRID],
-               res->phase_seconds[SPHNB_PHASE_SORT], res->phase_seconds[SPHNB_PHASE_COUNT],
-               res->phase_seconds[SPHNB_PHASE_EMIT]);
+               res->threads, res->dimensions, seconds, streamed.seconds,
+               phase[SPHNB_PHASE_VALIDATE], phase[SPHNB_PHASE_GRID], phase[SPHNB_PHASE_SORT],
+               phase[SPHNB_PHASE_COUNT], phase[SPHNB_PHASE_EMIT]);
     }
     free(counts_in_order);
     free(pairs_in_order);

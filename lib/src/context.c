@@ -203,6 +203,7 @@ void sphnb_config_init(sphnb_config *cfg)
     cfg->glsl_device = -1;
     cfg->glsl_row_width = 64;
     cfg->glsl_capped = 0;
+    cfg->reuse_order = 0;
 }
 
 static uint64_t physical_memory(void)

@@ -581,7 +581,8 @@ static sphnb_status find_cells(cpu_search *s)
  * cell the order then differs from a fresh sort, which changes no output:
  * every output segment is sorted. */
 
-#define REUSE_MOVERS_MAX 4 /* at most n / 4 movers, else a full sort is cheaper */
+/* At most n / 10 movers: beyond ~10% a fresh sort was faster (bench/bench_reuse.c). */
+#define REUSE_MOVERS_MAX 10
 
 /* Whether the previous keys can be compared with this search's: the same key
  * layout, and an origin moved by whole cells at most (the box grew, shrank or
@@ -614,9 +615,7 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
     size_t n = s->n;
     const sphnb_reuse *r = &ctx->reuse;
     uint64_t delta;
-    /* SPHNB_CPU_REUSE=off: always the full sort (benchmarks compare). */
-    const char *reuse_env = getenv("SPHNB_CPU_REUSE");
-    if (reuse_env && strcmp(reuse_env, "off") == 0) return 0;
+    if (!ctx->config.reuse_order) return 0;
     if (!r->order || r->n != n || n < 2) return 0;
     /* the movers are sorted by (key, index) packed into one 64-bit word */
     const int index_bits = bits_for((uint64_t)(n - 1));
@@ -1637,9 +1636,12 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     uint32_t *counts = s->counts;
     s->counts = NULL; /* ownership moves to the result */
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
+    if (in->filtered) res->pair_count = s->pair_total;
     /* Keep this search's order, keys and grid as the next one's start. */
     sphnb__free(ctx, ctx->reuse.order);
     sphnb__free(ctx, ctx->reuse.keys);
+    memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    if (!ctx->config.reuse_order) return SPHNB_OK; /* perm / keys go with the search */
     sphnb_reuse *keep = &ctx->reuse;
     keep->order = s->perm;
     keep->keys = s->sorted_keys;
@@ -1654,7 +1656,6 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     }
     s->perm = NULL;
     s->sorted_keys = NULL;
-    if (in->filtered) res->pair_count = s->pair_total;
     return SPHNB_OK;
 }
 

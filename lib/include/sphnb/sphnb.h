@@ -199,6 +199,13 @@ typedef struct sphnb_config {
      *  i's row, pair_count counts those, and sphnb_result says how many
      *  particles were truncated and by how much. Other backends ignore it. */
     int glsl_capped;
+    /** CPU backend: 1 keeps each search's sorted order for the next one,
+     *  which, when the particles kept their count and mostly their cells,
+     *  sorts only the movers and merges them in (the same order as a fresh
+     *  sort). 0 (the default): every search sorts afresh, which measured
+     *  faster here even at 0.5% movers (bench/SETS_AND_REUSE.md): a radix
+     *  sort is a few passes over the keys, and the merge is not less. */
+    int reuse_order;
 } sphnb_config;
 
 /** Caller's positions: `count` points, x y z contiguous within a point, one
@@ -289,9 +296,10 @@ typedef struct sphnb_result {
      *  set_offsets[s] <= j < set_offsets[s + 1]. */
     int set_count;
     const size_t *set_offsets;
-    /** CPU backend: 1 when the sort started from the previous search's
-     *  order (same particle count; the particles moved little) instead of a
-     *  full radix sort, and how many particles had to be moved. */
+    /** CPU backend with sphnb_config::reuse_order: 1 when the sort started
+     *  from the previous search's order (same particle count; the particles
+     *  moved little) instead of a full radix sort, and how many particles
+     *  had to be moved. */
     int sort_reused;
     uint64_t sort_movers;
 } sphnb_result;
