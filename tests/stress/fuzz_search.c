@@ -15,7 +15,8 @@
  *            r = (1 + m / 16) * 2^(e - 128) -- lattice-friendly radii.
  *   byte 9   lattice offset index (0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1, 3e15)
  *   byte 10  lattice exponent: unit 2^-(byte % 48)
- *   byte 11  environment tweaks are not fuzzed (set them on the driver)
+ *   byte 11  bit 0: SPHNB_ANY_ORDER (the output is compared once sorted);
+ *            environment tweaks are not fuzzed (set them on the driver)
  *   rest     raw: 8 (or 4) bytes a coordinate; lattice: int16 a coordinate,
  *            coordinate = offset + v * unit.
  * At most 2048 points. Outcomes checked:
@@ -76,6 +77,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     const unsigned mode = data[0] & 3u;
     unsigned what = (data[0] >> 2) & 7u;
     if (!what) what = ALL_OUTPUTS;
+    if (data[11] & 1u) what |= SPHNB_ANY_ORDER; /* checked once sorted */
     const int threads = (data[0] & 0x20) ? 2 : 1;
     const int padded = (data[0] & 0x40) != 0;
     double r;
