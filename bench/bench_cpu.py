@@ -116,7 +116,16 @@ def main():
                         w = float("nan")
                     rows.append((kind, n, name, s, min(secs), w, base / s, base_wall / w, pairs,
                                  exact - pairs))
+    try:
+        commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip() or "unknown"
+    except OSError:
+        commit = "unknown"
     lines = [
+        "Run of %s UTC at sphnb commit `%s`, load average %.2f at the end (a shared box: absolute times move "
+        "by tens of percent between runs; compare within this table)." % (
+            time.strftime("%Y-%m-%d %H:%M", time.gmtime()), commit, os.getloadavg()[0]),
+        "",
         "Machine: %s. Radius %g; data from `data/generate.py` (damBreak: jittered lattice, spacing 0.01, "
         "jitter +-0.1 spacing; blobs: Gaussian clusters over a uniform background). Medians of %d interleaved "
         "runs; search = the time the program reports for the search, process = the whole process "

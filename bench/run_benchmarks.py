@@ -1092,9 +1092,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("")
     A("## CPU backend against a plain float grid (bench/bench_cpu.py)")
     A("")
-    A("*Written by `bench/bench_cpu.py`, which `run_benchmarks.py` runs at the end of the same run (damBreak only: "
-      "its blobs at r = 0.02 would need ~4e9 pairs at 1M); its command line names the build it was given, "
-      "here the temporary snapshot build.*")
+    A("*Written by `bench/bench_cpu.py`, which `run_benchmarks.py` runs at the end of its run (damBreak only: "
+      "its blobs at r = 0.02 would need ~4e9 pairs at 1M), and which can be rerun on its own: its first line "
+      "says from which commit and when, its last the command.*")
     A("")
     A(cpu_section)
     A("")
