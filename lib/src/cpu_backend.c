@@ -197,6 +197,8 @@ typedef struct cpu_search {
      * the bit position of their first hit mask and their pair count */
     size_t *sub_cell, sub_first[1026];
     uint64_t *sub_bitpos, *sub_pairs;
+    /* sorted order: parts are particles index_part[k] .. index_part[k + 1] */
+    size_t *index_part;
     /* one pass (a sink, any order, no lists): each part's counter window ends
      * at fused_window_end[k]; counts gathered in sorted order first */
     size_t *fused_window_end;
@@ -883,6 +885,12 @@ static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t 
 
 /* Slots of one part of a streamed search (a round hands T parts out). */
 #define PART_SLOTS 16384
+/* ... and at most this many pairs a part of the sorted output (dense
+ * clusters), so a sink's buffers stay small whatever the data. */
+#define PART_PAIRS ((uint64_t)1 << 20)
+/* Grid-order parts are runs of whole cells: past this many pairs in one of
+ * them (a cell of thousands of particles) the pair array is built instead. */
+#define STREAM_MAX_PART_PAIRS ((uint64_t)1 << 22)
 
 /* Grid-order parts for a pair sink: runs of cells of about PART_SLOTS
  * particles, none crossing a thread's chunk (measure_bits records where
@@ -1185,7 +1193,7 @@ static void fill_part(void *arg, int t, int threads)
     round->filled[t] = 0;
     if (k >= s->part_count) return;
     if (s->sorted_output) {
-        size_t b = k * PART_SLOTS, e = b + PART_SLOTS < s->n ? b + PART_SLOTS : s->n;
+        size_t b = s->index_part[k], e = s->index_part[k + 1];
         place_range(s, t, b, e, out, s->pair_offsets[b]);
         round->filled[t] = s->pair_offsets[e] - s->pair_offsets[b];
     } else {
@@ -1203,8 +1211,7 @@ static sphnb_status stream_pairs(cpu_search *s)
     for (size_t k = 0; k < s->part_count; k++) {
         uint64_t m;
         if (s->sorted_output) {
-            size_t b = k * PART_SLOTS, e = b + PART_SLOTS < s->n ? b + PART_SLOTS : s->n;
-            m = s->pair_offsets[e] - s->pair_offsets[b];
+            m = s->pair_offsets[s->index_part[k + 1]] - s->pair_offsets[s->index_part[k]];
         } else {
             m = s->sub_pairs[k];
         }
@@ -1224,6 +1231,23 @@ static sphnb_status stream_pairs(cpu_search *s)
     sphnb__free(s->ctx, round.buffers);
     if (st == SPHNB_OK) sphnb__sink_pairs(s->ctx, NULL, 0); /* streamed, even if empty */
     return st;
+}
+
+/* Sorted-order parts for a pair sink: runs of particles (original order) of
+ * at most PART_SLOTS particles and, unless one particle alone has more,
+ * PART_PAIRS pairs. */
+static sphnb_status make_index_parts(cpu_search *s)
+{
+    size_t most = s->n / PART_SLOTS + (size_t)(s->pair_offsets[s->n] / PART_PAIRS) + 2;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->index_part, most + 1, "sorted-order parts"));
+    size_t parts = 0, start = 0;
+    s->index_part[0] = 0;
+    for (size_t i = 1; i < s->n; i++)
+        if (i - start >= PART_SLOTS || s->pair_offsets[i] - s->pair_offsets[start] >= PART_PAIRS)
+            s->index_part[++parts] = start = i;
+    s->index_part[++parts] = s->n;
+    s->part_count = parts;
+    return SPHNB_OK;
 }
 
 /* Exclusive prefix sums of `n` counts into offsets[0..n]. */
@@ -1246,12 +1270,16 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     /* A pair sink takes the pairs part by part: no pair array (in grid order
      * only when the hit masks were recorded; otherwise the front end hands
      * the array over). */
-    s->stream = ctx->pair_sink && s->emit_pairs && (s->sorted_output || s->part_count);
-    if (s->stream && s->sorted_output) s->part_count = (s->n + PART_SLOTS - 1) / PART_SLOTS;
+    uint64_t largest_part = 0;
+    for (size_t k = 0; !s->sorted_output && k < s->part_count; k++)
+        largest_part = s->sub_pairs[k] > largest_part ? s->sub_pairs[k] : largest_part;
+    s->stream = ctx->pair_sink && s->emit_pairs &&
+                (s->sorted_output || (s->part_count && largest_part <= STREAM_MAX_PART_PAIRS));
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
         pairs = prefix_sum(s->low, s->n, s->pair_offsets);
     }
+    if (s->stream && s->sorted_output) FORWARD_IF_ERROR(make_index_parts(s));
     if (s->emit_lists) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
         entries = prefix_sum(s->counts, s->n, ctx->list_offsets);
@@ -1413,13 +1441,30 @@ static void fused_counts(void *arg, int t, int threads)
     for (size_t k = b; k < e; k++) s->counts[s->perm[k]] = s->count_sorted_all[k];
 }
 
-static sphnb_status count_and_stream(cpu_search *s)
+/* A part's pair buffer is sized by the candidates it tests; past this many
+ * (dense clusters: a cell of m particles tests m^2 / 2) the two-pass path,
+ * whose hit masks take a bit a candidate, is used instead. */
+#define FUSED_MAX_PAIRS ((uint64_t)1 << 22)
+
+/* Returns SPHNB_OK with *done = 0, having changed nothing the other path
+ * uses, when a part would need more than FUSED_MAX_PAIRS of buffer. */
+static sphnb_status count_and_stream(cpu_search *s, int *done)
 {
     sphnb_context *ctx = s->ctx;
     fused_round round;
     memset(&round, 0, sizeof round);
     round.s = s;
+    *done = 0;
     FORWARD_IF_ERROR(make_fused_parts(s, &round.window_capacity, &round.pair_capacity));
+    if (round.pair_capacity > FUSED_MAX_PAIRS) {
+        sphnb__free(ctx, s->sub_cell);
+        sphnb__free(ctx, s->fused_window_end);
+        s->sub_cell = NULL;
+        s->fused_window_end = NULL;
+        s->part_count = 0;
+        return SPHNB_OK;
+    }
+    *done = 1;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->count_sorted_all, s->n + 8, "sorted counts"));
     memset(s->count_sorted_all, 0, (s->n + 8) * sizeof *s->count_sorted_all);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
@@ -1499,6 +1544,7 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->sub_pairs);
     sphnb__free(ctx, s->fused_window_end);
     sphnb__free(ctx, s->count_sorted_all);
+    sphnb__free(ctx, s->index_part);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
 
@@ -1609,12 +1655,11 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->want_low = (in->what & SPHNB_PAIRS) && s->sorted_output;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     /* A sink taking the pairs in any order, and no lists: one pass. */
-    const int one_pass = ctx->pair_sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
-                         !(in->what & SPHNB_LISTS);
-    if (one_pass)
-        FORWARD_IF_ERROR(count_and_stream(s));
-    else
-        FORWARD_IF_ERROR(count_neighbours(s));
+    int one_pass = 0;
+    if (ctx->pair_sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
+        !(in->what & SPHNB_LISTS))
+        FORWARD_IF_ERROR(count_and_stream(s, &one_pass));
+    if (!one_pass) FORWARD_IF_ERROR(count_neighbours(s));
     double t3 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_COUNT] = t3 - t2;
 

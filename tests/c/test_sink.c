@@ -202,6 +202,49 @@ static void test_sink_edge_cases(void **state)
     free(got.pairs);
 }
 
+/* Dense clusters: every particle at one place, so one cell holds them all.
+ * A part's buffer would need m^2 / 2 pairs: the sink still gets exactly the
+ * array's pairs (the one pass gives way to two passes, those to the array
+ * handed over in blocks, and sorted parts are cut by their pair count). */
+static void test_sink_dense_cluster(void **state)
+{
+    (void)state;
+    const size_t sizes[2] = {2000, 3000}; /* 2.0M pairs and 4.5M pairs, all within r */
+    for (size_t z = 0; z < 2; z++) {
+        point_set ps;
+        ps_init(&ps);
+        rng g = {99};
+        for (size_t i = 0; i < sizes[z]; i++)
+            ps_add(&ps, 0.5 + 1e-9 * rng_uniform(&g), 0.5, 0.5);
+        ps_add(&ps, 5.0, 5.0, 5.0); /* far away: the box is not within r */
+        sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
+        const unsigned orders[2] = {0u, SPHNB_ANY_ORDER};
+        for (int o = 0; o < 2; o++) {
+            sphnb_context *plain = make_context(2, NULL), *sunk = make_context(2, NULL);
+            collected got = {NULL, 0, 0, 0, 0};
+            sphnb_set_pair_sink(sunk, collect, &got);
+            const sphnb_result *want, *res;
+            assert_int_equal(sphnb_search(plain, &pos, 0.01, SPHNB_COUNTS | SPHNB_PAIRS | orders[o],
+                                          &want),
+                             SPHNB_OK);
+            assert_int_equal(sphnb_search(sunk, &pos, 0.01, SPHNB_COUNTS | SPHNB_PAIRS | orders[o],
+                                          &res),
+                             SPHNB_OK);
+            assert_int_equal(want->pair_count, (uint64_t)sizes[z] * (sizes[z] - 1) / 2);
+            assert_int_equal(got.count, want->pair_count);
+            assert_null(res->pairs);
+            if (memcmp(got.pairs, want->pairs, 2 * got.count * sizeof *got.pairs) != 0)
+                fail_msg("dense cluster of %zu, order %u: the sink's pairs differ", sizes[z],
+                         orders[o]);
+            assert_memory_equal(res->counts, want->counts, res->n * sizeof *res->counts);
+            sphnb_destroy(plain);
+            sphnb_destroy(sunk);
+            free(got.pairs);
+        }
+        ps_free(&ps);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -210,6 +253,7 @@ int main(void)
         cmocka_unit_test(test_sink_with_sets_and_masks),
         cmocka_unit_test(test_sink_stops),
         cmocka_unit_test(test_sink_edge_cases),
+        cmocka_unit_test(test_sink_dense_cluster),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
