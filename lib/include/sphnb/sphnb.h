@@ -334,11 +334,14 @@ SPHNB_API void sphnb_reset(sphnb_context *ctx);
  *  says how many there were. The blocks come in the order result->pairs
  *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
  *  writes them out in turn writes what the array would hold. The CPU backend
- *  never holds all pairs at once then (1M particles, 14M pairs: 110 MB less
- *  memory), so a tool writing pairs to a file, or a solver folding them into
- *  its own structure, skips building the array. NULL `sink` goes back to
- *  arrays (the default). A search whose sink stops it has delivered only a
- *  part of its pairs.
+ *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
+ *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
+ *  except where one grid cell alone holds millions of pairs, in blocks of
+ *  at most a few million pairs; other backends build the array and the
+ *  front end hands it over. So a tool writing pairs to a file, or a solver
+ *  folding them into its own structure, skips building the array. NULL
+ *  `sink` goes back to arrays (the default). A search whose sink stops it
+ *  has delivered only a part of its pairs.
  *  @errors SPHNB_OK always.
  *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
  *          until changed or the context is destroyed.
