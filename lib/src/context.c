@@ -417,13 +417,10 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {
         /* Pairs the backend built as an array go to the sink in blocks. */
-        for (uint64_t k = 0; !ctx->pairs_streamed && k < res->pair_count && st == SPHNB_OK;
-             k += SINK_BLOCK_PAIRS) {
-            uint64_t m = res->pair_count - k < SINK_BLOCK_PAIRS ? res->pair_count - k
-                                                                 : SINK_BLOCK_PAIRS;
-            if (ctx->pair_sink(ctx->pairs + 2 * k, (size_t)m, ctx->pair_sink_user))
-                st = sphnb__fail(ctx, SPHNB_ERR_ABORTED, "search stopped by the pair sink");
-        }
+        const uint64_t total = ctx->pairs_streamed ? 0 : res->pair_count;
+        for (uint64_t k = 0; k < total && st == SPHNB_OK; k += SINK_BLOCK_PAIRS)
+            st = sphnb__sink_pairs(ctx, ctx->pairs + 2 * k,
+                                   total - k < SINK_BLOCK_PAIRS ? total - k : SINK_BLOCK_PAIRS);
         sphnb__free(ctx, ctx->pairs);
         ctx->pairs = NULL;
     }

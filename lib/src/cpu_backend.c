@@ -38,13 +38,13 @@
  *              the output and sorted ascending. With SPHNB_ANY_ORDER the pairs
  *              skip the staging: each thread writes them as it replays, after
  *              the pairs of the threads before it (grid order). With a pair
- *              sink there is no pair array: a round gives each thread one
- *              part (a range of particles whose segments it places, or a run
- *              of cells whose hits it replays) to write into its own buffer,
- *              and the calling thread hands the buffers to the sink in order.
- *              A sink taking pairs in any order, without lists, needs no
- *              second pass at all: the count kernel writes each pair as it
- *              finds it (count_and_stream), part by part.
+ *              sink there is no pair array: sorted, a round gives each thread
+ *              one part (a range of particles whose segments it places) to
+ *              write into its own buffer, and the calling thread hands the
+ *              buffers to the sink in order; in any order, without lists,
+ *              there is no second pass at all: the count kernel writes each
+ *              pair as it finds it (count_and_stream), part by part. (Other
+ *              cases build the array, which the front end hands over.)
  *
  * Results are identical for every thread count: work is split by position in
  * the sorted order, counts are integer sums, every segment is sorted, and
@@ -188,20 +188,15 @@ typedef struct cpu_search {
     int use_bits;
     uint64_t *bits;
     size_t bits_offset[1025]; /* in words */
-    uint64_t thread_bits[1025];
     /* a pair sink: pairs handed out in parts, a round of one part a thread */
-    int stream;              /* this search streams its pairs */
+    int stream;              /* sorted pairs streamed from the staging */
     size_t part_count;
-    /* grid order: parts are runs of cells, sub_cell[k] .. sub_cell[k + 1],
-     * each within one thread's chunk (thread t's are sub_first[t] ..), with
-     * the bit position of their first hit mask and their pair count */
-    size_t *sub_cell, sub_first[1026];
-    uint64_t *sub_bitpos, *sub_pairs;
     /* sorted order: parts are particles index_part[k] .. index_part[k + 1] */
     size_t *index_part;
-    /* one pass (a sink, any order, no lists): each part's counter window ends
+    /* one pass (a sink, any order, no lists): parts are the cells
+     * part_cell[k] .. part_cell[k + 1], each counted into a window that ends
      * at fused_window_end[k]; counts gathered in sorted order first */
-    size_t *fused_window_end;
+    size_t *part_cell, *fused_window_end;
     uint32_t *count_sorted_all;
 } cpu_search;
 
@@ -829,13 +824,10 @@ static void measure_bits(void *arg, int t, int threads)
     cpu_search *s = arg;
     size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
     uint64_t nbits = 0;
-    size_t sub = s->sub_cell ? s->sub_first[t] : 0;
     if (c0 < c1) {
         half_rows h;
         half_rows_init(s, c0, &h);
         for (size_t c = c0; c < c1; c++) {
-            if (s->sub_cell && sub < s->sub_first[t + 1] && s->sub_cell[sub] == c)
-                s->sub_bitpos[sub++] = nbits; /* made absolute later */
             half_rows_at(s, c, &h);
             for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
                 sphnb_ranges ranges;
@@ -845,7 +837,6 @@ static void measure_bits(void *arg, int t, int threads)
             }
         }
     }
-    s->thread_bits[t] = nbits;
     s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
 }
 
@@ -888,44 +879,6 @@ static inline uint64_t take_bits(const uint64_t *stream, uint64_t pos, uint64_t 
 /* ... and at most this many pairs a part of the sorted output (dense
  * clusters), so a sink's buffers stay small whatever the data. */
 #define PART_PAIRS ((uint64_t)1 << 20)
-/* Grid-order parts are runs of whole cells: past this many pairs in one of
- * them (a cell of thousands of particles) the pair array is built instead. */
-#define STREAM_MAX_PART_PAIRS ((uint64_t)1 << 22)
-
-/* Grid-order parts for a pair sink: runs of cells of about PART_SLOTS
- * particles, none crossing a thread's chunk (measure_bits records where
- * each one's hit masks begin in its thread's stream). */
-static sphnb_status make_cell_parts(cpu_search *s)
-{
-    size_t most = s->n / PART_SLOTS + (size_t)s->threads + 1;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_cell, most + 1, "grid-order parts"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_bitpos, most, "grid-order parts"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_pairs, most, "grid-order parts"));
-    size_t parts = 0;
-    for (int t = 0; t < s->threads; t++) {
-        s->sub_first[t] = parts;
-        for (size_t c = s->chunk_cell[t]; c < s->chunk_cell[t + 1]; c++)
-            if (c == s->chunk_cell[t] ||
-                s->cell_start[c] - s->cell_start[s->sub_cell[parts - 1]] >= PART_SLOTS)
-                s->sub_cell[parts++] = c;
-    }
-    s->sub_first[s->threads] = parts;
-    s->sub_cell[parts] = s->cells;
-    s->part_count = parts;
-    return SPHNB_OK;
-}
-
-/* Set bits in [b, e) of a hit-mask stream. */
-static uint64_t count_bits(const uint64_t *stream, uint64_t b, uint64_t e)
-{
-    uint64_t count = 0;
-    for (; b < e; b += 64) {
-        uint64_t m = e - b < 64 ? e - b : 64;
-        count += (uint64_t)__builtin_popcountll(take_bits(stream, b, m));
-    }
-    return count;
-}
-
 static sphnb_status count_neighbours(cpu_search *s)
 {
     sphnb_context *ctx = s->ctx;
@@ -956,8 +909,6 @@ static sphnb_status count_neighbours(cpu_search *s)
         memset(s->priv_low, 0, total * sizeof *s->priv_low);
     }
     int used = s->threads;
-    if (s->use_bits && s->ctx->pair_sink && (s->in->what & SPHNB_PAIRS) && !s->sorted_output)
-        FORWARD_IF_ERROR(make_cell_parts(s));
     if (s->use_bits) {
         /* Record hit masks for the emit phase when they fit a modest budget
          * (~15 MB for 1M particles of a fluid block); dense clusters, where
@@ -969,26 +920,17 @@ static sphnb_status count_neighbours(cpu_search *s)
         s->use_bits = words <= (size_t)8 << 20 || words <= 4 * s->n;
         if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
     }
-    if (!s->use_bits) s->part_count = 0; /* grid-order parts replay the masks */
     sphnb__parallel(&used, count_chunk, s);
-    for (int t = 0; t < s->threads && s->part_count && s->sub_cell; t++)
-        for (size_t k = s->sub_first[t]; k < s->sub_first[t + 1]; k++) {
-            s->sub_bitpos[k] += 64 * (uint64_t)s->bits_offset[t];
-            uint64_t end = k + 1 < s->sub_first[t + 1] ? s->sub_bitpos[k + 1] + 64 * (uint64_t)s->bits_offset[t]
-                                                      : 64 * (uint64_t)s->bits_offset[t] + s->thread_bits[t];
-            s->sub_pairs[k] = count_bits(s->bits, s->sub_bitpos[k], end);
-        }
     s->pair_total = 0; /* with pair owners counted: their sum, below */
     for (int t = 0; t < s->threads; t++) s->pair_total += s->thread_pairs[t];
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
-    const int sorted_pairs = s->want_low;
-    if (sorted_pairs) {
+    if (s->want_low) { /* sorted pairs: owner counts per particle */
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
     }
     if (s->in->what & SPHNB_LISTS)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_count, s->n, "sorted counts"));
-    if ((s->in->what & SPHNB_LISTS) || sorted_pairs)
+    if ((s->in->what & SPHNB_LISTS) || s->want_low)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->rank, s->n, "inverse sort order"));
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, reduce_counts, s);
@@ -1069,12 +1011,12 @@ static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uin
     }
 }
 
-
 /* Thread t's emission: replays the hit masks it recorded when counting, or,
  * when they did not fit the budget, tests the distances again. */
 static void emit_cells(const cpu_search *s, size_t c0, size_t c1, const uint64_t *stream,
-                       uint64_t pos, stage_cursor *cur)
+                       stage_cursor *cur)
 {
+    uint64_t pos = 0; /* bit position in the stream */
     const sphnb_kernels *K = s->kernels;
     const size_t base = cur->base;
     uint32_t hits[HIT_BLOCK + 8];
@@ -1126,12 +1068,12 @@ static void emit_chunk(void *arg, int t, int threads)
     stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
                         s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL,
                         s->priv_begin[t], 0, 0, NULL};
-    if (s->emit_pairs && !s->sorted_output && !s->stream) {
+    if (s->emit_pairs && !s->sorted_output) {
         uint64_t first = 0; /* this thread's pairs follow those of the threads before */
         for (int w = 0; w < t; w++) first += s->thread_pairs[w];
         cur.grid_out = s->pairs + 2 * first;
     }
-    emit_cells(s, c0, c1, s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, &cur);
+    emit_cells(s, c0, c1, s->use_bits ? s->bits + s->bits_offset[t] : NULL, &cur);
 }
 
 /* Moves the staged segments of particles [b, e) to their place in the
@@ -1170,11 +1112,10 @@ static void place_segments(void *arg, int t, int threads)
     place_range(s, t, b, e, s->pairs, 0);
 }
 
-/* Streaming to a pair sink: a round gives each thread one part, which it
- * writes into its own buffer; the calling thread then hands the buffers to
- * the sink in order. Parts are ranges of PART_SLOTS original indices
- * (sorted order: their segments are placed) or runs of cells (grid order:
- * their hit masks are replayed). */
+/* Sorted pairs to a pair sink: a round gives each thread one part (a range
+ * of original indices, see make_index_parts) whose staged segments it
+ * places into its own buffer; the calling thread then hands the buffers to
+ * the sink in order. (Grid order streams in one pass: count_and_stream.) */
 typedef struct sink_round {
     cpu_search *s;
     size_t first;             /* this round's first part */
@@ -1192,15 +1133,9 @@ static void fill_part(void *arg, int t, int threads)
     uint32_t *out = round->buffers + 2 * round->capacity * (size_t)t;
     round->filled[t] = 0;
     if (k >= s->part_count) return;
-    if (s->sorted_output) {
-        size_t b = s->index_part[k], e = s->index_part[k + 1];
-        place_range(s, t, b, e, out, s->pair_offsets[b]);
-        round->filled[t] = s->pair_offsets[e] - s->pair_offsets[b];
-    } else {
-        stage_cursor cur = {NULL, NULL, 0, 0, 0, out};
-        emit_cells(s, s->sub_cell[k], s->sub_cell[k + 1], s->bits, s->sub_bitpos[k], &cur);
-        round->filled[t] = (uint64_t)(cur.grid_out - out) / 2;
-    }
+    size_t b = s->index_part[k], e = s->index_part[k + 1];
+    place_range(s, t, b, e, out, s->pair_offsets[b]);
+    round->filled[t] = s->pair_offsets[e] - s->pair_offsets[b];
 }
 
 static sphnb_status stream_pairs(cpu_search *s)
@@ -1209,12 +1144,7 @@ static sphnb_status stream_pairs(cpu_search *s)
     memset(&round, 0, sizeof round);
     round.s = s;
     for (size_t k = 0; k < s->part_count; k++) {
-        uint64_t m;
-        if (s->sorted_output) {
-            m = s->pair_offsets[s->index_part[k + 1]] - s->pair_offsets[s->index_part[k]];
-        } else {
-            m = s->sub_pairs[k];
-        }
+        uint64_t m = s->pair_offsets[s->index_part[k + 1]] - s->pair_offsets[s->index_part[k]];
         round.capacity = m > round.capacity ? m : round.capacity;
     }
     sphnb_status st = SPHNB_ALLOC(s->ctx, round.buffers,
@@ -1267,14 +1197,11 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     sphnb_context *ctx = s->ctx;
     const int stage_pairs = s->emit_pairs && s->sorted_output;
     uint64_t pairs = s->pair_total, entries = 0;
-    /* A pair sink takes the pairs part by part: no pair array (in grid order
-     * only when the hit masks were recorded; otherwise the front end hands
-     * the array over). */
-    uint64_t largest_part = 0;
-    for (size_t k = 0; !s->sorted_output && k < s->part_count; k++)
-        largest_part = s->sub_pairs[k] > largest_part ? s->sub_pairs[k] : largest_part;
-    s->stream = ctx->pair_sink && s->emit_pairs &&
-                (s->sorted_output || (s->part_count && largest_part <= STREAM_MAX_PART_PAIRS));
+    /* A pair sink takes sorted pairs part by part, without a pair array.
+     * Grid order reaches here only when the one pass could not be used
+     * (lists asked for, or a dense cluster): then the front end hands the
+     * array over. */
+    s->stream = ctx->pair_sink && stage_pairs;
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
         pairs = prefix_sum(s->low, s->n, s->pair_offsets);
@@ -1327,8 +1254,8 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
         sphnb__parallel(&used, make_cursors, s);
     }
     int used = s->threads;
-    if (staging || !s->stream) sphnb__parallel(&used, emit_chunk, s);
-    if (staging && !(s->stream && s->sorted_output)) {
+    sphnb__parallel(&used, emit_chunk, s);
+    if (staging && !s->stream) {
         used = s->n < 65536 ? 1 : s->threads;
         sphnb__parallel(&used, place_segments, s);
     }
@@ -1373,12 +1300,12 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
                                      uint64_t *pair_capacity)
 {
     size_t most = s->n / PART_SLOTS + 2, parts = 0;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->sub_cell, most + 1, "grid-order parts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->part_cell, most + 1, "grid-order parts"));
     FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->fused_window_end, most, "grid-order parts"));
     for (size_t c = 0; c < s->cells; c++)
-        if (c == 0 || s->cell_start[c] - s->cell_start[s->sub_cell[parts - 1]] >= PART_SLOTS)
-            s->sub_cell[parts++] = c;
-    s->sub_cell[parts] = s->cells;
+        if (c == 0 || s->cell_start[c] - s->cell_start[s->part_cell[parts - 1]] >= PART_SLOTS)
+            s->part_cell[parts++] = c;
+    s->part_cell[parts] = s->cells;
     s->part_count = parts;
     /* Room a part needs: its window, and a pair for every candidate it tests
      * (a bound; the pages a buffer does not fill are never touched). */
@@ -1387,7 +1314,7 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
     half_rows h;
     half_rows_init(s, 0, &h);
     for (size_t k = 0; k < parts; k++) {
-        size_t c0 = s->sub_cell[k], c1 = s->sub_cell[k + 1];
+        size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1];
         s->fused_window_end[k] = reach_end(s, c1 - 1);
         size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
         *window_capacity = window > *window_capacity ? window : *window_capacity;
@@ -1413,7 +1340,7 @@ static void fused_part(void *arg, int t, int threads)
     round->filled[t] = 0;
     if (k >= s->part_count) return;
     const sphnb_kernels *K = s->kernels;
-    size_t c0 = s->sub_cell[k], c1 = s->sub_cell[k + 1], base = s->cell_start[c0];
+    size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1], base = s->cell_start[c0];
     uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
     memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
     uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t, *at = out;
@@ -1457,9 +1384,9 @@ static sphnb_status count_and_stream(cpu_search *s, int *done)
     *done = 0;
     FORWARD_IF_ERROR(make_fused_parts(s, &round.window_capacity, &round.pair_capacity));
     if (round.pair_capacity > FUSED_MAX_PAIRS) {
-        sphnb__free(ctx, s->sub_cell);
+        sphnb__free(ctx, s->part_cell);
         sphnb__free(ctx, s->fused_window_end);
-        s->sub_cell = NULL;
+        s->part_cell = NULL;
         s->fused_window_end = NULL;
         s->part_count = 0;
         return SPHNB_OK;
@@ -1479,7 +1406,7 @@ static sphnb_status count_and_stream(cpu_search *s, int *done)
         int used = s->threads;
         sphnb__parallel(&used, fused_part, &round);
         for (int t = 0; t < used && st == SPHNB_OK && k + (size_t)t < s->part_count; t++) {
-            size_t part = k + (size_t)t, base = s->cell_start[s->sub_cell[part]];
+            size_t part = k + (size_t)t, base = s->cell_start[s->part_cell[part]];
             const uint32_t *w = round.windows + round.window_capacity * (size_t)t;
             for (size_t i = 0; i < s->fused_window_end[part] - base; i++)
                 s->count_sorted_all[base + i] += w[i];
@@ -1539,9 +1466,7 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->cell_queries_and);
     sphnb__free(ctx, s->cell_all_candidates);
     sphnb__free(ctx, s->pair_cursor);
-    sphnb__free(ctx, s->sub_cell);
-    sphnb__free(ctx, s->sub_bitpos);
-    sphnb__free(ctx, s->sub_pairs);
+    sphnb__free(ctx, s->part_cell);
     sphnb__free(ctx, s->fused_window_end);
     sphnb__free(ctx, s->count_sorted_all);
     sphnb__free(ctx, s->index_part);
