@@ -6,6 +6,7 @@
 #   vtk_locator_bench   VTK's vtkStaticPointLocator peer (only with ParaView)
 #   bench_steps         point sets in a tank, reuse between steps (bench_sets.sh)
 #   bench_reuse         reuse_order against a fresh sort by share of movers
+#   bench_skin          candidates kept between steps (skin) against a search every step
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
 # test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
@@ -52,3 +53,6 @@ target_link_libraries(bench_steps PRIVATE sphnb m)
 # sphnb_config::reuse_order against a fresh sort, by share of movers (bench_sets.sh).
 add_executable(bench_reuse bench_reuse.c)
 target_link_libraries(bench_reuse PRIVATE sphnb m)
+add_executable(bench_skin bench_skin.c)
+target_compile_definitions(bench_skin PRIVATE _POSIX_C_SOURCE=200809L)
+target_link_libraries(bench_skin PRIVATE sphnb m)

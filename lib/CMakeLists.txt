@@ -11,7 +11,8 @@ set(sphnb_sources
   src/radix_sort.c
   src/cpu_backend.c
   src/cpu_kernels.c
-  src/output.c)
+  src/output.c
+  src/skin.c)
 
 if(SPHNB_WITH_GLSL)
   include(${CMAKE_CURRENT_SOURCE_DIR}/src/glsl/glsl.cmake)

@@ -204,6 +204,7 @@ void sphnb_config_init(sphnb_config *cfg)
     cfg->glsl_row_width = 64;
     cfg->glsl_capped = 0;
     cfg->reuse_order = 0;
+    cfg->skin = 0.0;
 }
 
 static uint64_t physical_memory(void)
@@ -253,6 +254,9 @@ sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
     RETURN_ERROR_IF(!cfg->allocator.allocate != !cfg->allocator.deallocate, NULL,
                     SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_create: the allocator needs both allocate and deallocate, or neither");
+    RETURN_ERROR_IF(!(cfg->skin >= 0.0 && cfg->skin <= 1.0), NULL, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_create: skin is %g, must be 0 (off) .. 1 (a fraction of the radius)",
+                    cfg->skin);
     RETURN_ERROR_IF(cfg->glsl_row_width < 1, NULL, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_create: glsl_row_width is %d, must be >= 1", cfg->glsl_row_width);
 
@@ -299,6 +303,7 @@ void sphnb_reset(sphnb_context *ctx)
     sphnb__free(ctx, ctx->reuse.order);
     sphnb__free(ctx, ctx->reuse.keys);
     memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
 }
@@ -310,6 +315,7 @@ void sphnb_destroy(sphnb_context *ctx)
     sphnb__free(ctx, ctx->reuse.order);
     sphnb__free(ctx, ctx->reuse.keys);
     memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
 #if SPHNB_HAS_GLSL
@@ -378,6 +384,20 @@ static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *p
     return SPHNB_OK;
 }
 
+sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
+                                   const sphnb_backend_ops **ops, const char **reason)
+{
+    if (!in->filtered && sphnb__all_pairs_within(in)) {
+        /* The box is within r: every pair is a neighbour, no backend needed. */
+        *ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
+        *reason = "every pair is within r (bounding box)";
+        return sphnb__all_pairs_result(ctx, in, res);
+    }
+    /* Every backend honours point sets, activation tables and masks. */
+    *ops = choose_backend(ctx, in, reason);
+    return (*ops)->search(ctx, in, res);
+}
+
 static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
                                const sphnb_result **result)
 {
@@ -400,19 +420,15 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
             if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices");
         }
     } else {
-        st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
-        if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
-        res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-        if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
-        if (st == SPHNB_OK && !in->filtered && sphnb__all_pairs_within(in)) {
-            /* The box is within r: every pair is a neighbour, no backend needed. */
-            ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
-            reason = "every pair is within r (bounding box)";
-            st = sphnb__all_pairs_result(ctx, in, res);
-        } else if (st == SPHNB_OK) {
-            /* Every backend honours point sets, activation tables and masks. */
-            ops = choose_backend(ctx, in, &reason);
-            st = ops->search(ctx, in, res);
+        int handled = 0;
+        if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped)
+            st = sphnb__skin_search(ctx, in, res, &ops, &reason, &handled);
+        if (st == SPHNB_OK && !handled) {
+            st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
+            if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
+            res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
+            if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
+            if (st == SPHNB_OK) st = sphnb__backend_search(ctx, in, res, &ops, &reason);
         }
     }
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {

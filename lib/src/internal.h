@@ -132,6 +132,35 @@ typedef struct sphnb_reuse {
     double origin[3], h;
 } sphnb_reuse;
 
+/* Candidate rows kept between searches (sphnb_config::skin, skin.c): every
+ * pair (i, j), i < j, within `radius` (R) at the positions kept_xyz that may
+ * be active, as row i holding j; with the sets, table and roles they were
+ * searched for. */
+typedef struct sphnb_skin {
+    int kept;                  /* the rows below are usable */
+    size_t n;
+    uint64_t *row_offsets;     /* [n + 1] */
+    uint32_t *rows;            /* [row_offsets[n]] */
+    double *kept_xyz;          /* [3n] positions the rows were searched at */
+    double *xyz;               /* [3n] this search's positions, when they differ */
+    double radius;             /* R */
+    int rows_sorted;           /* each row ascending (else the backend's order) */
+    /* a retest: thread t takes the rows half_begin[t] .. half_begin[t + 1]
+     * and counts into a window of particles up to window_end[t] */
+    int half_threads;
+    size_t half_begin[1025], window_end[1024];
+    int filtered, set_count;
+    size_t set_offset[SPHNB_MAX_SETS + 1];
+    uint32_t active_row[SPHNB_MAX_SETS];
+    /* filtered searches only, per particle: mask flags, target sets as a
+     * query, own set bit as a candidate */
+    uint8_t *roles;
+    uint32_t *query_sets, *candidate_bit;
+    sphnb_backend backend;     /* that searched the rows */
+    int dimensions;
+    double cell_size;
+} sphnb_skin;
+
 #define SPHNB_ERROR_CAPACITY 512
 #define SPHNB_CACHE_BLOCKS 32
 
@@ -150,6 +179,7 @@ struct sphnb_context {
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
     sphnb_reuse reuse;
+    sphnb_skin skin;
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
@@ -183,6 +213,19 @@ sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t
 /* Hands `count` pairs to the pair sink (which must be set) and marks the
  * search's pairs as streamed; SPHNB_ERR_ABORTED if the sink asks to stop. */
 sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count);
+
+/* Runs the backend on a validated input (or, when the bounding box is
+ * within r, fills every pair without one); sets *ops and *reason. */
+sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
+                                   const sphnb_backend_ops **ops, const char **reason);
+
+/* sphnb_config::skin (skin.c): validates `in`, then answers it from the kept
+ * rows or keeps new ones; *handled 0 (with SPHNB_OK) when the search should
+ * run without a skin (radius out of range, wider rows too large). */
+sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
+                                const sphnb_backend_ops **ops, const char **reason, int *handled);
+/* Frees the kept rows. */
+void sphnb__skin_release(sphnb_context *ctx);
 
 /* Calls the progress callback; returns SPHNB_ERR_ABORTED if it asks to stop. */
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction);

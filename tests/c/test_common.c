@@ -274,6 +274,20 @@ uint64_t search_all_flags(sphnb_context *ctx, const sphnb_positions *pos, double
 
 /* ---- point sets ---- */
 
+void enright_step(double *p, size_t n, double dt)
+{
+    const double pi = 3.14159265358979323846;
+    for (size_t i = 0; i < n; i++) {
+        double x = p[3 * i], y = p[3 * i + 1], z = p[3 * i + 2];
+        double u = 2.0 * sin(pi * x) * sin(pi * x) * sin(2 * pi * y) * sin(2 * pi * z);
+        double v = -sin(2 * pi * x) * sin(pi * y) * sin(pi * y) * sin(2 * pi * z);
+        double w = -sin(2 * pi * x) * sin(2 * pi * y) * sin(pi * z) * sin(pi * z);
+        p[3 * i] += dt * u;
+        p[3 * i + 1] += dt * v;
+        p[3 * i + 2] += dt * w;
+    }
+}
+
 void ps_init(point_set *ps) { memset(ps, 0, sizeof *ps); }
 
 void ps_free(point_set *ps)

@@ -60,6 +60,10 @@ size_t compare_results(const sphnb_result *a, const sphnb_result *b, unsigned wh
 size_t compare_any_order(const sphnb_result *sorted, const sphnb_result *any, unsigned what,
                          const char *label);
 
+/* Enright's test velocity field (a shearing vortex, as in CompactNSearch's
+ * demo): one explicit Euler step of length dt for n packed points. */
+void enright_step(double *p, size_t n, double dt);
+
 /* All seven non-empty combinations of COUNTS, PAIRS, LISTS. */
 extern const unsigned all_flag_sets[7];
 

@@ -206,6 +206,24 @@ typedef struct sphnb_config {
      *  faster here even at 0.5% movers (bench/SETS_AND_REUSE.md): a radix
      *  sort is a few passes over the keys, and the merge is not less. */
     int reuse_order;
+    /** Candidates kept between searches (a Verlet skin), as a fraction of
+     *  the radius, 0 .. 1; 0 (the default) searches afresh every time. With
+     *  s > 0 a search also keeps, for every particle, the others within
+     *  R = r (1 + s) and where the particles were. A later search on the
+     *  same particles (count, sets, activation table and masks unchanged)
+     *  with a radius r' whose particles each moved at most (R - r') / 2
+     *  since then only re-tests those candidates: no grid, no sort, a few
+     *  candidates a neighbour instead of a stencil's. Otherwise it keeps new
+     *  ones, which costs more than a plain search (about twice). The answer
+     *  is exact either way (the same as without a skin; with SPHNB_ANY_ORDER
+     *  in the order the candidates were found, which a later search that
+     *  wants sorted output replaces with sorted ones). Memory: 8 bytes a candidate pair
+     *  and 48 bytes a particle, kept until sphnb_reset() or sphnb_destroy().
+     *  Pays off when particles take several searches to move (R - r) / 2,
+     *  as in weakly compressible SPH (CFL on the speed of sound); see
+     *  sphnb_result::skin_reused. Pairs reach a pair sink from an array.
+     *  Ignored with glsl_capped (whose rows are not complete). */
+    double skin;
 } sphnb_config;
 
 /** Caller's positions: `count` points, x y z contiguous within a point, one
@@ -302,6 +320,13 @@ typedef struct sphnb_result {
      *  had to be moved. */
     int sort_reused;
     uint64_t sort_movers;
+    /** With sphnb_config::skin: 1 when this search re-tested the candidates
+     *  kept by an earlier one (0: it searched at the wider radius and kept
+     *  new ones), the candidate pairs kept, and the largest distance a
+     *  particle moved since they were found (0 when just found). */
+    int skin_reused;
+    uint64_t skin_candidates;
+    double skin_displacement;
 } sphnb_result;
 
 /** Fills `cfg` with the defaults documented on each field.
