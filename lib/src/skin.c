@@ -68,6 +68,7 @@ typedef struct pack_job {
     double *xyz;
     const double *kept; /* NULL: nothing to compare with */
     double d2max[1024];
+    int nonfinite[1024];
 } pack_job;
 
 static void pack_positions(void *arg, int t, int threads)
@@ -77,6 +78,7 @@ static void pack_positions(void *arg, int t, int threads)
     size_t b, e;
     sphnb__split(in->n, threads, t, &b, &e);
     double d2max = 0.0;
+    int nonfinite = 0;
     for (int s = 0; s < in->set_count; s++) {
         const sphnb_set_input *set = &in->sets[s];
         size_t lo = in->set_offset[s] > b ? in->set_offset[s] : b;
@@ -91,6 +93,7 @@ static void pack_positions(void *arg, int t, int threads)
                 const double *d = (const double *)p;
                 x = d[0], y = d[1], z = d[2];
             }
+            nonfinite |= !(isfinite(x) && isfinite(y) && isfinite(z));
             job->xyz[3 * i] = x;
             job->xyz[3 * i + 1] = y;
             job->xyz[3 * i + 2] = z;
@@ -103,6 +106,7 @@ static void pack_positions(void *arg, int t, int threads)
         }
     }
     job->d2max[t] = d2max;
+    job->nonfinite[t] = nonfinite;
 }
 
 /* The caller's mask of particle i in set s, reduced to the two role flags. */
@@ -157,21 +161,66 @@ static int needs_sorted_rows(unsigned what)
 }
 
 /* Rows from the pairs (i, j), i < j: row i holds the j, in the pairs' order
- * (ascending when the pairs are sorted). */
+ * (ascending when the pairs are sorted). Each thread counts and then places
+ * a range of the pairs, after the entries of the threads before it. */
+typedef struct rows_job {
+    sphnb_skin *k;
+    const uint32_t *pairs;
+    uint64_t count;
+    uint32_t *place; /* thread t: [n] its entries per row, then where they go */
+} rows_job;
+
+#define ROWS_THREADS_MAX 16
+
+static void count_rows(void *arg, int t, int threads)
+{
+    rows_job *job = arg;
+    uint32_t *place = job->place + (size_t)t * job->k->n;
+    memset(place, 0, job->k->n * sizeof *place);
+    uint64_t b = job->count * (uint64_t)t / (uint64_t)threads,
+             e = job->count * (uint64_t)(t + 1) / (uint64_t)threads;
+    for (uint64_t p = b; p < e; p++) place[job->pairs[2 * p]]++;
+}
+
+static void place_rows(void *arg, int t, int threads)
+{
+    rows_job *job = arg;
+    uint32_t *place = job->place + (size_t)t * job->k->n;
+    const uint64_t *off = job->k->row_offsets;
+    uint64_t b = job->count * (uint64_t)t / (uint64_t)threads,
+             e = job->count * (uint64_t)(t + 1) / (uint64_t)threads;
+    for (uint64_t p = b; p < e; p++) {
+        uint32_t i = job->pairs[2 * p];
+        job->k->rows[off[i] + place[i]++] = job->pairs[2 * p + 1];
+    }
+}
+
 static sphnb_status rows_from_pairs(sphnb_context *ctx, sphnb_skin *k, const uint32_t *pairs,
                                     uint64_t count)
 {
     const size_t n = k->n;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->row_offsets, n + 1, "candidate offsets"));
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->rows, count + 1, "candidates"));
-    uint64_t *off = k->row_offsets;
-    memset(off, 0, (n + 1) * sizeof *off);
-    for (uint64_t p = 0; p < count; p++) off[pairs[2 * p] + 1]++;
-    for (size_t i = 0; i < n; i++) off[i + 1] += off[i];
-    for (uint64_t p = 0; p < count; p++) k->rows[off[pairs[2 * p]]++] = pairs[2 * p + 1];
-    /* each off[i] now ends row i: shift back to starts */
-    memmove(off + 1, off, n * sizeof *off);
-    off[0] = 0;
+    int threads = ctx->threads < ROWS_THREADS_MAX ? ctx->threads : ROWS_THREADS_MAX;
+    if (count < ((uint64_t)1 << 18)) threads = 1;
+    rows_job job = {k, pairs, count, NULL};
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, job.place, (size_t)threads * n, "row placement"));
+    sphnb__parallel(&threads, count_rows, &job);
+    /* offsets, and each thread's first place within a row */
+    uint64_t at = 0;
+    for (size_t i = 0; i < n; i++) {
+        k->row_offsets[i] = at;
+        uint32_t before = 0;
+        for (int t = 0; t < threads; t++) {
+            uint32_t *c = job.place + (size_t)t * n + i, mine = *c;
+            *c = before;
+            before += mine;
+        }
+        at += before;
+    }
+    k->row_offsets[n] = at;
+    sphnb__parallel(&threads, place_rows, &job);
+    sphnb__free(ctx, job.place);
     return SPHNB_OK;
 }
 
@@ -627,7 +676,6 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
 
     double start = sphnb__now();
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0));
-    FORWARD_IF_ERROR(sphnb__validate(ctx, in));
     int usable = k->kept && same_filters(k, in) && !(in->radius > k->radius) &&
                  (k->rows_sorted || !needs_sorted_rows(in->what));
     if (!k->xyz) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->xyz, 3 * in->n, "positions"));
@@ -639,14 +687,22 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     int threads = in->n < 65536 ? 1 : ctx->threads;
     sphnb__parallel(&threads, pack_positions, job);
     double d2max = 0.0;
-    for (int t = 0; t < threads; t++) d2max = job->d2max[t] > d2max ? job->d2max[t] : d2max;
+    int nonfinite = 0;
+    for (int t = 0; t < threads; t++) {
+        d2max = job->d2max[t] > d2max ? job->d2max[t] : d2max;
+        nonfinite |= job->nonfinite[t];
+    }
     sphnb__free(ctx, job);
     const double D = sqrt(d2max);
+    const int reuse = usable && !nonfinite && rows_cover(k->radius, r, D);
+    /* The full validation (which names a bad coordinate, and finds the
+     * bounding box the wider search needs) only when not re-testing. */
+    if (!reuse) FORWARD_IF_ERROR(sphnb__validate(ctx, in));
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0));
     *handled = 1;
 
-    if (usable && rows_cover(k->radius, r, D)) {
+    if (reuse) {
         res->skin_reused = 1;
         res->skin_displacement = D;
         *ops = k->backend == SPHNB_BACKEND_CPU ? &sphnb__cpu_backend : NULL;
