@@ -471,6 +471,33 @@ static void repeated_searches(void **state)
     free(c.xyz);
 }
 
+/* A GLSL context with a skin (sphnb_config::skin): the candidates come from
+ * the GPU's search at the wider radius and are re-tested on the CPU while
+ * the particles move little; every step equals the CPU's fresh answer. */
+static void skin_steps(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_GLSL;
+    cfg.skin = 0.2;
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    cloud c = uniform_cloud(20000, 1.0, 7);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    const double r = 0.03;
+    int reused = 0;
+    for (int step = 0; step < 4; step++) {
+        const sphnb_result *res = compare_with(ctx, &pos, r, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
+        reused += res->skin_reused;
+        for (size_t i = 0; i < 3 * c.n; i++) c.xyz[i] += 0.0004 * sin((double)i);
+    }
+    assert_int_equal(reused, 3);
+    sphnb_destroy(ctx);
+    free(c.xyz);
+}
+
 /* The caller's thread has its own EGL/GL context current: the search runs on
  * the library's thread and leaves the caller's context current. */
 static void foreign_context(void **state)
@@ -1176,7 +1203,8 @@ int main(void)
         cmocka_unit_test(sheet_and_line),    cmocka_unit_test(identical_points),
         cmocka_unit_test(far_from_origin),   cmocka_unit_test(float32_input),
         cmocka_unit_test(dam_break_block),   cmocka_unit_test(row_width),
-        cmocka_unit_test(repeated_searches), cmocka_unit_test(foreign_context),
+        cmocka_unit_test(repeated_searches), cmocka_unit_test(skin_steps),
+        cmocka_unit_test(foreign_context),
         cmocka_unit_test(device_selection),  cmocka_unit_test(auto_choice),
         cmocka_unit_test(near_radius),       cmocka_unit_test(real_frames),
         cmocka_unit_test(capped_rows),       cmocka_unit_test(allocator_use),
