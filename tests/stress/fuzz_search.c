@@ -16,6 +16,11 @@
  *   byte 9   lattice offset index (0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1, 3e15)
  *   byte 10  lattice exponent: unit 2^-(byte % 48)
  *   byte 11  bit 0: SPHNB_ANY_ORDER (the output is compared once sorted);
+ *            bit 1: then a context with a skin (sphnb_config::skin
+ *            0.1 * (1 + bits 4-5)) searches the points, and again after
+ *            every point moved by 0.25, 0.5, 0.999 or 1.5 (bits 2-3) times
+ *            the (R - r) / 2 it may move while the kept candidates serve;
+ *            that second result is checked against the brute force too;
  *            environment tweaks are not fuzzed (set them on the driver)
  *   rest     raw: 8 (or 4) bytes a coordinate; lattice: int16 a coordinate,
  *            coordinate = offset + v * unit.
@@ -62,6 +67,9 @@ static sphnb_context *context_for(int threads)
     }
     return *c;
 }
+
+static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positions *pos,
+                       double r, unsigned what, int threads, size_t per_point);
 
 #define FUZZ_FAIL(...)                                                                   \
     do {                                                                                 \
@@ -157,8 +165,54 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if (problems)
             FUZZ_FAIL("n %zu, r %.17g, mode %u, what %u, threads %d: %zu differences from the brute force",
                       n, r, mode, what, threads, problems);
+        if (data[11] & 2u) check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point);
     }
     free(buf);
     free(xyz);
     return 0;
+}
+
+/* Byte 11 bit 1: the same points through a context with a skin, then moved
+ * (each along one axis, alternately up and down) and searched again. */
+static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positions *pos,
+                       double r, unsigned what, int threads, size_t per_point)
+{
+    static const double moves[4] = {0.25, 0.5, 0.999, 1.5};
+    const double skin = 0.1 * (1 + ((flags >> 4) & 3u));
+    const double step = moves[(flags >> 2) & 3u] * r * skin / 2.0;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    cfg.threads = threads;
+    cfg.skin = skin;
+    sphnb_context *ctx;
+    if (sphnb_create(&cfg, &ctx) != SPHNB_OK) abort();
+    const sphnb_result *res;
+    sphnb_status st = sphnb_search(ctx, pos, r, what, &res);
+    if (st != SPHNB_OK) FUZZ_FAIL("skin %g, first search: %s: %s", skin, sphnb_status_string(st), sphnb_last_error(ctx));
+    for (size_t i = 0; i < pos->count; i++) {
+        const size_t a = i % 3;
+        double v = xyz[3 * i + a] + ((i / 3) % 2 ? -step : step);
+        if (!isfinite(v)) continue;
+        if (pos->type == SPHNB_FLOAT32) {
+            float f = (float)v;
+            if (!isfinite(f)) continue;
+            ((float *)buf)[per_point * i + a] = f;
+            xyz[3 * i + a] = f;
+        } else {
+            ((double *)buf)[per_point * i + a] = v;
+            xyz[3 * i + a] = v;
+        }
+    }
+    st = sphnb_search(ctx, pos, r, what, &res);
+    if (st != SPHNB_OK) FUZZ_FAIL("skin %g, moved: %s: %s", skin, sphnb_status_string(st), sphnb_last_error(ctx));
+    sphnb_positions ref_pos = {xyz, pos->count, SPHNB_FLOAT64, 0};
+    ref_result ref;
+    if (ref_search_quadratic(&ref_pos, r, &ref) != 0) abort();
+    size_t problems = check_result(res, &ref, what, "fuzz, skin");
+    ref_free(&ref);
+    if (problems)
+        FUZZ_FAIL("skin %g, moved %g (re-tested %d): n %zu, r %.17g: %zu differences from the brute force",
+                  skin, step, res->skin_reused, pos->count, r, problems);
+    sphnb_destroy(ctx);
 }

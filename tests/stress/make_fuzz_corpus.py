@@ -10,14 +10,15 @@ here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
 os.makedirs(here, exist_ok=True)
 
 
-def header(mode, what=0, threads2=False, padded=False, raw_r=None, m=0, e=128, off=0, unit_exp=4):
+def header(mode, what=0, threads2=False, padded=False, raw_r=None, m=0, e=128, off=0, unit_exp=4,
+           flags=0):
     b0 = mode | (what << 2) | (0x20 if threads2 else 0) | (0x40 if padded else 0)
     if raw_r is not None:
         b0 |= 0x80
         r = struct.pack("<d", raw_r)
     else:
         r = bytes([m, e]) + bytes(6)
-    return bytes([b0]) + r + bytes([off, unit_exp, 0])
+    return bytes([b0]) + r + bytes([off, unit_exp, flags])
 
 
 def lattice_body(points):
@@ -63,6 +64,13 @@ write("raw64_huge_radius", header(0, raw_r=1e300) + raw64([(1e300, 0, 0), (-1e30
 write("raw64_coincident", header(0, raw_r=1e-30, what=7) + raw64([(0.5, 0.5, 0.5)] * 20 + [(0.5, 0.5, math.nextafter(0.5, 1))]))
 write("raw64_subnormal", header(0, raw_r=1e-150) + raw64([(k * 5e-324, 0, 1e-151 * k) for k in range(40)]))
 write("raw32_uniform", header(2, raw_r=0.2, padded=True) +
+      raw32([(rng.random(), rng.random(), rng.random()) for _ in range(120)]))
+# byte 11: a skin context, points moved 0.999 (flags 0x0a) and 1.5 (0x0e) of
+# what the kept candidates allow, skins 0.1 and 0.4
+write("skin_lattice_at_bound", header(1, unit_exp=4, m=0, e=124, flags=0x0a) + lattice_body(cube))
+write("skin_raw64_past_bound", header(0, raw_r=0.15, threads2=True, flags=0x3e) +
+      raw64([(rng.random(), rng.random(), rng.random()) for _ in range(150)]))
+write("skin_raw32_any_order", header(2, raw_r=0.2, flags=0x1b) +
       raw32([(rng.random(), rng.random(), rng.random()) for _ in range(120)]))
 write("empty", header(0, raw_r=1.0))
 write("one_point", header(1, m=0, e=128) + lattice_body([(1, 2, 3)]))
