@@ -436,18 +436,33 @@ static inline uint32_t within(const double *xyz, uint32_t j, double xi, double y
 }
 
 /* One row of a plain search (the constant arguments specialise the inlined
- * copies): returns its hits, adds each to its candidate's window slot. */
+ * copies): returns its hits, adds each to its candidate's window slot. The
+ * hit word is kept in locals (stores through h->bits could alias h). */
 static inline __attribute__((always_inline)) uint32_t
 row_plain(const double *restrict xyz, const uint32_t *restrict rows, uint64_t c0, uint64_t c1,
           uint32_t i, double r2, hit_writer *h, uint32_t *restrict win)
 {
     const double xi = xyz[3 * (size_t)i], yi = xyz[3 * (size_t)i + 1], zi = xyz[3 * (size_t)i + 2];
     uint32_t found = 0;
+    uint64_t word = h ? h->word : 0, acc = h ? h->acc : 0;
     for (uint64_t c = c0; c < c1; c++) {
         const uint32_t j = rows[c], hit = within(xyz, j, xi, yi, zi, r2);
         found += hit;
         win[j] += hit;
-        if (h) put_hit(h, c, hit);
+        if (h) {
+            if (c >> 6 != word) {
+                h->word = word;
+                h->acc = acc;
+                flush_hits(h);
+                word = c >> 6;
+                acc = 0;
+            }
+            acc |= (uint64_t)hit << (c & 63);
+        }
+    }
+    if (h) {
+        h->word = word;
+        h->acc = acc;
     }
     return found;
 }
