@@ -204,25 +204,32 @@ typedef struct sphnb_config {
      *  sorts only the movers and merges them in (the same order as a fresh
      *  sort). 0 (the default): every search sorts afresh, which measured
      *  faster here even at 0.5% movers (bench/SETS_AND_REUSE.md): a radix
-     *  sort is a few passes over the keys, and the merge is not less. */
+     *  sort is a few passes over the keys, and the merge is not less.
+     *  What does save between steps is `skin`, below. */
     int reuse_order;
     /** Candidates kept between searches (a Verlet skin), as a fraction of
      *  the radius, 0 .. 1; 0 (the default) searches afresh every time. With
-     *  s > 0 a search also keeps, for every particle, the others within
-     *  R = r (1 + s) and where the particles were. A later search on the
-     *  same particles (count, sets, activation table and masks unchanged)
-     *  with a radius r' whose particles each moved at most (R - r') / 2
-     *  since then only re-tests those candidates: no grid, no sort, a few
-     *  candidates a neighbour instead of a stencil's. Otherwise it keeps new
-     *  ones, which costs more than a plain search (about twice). The answer
-     *  is exact either way (the same as without a skin; with SPHNB_ANY_ORDER
-     *  in the order the candidates were found, which a later search that
-     *  wants sorted output replaces with sorted ones). Memory: 8 bytes a candidate pair
-     *  and 48 bytes a particle, kept until sphnb_reset() or sphnb_destroy().
-     *  Pays off when particles take several searches to move (R - r) / 2,
-     *  as in weakly compressible SPH (CFL on the speed of sound); see
-     *  sphnb_result::skin_reused. Pairs reach a pair sink from an array.
-     *  Ignored with glsl_capped (whose rows are not complete). */
+     *  s > 0 a search also keeps every pair within R = r (1 + s) and where
+     *  the particles were. A later search on the same particles (count,
+     *  sets, activation table and masks unchanged) with a radius r' whose
+     *  particles each moved at most (R - r') / 2 since then only re-tests
+     *  those candidates, each pair once: no grid, no sort, ~(1 + s)^3
+     *  candidates a neighbour instead of a stencil's ~6, sorted output
+     *  without sorting. Otherwise it keeps new ones, which costs 1.5-4
+     *  times a plain search (a search at R and the rows). The answer is
+     *  exact either way: bit for bit the search without a skin (with
+     *  SPHNB_ANY_ORDER, in the order the candidates were found). Memory:
+     *  4 bytes a candidate pair and 56 bytes a particle, kept until
+     *  sphnb_reset() or sphnb_destroy(). Pays off for pairs and lists when
+     *  particles take several searches to move (R - r) / 2, as in weakly
+     *  compressible SPH (a CFL step on the speed of sound moves a particle
+     *  ~1-2% of r); for counts alone it does not (bench/SETS_AND_REUSE.md).
+     *  The candidates are re-tested in the caller's particle order (nearby
+     *  indices for nearby particles are faster; a shuffled order measured
+     *  about as much gain, its fresh searches being slower too). Pairs
+     *  reach a pair sink from an array. Ignored with
+     *  glsl_capped (whose rows are not complete). See
+     *  sphnb_result::skin_reused. */
     double skin;
 } sphnb_config;
 
