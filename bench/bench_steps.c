@@ -4,6 +4,8 @@
  *
  *   bench_steps [--fluid SIDE] [--layers L] [--steps S] [--threads T]
  *
+ * (--steps 0: the tank part only.)
+ *
  * 1. Tank: a jittered fluid block of SIDE^3 particles (spacing 0.01) in an
  *    open tank with L layers of boundary particles, r = 0.02. Searched as one
  *    set, and as fluid + boundary sets with boundary->boundary off (and with
@@ -129,6 +131,7 @@ int main(int argc, char **argv)
            "counts vs everything | pairs vs everything | exact |\n"
            "|---|---:|---:|---:|---:|---:|---:|---:|---|\n");
     double base_counts = 0, base_pairs = 0;
+    int tank_exact = 1;
     for (int c = 0; c < 3; c++) {
         double tc[REPS], tp[REPS], cc[REPS], cp[REPS];
         uint64_t pc = 0, pc_counts = 0;
@@ -155,6 +158,7 @@ int main(int argc, char **argv)
             k++;
         }
         if (k != pc) exact = 0;
+        tank_exact &= exact;
         double mp = median(tp, REPS), mc = median(tc, REPS);
         if (c == 0) {
             base_counts = mc;
@@ -166,6 +170,12 @@ int main(int argc, char **argv)
     }
     (void)n;
     free(ref_pairs);
+    if (steps < 1) { /* the tank only */
+        sphnb_destroy(ctx);
+        free(fluid);
+        free(bound);
+        return tank_exact ? 0 : 1;
+    }
 
     /* ---- 2. steps ---- */
     printf("\n### Reuse between steps: Enright's vortex\n\n%zu particles advected for %d steps "
@@ -282,5 +292,5 @@ int main(int argc, char **argv)
     sphnb_destroy(ctx);
     free(fluid);
     free(bound);
-    return same ? 0 : 1;
+    return same && tank_exact ? 0 : 1;
 }
