@@ -181,7 +181,7 @@ typedef struct cpu_search {
     uint32_t *rank;                      /* original index -> sorted slot */
     uint32_t *stage_lists, *stage_pairs; /* hits in sorted order */
     uint64_t *stage_list_offsets, *stage_pair_offsets;
-    uint32_t *emit_buffers;              /* sort scratch, 2 * (max_count + 1) per thread */
+    uint32_t *emit_buffers;              /* sort scratch, 2 * emit_buffer_size per thread */
     size_t emit_buffer_size;
     const sphnb_kernels *kernels;
     /* hit-mask streams recorded by the count phase (one per thread) */
@@ -1247,7 +1247,13 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     s->list_indices = ctx->list_indices;
     const int staging = stage_pairs || s->emit_lists;
     if (staging) {
-        s->emit_buffer_size = (size_t)max_count + 1;
+        /* segments of lists are counts long, of pairs the pairs a particle
+         * owns: with point sets or masks that can be more than it finds (a
+         * pair active only the other way still belongs to its lower index) */
+        size_t longest = max_count;
+        if (stage_pairs && s->qmask)
+            for (size_t i = 0; i < s->n; i++) longest = s->low[i] > longest ? s->low[i] : longest;
+        s->emit_buffer_size = longest + 1;
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
                                      (size_t)s->threads * 2 * s->emit_buffer_size, "sort scratch"));
         int used = s->n < 65536 ? 1 : s->threads;

@@ -289,6 +289,32 @@ static void mixed_cells(void **state)
     scene_free(&sc);
 }
 
+/* A pair belongs to its lower index even when only the other direction is
+ * active: here particle 0 finds nobody while 3000 particles around it each
+ * find only it, so it owns 3000 pairs with a count of 0 and the largest count
+ * is 1. The sorted pairs must still come out (the sort of a particle's pair
+ * segment once used scratch sized from the largest count). */
+static void pairs_owned_beyond_counts(void **state)
+{
+    (void)state;
+    rng g = {29};
+    scene sc;
+    scene_init(&sc, 2);
+    ps_add(&sc.ps[0], 0.5, 0.5, 0.5);
+    for (int k = 0; k < 3000; k++)
+        ps_add(&sc.ps[1], rng_range(&g, 0.45, 0.55), rng_range(&g, 0.45, 0.55),
+               rng_range(&g, 0.45, 0.55));
+    const uint8_t table[4] = {0, 0, 1, 0}; /* only set 1 -> set 0 */
+    memcpy(sc.active, table, sizeof table);
+    sphnb_context *ctx = make_context(2, NULL);
+    check_all_flags(ctx, &sc, 0.2, "pairs owned beyond counts");
+    const sphnb_result *res = run_sets(ctx, &sc, 0.2, SPHNB_PAIRS | SPHNB_COUNTS);
+    assert_int_equal(res->pair_count, 3000);
+    assert_int_equal(res->max_count, 1);
+    sphnb_destroy(ctx);
+    scene_free(&sc);
+}
+
 static void threads_identical(void **state)
 {
     (void)state;
@@ -364,6 +390,7 @@ int main(void)
         cmocka_unit_test(masks),
         cmocka_unit_test(three_sets_mixed_types),
         cmocka_unit_test(mixed_cells),
+        cmocka_unit_test(pairs_owned_beyond_counts),
         cmocka_unit_test(threads_identical),
         cmocka_unit_test(errors),
     };
