@@ -19,6 +19,11 @@
  *              corner plus the caller's exact coordinates, kept as floats for
  *              float32 input and as doubles otherwise, or doubles only when the
  *              domain is too wide for a float test); unique cells found.
+ *              With point sets or masks, each cell's particles are split
+ *              into groups, each a run of particles of one set (a cell holds
+ *              them set after set), and what each group's particles do
+ *              (query, candidate, which sets) is summarised: in effect one
+ *              grid a set, on shared cells.
  *   3. count - half stencil: for each cell, the particles after the current
  *              one in the same cell, the +x cell, and the rows of three cells
  *              ahead of it. Three cells along x are contiguous in sorted
@@ -27,7 +32,15 @@
  *              rounding band re-decided in double (see choose_precision), so
  *              the decision is exactly the neighbour definition's; each thread
  *              counts into its own window of counters. With point sets or
- *              masks, rows holding no active combination are skipped whole.
+ *              masks, a query's rows are cut into the pieces that can form
+ *              an active pair with it, group by group: a group none of whose
+ *              pairs with the query is active in either direction is never
+ *              visited (a boundary query skips the boundary groups of a
+ *              mixed cell when boundary-boundary is off), adjacent groups
+ *              kept stay one range, and a piece whose pairs are all active
+ *              both ways skips the per-candidate role tests; a query active
+ *              both ways with every particle (fluid, there) takes the rows
+ *              whole.
  *              The hit masks are recorded (1 bit a candidate) when pairs or
  *              lists follow.
  *   4. emit  - only when pairs or lists are asked for, into outputs sized
@@ -135,6 +148,16 @@ static void make_rows(grid *g)
 
 /* ---- the search state ---- */
 
+/* What the particles of a group (point sets / masks) do: ORs and ANDs of
+ * their target sets (qmask) and of their candidate bits (cbit). A query with
+ * target sets T and candidate bit m (0 or one bit) can pair with the group
+ * when T & candidates or queries & m; all its pairs with the group are
+ * active both ways when T & candidates_and and m & queries_and (every
+ * particle is a candidate in a set of T and looks into the query's set). */
+typedef struct group_roles {
+    uint32_t queries, queries_and, candidates, candidates_and;
+} group_roles;
+
 typedef struct cpu_search {
     sphnb_context *ctx;
     const sphnb_search_input *in;
@@ -152,11 +175,21 @@ typedef struct cpu_search {
     float *xo, *yo, *zo;  /* ... or the caller's floats, when every set is float32 */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
-     * bit as a candidate (0: not a candidate); per cell, their ORs, the AND
-     * of the queries' target sets and whether every particle is a candidate
-     * (~0u) or not (0) */
+     * bit as a candidate (0: not a candidate). A cell's particles come in
+     * groups, one a run of particles of one set (set after set within a
+     * cell, as numbered): cell c holds groups cell_group[c] ..
+     * cell_group[c + 1], group g the slots group_start[g] ..
+     * group_start[g + 1], with what they do in group_role[g]. Over all
+     * particles: the AND of qmask, the OR of cbit and whether every one is
+     * a candidate: a query whose pairs with every particle are active both
+     * ways (a fluid particle when only boundary-boundary is off) sees its
+     * rows whole. */
     uint32_t *qmask, *cbit;
-    uint32_t *cell_queries, *cell_candidates, *cell_queries_and, *cell_all_candidates;
+    size_t groups;
+    uint32_t *cell_group, *group_start;
+    group_roles *group_role;
+    uint32_t every_queries_and, every_candidate;
+    int every_candidates;
     sphnb_soa soa;
     size_t cells;
     uint64_t *cell_key;   /* [cells] */
@@ -476,26 +509,70 @@ static void gather_positions(void *arg, int t, int threads)
     }
 }
 
-/* Per cell, what its particles do (point sets / masks): OR of the queries'
- * target sets and of the candidate bits, AND of the target sets, and ~0u
- * when every particle is a candidate. */
-static void summarise_cells(void *arg, int t, int threads)
+/* Original indices [lo, hi) of the set holding original index i: a slot's
+ * set is tested against the last one's with two comparisons. */
+static inline void set_bounds(const sphnb_search_input *in, size_t i, size_t *lo, size_t *hi)
+{
+    int set = in->set_count > 1 ? sphnb__set_of(in, i) : 0;
+    *lo = in->set_offset[set];
+    *hi = in->set_offset[set + 1];
+}
+
+/* Groups of each cell (point sets / masks), first counted: cell_group[c + 1]
+ * = the number of runs of one set in cell c (made offsets afterwards). */
+static void count_groups(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
     size_t b, e;
     sphnb__split(s->cells, threads, t, &b, &e);
     for (size_t c = b; c < e; c++) {
-        uint32_t q = 0, m = 0, q_and = ~0u, all = ~0u;
-        for (size_t k = s->cell_start[c]; k < s->cell_start[c + 1]; k++) {
-            q |= s->qmask[k];
-            m |= s->cbit[k];
-            q_and &= s->qmask[k];
-            all &= s->cbit[k] ? ~0u : 0u;
+        uint32_t runs = 1;
+        if (s->in->set_count > 1) {
+            size_t lo, hi;
+            set_bounds(s->in, s->perm[s->cell_start[c]], &lo, &hi);
+            for (size_t k = s->cell_start[c] + 1; k < s->cell_start[c + 1]; k++) {
+                size_t i = s->perm[k];
+                if (i >= lo && i < hi) continue;
+                runs++;
+                set_bounds(s->in, i, &lo, &hi);
+            }
         }
-        s->cell_queries[c] = q;
-        s->cell_candidates[c] = m;
-        s->cell_queries_and[c] = q_and;
-        s->cell_all_candidates[c] = all;
+        s->cell_group[c + 1] = runs;
+    }
+}
+
+/* ... then summarised: where each starts and what its particles do. */
+static inline void summarise_group(const cpu_search *s, size_t b, size_t e, group_roles *roles)
+{
+    group_roles r = {0u, ~0u, 0u, ~0u};
+    for (size_t k = b; k < e; k++) {
+        r.queries |= s->qmask[k];
+        r.queries_and &= s->qmask[k];
+        r.candidates |= s->cbit[k];
+        r.candidates_and &= s->cbit[k];
+    }
+    *roles = r;
+}
+
+static void summarise_groups(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->cells, threads, t, &b, &e);
+    for (size_t c = b; c < e; c++) {
+        size_t g = s->cell_group[c], k = s->cell_start[c], end = s->cell_start[c + 1];
+        if (s->cell_group[c + 1] - g == 1) { /* one set: the whole cell */
+            s->group_start[g] = (uint32_t)k;
+            summarise_group(s, k, end, &s->group_role[g]);
+            continue;
+        }
+        while (k < end) {
+            size_t lo, hi, from = k;
+            set_bounds(s->in, s->perm[k], &lo, &hi);
+            while (k < end && s->perm[k] >= lo && s->perm[k] < hi) k++;
+            s->group_start[g] = (uint32_t)from;
+            summarise_group(s, from, k, &s->group_role[g++]);
+        }
     }
 }
 
@@ -683,18 +760,17 @@ static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *
 typedef struct half_rows {
     row_cursor own, ahead;
     size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
-    /* With point sets / masks, the rows as queries of one role see them
-     * (index 0: own row, 1 + r: row ahead r), worked out from the cell
-     * summaries for the first query of the cell with these roles and kept
-     * for the next ones (a cell's particles are grouped by set): each row
-     * trimmed to its first and last cell that can form an active pair with
-     * such a query (empty when none), and in `filter` the rows that still
-     * hold a pair inactive in some direction. */
+    /* With point sets / masks, the rows as queries of one role see them,
+     * worked out from the group summaries for the first query of the cell
+     * with these roles and kept for the next ones (a cell's particles are
+     * grouped by set): the pieces of the own row (from the start of the
+     * query's cell) and of the rows ahead that can form an active pair with
+     * such a query, ascending, with in `filter` those that still hold a
+     * pair inactive in some direction. */
     size_t cell; /* the query cell */
     int roles_known;
     uint32_t roles_targets, roles_mine;
-    size_t role_begin[MAX_ROWS + 1], role_end[MAX_ROWS + 1];
-    unsigned role_filter;
+    sphnb_ranges role;
 } half_rows;
 
 static void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
@@ -715,70 +791,106 @@ static void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
 }
 
 /* Fills h's role view for queries with target sets `targets` and candidate
- * bit `mine` (one bit or 0). */
+ * bit `mine` (one bit or 0). Each row's cells are walked group by group: a
+ * group goes when no pair of it with such a query is active in either
+ * direction (neither does the query look into one of its candidates' sets,
+ * nor one of its queries into the query's set); runs of the others become
+ * pieces, so a row that keeps all its groups stays one range.
+ * A piece is marked in `filter` unless all its pairs with the query are
+ * active both ways. A row has at most a share of SPHNB_MAX_RANGES: past it
+ * (many sets), its last piece is extended over the gap to the next group
+ * kept and marked, which only adds candidates that the role tests reject. */
 static void role_view(const cpu_search *s, half_rows *h, uint32_t targets, uint32_t mine)
 {
     const size_t cell = h->cell;
+    const int rows = s->g.half_row_count + 1;
+    const int share = SPHNB_MAX_RANGES / rows;
+    const uint32_t *start = s->group_start;
+    const group_roles *role = s->group_role;
+    sphnb_ranges *v = &h->role;
     h->roles_known = 1;
     h->roles_targets = targets;
     h->roles_mine = mine;
-    h->role_filter = 0;
-    for (int r = 0; r <= s->g.half_row_count; r++) {
+    int count = 0;
+    uint32_t filter = 0;
+    for (int r = 0; r < rows; r++) {
         size_t first = r ? h->ahead.first[r - 1] : cell, last = r ? h->ahead.last[r - 1] : h->own.last[0];
-        /* a cell can pair with the query if the query looks into one of
-         * its candidates' sets or one of its queries looks into the query's */
-        while (first < last && !(targets & s->cell_candidates[first]) &&
-               !(s->cell_queries[first] & mine))
-            first++;
-        while (last > first && !(targets & s->cell_candidates[last - 1]) &&
-               !(s->cell_queries[last - 1] & mine))
-            last--;
-        h->role_begin[r] = s->cell_start[first];
-        h->role_end[r] = s->cell_start[last];
-        /* all active both ways: every particle a candidate in one of the
-         * query's target sets, and looking into the query's set */
-        int all_active = mine != 0;
-        for (size_t c = first; c < last && all_active; c++)
-            all_active = !(mine & ~s->cell_queries_and[c]) && s->cell_all_candidates[c] &&
-                         !(s->cell_candidates[c] & ~targets);
-        if (!all_active) h->role_filter |= 1u << r;
+        const size_t g_end = s->cell_group[last];
+        const int row_first = count;
+        int open = 0; /* the last piece reaches the group before g */
+        for (size_t g = s->cell_group[first]; g < g_end; g++) {
+            const group_roles gr = role[g];
+            if (!(targets & gr.candidates) && !(gr.queries & mine)) {
+                if (open) v->end[count - 1] = start[g];
+                open = 0;
+                continue;
+            }
+            uint32_t marked = !((targets & gr.candidates_and) && (mine & gr.queries_and));
+            if (!open) {
+                open = 1;
+                if (count - row_first < share)
+                    v->begin[count++] = start[g];
+                else /* row full: its last piece reaches over the gap */
+                    marked = 1;
+            }
+            filter |= marked << (count - 1);
+        }
+        if (open) v->end[count - 1] = s->cell_start[last];
     }
+    v->count = count;
+    v->filter = filter;
 }
 
 /* The candidate ranges of the query in slot a (in cell h->cell): the rest of
- * its own row and the rows ahead. With point sets or masks, the rows are
- * trimmed to the cells that can form an active pair with a (a row of
- * boundary cells for a boundary query when boundary-boundary is off goes
- * whole), and a row whose pairs with a are all active in both directions is
- * not marked in ranges->filter: the kernels test it without per-candidate
- * role tests. Count, measure and emit all call this, so they agree on what
- * was tested. */
+ * its own row and the rows ahead. With point sets or masks, the pieces of
+ * the rows that can form an active pair with a (role_view): a group of
+ * boundary particles for a boundary query when boundary-boundary is off
+ * goes, whether a whole row or part of a cell; a piece whose pairs with a
+ * are all active in both directions is not marked in ranges->filter: the
+ * kernels test it without per-candidate role tests. Count, measure and emit
+ * all call this, so they agree on what was tested. */
+static inline void whole_rows(const cpu_search *s, const half_rows *h, size_t a,
+                              sphnb_ranges *ranges)
+{
+    int count = 0;
+    for (int r = -1; r < s->g.half_row_count; r++) {
+        size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
+        if (b >= e) continue;
+        ranges->begin[count] = b;
+        ranges->end[count++] = e;
+    }
+    ranges->count = count;
+}
+
 static inline void query_ranges(const cpu_search *s, half_rows *h, size_t a,
                                 sphnb_ranges *ranges)
 {
     ranges->count = 0;
     ranges->filter = 0;
-    if (!s->cell_queries) {
-        for (int r = -1; r < s->g.half_row_count; r++) {
-            size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
-            if (b >= e) continue;
-            ranges->begin[ranges->count] = b;
-            ranges->end[ranges->count++] = e;
-        }
+    if (!s->qmask) {
+        whole_rows(s, h, a, ranges);
         return;
     }
     uint32_t targets = s->qmask[a], mine = s->cbit[a];
+    if ((mine & s->every_queries_and) && s->every_candidates && !(s->every_candidate & ~targets)) {
+        whole_rows(s, h, a, ranges); /* every pair active both ways */
+        return;
+    }
     if (!targets && !mine) return; /* neither query nor candidate */
     if (!h->roles_known || h->roles_targets != targets || h->roles_mine != mine)
         role_view(s, h, targets, mine);
-    for (int r = 0; r <= s->g.half_row_count; r++) {
-        size_t b = h->role_begin[r], e = h->role_end[r];
-        if (r == 0 && b < a + 1) b = a + 1;
-        if (b >= e) continue;
-        if (h->role_filter >> r & 1u) ranges->filter |= 1u << ranges->count;
-        ranges->begin[ranges->count] = b;
-        ranges->end[ranges->count++] = e;
+    const sphnb_ranges *v = &h->role;
+    int p = 0;
+    while (p < v->count && v->end[p] <= a + 1) p++; /* before a, in its own cell */
+    if (p == v->count) return;
+    ranges->begin[0] = v->begin[p] > a + 1 ? v->begin[p] : a + 1;
+    ranges->end[0] = v->end[p];
+    for (int k = p + 1; k < v->count; k++) {
+        ranges->begin[k - p] = v->begin[k];
+        ranges->end[k - p] = v->end[k];
     }
+    ranges->count = v->count - p;
+    ranges->filter = v->filter >> p;
 }
 
 static void count_chunk(void *arg, int t, int threads)
@@ -1467,10 +1579,9 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->bits);
     sphnb__free(ctx, s->qmask);
     sphnb__free(ctx, s->cbit);
-    sphnb__free(ctx, s->cell_queries);
-    sphnb__free(ctx, s->cell_candidates);
-    sphnb__free(ctx, s->cell_queries_and);
-    sphnb__free(ctx, s->cell_all_candidates);
+    sphnb__free(ctx, s->cell_group);
+    sphnb__free(ctx, s->group_start);
+    sphnb__free(ctx, s->group_role);
     sphnb__free(ctx, s->pair_cursor);
     sphnb__free(ctx, s->part_cell);
     sphnb__free(ctx, s->fused_window_end);
@@ -1564,13 +1675,26 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, gather_positions, s);
     FORWARD_IF_ERROR(find_cells(s));
-    if (s->qmask) { /* what each cell holds, so whole rows can be skipped */
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries, s->cells, "cell roles"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_candidates, s->cells, "cell roles"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_queries_and, s->cells, "cell roles"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_all_candidates, s->cells, "cell roles"));
+    if (s->qmask) { /* what each group of a cell holds, so groups can be skipped */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cell_group, s->cells + 1, "cell groups"));
         used = s->n < 65536 ? 1 : s->threads;
-        sphnb__parallel(&used, summarise_cells, s);
+        sphnb__parallel(&used, count_groups, s);
+        s->cell_group[0] = 0;
+        for (size_t c = 0; c < s->cells; c++) s->cell_group[c + 1] += s->cell_group[c];
+        s->groups = s->cell_group[s->cells];
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->group_start, s->groups + 1, "group roles"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->group_role, s->groups, "group roles"));
+        s->group_start[s->groups] = (uint32_t)s->n;
+        used = s->n < 65536 ? 1 : s->threads;
+        sphnb__parallel(&used, summarise_groups, s);
+        s->every_queries_and = ~0u;
+        s->every_candidate = 0;
+        s->every_candidates = 1;
+        for (size_t g = 0; g < s->groups; g++) {
+            s->every_queries_and &= s->group_role[g].queries_and;
+            s->every_candidate |= s->group_role[g].candidates;
+            s->every_candidates &= s->group_role[g].candidates_and != 0;
+        }
     }
     s->sorted_keys = s->keys; /* kept for the next step's sort */
     s->keys = NULL;

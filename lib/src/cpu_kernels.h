@@ -96,15 +96,21 @@ typedef struct sphnb_query {
     float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
 } sphnb_query;
 
-/* The candidate ranges of one query: slots [begin[r], end[r]) for r < count.
- * With point sets / masks, bit r of `filter` is set when range r needs the
- * per-candidate role tests; a range whose pairs with the query are all active
- * in both directions (every candidate is in a set the query looks into and
- * looks into the query's set) is tested as in an unfiltered search. */
+/* Ranges one query may have: one a stencil row without point sets; with
+ * them, the pieces of its rows that can pair with the query (a cell's
+ * particles of one set at the least), several a row. At most 32: one bit
+ * each in `filter`. */
+#define SPHNB_MAX_RANGES 32
+
+/* The candidate ranges of one query: slots [begin[r], end[r]) for r < count,
+ * ascending. With point sets / masks, bit r of `filter` is set when range r
+ * needs the per-candidate role tests; a range whose pairs with the query are
+ * all active in both directions (every candidate is in a set the query looks
+ * into and looks into the query's set) is tested as in an unfiltered search. */
 typedef struct sphnb_ranges {
-    size_t begin[10], end[10];
+    size_t begin[SPHNB_MAX_RANGES], end[SPHNB_MAX_RANGES];
     int count;
-    unsigned filter;
+    uint32_t filter;
 } sphnb_ranges;
 
 typedef struct sphnb_kernels {

@@ -17,7 +17,7 @@
 
 #include <cmocka.h>
 
-#define MAX_TEST_SETS 4
+#define MAX_TEST_SETS 10
 
 typedef struct scene {
     int set_count;
@@ -193,6 +193,14 @@ static void boundary_boundary_off(void **state)
     sc.active[1 * 2 + 1] = 0;          /* boundary -> boundary */
     sphnb_context *ctx = make_context(2, NULL);
     check_all_flags(ctx, &sc, 0.2, "bb off");
+    /* every particle a query, some boundary particles not candidates: a
+     * fluid query is then not active with every particle */
+    sc.mask[1] = malloc(sc.ps[1].n);
+    for (size_t k = 0; k < sc.ps[1].n; k++)
+        sc.mask[1][k] = (uint8_t)(k % 5 == 0 ? SPHNB_MASK_QUERY : 3);
+    check_all_flags(ctx, &sc, 0.2, "bb off, boundary masks");
+    free(sc.mask[1]);
+    sc.mask[1] = NULL;
     /* and fluid only sees boundary, boundary sees nothing */
     sc.active[1 * 2 + 0] = 0;
     check_all_flags(ctx, &sc, 0.2, "fluid queries only");
@@ -246,12 +254,70 @@ static void three_sets_mixed_types(void **state)
     scene_free(&sc);
 }
 
+/* SPHNB_ANY_ORDER gives the pairs in the order the grid finds them; the
+ * pieces a query skips (groups of a cell that cannot pair with it) hold no
+ * active pair, so a filtered search must give exactly the pairs of the
+ * unfiltered one that pass the rules, in the same order. */
+static void check_any_order_is_filtered_sequence(sphnb_context *ctx, sphnb_context *plain,
+                                                 scene *sc, double r, const char *label)
+{
+    size_t offset[MAX_TEST_SETS + 1] = {0};
+    for (int s = 0; s < sc->set_count; s++) offset[s + 1] = offset[s] + sc->ps[s].n;
+    sphnb_point_set sets[MAX_TEST_SETS];
+    uint8_t all[MAX_TEST_SETS * MAX_TEST_SETS];
+    memset(all, 1, sizeof all);
+    for (int s = 0; s < sc->set_count; s++) {
+        sets[s].positions = ps_positions(&sc->ps[s], sc->type[s]);
+        sets[s].mask = NULL;
+    }
+    const sphnb_result *every = NULL, *res = NULL;
+    assert_int_equal(sphnb_search_sets(plain, sets, sc->set_count, all, r,
+                                       SPHNB_PAIRS | SPHNB_ANY_ORDER, &every),
+                     SPHNB_OK);
+    for (int s = 0; s < sc->set_count; s++) sets[s].mask = sc->mask[s];
+    assert_int_equal(sphnb_search_sets(ctx, sets, sc->set_count, sc->active, r,
+                                       SPHNB_PAIRS | SPHNB_ANY_ORDER, &res),
+                     SPHNB_OK);
+    uint64_t k = 0;
+    size_t problems = 0;
+    for (uint64_t p = 0; p < every->pair_count; p++) {
+        uint32_t ij[2] = {every->pairs[2 * p], every->pairs[2 * p + 1]};
+        int set[2];
+        unsigned role[2];
+        for (int e = 0; e < 2; e++) {
+            set[e] = 0;
+            while (ij[e] >= offset[set[e] + 1]) set[e]++;
+            const uint8_t *mask = sc->mask[set[e]];
+            role[e] = mask ? mask[ij[e] - offset[set[e]]] & 3u : 3u;
+        }
+        int n = sc->set_count;
+        int a_b = (role[0] & SPHNB_MASK_QUERY) && (role[1] & SPHNB_MASK_CANDIDATE) &&
+                  sc->active[set[0] * n + set[1]];
+        int b_a = (role[1] & SPHNB_MASK_QUERY) && (role[0] & SPHNB_MASK_CANDIDATE) &&
+                  sc->active[set[1] * n + set[0]];
+        if (!a_b && !b_a) continue;
+        if ((k >= res->pair_count || res->pairs[2 * k] != ij[0] ||
+             res->pairs[2 * k + 1] != ij[1]) &&
+            problems++ < 5)
+            fprintf(stderr, "%s: any-order pair %llu should be (%u, %u)\n", label,
+                    (unsigned long long)k, ij[0], ij[1]);
+        k++;
+    }
+    if (k != res->pair_count && problems++ < 5)
+        fprintf(stderr, "%s: %llu any-order pairs, expected %llu\n", label,
+                (unsigned long long)res->pair_count, (unsigned long long)k);
+    if (problems) fail_msg("%s: any-order pairs not the unfiltered ones in order", label);
+}
+
 /* Cells that mix sets and roles: the per-cell role summaries let rows be
  * trimmed to the cells that can pair with a query, and rows whose pairs are
  * all active are tested without role tests. Here boundary and fluid share
  * cells (one boundary layer inside each fluid cell layer), a third set is
  * sprinkled over everything, and some particles are masked, so every kind
- * of row occurs: all active, trimmed, mixed, skipped whole. */
+ * of row occurs: all active, trimmed, mixed, skipped whole, and cells whose
+ * groups of one set are skipped while the others are tested (a boundary
+ * query's boundary neighbours in a mixed cell when boundary-boundary is
+ * off). Any order too: the same pairs in the same order as unfiltered. */
 static void mixed_cells(void **state)
 {
     (void)state;
@@ -265,9 +331,10 @@ static void mixed_cells(void **state)
         ps_add(&sc.ps[2], rng_range(&g, -0.15, 0.75), rng_range(&g, -0.15, 0.75),
                rng_range(&g, -0.15, 0.6));
     const double r = 0.1; /* two lattice spacings */
-    sphnb_context *ctx = make_context(2, NULL);
+    sphnb_context *ctx = make_context(2, NULL), *plain = make_context(2, NULL);
     static const uint8_t tables[][9] = {
         {1, 1, 1, 1, 0, 1, 1, 1, 1}, /* boundary -> boundary off */
+        {1, 0, 0, 0, 0, 0, 0, 0, 0}, /* fluid -> fluid only */
         {1, 0, 0, 0, 0, 0, 0, 0, 1}, /* each set only with itself, boundary not at all */
         {0, 1, 0, 1, 0, 0, 0, 0, 0}, /* fluid <-> boundary only */
         {1, 1, 1, 0, 0, 1, 0, 0, 0}, /* one way: boundary never a query of fluid */
@@ -277,15 +344,65 @@ static void mixed_cells(void **state)
         char label[64];
         snprintf(label, sizeof label, "mixed cells, table %zu", t);
         check_all_flags(ctx, &sc, r, label);
+        check_any_order_is_filtered_sequence(ctx, plain, &sc, r, label);
         /* masks on part of the fluid: mixed roles inside uniform-set cells */
         sc.mask[0] = malloc(sc.ps[0].n);
         for (size_t k = 0; k < sc.ps[0].n; k++) sc.mask[0][k] = (uint8_t)(k % 7 == 0 ? k % 4 : 3);
         snprintf(label, sizeof label, "mixed cells, table %zu, fluid masks", t);
         check_all_flags(ctx, &sc, r, label);
+        check_any_order_is_filtered_sequence(ctx, plain, &sc, r, label);
         free(sc.mask[0]);
         sc.mask[0] = NULL;
     }
+    sphnb_destroy(plain);
     sphnb_destroy(ctx);
+    scene_free(&sc);
+}
+
+/* Many sets in every cell (ten sets over a few cells, about three particles
+ * of each set a cell): with a checkerboard table a query keeps every other
+ * group of a cell, more pieces than a row may hold, so rows fall back to
+ * pieces reaching over the groups they skip; also as a 2D sheet (fewer rows,
+ * more pieces each), with masks, and in any order. */
+static void many_sets_share_cells(void **state)
+{
+    (void)state;
+    rng g = {23};
+    scene sc;
+    scene_init(&sc, MAX_TEST_SETS);
+    for (int s = 0; s < MAX_TEST_SETS; s++)
+        for (int k = 0; k < 400; k++)
+            ps_add(&sc.ps[s], rng_range(&g, 0, 0.5), rng_range(&g, 0, 0.5), rng_range(&g, 0, 0.5));
+    const double r = 0.1;
+    sphnb_context *ctx = make_context(2, NULL), *plain = make_context(2, NULL);
+    for (int sheet = 0; sheet < 2; sheet++) {
+        if (sheet)
+            for (int s = 0; s < MAX_TEST_SETS; s++)
+                for (size_t k = 0; k < sc.ps[s].n; k++) sc.ps[s].xyz[3 * k + 2] = 0.25;
+        for (int i = 0; i < MAX_TEST_SETS; i++)
+            for (int j = 0; j < MAX_TEST_SETS; j++) sc.active[i * MAX_TEST_SETS + j] = (i + j) % 2;
+        char label[64];
+        snprintf(label, sizeof label, "ten sets%s, checkerboard", sheet ? ", sheet" : "");
+        check_all_flags(ctx, &sc, r, label);
+        check_any_order_is_filtered_sequence(ctx, plain, &sc, r, label);
+        /* one way only, some sets with masks */
+        for (int i = 0; i < MAX_TEST_SETS; i++)
+            for (int j = 0; j < MAX_TEST_SETS; j++)
+                sc.active[i * MAX_TEST_SETS + j] = (rng_next(&g) & 3u) == 0;
+        for (int s = 0; s < MAX_TEST_SETS; s += 3) {
+            sc.mask[s] = malloc(sc.ps[s].n);
+            for (size_t k = 0; k < sc.ps[s].n; k++) sc.mask[s][k] = (uint8_t)(rng_next(&g) & 3u);
+        }
+        snprintf(label, sizeof label, "ten sets%s, random table, masks", sheet ? ", sheet" : "");
+        check_all_flags(ctx, &sc, r, label);
+        check_any_order_is_filtered_sequence(ctx, plain, &sc, r, label);
+        for (int s = 0; s < MAX_TEST_SETS; s += 3) {
+            free(sc.mask[s]);
+            sc.mask[s] = NULL;
+        }
+    }
+    sphnb_destroy(ctx);
+    sphnb_destroy(plain);
     scene_free(&sc);
 }
 
@@ -390,6 +507,7 @@ int main(void)
         cmocka_unit_test(masks),
         cmocka_unit_test(three_sets_mixed_types),
         cmocka_unit_test(mixed_cells),
+        cmocka_unit_test(many_sets_share_cells),
         cmocka_unit_test(pairs_owned_beyond_counts),
         cmocka_unit_test(threads_identical),
         cmocka_unit_test(errors),
