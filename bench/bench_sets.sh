@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates bench/SETS_AND_REUSE.md: what skipping inactive point-set
-# combinations saves (a fluid block in a tank, the DualSPHysics frame) and
-# what reusing the previous order between steps saves (Enright's vortex).
+# combinations saves (a fluid block in a tank, the DualSPHysics frame), what
+# reusing the previous order between steps saves (Enright's vortex), and what
+# candidates kept between steps (sphnb_config::skin) save.
 # Usage: bench/bench_sets.sh [BUILD_DIR]     (default build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +15,17 @@ out=bench/SETS_AND_REUSE.md
   echo
   "$build/bench/bench_steps" --fluid 60 --layers 3 --steps 50 --threads 2
   echo
+  echo "### Skipping: a thicker boundary"
+  echo
+  "$build/bench/bench_steps" --fluid 40 --layers 4 --steps 0 --threads 2 | sed '1,2d'
+  echo
   echo "### Reuse of the order, by share of movers"
   echo
   "$build/bench/bench_reuse" 216000 15
+  echo
+  echo "### Candidates kept between steps (skin)"
+  echo
+  "$build/bench/bench_skin" --side 60 --steps 30 --threads 2
   echo
   echo "### Skipping on real output"
   echo
