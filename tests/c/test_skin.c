@@ -259,6 +259,71 @@ static void float_strided_sink_and_bad_input(void **state)
     free(block);
 }
 
+/* Every allocation of a skin context's searches failing in turn (keeping
+ * candidates, then re-testing them): SPHNB_ERR_OUT_OF_MEMORY with a message,
+ * nothing leaked, and the context still gives the exact answer. */
+static void allocation_failures(void **state)
+{
+    (void)state;
+    const int side = 12;
+    const size_t n = (size_t)side * side * side;
+    const double spacing = 0.05, r = 2.0 * spacing;
+    double *start = jittered_block(side, spacing, 3), *p = malloc(3 * n * sizeof *p);
+    const uint8_t table[4] = {1, 1, 1, 0};
+    for (int mode = 0; mode < 2; mode++)
+        for (int sets = 1; sets <= 2; sets++) {
+            int succeeded = 0;
+            long k;
+            for (k = 1; k <= 400 && !succeeded; k++) {
+                memcpy(p, start, 3 * n * sizeof *p);
+                sphnb_point_set set[2] = {{{p, n / 2, SPHNB_FLOAT64, 0}, NULL},
+                                          {{p + 3 * (n / 2), n - n / 2, SPHNB_FLOAT64, 0}, NULL}};
+                if (sets == 1) set[0].positions.count = n;
+                counting_allocator ca;
+                counting_allocator_init(&ca, 0);
+                sphnb_config cfg;
+                sphnb_config_init(&cfg);
+                cfg.backend = SPHNB_BACKEND_CPU;
+                cfg.threads = 2;
+                cfg.skin = 0.2;
+                cfg.allocator = counting_allocator_get(&ca);
+                sphnb_context *ctx;
+                assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+                ca.fail_at = ca.calls + k;
+                ca.fail_after = mode;
+                sphnb_status st = SPHNB_OK;
+                const sphnb_result *res = NULL;
+                for (int step = 0; step < 2 && st == SPHNB_OK; step++) {
+                    st = sphnb_search_sets(ctx, set, sets, sets == 2 ? table : NULL, r,
+                                           everything, &res);
+                    for (size_t i = 0; i < 3 * n; i += 3) p[i] += 0.002 * spacing;
+                }
+                if (st == SPHNB_OK) {
+                    succeeded = ca.failures == 0;
+                } else {
+                    if (st != SPHNB_ERR_OUT_OF_MEMORY || res != NULL ||
+                        sphnb_last_error(ctx)[0] == '\0')
+                        fail_msg("fail_at=%ld: %s (%s)", k, sphnb_status_string(st),
+                                 sphnb_last_error(ctx));
+                    ca.fail_at = 0;
+                    sphnb_reset(ctx);
+                    if (ca.live != 1) fail_msg("fail_at=%ld: %ld blocks live after reset", k, ca.live);
+                }
+                ca.fail_at = 0;
+                same_as_fresh(ctx, set, sets, sets == 2 ? table : NULL, r, everything,
+                              "after an allocation failure");
+                sphnb_destroy(ctx);
+                if (ca.live != 0 || ca.bad_frees != 0)
+                    fail_msg("fail_at=%ld: live %ld, bad frees %ld", k, ca.live, ca.bad_frees);
+            }
+            assert_true(succeeded);
+            print_message("skin, %d set(s), %s: %ld allocations failed in turn\n", sets,
+                          mode ? "k-th and later" : "k-th only", k - 2);
+        }
+    free(p);
+    free(start);
+}
+
 static void bad_skin(void **state)
 {
     (void)state;
@@ -285,6 +350,7 @@ int main(void)
         cmocka_unit_test(displacement_bound),
         cmocka_unit_test(sets_tables_and_masks),
         cmocka_unit_test(float_strided_sink_and_bad_input),
+        cmocka_unit_test(allocation_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
