@@ -310,6 +310,79 @@ static void check_frame(point_set *ps, sphnb_scalar type, double r, size_t n,
     ref_free(&ref);
 }
 
+/* The pairs of `all` (fluid then boundary, sorted) without the
+ * boundary-boundary ones, in order: what a search with boundary->boundary
+ * off must give. */
+static void expect_no_bb(const sphnb_result *all, size_t nf, uint32_t **out, uint64_t *count)
+{
+    *out = malloc((2 * all->pair_count + 1) * sizeof **out);
+    *count = 0;
+    for (uint64_t k = 0; k < all->pair_count; k++)
+        if (all->pairs[2 * k] < nf) { /* i < j: i in the fluid keeps the pair */
+            (*out)[2 * *count] = all->pairs[2 * k];
+            (*out)[2 * *count + 1] = all->pairs[2 * k + 1];
+            ++*count;
+        }
+}
+
+/* Fluid and boundary as two point sets with boundary->boundary off: the
+ * pairs are the unfiltered search's minus the boundary-boundary ones; then a
+ * context with a skin over three steps of small moves (the boundary still,
+ * as in a solver) gives every step what a fresh context gives. */
+static void check_frame_sets(const point_set *fluid, const point_set *bound, double r)
+{
+    const uint8_t no_bb[4] = {1, 1, 1, 0};
+    point_set all;
+    ps_init(&all);
+    for (size_t i = 0; i < fluid->n; i++)
+        ps_add(&all, fluid->xyz[3 * i], fluid->xyz[3 * i + 1], fluid->xyz[3 * i + 2]);
+    for (size_t i = 0; i < bound->n; i++)
+        ps_add(&all, bound->xyz[3 * i], bound->xyz[3 * i + 1], bound->xyz[3 * i + 2]);
+    sphnb_context *plain = make_context(2, NULL);
+    sphnb_positions pos = ps_positions(&all, SPHNB_FLOAT64);
+    const sphnb_result *u;
+    assert_int_equal(sphnb_search(plain, &pos, r, SPHNB_PAIRS, &u), SPHNB_OK);
+    uint32_t *want;
+    uint64_t want_count;
+    expect_no_bb(u, fluid->n, &want, &want_count);
+    sphnb_point_set sets[2] = {{{all.xyz, fluid->n, SPHNB_FLOAT64, 0}, NULL},
+                               {{all.xyz + 3 * fluid->n, bound->n, SPHNB_FLOAT64, 0}, NULL}};
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    cfg.threads = 2;
+    cfg.skin = 0.1;
+    sphnb_context *skin;
+    assert_int_equal(sphnb_create(&cfg, &skin), SPHNB_OK);
+    const unsigned everything = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    int reused = 0;
+    for (int step = 0; step < 4; step++) {
+        const sphnb_result *f, *k;
+        assert_int_equal(sphnb_search_sets(plain, sets, 2, no_bb, r, everything, &f), SPHNB_OK);
+        if (step == 0) {
+            assert_int_equal(f->pair_count, want_count);
+            assert_memory_equal(f->pairs, want, 2 * want_count * sizeof *want);
+        }
+        assert_int_equal(sphnb_search_sets(skin, sets, 2, no_bb, r, everything, &k), SPHNB_OK);
+        reused += k->skin_reused;
+        char label[64];
+        snprintf(label, sizeof label, "DualSPHysics sets, skin step %d", step);
+        /* the skin's result against the plain one's, searched again */
+        const sphnb_result *again;
+        sphnb_context *fresh = make_context(2, NULL);
+        assert_int_equal(sphnb_search_sets(fresh, sets, 2, no_bb, r, everything, &again), SPHNB_OK);
+        assert_int_equal(compare_results(k, again, everything, label), 0);
+        sphnb_destroy(fresh);
+        for (size_t i = 0; i < fluid->n; i++) /* the fluid moves 0.1% of r a step */
+            all.xyz[3 * i + 2] -= 0.001 * r * (double)(1 + i % 2);
+    }
+    assert_int_equal(reused, 3);
+    free(want);
+    sphnb_destroy(skin);
+    sphnb_destroy(plain);
+    ps_free(&all);
+}
+
 static void test_splishsplash_dam_break(void **state)
 {
     (void)state;
@@ -360,6 +433,7 @@ static void test_dualsphysics_fluid_and_boundary(void **state)
     pos = ps_positions(&bound, SPHNB_FLOAT32);
     search_all_flags(ctx, &pos, r, "DualSPHysics boundary (a lattice: ties at r)");
     sphnb_destroy(ctx);
+    check_frame_sets(&fluid, &bound, r);
     ps_free(&all);
     ps_free(&fluid);
     ps_free(&bound);
