@@ -19,6 +19,7 @@ log=$(mktemp -d)
 jobs=(
   "default|$build/tests/c/test_api"
   "default|$build/tests/c/test_search"
+  "default|$build/tests/c/test_skin"
   "default|$build/tests/stress/test_metamorphic permutation_cpu"
   "default|$build/tests/stress/test_adversarial denormals_cpu"
   "default|$build/tests/stress/fuzz_search_driver --seconds 0 $corpus"
