@@ -115,6 +115,37 @@ static void advected_block(void **state)
     free(p);
 }
 
+/* Candidates kept for counts come in the backend's own order: they serve
+ * SPHNB_ANY_ORDER outputs (as sets of pairs and list entries), and a search
+ * that wants sorted output keeps sorted ones first. Thread counts 1 and 3
+ * give the same any-order result. */
+static void order_of_kept_candidates(void **state)
+{
+    (void)state;
+    const int side = 18;
+    const double spacing = 0.5 / side, r = 2.0 * spacing;
+    size_t n = (size_t)side * side * side;
+    double *p = jittered_block(side, spacing, 11);
+    sphnb_point_set set = {{p, n, SPHNB_FLOAT64, 0}, NULL};
+    const unsigned any = everything | SPHNB_ANY_ORDER;
+    sphnb_context *one = skin_context(0.2, 1), *three = skin_context(0.2, 3);
+    assert_int_equal(same_as_fresh(one, &set, 1, NULL, r, SPHNB_COUNTS, "counts first"), 0);
+    assert_int_equal(same_as_fresh(three, &set, 1, NULL, r, SPHNB_COUNTS, "counts first"), 0);
+    enright_step(p, n, 0.0005);
+    assert_int_equal(same_as_fresh(one, &set, 1, NULL, r, any, "any order, backend's rows"), 1);
+    assert_int_equal(same_as_fresh(three, &set, 1, NULL, r, any, "any order, 3 threads"), 1);
+    const sphnb_result *a, *b;
+    assert_int_equal(sphnb_search(one, &set.positions, r, any, &a), SPHNB_OK);
+    assert_int_equal(sphnb_search(three, &set.positions, r, any, &b), SPHNB_OK);
+    assert_int_equal(a->skin_reused + b->skin_reused, 2);
+    assert_int_equal(compare_results(a, b, everything, "any order, 1 against 3 threads"), 0);
+    assert_int_equal(same_as_fresh(one, &set, 1, NULL, r, everything, "sorted wanted"), 0);
+    assert_int_equal(same_as_fresh(one, &set, 1, NULL, r, any, "sorted rows serve any order"), 1);
+    sphnb_destroy(one);
+    sphnb_destroy(three);
+    free(p);
+}
+
 /* Two particles just outside R when the candidates are kept, moved towards
  * each other: by less than (R - r) / 2 each they stay apart and the
  * candidates are re-tested; by a little more they become neighbours, and
@@ -348,6 +379,7 @@ int main(void)
         cmocka_unit_test(bad_skin),
         cmocka_unit_test(advected_block),
         cmocka_unit_test(displacement_bound),
+        cmocka_unit_test(order_of_kept_candidates),
         cmocka_unit_test(sets_tables_and_masks),
         cmocka_unit_test(float_strided_sink_and_bad_input),
         cmocka_unit_test(allocation_failures),
