@@ -355,6 +355,33 @@ static void allocation_failures(void **state)
     free(start);
 }
 
+/* A dense cluster (every pair a neighbour: the CPU backend builds the array
+ * rather than streaming such cells) and a box within r (no backend at all):
+ * the candidates still come through, and stay exact. */
+static void dense_cluster(void **state)
+{
+    (void)state;
+    const size_t n = 4000, dense = 3000; /* 4.5M pairs in one cell */
+    double *p = malloc(3 * n * sizeof *p);
+    rng g = {13};
+    for (size_t i = 0; i < n; i++)
+        for (int a = 0; a < 3; a++) p[3 * i + a] = i < dense ? 0.5 : rng_range(&g, 0.0, 1.0);
+    sphnb_point_set set = {{p, n, SPHNB_FLOAT64, 0}, NULL};
+    sphnb_context *ctx = skin_context(0.1, 2);
+    for (int step = 0; step < 3; step++) {
+        assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, everything, "cluster"), step > 0);
+        assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_ANY_ORDER,
+                                       "cluster, any order"),
+                         1);
+        for (size_t i = 0; i < dense; i++) p[3 * i] += 1e-5;
+    }
+    set.positions.count = dense; /* all within r: the bounding box says so */
+    assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, everything, "box within r"), 0);
+    assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, everything, "box within r, again"), 1);
+    sphnb_destroy(ctx);
+    free(p);
+}
+
 static void bad_skin(void **state)
 {
     (void)state;
@@ -383,6 +410,7 @@ int main(void)
         cmocka_unit_test(sets_tables_and_masks),
         cmocka_unit_test(float_strided_sink_and_bad_input),
         cmocka_unit_test(allocation_failures),
+        cmocka_unit_test(dense_cluster),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
