@@ -20,7 +20,8 @@
  *               each pair once. Row i's hits count for i, and for j in a
  *               window of the thread's; the windows are summed into counts.
  *   4. write  - pairs and lists from the hit bits, each thread at offsets
- *               from the counts (with lists, the windows become cursors).
+ *               from the counts (with lists, the windows become cursors);
+ *               pairs for a pair sink go out in parts, without the array.
  *
  * Why it is exact: a pair within r now was within r + 2 D when the rows were
  * found, so it is in the rows when r + 2 D <= R. Rows kept for a sorted output
@@ -386,6 +387,7 @@ typedef struct retest_job {
     uint64_t *bits;
     uint32_t *counts;  /* [n] */
     uint32_t *upper;   /* [n] per row, its hits i -> j (j above i) */
+    uint32_t *owned;   /* [n] per row, its pairs (a pair sink only) */
     uint32_t *windows; /* thread t: particles half_begin[t] .. window_end[t] */
     size_t window_at[1025];
     uint64_t thread_pairs[1024], thread_pair_start[1024];
@@ -477,6 +479,7 @@ static uint64_t rows_plain(const retest_job *job, size_t b, size_t e, hit_writer
         uint32_t found = h ? row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, h, win)
                            : row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, NULL, win);
         job->upper[i] = found;
+        if (job->owned) job->owned[i] = found;
         pairs += found;
     }
     return pairs;
@@ -491,17 +494,19 @@ static uint64_t rows_filtered(const retest_job *job, size_t b, size_t e, hit_wri
     uint64_t pairs = 0;
     for (size_t i = b; i < e; i++) {
         const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2];
-        uint32_t found = 0;
+        uint32_t found = 0, owned = 0;
         for (uint64_t c = k->row_offsets[i]; c < k->row_offsets[i + 1]; c++) {
             const uint32_t j = k->rows[c], hit = within(xyz, j, xi, yi, zi, job->r2);
             const uint32_t forward = (uint32_t)looks_at(k, (uint32_t)i, j),
                            backward = (uint32_t)looks_at(k, j, (uint32_t)i);
             found += hit & forward;
             win[j] += hit & backward;
-            pairs += hit & (forward | backward);
+            owned += hit & (forward | backward);
             if (h) put_hit(h, c, hit);
         }
         job->upper[i] = found;
+        if (job->owned) job->owned[i] = owned;
+        pairs += owned;
     }
     return pairs;
 }
@@ -544,19 +549,18 @@ static void sum_windows(void *arg, int t, int threads)
     for (size_t j = b; j < e; j++) counts[j] += job->upper[j];
 }
 
-static void write_rows(void *arg, int t, int threads)
+/* Writes the lists' entries and the pairs of rows b .. e from the hit bits;
+ * `cursor` is the rows' thread's window (lists only). Returns past the last
+ * pair written. */
+static uint32_t *write_range(const retest_job *job, size_t b, size_t e, uint32_t *cursor,
+                             uint32_t *pair_at)
 {
-    (void)threads;
-    retest_job *job = arg;
     const sphnb_skin *k = job->k;
     const uint64_t *off = k->row_offsets;
     const uint32_t *rows = k->rows;
     const uint64_t *bits = job->bits;
-    const size_t b = k->half_begin[t];
-    uint32_t *cursor = job->windows + job->window_at[t] - b;
     uint32_t *lists = job->list_indices;
-    uint32_t *pair_at = job->pairs ? job->pairs + 2 * job->thread_pair_start[t] : NULL;
-    for (size_t i = b; i < k->half_begin[t + 1]; i++) {
+    for (size_t i = b; i < e; i++) {
         uint32_t *upper_at = lists ? lists + job->list_offsets[i + 1] - job->upper[i] : NULL;
         /* the row's hits, a word at a time, lowest candidate first */
         for (uint64_t c = off[i]; c < off[i + 1];) {
@@ -581,6 +585,95 @@ static void write_rows(void *arg, int t, int threads)
             c += take;
         }
     }
+    return pair_at;
+}
+
+static void write_rows(void *arg, int t, int threads)
+{
+    (void)threads;
+    retest_job *job = arg;
+    const sphnb_skin *k = job->k;
+    const size_t b = k->half_begin[t];
+    write_range(job, b, k->half_begin[t + 1], job->windows + job->window_at[t] - b,
+                job->pairs ? job->pairs + 2 * job->thread_pair_start[t] : NULL);
+}
+
+/* ---- pairs to a pair sink, without the array ----
+ *
+ * Rows cut into parts of at most STREAM_PART_PAIRS pairs (a row is never
+ * cut); a round gives each thread one part to write into its own buffer,
+ * then the calling thread hands the buffers to the sink in order. */
+
+#define STREAM_PART_PAIRS ((uint64_t)1 << 18)
+
+typedef struct stream_round {
+    retest_job *job;
+    const size_t *part; /* rows part[p] .. part[p + 1] */
+    size_t first, parts;
+    uint32_t *buffer[1024];
+    uint64_t written[1024];
+} stream_round;
+
+static void write_part(void *arg, int t, int threads)
+{
+    (void)threads;
+    stream_round *round = arg;
+    size_t p = round->first + (size_t)t;
+    round->written[t] = 0;
+    if (p >= round->parts) return;
+    uint32_t *end = write_range(round->job, round->part[p], round->part[p + 1], NULL, round->buffer[t]);
+    round->written[t] = (uint64_t)(end - round->buffer[t]) / 2;
+}
+
+static sphnb_status stream_pairs(sphnb_context *ctx, retest_job *job, int threads)
+{
+    const sphnb_skin *k = job->k;
+    const size_t n = k->n;
+    size_t parts = 0, *part = NULL;
+    uint64_t acc = 0, largest = 0;
+    for (size_t i = 0; i < n; i++) { /* count the parts */
+        if (acc && acc + job->owned[i] > STREAM_PART_PAIRS) parts++, acc = 0;
+        acc += job->owned[i];
+    }
+    parts++;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, part, parts + 1, "pair parts"));
+    size_t p = 0;
+    acc = 0;
+    part[0] = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (acc && acc + job->owned[i] > STREAM_PART_PAIRS) {
+            part[++p] = i;
+            largest = acc > largest ? acc : largest;
+            acc = 0;
+        }
+        acc += job->owned[i];
+    }
+    largest = acc > largest ? acc : largest;
+    part[parts] = n;
+    stream_round *round;
+    sphnb_status st = SPHNB_ALLOC(ctx, round, 1, "pair round");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, part);
+        return st;
+    }
+    memset(round, 0, sizeof *round);
+    round->job = job;
+    round->part = part;
+    round->parts = parts;
+    if ((size_t)threads > parts) threads = (int)parts;
+    for (int t = 0; t < threads && st == SPHNB_OK; t++)
+        st = SPHNB_ALLOC(ctx, round->buffer[t], 2 * (size_t)largest + 2, "pair buffer");
+    for (size_t first = 0; first < parts && st == SPHNB_OK; first += (size_t)threads) {
+        round->first = first;
+        int used = threads;
+        sphnb__parallel(&used, write_part, round);
+        for (int t = 0; t < used && st == SPHNB_OK; t++)
+            if (round->written[t]) st = sphnb__sink_pairs(ctx, round->buffer[t], round->written[t]);
+    }
+    for (int t = 0; t < threads; t++) sphnb__free(ctx, round->buffer[t]);
+    sphnb__free(ctx, round);
+    sphnb__free(ctx, part);
+    return st;
 }
 
 static void sum_offsets(uint64_t *offsets, const uint32_t *counts, size_t n)
@@ -607,6 +700,8 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     job->r2 = in->radius * in->radius;
     job->want_lists = (what & SPHNB_LISTS) != 0;
     const int want_pairs = (what & SPHNB_PAIRS) != 0;
+    /* pairs to a sink without lists: streamed in parts, no pair array */
+    const int stream = want_pairs && ctx->pair_sink && !job->want_lists;
     const uint64_t entries = k->row_offsets[n];
     int threads = k->half_threads;
     size_t window_total = 0;
@@ -620,6 +715,7 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, counts, n, "counts");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, job->upper, n, "row counts");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, job->windows, window_total + 1, "count windows");
+    if (st == SPHNB_OK && stream) st = SPHNB_ALLOC(ctx, job->owned, n, "pairs a row owns");
     if (st == SPHNB_OK && (job->want_lists || want_pairs)) {
         st = SPHNB_ALLOC(ctx, job->bits, entries / 64 + 1, "hit bits");
         if (st == SPHNB_OK) memset(job->bits, 0, (entries / 64 + 1) * sizeof *job->bits);
@@ -639,7 +735,12 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
         job->thread_pair_start[t] = pair_total;
         pair_total += job->thread_pairs[t];
     }
-    if (st == SPHNB_OK && (job->want_lists || want_pairs)) {
+    if (st == SPHNB_OK && stream) {
+        st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0);
+        if (st == SPHNB_OK) st = stream_pairs(ctx, job, threads);
+        if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0);
+        res->phase_seconds[SPHNB_PHASE_EMIT] += sphnb__now() - t1;
+    } else if (st == SPHNB_OK && (job->want_lists || want_pairs)) {
         uint64_t list_entries = 0;
         for (size_t i = 0; job->want_lists && i < n; i++) list_entries += counts[i];
         st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0);
@@ -666,6 +767,7 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     sphnb__free(ctx, job->bits);
     sphnb__free(ctx, job->windows);
     sphnb__free(ctx, job->upper);
+    sphnb__free(ctx, job->owned);
     sphnb__free(ctx, job);
     if (st != SPHNB_OK) {
         sphnb__free(ctx, counts);

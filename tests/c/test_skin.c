@@ -355,6 +355,59 @@ static void allocation_failures(void **state)
     free(start);
 }
 
+static int stop_at_second(const uint32_t *pairs, size_t count, void *user)
+{
+    (void)pairs;
+    (void)count;
+    return ++*(int *)user >= 2;
+}
+
+/* Re-tested pairs go to a pair sink in parts (several rounds of threads),
+ * plain and with sets: the blocks, joined, are the array; a sink that stops
+ * ends the search with SPHNB_ERR_ABORTED, and the context goes on. */
+static void sink_in_parts(void **state)
+{
+    (void)state;
+    const int side = 38; /* ~700k pairs: three parts of at most 2^18, two rounds */
+    const size_t n = (size_t)side * side * side;
+    const double spacing = 0.5 / side, r = 2.0 * spacing;
+    double *p = jittered_block(side, spacing, 21);
+    const uint8_t no_bb[4] = {1, 1, 1, 0};
+    for (int sets = 1; sets <= 2; sets++) {
+        const size_t nf = n - n / 8; /* a boundary of an eighth */
+        sphnb_point_set set[2] = {{{p, sets == 1 ? n : nf, SPHNB_FLOAT64, 0}, NULL},
+                                  {{p + 3 * nf, n - nf, SPHNB_FLOAT64, 0}, NULL}};
+        const uint8_t *table = sets == 2 ? no_bb : NULL;
+        sphnb_context *ctx = skin_context(0.1, 2), *fresh = make_context(2, NULL);
+        const sphnb_result *res, *a;
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS, &res), SPHNB_OK);
+        collected c = {NULL, 0};
+        assert_int_equal(sphnb_set_pair_sink(ctx, collect, &c), SPHNB_OK);
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &res),
+                         SPHNB_OK);
+        assert_int_equal(res->skin_reused, 1);
+        assert_null(res->pairs);
+        if (res->pair_count <= ((uint64_t)1 << 19))
+            fail_msg("%d set(s): only %llu pairs", sets, (unsigned long long)res->pair_count);
+        assert_int_equal(sphnb_search_sets(fresh, set, sets, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &a),
+                         SPHNB_OK);
+        assert_int_equal(c.count, a->pair_count);
+        assert_int_equal(res->pair_count, a->pair_count);
+        assert_memory_equal(c.pairs, a->pairs, 2 * c.count * sizeof *c.pairs);
+        assert_memory_equal(res->counts, a->counts, n * sizeof *a->counts);
+        free(c.pairs);
+        int calls = 0;
+        assert_int_equal(sphnb_set_pair_sink(ctx, stop_at_second, &calls), SPHNB_OK);
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS, &res), SPHNB_ERR_ABORTED);
+        assert_int_equal(calls, 2);
+        assert_int_equal(sphnb_set_pair_sink(ctx, NULL, NULL), SPHNB_OK);
+        assert_int_equal(same_as_fresh(ctx, set, sets, table, r, everything, "after the stop"), 1);
+        sphnb_destroy(fresh);
+        sphnb_destroy(ctx);
+    }
+    free(p);
+}
+
 /* A dense cluster (every pair a neighbour: the CPU backend builds the array
  * rather than streaming such cells) and a box within r (no backend at all):
  * the candidates still come through, and stay exact. */
@@ -411,6 +464,7 @@ int main(void)
         cmocka_unit_test(float_strided_sink_and_bad_input),
         cmocka_unit_test(allocation_failures),
         cmocka_unit_test(dense_cluster),
+        cmocka_unit_test(sink_in_parts),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -226,10 +226,10 @@ typedef struct sphnb_config {
      *  ~1-2% of r); for counts alone it does not (bench/SETS_AND_REUSE.md).
      *  The candidates are re-tested in the caller's particle order (nearby
      *  indices for nearby particles are faster; a shuffled order measured
-     *  about as much gain, its fresh searches being slower too). Pairs
-     *  reach a pair sink from an array. Ignored with
-     *  glsl_capped (whose rows are not complete). See
-     *  sphnb_result::skin_reused. */
+     *  about as much gain, its fresh searches being slower too). Re-tested
+     *  pairs go to a pair sink in parts, without the array (unless lists
+     *  are asked for too). Ignored with glsl_capped (whose rows are not
+     *  complete). See sphnb_result::skin_reused. */
     double skin;
 } sphnb_config;
 
