@@ -27,6 +27,10 @@ out=bench/SETS_AND_REUSE.md
   echo
   "$build/bench/bench_skin" --side 60 --steps 30 --threads 2
   echo
+  echo "#### One million particles"
+  echo
+  "$build/bench/bench_skin" --side 100 --steps 16 --threads 2 --move 0.01 --skin 0.1 | sed 's/^#### /##### /'
+  echo
   echo "### Skipping on real output"
   echo
   /usr/bin/python3 bench/bench_dualsphysics.py --build "$build"

@@ -2,7 +2,7 @@
  * bench_skin: what candidates kept between steps (sphnb_config::skin) save
  * against a fresh search every step, measured side by side in one run.
  *
- *   bench_skin [--side N] [--steps S] [--threads T] [--shuffle]
+ *   bench_skin [--side N] [--steps S] [--threads T] [--shuffle] [--move M --skin S]
  *
  * A jittered block of N^3 particles (spacing 1/(2N), r = 2 spacing) in the
  * unit cube is advected by Enright's velocity field, with time steps in which
@@ -11,7 +11,8 @@
  * a skin (kept between steps: its memory is reused, as a solver would) and
  * by one with the skin, in an order that alternates; both results are
  * compared bit for bit every step. --shuffle puts the particles in a random
- * order first (the rows are re-tested in the caller's order). Prints a
+ * order first (the rows are re-tested in the caller's order). --move and
+ * --skin measure that one configuration instead of the table's twelve. Prints a
  * markdown table per output (counts, pairs, lists): the mean time per step over
  * all steps (rebuilds included: what a solver pays), the medians of the
  * re-test steps and of the rebuild steps, and how many steps reused.
@@ -101,14 +102,19 @@ static int same(const sphnb_result *a, const sphnb_result *b, unsigned what)
 int main(int argc, char **argv)
 {
     int side = 60, steps = 40, threads = 2, shuffle = 0;
+    double only_move = 0.0, only_skin = 0.0;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--shuffle")) shuffle = 1;
         else if (i + 1 < argc && !strcmp(argv[i], "--side")) side = atoi(argv[++i]);
         else if (i + 1 < argc && !strcmp(argv[i], "--steps")) steps = atoi(argv[++i]);
         else if (i + 1 < argc && !strcmp(argv[i], "--threads")) threads = atoi(argv[++i]);
-        else die(NULL, "usage: bench_skin [--side N] [--steps S] [--threads T] [--shuffle]");
+        else if (i + 1 < argc && !strcmp(argv[i], "--move")) only_move = atof(argv[++i]);
+        else if (i + 1 < argc && !strcmp(argv[i], "--skin")) only_skin = atof(argv[++i]);
+        else die(NULL, "usage: bench_skin [--side N] [--steps S] [--threads T] [--shuffle] "
+                       "[--move M --skin S]");
     }
-    if (side < 4 || steps < 2 || threads < 1) die(NULL, "bad arguments");
+    if (side < 4 || steps < 2 || threads < 1 || (only_move > 0) != (only_skin > 0))
+        die(NULL, "bad arguments (--move and --skin go together)");
     const size_t n = (size_t)side * side * side;
     const double spacing = 0.5 / side, r = 2.0 * spacing;
     double *start = malloc(3 * n * sizeof *start), *p = malloc(3 * n * sizeof *p);
@@ -134,8 +140,14 @@ int main(int argc, char **argv)
            "rebuilds included, what a solver pays; re-test / rebuild: medians of those steps. "
            "Results compared with the skinless context's, bit for bit, every step.\n\n",
            n, shuffle ? "shuffled" : "lattice", r, steps, threads, MAX_SPEED);
-    const double moves[] = {0.005, 0.01, 0.02, 0.05};
-    const double skins[] = {0.1, 0.2, 0.4};
+    double moves[] = {0.005, 0.01, 0.02, 0.05};
+    double skins[] = {0.1, 0.2, 0.4};
+    size_t move_count = sizeof moves / sizeof moves[0], skin_count = sizeof skins / sizeof skins[0];
+    if (only_move > 0) {
+        moves[0] = only_move;
+        skins[0] = only_skin;
+        move_count = skin_count = 1;
+    }
     const unsigned whats[] = {SPHNB_COUNTS, SPHNB_PAIRS, SPHNB_LISTS};
     const char *what_name[] = {"counts", "pairs (sorted)", "lists (sorted)"};
     int all_same = 1;
@@ -146,8 +158,8 @@ int main(int argc, char **argv)
         printf("#### %s\n\n| move / r | skin | no skin s / step | skin, mean s / step | skin saves | "
                "re-test s | rebuild s | steps re-tested | candidates / pair |\n"
                "|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n", what_name[w]);
-        for (size_t d = 0; d < sizeof moves / sizeof moves[0]; d++)
-            for (size_t k = 0; k < sizeof skins / sizeof skins[0]; k++) {
+        for (size_t d = 0; d < move_count; d++)
+            for (size_t k = 0; k < skin_count; k++) {
                 memcpy(p, start, 3 * n * sizeof *p);
                 sphnb_context *plain = context(threads, 0.0), *skin = context(threads, skins[k]);
                 sphnb_positions pos = {p, n, SPHNB_FLOAT64, 0};
