@@ -156,7 +156,7 @@ typedef struct sphnb_skin {
      * query, own set bit as a candidate */
     uint8_t *roles;
     uint32_t *query_sets, *candidate_bit;
-    sphnb_backend backend;     /* that searched the rows */
+    const sphnb_backend_ops *backend; /* that searched the rows */
     int dimensions;
     double cell_size;
 } sphnb_skin;

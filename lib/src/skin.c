@@ -363,7 +363,7 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
     k->set_count = in->set_count;
     memcpy(k->set_offset, in->set_offset, sizeof(size_t) * (size_t)(in->set_count + 1));
     memcpy(k->active_row, in->active_row, sizeof(uint32_t) * (size_t)in->set_count);
-    k->backend = (*ops)->id;
+    k->backend = *ops;
     k->dimensions = res->dimensions;
     k->cell_size = res->cell_size;
     split_rows(ctx, k);
@@ -439,33 +439,23 @@ static inline uint32_t within(const double *xyz, uint32_t j, double xi, double y
 
 /* One row of a plain search (the constant arguments specialise the inlined
  * copies): returns its hits, adds each to its candidate's window slot. The
- * hit word is kept in locals (stores through h->bits could alias h). */
+ * hit writer is copied to a local, which stays in registers (stores through
+ * h->bits could alias *h). */
 static inline __attribute__((always_inline)) uint32_t
 row_plain(const double *restrict xyz, const uint32_t *restrict rows, uint64_t c0, uint64_t c1,
           uint32_t i, double r2, hit_writer *h, uint32_t *restrict win)
 {
     const double xi = xyz[3 * (size_t)i], yi = xyz[3 * (size_t)i + 1], zi = xyz[3 * (size_t)i + 2];
     uint32_t found = 0;
-    uint64_t word = h ? h->word : 0, acc = h ? h->acc : 0;
+    hit_writer w;
+    if (h) w = *h;
     for (uint64_t c = c0; c < c1; c++) {
         const uint32_t j = rows[c], hit = within(xyz, j, xi, yi, zi, r2);
         found += hit;
         win[j] += hit;
-        if (h) {
-            if (c >> 6 != word) {
-                h->word = word;
-                h->acc = acc;
-                flush_hits(h);
-                word = c >> 6;
-                acc = 0;
-            }
-            acc |= (uint64_t)hit << (c & 63);
-        }
+        if (h) put_hit(&w, c, hit);
     }
-    if (h) {
-        h->word = word;
-        h->acc = acc;
-    }
+    if (h) *h = w;
     return found;
 }
 
@@ -492,6 +482,8 @@ static uint64_t rows_filtered(const retest_job *job, size_t b, size_t e, hit_wri
     const sphnb_skin *k = job->k;
     const double *xyz = job->xyz;
     uint64_t pairs = 0;
+    hit_writer w; /* in registers, as in row_plain */
+    if (h) w = *h;
     for (size_t i = b; i < e; i++) {
         const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2];
         uint32_t found = 0, owned = 0;
@@ -502,12 +494,13 @@ static uint64_t rows_filtered(const retest_job *job, size_t b, size_t e, hit_wri
             found += hit & forward;
             win[j] += hit & backward;
             owned += hit & (forward | backward);
-            if (h) put_hit(h, c, hit);
+            if (h) put_hit(&w, c, hit);
         }
         job->upper[i] = found;
         if (job->owned) job->owned[i] = owned;
         pairs += owned;
     }
+    if (h) *h = w;
     return pairs;
 }
 
@@ -822,10 +815,7 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     if (reuse) {
         res->skin_reused = 1;
         res->skin_displacement = D;
-        *ops = k->backend == SPHNB_BACKEND_CPU ? &sphnb__cpu_backend : NULL;
-#if SPHNB_HAS_GLSL
-        if (k->backend == SPHNB_BACKEND_GLSL) *ops = &sphnb__glsl_backend;
-#endif
+        *ops = k->backend;
         *reason = "skin: kept candidates retested";
         return retest(ctx, in, res);
     }
