@@ -1293,17 +1293,6 @@ static sphnb_status make_index_parts(cpu_search *s)
 }
 
 /* Exclusive prefix sums of `n` counts into offsets[0..n]. */
-static uint64_t prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets)
-{
-    uint64_t total = 0;
-    for (size_t i = 0; i < n; i++) {
-        offsets[i] = total;
-        total += counts[i];
-    }
-    offsets[n] = total;
-    return total;
-}
-
 static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
 {
     sphnb_context *ctx = s->ctx;
@@ -1316,12 +1305,12 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     s->stream = ctx->pair_sink && stage_pairs;
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
-        pairs = prefix_sum(s->low, s->n, s->pair_offsets);
+        pairs = sphnb__prefix_sum(s->low, s->n, s->pair_offsets);
     }
     if (s->stream && s->sorted_output) FORWARD_IF_ERROR(make_index_parts(s));
     if (s->emit_lists) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
-        entries = prefix_sum(s->counts, s->n, ctx->list_offsets);
+        entries = sphnb__prefix_sum(s->counts, s->n, ctx->list_offsets);
     }
     /* Output plus staging, checked before either is allocated: 8 bytes a
      * pair (12 when staged for sorting), 8 bytes a list entry. */
@@ -1344,14 +1333,14 @@ static sphnb_status emit_neighbours(cpu_search *s, uint32_t max_count)
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pair_offsets, s->n + 1, "staged pair offsets"));
-        prefix_sum(s->slot_low, s->n, s->stage_pair_offsets);
+        sphnb__prefix_sum(s->slot_low, s->n, s->stage_pair_offsets);
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_cursor, s->priv_total, "pair cursors"));
     }
     if (s->emit_lists) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_lists, entries, "staged lists"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_list_offsets, s->n + 1, "staged list offsets"));
-        prefix_sum(s->slot_count, s->n, s->stage_list_offsets);
+        sphnb__prefix_sum(s->slot_count, s->n, s->stage_list_offsets);
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->list_cursor, s->priv_total, "list cursors"));
     }
     s->pairs = ctx->pairs;

@@ -288,6 +288,10 @@ int sphnb__all_pairs_within(const sphnb_search_input *in);
 sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
                                      sphnb_result *res);
 
+/* offsets[i] = counts[0] + ... + counts[i - 1] for i = 0 .. n (n + 1
+ * offsets); returns the total. */
+uint64_t sphnb__prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets);
+
 /* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
  * and on arrays made of a few ascending runs. */
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch);

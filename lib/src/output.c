@@ -29,6 +29,17 @@ sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_
     return SPHNB_OK;
 }
 
+uint64_t sphnb__prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets)
+{
+    uint64_t total = 0;
+    for (size_t i = 0; i < n; i++) {
+        offsets[i] = total;
+        total += counts[i];
+    }
+    offsets[n] = total;
+    return total;
+}
+
 static void insertion_sort(uint32_t *v, size_t m)
 {
     for (size_t i = 1; i < m; i++) {

@@ -669,16 +669,6 @@ static sphnb_status stream_pairs(sphnb_context *ctx, retest_job *job, int thread
     return st;
 }
 
-static void sum_offsets(uint64_t *offsets, const uint32_t *counts, size_t n)
-{
-    uint64_t at = 0;
-    for (size_t i = 0; i < n; i++) {
-        offsets[i] = at;
-        at += counts[i];
-    }
-    offsets[n] = at;
-}
-
 static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res)
 {
     sphnb_skin *k = &ctx->skin;
@@ -746,7 +736,7 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
         if (st == SPHNB_OK && job->want_lists) {
             st = SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets");
             if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, list_entries, "lists");
-            if (st == SPHNB_OK) sum_offsets(ctx->list_offsets, counts, n);
+            if (st == SPHNB_OK) sphnb__prefix_sum(counts, n, ctx->list_offsets);
         }
         if (st == SPHNB_OK) {
             job->pairs = want_pairs ? ctx->pairs : NULL;
