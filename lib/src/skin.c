@@ -243,18 +243,10 @@ static void split_rows(sphnb_context *ctx, sphnb_skin *k)
     const uint64_t entries = k->row_offsets[n];
     int T = ctx->threads > 1024 ? 1024 : ctx->threads;
     if (entries < (1u << 16)) T = 1;
-    for (int t = 0; t <= T; t++) {
-        uint64_t target = (uint64_t)((double)entries * t / T);
-        size_t lo = 0, hi = n;
-        while (lo < hi) { /* first row starting at or after target */
-            size_t mid = lo + (hi - lo) / 2;
-            if (k->row_offsets[mid] < target)
-                lo = mid + 1;
-            else
-                hi = mid;
-        }
-        k->half_begin[t] = t == T ? n : lo;
-    }
+    for (int t = 0; t <= T; t++) /* the first row starting at or after its share */
+        k->half_begin[t] = t == T ? n
+                                  : sphnb__lower_bound_u64(k->row_offsets, n,
+                                                           (uint64_t)((double)entries * t / T));
     sphnb__parallel(&T, find_window_ends, k);
     k->half_threads = T;
 }
