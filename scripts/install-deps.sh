@@ -10,7 +10,7 @@ packages=(
   paraview paraview-dev python3-paraview
   mpi-default-dev mpi-default-bin libdouble-conversion-dev liblz4-dev libutfcpp-dev
   xvfb xauth
-  python3-numpy python3-scipy python3-matplotlib python3-h5py
+  python3-numpy python3-scipy python3-matplotlib python3-h5py python3-xlib
   time
   valgrind clang libclang-rt-14-dev
 )

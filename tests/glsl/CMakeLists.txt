@@ -37,6 +37,8 @@ if(TARGET sphnb-search)
   endif()
 endif()
 
+add_subdirectory(exit)
+
 # Per-pass timings on llvmpipe (bench/GLSL_TIMINGS.md); built, not run by ctest.
 add_executable(sphnb_glsl_timings ${PROJECT_SOURCE_DIR}/bench/glsl_timings.c)
 target_link_libraries(sphnb_glsl_timings PRIVATE sphnb m)

@@ -12,6 +12,8 @@
 #                            numpy brute force
 #   plugin_pv_plugin_path    auto-load through PV_PLUGIN_PATH
 #   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
+#   plugin_exit_<case>       exit_paths.py: ParaView processes that searched with
+#                            GLSL end cleanly (pvbatch, pvserver, the GUI)
 #
 # Frames in SPHNB_SHARED_DATA are optional: those tests exit 77 (skipped).
 
@@ -86,3 +88,33 @@ if(SPHNB_XVFB_RUN)
 else()
   message(STATUS "tests/plugin: xvfb-run not found, screenshot test not added")
 endif()
+
+# Process exit after GLSL searches (issue 12): pvbatch ending in sys.exit(0)
+# five times, after deleting the proxy, and never deleting it; the issue's own
+# script on a real frame; a pvserver whose pvpython client disconnects; the GUI
+# under its own Xvfb closed by File > Exit and by the window's close button.
+# exit_paths.py kills a hung ParaView itself (SIGKILL), before ctest's TIMEOUT.
+find_program(SPHNB_PVPYTHON pvpython)
+find_program(SPHNB_PVSERVER pvserver)
+find_program(SPHNB_PARAVIEW paraview)
+find_program(SPHNB_XVFB Xvfb)
+set(exit_cases pvbatch-exit pvbatch-delete pvbatch-end pvbatch-frame)
+if(SPHNB_PVPYTHON AND SPHNB_PVSERVER)
+  list(APPEND exit_cases pvserver)
+endif()
+if(SPHNB_PARAVIEW AND SPHNB_XVFB)
+  list(APPEND exit_cases gui-exit gui-close)
+endif()
+foreach(case IN LISTS exit_cases)
+  set(runs 1)
+  if(case STREQUAL "pvbatch-exit")
+    set(runs 5)
+  endif()
+  add_test(NAME plugin_exit_${case} COMMAND ${SPHNB_SYSTEM_PYTHON} ${here}/exit_paths.py
+    --case ${case} --plugin ${plugin_so} --csv ${PROJECT_SOURCE_DIR}/data/dam_break_10k.csv
+    --shared-data ${SPHNB_SHARED_DATA} --work ${work}/exit_paths --runs ${runs}
+    --pvbatch ${SPHNB_PVBATCH} --pvpython ${SPHNB_PVPYTHON} --pvserver ${SPHNB_PVSERVER}
+    --paraview ${SPHNB_PARAVIEW})
+  set_tests_properties(plugin_exit_${case} PROPERTIES TIMEOUT 300 LABELS plugin
+    SKIP_RETURN_CODE 77)
+endforeach()

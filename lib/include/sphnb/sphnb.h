@@ -39,6 +39,28 @@
  *       fprintf(stderr, "%s\n", sphnb_last_error(ctx));
  *   ... res->counts[i], res->pairs[2*k], res->pairs[2*k+1] ...
  *   sphnb_destroy(ctx);
+ *
+ * Threads the library owns, and process exit:
+ *   - the CPU backend starts its worker threads inside each call and joins
+ *     them before the call returns: none outlives a search;
+ *   - a GLSL context owns one GL thread (its EGL context is current there,
+ *     never on the caller's thread); sphnb_destroy() joins it, from any
+ *     thread, whichever thread created the context;
+ *   - exit() stops every GL thread still running, from a hook the library
+ *     registers with atexit() when the first one starts, so before exit()
+ *     finalises libEGL / libGL (and any other library). A context may
+ *     therefore be destroyed at any point of process exit (an atexit
+ *     handler, a C++ static, a shared library's destructor that runs after
+ *     libEGL's own, as ParaView's do), or never: after the hook,
+ *     sphnb_destroy() frees host memory only and makes no EGL or GL call,
+ *     and a search on such a context fails with SPHNB_ERR_BACKEND_UNAVAILABLE
+ *     ("the process is exiting"). Calling exit() while another thread is
+ *     inside a search waits for that search's current GPU pass to finish;
+ *   - in a child of fork(), GLSL contexts of the parent are unusable (their
+ *     GL thread stayed in the parent): searches fail with
+ *     SPHNB_ERR_BACKEND_UNAVAILABLE and sphnb_destroy() frees host memory.
+ *     CPU contexts work in the child. _exit() and quick_exit() run no hook:
+ *     the system reclaims everything.
  */
 #ifndef SPHNB_SPHNB_H
 #define SPHNB_SPHNB_H
@@ -351,8 +373,10 @@ SPHNB_API void sphnb_config_init(sphnb_config *cfg);
 SPHNB_API sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out);
 
 /** Frees a context and everything it owns, its last result included.
- *  NULL is accepted and does nothing.
- *  @thread_safety Not concurrently with other calls on the same context. */
+ *  NULL is accepted and does nothing. Safe during process exit, in any
+ *  order of library finalisation (see "Threads the library owns" above).
+ *  @thread_safety Not concurrently with other calls on the same context;
+ *  from any thread, not only the one that created the context. */
 SPHNB_API void sphnb_destroy(sphnb_context *ctx);
 
 /** Frees the last result and the memory the context keeps between searches

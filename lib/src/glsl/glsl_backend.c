@@ -261,7 +261,9 @@ static sphnb_status gl_job(glsl_search *s, int op, uint32_t chunk)
     s->job.op = op;
     s->job.chunk = chunk;
     job_call call = {s->worker, &s->job};
-    sphnb__gl_worker_run(s->worker, run_on_gl_thread, &call);
+    char why[SPHNB_ERROR_CAPACITY];
+    RETURN_ERROR_IF(!sphnb__gl_worker_run(s->worker, run_on_gl_thread, &call, why, sizeof why),
+                    s->ctx, SPHNB_ERR_BACKEND_UNAVAILABLE, "%s", why);
     RETURN_ERROR_IF(s->job.failed, s->ctx, SPHNB_ERR_BACKEND_FAILURE, "%s", s->job.message);
     return SPHNB_OK;
 }

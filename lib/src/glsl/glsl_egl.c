@@ -16,6 +16,18 @@
  *      GLEW_ERROR_NO_GLX_DISPLAY, after the GL part succeeded, so 3 and 4
  *      count as success and GLEW_VERSION_3_3 decides);
  *   4. builds the programs (glsl_passes.c), then runs jobs until stopped.
+ *
+ * Process exit. Libraries are finalised in an order the library does not
+ * choose: ParaView destroys its filters from destructors that run after
+ * libEGL (libglvnd) has freed its own state in _dl_fini, and an EGL call
+ * then writes into freed memory. So every live worker is listed, and an exit
+ * hook (atexit, registered when the first worker starts, hence run by exit()
+ * before _dl_fini finalises any library) stops them all while EGL is still
+ * whole. A worker stopped by the hook is "retired": later jobs fail with a
+ * message, and stopping it frees host memory only, never calls EGL. A child
+ * made by fork() has none of the parent's threads: its workers are retired
+ * the same way at the fork, so nothing waits for a thread that does not
+ * exist there.
  */
 #include "glsl_internal.h"
 
@@ -41,6 +53,12 @@ struct sphnb_gl_worker {
     int device;
     int started, start_failed;
     char message[SPHNB_ERROR_CAPACITY];
+    /* The process-wide list of live workers (registry_lock). `retired`: the
+     * thread is gone (stopped by the exit hook, or not copied by fork) and
+     * nothing may call EGL for this worker again. `hook_busy`: the exit hook
+     * is stopping it right now; its owner waits for that before freeing. */
+    struct sphnb_gl_worker *next_live;
+    int listed, retired, hook_busy;
     /* owned by the thread */
     EGLDisplay display;
     EGLContext context;
@@ -328,10 +346,114 @@ static void *worker_main(void *arg)
     return NULL;
 }
 
+/* ---- the registry of live workers and the exit hook ---- */
+
+static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
+static pthread_cond_t registry_changed = PTHREAD_COND_INITIALIZER;
+static sphnb_gl_worker *live_workers;
+/* 1 once exit() ran the hook; 2 in a child of fork(). No worker starts then. */
+static int workers_closed;
+static pthread_once_t hooks_once = PTHREAD_ONCE_INIT;
+static int hooks_installed;
+
+static void unlink_worker(sphnb_gl_worker *w)
+{
+    for (sphnb_gl_worker **p = &live_workers; *p; p = &(*p)->next_live)
+        if (*p == w) {
+            *p = w->next_live;
+            break;
+        }
+    w->next_live = NULL;
+    w->listed = 0;
+}
+
+/* Asks the thread to finish and waits for it; it releases its GL objects
+ * and EGL context on the way out. */
+static void join_worker(sphnb_gl_worker *w)
+{
+    pthread_mutex_lock(&w->lock);
+    w->stop = 1;
+    pthread_cond_signal(&w->wake);
+    pthread_mutex_unlock(&w->lock);
+    pthread_join(w->thread, NULL);
+}
+
+/* exit(): stop every live worker while libEGL and the driver are intact. */
+static void stop_workers_at_exit(void)
+{
+    pthread_mutex_lock(&registry_lock);
+    workers_closed = 1;
+    for (;;) {
+        sphnb_gl_worker *w = live_workers;
+        if (!w) break;
+        unlink_worker(w);
+        w->hook_busy = 1;
+        pthread_mutex_unlock(&registry_lock);
+        /* exit() called from inside a GL job cannot wait for its own thread:
+         * leave that worker to the process's end. */
+        if (!pthread_equal(pthread_self(), w->thread)) join_worker(w);
+        pthread_mutex_lock(&registry_lock);
+        w->hook_busy = 0;
+        w->retired = 1;
+        pthread_cond_broadcast(&registry_changed);
+    }
+    pthread_mutex_unlock(&registry_lock);
+}
+
+/* fork(): hold the registry across it, so the child sees a consistent list. */
+static void fork_prepare(void) { pthread_mutex_lock(&registry_lock); }
+static void fork_parent(void) { pthread_mutex_unlock(&registry_lock); }
+static void fork_child(void)
+{
+    /* Only the forking thread exists in the child: no GL thread answers a
+     * job there, and the workers' own locks may have been held at the fork.
+     * Retire them without touching those locks. */
+    for (sphnb_gl_worker *w = live_workers; w; w = w->next_live) {
+        w->retired = 1;
+        w->listed = 0;
+    }
+    live_workers = NULL;
+    workers_closed = 2;
+    pthread_mutex_init(&registry_lock, NULL);
+    pthread_cond_init(&registry_changed, NULL);
+}
+
+static void install_hooks(void)
+{
+    hooks_installed = atexit(stop_workers_at_exit) == 0 &&
+                      pthread_atfork(fork_prepare, fork_parent, fork_child) == 0;
+}
+
+static const char *closed_message(int closed)
+{
+    return closed == 2 ? "GLSL: this process is a child of fork(); its GL thread stayed in the "
+                         "parent (create the context after the fork)"
+                       : "GLSL: the process is exiting; the GL thread has been stopped";
+}
+
+/* ---- the worker's life ---- */
+
+static void free_worker(sphnb_gl_worker *w, int destroy_locks)
+{
+    if (destroy_locks) {
+        pthread_mutex_destroy(&w->lock);
+        pthread_cond_destroy(&w->wake);
+        pthread_cond_destroy(&w->done);
+    }
+    free(w);
+}
+
 sphnb_status sphnb__gl_worker_start(int device, sphnb_gl_worker **out, char *message,
                                     size_t message_size)
 {
     *out = NULL;
+    pthread_once(&hooks_once, install_hooks);
+    if (!hooks_installed) {
+        snprintf(message, message_size,
+                 "GLSL: could not register the exit hook that stops the GL thread before "
+                 "libEGL is finalised");
+        return SPHNB_ERR_BACKEND_UNAVAILABLE;
+    }
     sphnb_gl_worker *w = calloc(1, sizeof *w);
     if (!w) {
         snprintf(message, message_size, "GLSL: out of memory starting the GL thread");
@@ -341,53 +463,81 @@ sphnb_status sphnb__gl_worker_start(int device, sphnb_gl_worker **out, char *mes
     pthread_mutex_init(&w->lock, NULL);
     pthread_cond_init(&w->wake, NULL);
     pthread_cond_init(&w->done, NULL);
+    /* Listed before the thread starts, so an exit() racing with this start
+     * still finds and stops it. */
+    pthread_mutex_lock(&registry_lock);
+    int closed = workers_closed;
+    if (!closed) {
+        w->next_live = live_workers;
+        live_workers = w;
+        w->listed = 1;
+    }
+    pthread_mutex_unlock(&registry_lock);
+    if (closed) {
+        snprintf(message, message_size, "%s", closed_message(closed));
+        free_worker(w, 1);
+        return SPHNB_ERR_BACKEND_UNAVAILABLE;
+    }
     if (pthread_create(&w->thread, NULL, worker_main, w) != 0) {
         snprintf(message, message_size, "GLSL: could not start the GL thread");
-        pthread_mutex_destroy(&w->lock);
-        pthread_cond_destroy(&w->wake);
-        pthread_cond_destroy(&w->done);
-        free(w);
+        pthread_mutex_lock(&registry_lock);
+        unlink_worker(w);
+        pthread_mutex_unlock(&registry_lock);
+        free_worker(w, 1);
         return SPHNB_ERR_BACKEND_UNAVAILABLE;
     }
     pthread_mutex_lock(&w->lock);
     while (!w->started) pthread_cond_wait(&w->done, &w->lock);
     pthread_mutex_unlock(&w->lock);
     if (w->start_failed) {
-        pthread_join(w->thread, NULL);
         snprintf(message, message_size, "%s", w->message);
-        pthread_mutex_destroy(&w->lock);
-        pthread_cond_destroy(&w->wake);
-        pthread_cond_destroy(&w->done);
-        free(w);
+        sphnb__gl_worker_stop(w); /* the thread has ended: this only joins it */
         return SPHNB_ERR_BACKEND_UNAVAILABLE;
     }
     *out = w;
     return SPHNB_OK;
 }
 
-void sphnb__gl_worker_run(sphnb_gl_worker *w, void (*fn)(void *arg), void *arg)
+int sphnb__gl_worker_run(sphnb_gl_worker *w, void (*fn)(void *arg), void *arg,
+                         char *message, size_t message_size)
 {
+    pthread_mutex_lock(&registry_lock);
+    int usable = w->listed;
+    int closed = workers_closed;
+    pthread_mutex_unlock(&registry_lock);
+    if (!usable) {
+        snprintf(message, message_size, "%s", closed_message(closed ? closed : 1));
+        return 0;
+    }
     pthread_mutex_lock(&w->lock);
+    if (w->stop) { /* the exit hook got here first */
+        pthread_mutex_unlock(&w->lock);
+        snprintf(message, message_size, "%s", closed_message(1));
+        return 0;
+    }
     w->fn = fn;
     w->arg = arg;
     w->pending = 1;
     pthread_cond_signal(&w->wake);
     while (w->pending) pthread_cond_wait(&w->done, &w->lock);
     pthread_mutex_unlock(&w->lock);
+    return 1;
 }
 
 void sphnb__gl_worker_stop(sphnb_gl_worker *w)
 {
     if (!w) return;
-    pthread_mutex_lock(&w->lock);
-    w->stop = 1;
-    pthread_cond_signal(&w->wake);
-    pthread_mutex_unlock(&w->lock);
-    pthread_join(w->thread, NULL);
-    pthread_mutex_destroy(&w->lock);
-    pthread_cond_destroy(&w->wake);
-    pthread_cond_destroy(&w->done);
-    free(w);
+    pthread_mutex_lock(&registry_lock);
+    while (w->hook_busy) pthread_cond_wait(&registry_changed, &registry_lock);
+    int owner_joins = w->listed;
+    if (owner_joins) unlink_worker(w);
+    int forked = workers_closed == 2;
+    pthread_mutex_unlock(&registry_lock);
+    if (owner_joins) join_worker(w);
+    /* Retired by the exit hook: the thread is joined and its EGL objects are
+     * released, so only host memory is left. In a forked child the locks may
+     * be in any state: leave them. */
+    free_worker(w, !(forked && !owner_joins));
 }
 
 sphnb_gl_state *sphnb__gl_worker_state(sphnb_gl_worker *w) { return w->state; }

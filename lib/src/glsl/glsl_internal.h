@@ -32,9 +32,15 @@ typedef struct sphnb_gl_worker sphnb_gl_worker;
  * malloc (the worker is not part of any search's memory). */
 sphnb_status sphnb__gl_worker_start(int device, sphnb_gl_worker **out, char *message,
                                     size_t message_size);
-/* Runs fn(arg) on the GL thread and waits for it. */
-void sphnb__gl_worker_run(sphnb_gl_worker *w, void (*fn)(void *arg), void *arg);
-/* Stops the thread and frees everything it owns. NULL is accepted. */
+/* Runs fn(arg) on the GL thread and waits for it; returns 1. Returns 0 with
+ * the reason in `message`, without running fn, once the worker is retired:
+ * the process is exiting (the exit hook stopped the thread) or is a child
+ * of fork(). */
+int sphnb__gl_worker_run(sphnb_gl_worker *w, void (*fn)(void *arg), void *arg, char *message,
+                         size_t message_size);
+/* Stops the thread and frees everything it owns. NULL is accepted. After the
+ * exit hook (or in a forked child) it frees host memory only and makes no
+ * EGL or GL call. Safe from any thread but the GL thread itself. */
 void sphnb__gl_worker_stop(sphnb_gl_worker *w);
 /* GL-side state of the worker (glsl_passes.c), valid on the GL thread. */
 struct sphnb_gl_state *sphnb__gl_worker_state(sphnb_gl_worker *w);
