@@ -7,6 +7,8 @@
 #   bench_steps         point sets in a tank, reuse between steps (bench_sets.sh)
 #   bench_reuse         reuse_order against a fresh sort by share of movers
 #   bench_skin          candidates kept between steps (skin) against a search every step
+#   treensearch_bench,  the peers TreeNSearch and CompactNSearch (bench_peers.py), only
+#   compactnsearch_bench  with -DSPHNB_PEERS_DIR (see below)
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
 # test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
@@ -56,3 +58,40 @@ target_link_libraries(bench_reuse PRIVATE sphnb m)
 add_executable(bench_skin bench_skin.c)
 target_compile_definitions(bench_skin PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(bench_skin PRIVATE sphnb m)
+
+# Peers measured side by side by bench_peers.py, compiled from their own
+# sources in a folder the user gives (nothing of theirs is in this
+# repository):
+#   git clone https://github.com/InteractiveComputerGraphics/TreeNSearch DIR/TreeNSearch
+#   git clone https://github.com/InteractiveComputerGraphics/CompactNSearch DIR/CompactNSearch
+#   cmake -S . -B build -DSPHNB_PEERS_DIR=DIR
+# TreeNSearch's CMakeLists asks for CMake 3.28, so its one source file is
+# compiled here with the flags it needs (C++17, AVX, OpenMP); CompactNSearch
+# as its CMakeLists builds it by default (USE_DOUBLE, OpenMP).
+set(SPHNB_PEERS_DIR "" CACHE PATH
+  "Folder holding TreeNSearch/ and CompactNSearch/ source trees (peer benchmarks)")
+if(SPHNB_PEERS_DIR)
+  enable_language(CXX)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+  set(tns ${SPHNB_PEERS_DIR}/TreeNSearch/TreeNSearch)
+  if(EXISTS ${tns}/source/TreeNSearch.cpp)
+    add_executable(treensearch_bench peers/treensearch_bench.cpp ${tns}/source/TreeNSearch.cpp)
+    target_include_directories(treensearch_bench PRIVATE ${tns}/source ${tns}/extern)
+    target_compile_options(treensearch_bench PRIVATE -O3 -march=native -mavx -w)
+    set_target_properties(treensearch_bench PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+    target_link_libraries(treensearch_bench PRIVATE OpenMP::OpenMP_CXX Threads::Threads)
+  else()
+    message(WARNING "SPHNB_PEERS_DIR: ${tns}/source/TreeNSearch.cpp not found, no TreeNSearch peer")
+  endif()
+  set(cns ${SPHNB_PEERS_DIR}/CompactNSearch)
+  if(EXISTS ${cns}/src/CompactNSearch.cpp)
+    add_executable(compactnsearch_bench peers/compactnsearch_bench.cpp ${cns}/src/CompactNSearch.cpp)
+    target_include_directories(compactnsearch_bench PRIVATE ${cns}/include ${cns}/extern)
+    target_compile_definitions(compactnsearch_bench PRIVATE USE_DOUBLE)
+    target_compile_options(compactnsearch_bench PRIVATE -O3 -w)
+    set_target_properties(compactnsearch_bench PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
+    target_link_libraries(compactnsearch_bench PRIVATE OpenMP::OpenMP_CXX)
+  else()
+    message(WARNING "SPHNB_PEERS_DIR: ${cns}/src/CompactNSearch.cpp not found, no CompactNSearch peer")
+  endif()
+endif()

@@ -3,7 +3,7 @@
  * bench/run_benchmarks.py (the CLI has no flag for every setting measured).
  *
  *   sphnb_bench --radius R [--backend cpu|glsl] [--threads T] [--row-width K]
- *               [--capped] [--what counts|pairs] [--any-order] [--sink] [--warmup]
+ *               [--capped] [--what counts|pairs|lists] [--any-order] [--sink] [--warmup]
  *               [--counts-out F] [--pairs-out F] INPUT.f32|INPUT.f64
  *
  * Loads INPUT (little-endian x y z triples), then runs one search from the
@@ -141,7 +141,7 @@ static int write_pairs(const char *path, const uint32_t *pairs, size_t count)
 static int usage(void)
 {
     fprintf(stderr, "usage: sphnb_bench --radius R [--backend cpu|glsl] [--threads T] "
-                    "[--row-width K] [--capped] [--what counts|pairs] [--any-order] [--sink] [--warmup] "
+                    "[--row-width K] [--capped] [--what counts|pairs|lists] [--any-order] [--sink] [--warmup] "
                     "[--counts-out F] "
                     "[--pairs-out F] INPUT.f32|INPUT.f64\n");
     return 2;
@@ -185,7 +185,9 @@ int main(int argc, char **argv)
         else if (strcmp(a, "--row-width") == 0)
             cfg.glsl_row_width = atoi(v);
         else if (strcmp(a, "--what") == 0)
-            what = strcmp(v, "counts") == 0 ? SPHNB_COUNTS : SPHNB_COUNTS | SPHNB_PAIRS;
+            what = strcmp(v, "counts") == 0  ? SPHNB_COUNTS
+                   : strcmp(v, "lists") == 0 ? SPHNB_COUNTS | SPHNB_LISTS
+                                             : SPHNB_COUNTS | SPHNB_PAIRS;
         else if (strcmp(a, "--counts-out") == 0)
             counts_out = v;
         else if (strcmp(a, "--pairs-out") == 0)
