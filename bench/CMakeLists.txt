@@ -7,6 +7,7 @@
 #   bench_steps         point sets in a tank, reuse between steps (bench_sets.sh)
 #   bench_reuse         reuse_order against a fresh sort by share of movers
 #   bench_skin          candidates kept between steps (skin) against a search every step
+#   bench_modes         one search a mode, for callgrind instruction counts
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
 # test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
@@ -56,3 +57,7 @@ target_link_libraries(bench_reuse PRIVATE sphnb m)
 add_executable(bench_skin bench_skin.c)
 target_compile_definitions(bench_skin PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(bench_skin PRIVATE sphnb m)
+# One search a mode on a generated block, for callgrind instruction counts
+# before / after a change (BENCHMARKS.md, "Instruction counts by mode").
+add_executable(bench_modes bench_modes.c)
+target_link_libraries(bench_modes PRIVATE sphnb m)
