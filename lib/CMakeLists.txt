@@ -10,6 +10,11 @@ set(sphnb_sources
   src/parallel.c
   src/radix_sort.c
   src/cpu_backend.c
+  src/cpu_grid.c
+  src/cpu_sort.c
+  src/cpu_groups.c
+  src/cpu_count.c
+  src/cpu_emit.c
   src/cpu_kernels.c
   src/output.c
   src/skin.c)

@@ -10,7 +10,7 @@
  *     of the bounding box, tested in float; a candidate whose float distance
  *     lies within the rounding band [r2_in, r2_out] of r2 is re-decided in
  *     double from the caller's coordinates. The band bounds the float error
- *     (see choose_precision in cpu_backend.c), so outside it float and double
+ *     (see sphnb__cpu_choose_precision in cpu_sort.c), so outside it float and double
  *     agree; in a jittered fluid block about 1 candidate in 10^5 is re-decided.
  * Every variant (scalar, AVX2) gives bit-identical results.
  */

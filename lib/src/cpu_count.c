@@ -1,0 +1,326 @@
+/*
+ * CPU backend, phase 3: the count.
+ *
+ * Phases:
+ *   windows  - each thread owns a window of sorted slots, [priv_begin,
+ *              priv_end): its first particle to the end of the furthest row
+ *              ahead of its last cell. It counts into its own window, so no
+ *              two threads write one counter;
+ *   budget   - when pairs or lists follow, the hit-mask bits each thread will
+ *              record (measure_bits), kept if they fit a modest budget;
+ *   count    - the walk with the count kernel (count_chunk): every pair
+ *              tested once; the hit masks recorded;
+ *   reduce   - the windows summed into counts (and pair-owner counts), in
+ *              original and sorted order (reduce_counts).
+ * And the one pass (count_and_stream): a pair sink taking the pairs in any
+ * order, without lists, gets them from the count kernel as it finds them,
+ * part by part; no masks, no second walk.
+ */
+#include "cpu_walk.h"
+
+#include <string.h>
+
+static void count_chunk(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    s->thread_pairs[t] = 0;
+    if (c0 >= c1) return;
+    const sphnb_kernels *K = s->kernels;
+    const size_t base = s->priv_begin[t];
+    uint32_t *cnt = s->priv_count + s->priv_offset[t];
+    uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
+    sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
+    sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
+    uint64_t pairs = 0;
+    half_rows h;
+    half_rows_init(s, c0, &h);
+    for (size_t c = c0; c < c1; c++) {
+        half_rows_at(s, c, &h);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            sphnb_query q;
+            sphnb__make_query(&s->soa, a, &q);
+            uint32_t low_a = 0;
+            sphnb_ranges ranges;
+            query_ranges(s, &h, a, &ranges);
+            uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
+            cnt[a - base] += found;
+            if (low)
+                low[a - base] += low_a; /* the pairs are counted by owner instead */
+            else
+                pairs += s->qmask ? low_a : found; /* filtered: the active pairs tested */
+        }
+    }
+    s->thread_pairs[t] = pairs;
+    if (bits) sphnb__flush_bits(bits);
+}
+
+/* Bits of hit masks the count phase of thread t will record (in words). */
+static void measure_bits(void *arg, int t, int threads)
+{
+    (void)threads;
+    cpu_search *s = arg;
+    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+    uint64_t nbits = 0;
+    if (c0 < c1) {
+        half_rows h;
+        half_rows_init(s, c0, &h);
+        for (size_t c = c0; c < c1; c++) {
+            half_rows_at(s, c, &h);
+            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+                sphnb_ranges ranges;
+                query_ranges(s, &h, a, &ranges);
+                for (int r = 0; r < ranges.count; r++)
+                    nbits += sphnb__mask_bits(ranges.end[r] - ranges.begin[r]);
+            }
+        }
+    }
+    s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
+}
+
+/* Sums the windows into counts / low, in original order, and (when output
+ * follows) in sorted order, with the inverse of the sort permutation. */
+static void reduce_counts(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) {
+        uint32_t c = 0, l = 0;
+        for (int w = 0; w < s->threads; w++) {
+            if (k < s->priv_begin[w] || k >= s->priv_end[w]) continue;
+            size_t at = s->priv_offset[w] + (k - s->priv_begin[w]);
+            c += s->priv_count[at];
+            if (s->want_low) l += s->priv_low[at];
+        }
+        uint32_t i = s->perm[k];
+        s->counts[i] = c;
+        if (s->low) s->low[i] = l;
+        if (s->slot_count) s->slot_count[k] = c;
+        if (s->slot_low) s->slot_low[k] = l;
+        if (s->rank) s->rank[i] = (uint32_t)k;
+    }
+}
+
+sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
+{
+    sphnb_context *ctx = s->ctx;
+    size_t total = 0;
+    for (int t = 0; t < s->threads; t++) {
+        size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
+        s->priv_offset[t] = total;
+        if (c0 >= c1) {
+            s->priv_begin[t] = s->priv_end[t] = 0;
+            continue;
+        }
+        uint64_t last_key = s->cell_key[c1 - 1], reach = last_key + (s->g.dims ? 1 : 0);
+        for (int r = 0; r < s->g.half_row_count; r++) {
+            uint64_t lo, hi;
+            row_keys(&s->g, last_key, s->g.half_rows[r], &lo, &hi);
+            if (hi > reach) reach = hi;
+        }
+        s->priv_begin[t] = s->cell_start[c0];
+        s->priv_end[t] = s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+        /* +8: the SIMD kernels may rewrite up to 7 counters past a range */
+        total += s->priv_end[t] - s->priv_begin[t] + 8;
+    }
+    s->priv_total = total;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_count, total, "per-thread counts"));
+    memset(s->priv_count, 0, total * sizeof *s->priv_count);
+    if (s->want_low) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->priv_low, total, "per-thread pair counts"));
+        memset(s->priv_low, 0, total * sizeof *s->priv_low);
+    }
+    int used = s->threads;
+    if (s->use_bits) {
+        /* Record hit masks for the emit phase when they fit a modest budget
+         * (~15 MB for 1M particles of a fluid block); dense clusters, where
+         * the candidates grow as N^2, test twice instead. */
+        sphnb__parallel(&used, measure_bits, s);
+        s->bits_offset[0] = 0;
+        for (int t = 0; t < s->threads; t++) s->bits_offset[t + 1] += s->bits_offset[t];
+        size_t words = s->bits_offset[s->threads];
+        s->use_bits = words <= (size_t)8 << 20 || words <= 4 * s->n;
+        if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
+    }
+    sphnb__parallel(&used, count_chunk, s);
+    s->pair_total = 0; /* with pair owners counted: their sum, below */
+    for (int t = 0; t < s->threads; t++) s->pair_total += s->thread_pairs[t];
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
+    if (s->want_low) { /* sorted pairs: owner counts per particle */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->low, s->n, "pair counts"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_low, s->n, "sorted pair counts"));
+    }
+    if (s->in->what & SPHNB_LISTS)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_count, s->n, "sorted counts"));
+    if ((s->in->what & SPHNB_LISTS) || s->want_low)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->rank, s->n, "inverse sort order"));
+    used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, reduce_counts, s);
+    if (s->low)
+        for (size_t i = 0; i < s->n; i++) s->pair_total += s->low[i];
+    return SPHNB_OK;
+}
+
+/* ---- count and emit in one pass: a pair sink, any order ----
+ *
+ * When the pairs go to a sink in grid order and no lists are asked for, the
+ * hits need not be recorded and replayed: the count kernel writes each pair
+ * as it finds it. Parts are runs of cells of about PART_SLOTS particles,
+ * the same for every thread count; a round gives each thread one part, which
+ * it counts into its own window of counters (the part's slots up to the
+ * furthest row ahead) while writing its pairs to its own buffer. The calling
+ * thread then adds the windows into the counts and hands the buffers to the
+ * sink, in part order. No hit masks, no pair array. */
+
+typedef struct fused_round {
+    cpu_search *s;
+    size_t first;       /* this round's first part */
+    uint32_t *buffers;  /* per thread: 2 * pair_capacity */
+    uint64_t pair_capacity;
+    uint32_t *windows;  /* per thread: window_capacity counters */
+    size_t window_capacity;
+    uint64_t filled[1025];
+} fused_round;
+
+/* The last slot (exclusive) any query in cells [.., last] can pair with. */
+static size_t reach_end(const cpu_search *s, size_t last)
+{
+    uint64_t key = s->cell_key[last], reach = key + (s->g.dims ? 1 : 0);
+    for (int r = 0; r < s->g.half_row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, key, s->g.half_rows[r], &lo, &hi);
+        if (hi > reach) reach = hi;
+    }
+    return s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+}
+
+static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
+                                     uint64_t *pair_capacity)
+{
+    size_t most = s->n / PART_SLOTS + 2, parts = 0;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->part_cell, most + 1, "grid-order parts"));
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->fused_window_end, most, "grid-order parts"));
+    for (size_t c = 0; c < s->cells; c++)
+        if (c == 0 || s->cell_start[c] - s->cell_start[s->part_cell[parts - 1]] >= PART_SLOTS)
+            s->part_cell[parts++] = c;
+    s->part_cell[parts] = s->cells;
+    s->part_count = parts;
+    /* Room a part needs: its window, and a pair for every candidate it tests
+     * (a bound; the pages a buffer does not fill are never touched). */
+    *window_capacity = 0;
+    *pair_capacity = 0;
+    half_rows h;
+    half_rows_init(s, 0, &h);
+    for (size_t k = 0; k < parts; k++) {
+        size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1];
+        s->fused_window_end[k] = reach_end(s, c1 - 1);
+        size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
+        *window_capacity = window > *window_capacity ? window : *window_capacity;
+        uint64_t candidates = 0;
+        for (size_t c = c0; c < c1; c++) {
+            half_rows_at(s, c, &h);
+            uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
+            for (int r = 0; r < s->g.half_row_count; r++) ahead += h.end[r] - h.begin[r];
+            /* own row: the rest of the cell and the +x cell */
+            candidates += m * (ahead + (h.own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
+        }
+        *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
+    }
+    return SPHNB_OK;
+}
+
+static void fused_part(void *arg, int t, int threads)
+{
+    (void)threads;
+    fused_round *round = arg;
+    cpu_search *s = round->s;
+    size_t k = round->first + (size_t)t;
+    round->filled[t] = 0;
+    if (k >= s->part_count) return;
+    const sphnb_kernels *K = s->kernels;
+    size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1], base = s->cell_start[c0];
+    uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
+    memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
+    uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t, *at = out;
+    half_rows h;
+    half_rows_init(s, c0, &h);
+    for (size_t c = c0; c < c1; c++) {
+        half_rows_at(s, c, &h);
+        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
+            sphnb_query q;
+            sphnb__make_query(&s->soa, a, &q);
+            uint32_t active = 0;
+            sphnb_ranges ranges;
+            query_ranges(s, &h, a, &ranges);
+            cnt[a - base] += K->count_emit(&s->soa, &q, &ranges, base, cnt, &active, &at);
+        }
+    }
+    round->filled[t] = (uint64_t)(at - out) / 2;
+}
+
+static void fused_counts(void *arg, int t, int threads)
+{
+    cpu_search *s = arg;
+    size_t b, e;
+    sphnb__split(s->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) s->counts[s->perm[k]] = s->count_sorted_all[k];
+}
+
+/* A part's pair buffer is sized by the candidates it tests; past this many
+ * (dense clusters: a cell of m particles tests m^2 / 2) the two-pass path,
+ * whose hit masks take a bit a candidate, is used instead. */
+#define FUSED_MAX_PAIRS ((uint64_t)1 << 22)
+
+/* Returns SPHNB_OK with *done = 0, having changed nothing the other path
+ * uses, when a part would need more than FUSED_MAX_PAIRS of buffer. */
+sphnb_status sphnb__cpu_count_and_stream(cpu_search *s, int *done)
+{
+    sphnb_context *ctx = s->ctx;
+    fused_round round;
+    memset(&round, 0, sizeof round);
+    round.s = s;
+    *done = 0;
+    FORWARD_IF_ERROR(make_fused_parts(s, &round.window_capacity, &round.pair_capacity));
+    if (round.pair_capacity > FUSED_MAX_PAIRS) {
+        sphnb__free(ctx, s->part_cell);
+        sphnb__free(ctx, s->fused_window_end);
+        s->part_cell = NULL;
+        s->fused_window_end = NULL;
+        s->part_count = 0;
+        return SPHNB_OK;
+    }
+    *done = 1;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->count_sorted_all, s->n + 8, "sorted counts"));
+    memset(s->count_sorted_all, 0, (s->n + 8) * sizeof *s->count_sorted_all);
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
+                                 "per-part counts"));
+    round.pair_capacity += SPHNB_EMIT_SLACK; /* the kernel stores whole groups of 8 */
+    sphnb_status st = SPHNB_ALLOC(ctx, round.buffers,
+                                  2 * (size_t)round.pair_capacity * (size_t)s->threads,
+                                  "pair sink buffers");
+    s->pair_total = 0;
+    for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {
+        round.first = k;
+        int used = s->threads;
+        sphnb__parallel(&used, fused_part, &round);
+        for (int t = 0; t < used && st == SPHNB_OK && k + (size_t)t < s->part_count; t++) {
+            size_t part = k + (size_t)t, base = s->cell_start[s->part_cell[part]];
+            const uint32_t *w = round.windows + round.window_capacity * (size_t)t;
+            for (size_t i = 0; i < s->fused_window_end[part] - base; i++)
+                s->count_sorted_all[base + i] += w[i];
+            s->pair_total += round.filled[t];
+            st = sphnb__sink_pairs(ctx, round.buffers + 2 * round.pair_capacity * (size_t)t,
+                                   round.filled[t]);
+        }
+    }
+    sphnb__free(ctx, round.windows);
+    sphnb__free(ctx, round.buffers);
+    FORWARD_IF_ERROR(st);
+    sphnb__sink_pairs(ctx, NULL, 0); /* streamed, even if empty */
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
+    int used = s->n < 65536 ? 1 : s->threads;
+    sphnb__parallel(&used, fused_counts, s);
+    return SPHNB_OK;
+}

@@ -1,0 +1,192 @@
+/*
+ * The one cell walk of the CPU backend. Every mode (counts, the hit-mask
+ * budget, the emit replay, the one-pass sink, its buffer estimate) visits
+ * cells and queries through walk_cells() below, so they agree on what is
+ * tested.
+ *
+ * Phases of a walk over cells c0 .. c1:
+ *   stencil - the half stencil (make_stencil): the particles after the
+ *             query in its own cell and the +x cell (the "own row"), and the
+ *             rows of three cells ahead of it; three cells along x are
+ *             contiguous in sorted order, so each row is one range, found by
+ *             a moving cursor (row_ranges);
+ *   groups  - with point sets or masks, a query's rows cut into the pieces
+ *             that can form an active pair with it (query_ranges, from the
+ *             group summaries of cpu_groups.c);
+ *   visit   - the visitor's per-cell and per-query steps; the query's pair
+ *             test is the kernel's (cpu_kernels.c: float with the exactness
+ *             band, double re-decision).
+ *
+ * Where coming features plug in: periodic boxes (issue 15) change only the
+ * stencil - row_keys / row_ranges would wrap a row across a face and hand
+ * out its image ranges with their shift; per-particle smoothing lengths
+ * (issue 14) change the stencil (cells per h level, rows of the levels a
+ * query reaches) and the pair test (d2 <= R_i^2 and / or R_j^2, in the
+ * kernels, which already take the query as a struct). Neither touches the
+ * visitors or the writer.
+ */
+#ifndef SPHNB_CPU_WALK_H
+#define SPHNB_CPU_WALK_H
+
+#include "cpu_search.h"
+
+/* First cell whose key is >= key, starting at `from` (moving pointer). */
+static inline size_t advance_to(const uint64_t *cell_key, size_t cells, size_t from, uint64_t key)
+{
+    while (from < cells && cell_key[from] < key) from++;
+    return from;
+}
+
+static inline size_t lower_bound(const uint64_t *cell_key, size_t cells, uint64_t key)
+{
+    return sphnb__lower_bound_u64(cell_key, cells, key);
+}
+
+/* Row pointers of one thread: for each stencil row, the first cell at or
+ * after the row's low key and the first cell after its high key. */
+typedef struct row_cursor {
+    size_t first[MAX_ROWS], last[MAX_ROWS];
+} row_cursor;
+
+static inline void row_keys(const grid *g, uint64_t key, int64_t off, uint64_t *lo, uint64_t *hi)
+{
+    uint64_t centre = key + (uint64_t)off;
+    if (g->dims == 0) {
+        *lo = *hi = centre;
+    } else {
+        *lo = centre - 1;
+        *hi = centre + 1;
+    }
+}
+
+static inline void init_cursor(const cpu_search *s, const int64_t *rows, int row_count, size_t cell,
+                        row_cursor *cur)
+{
+    if (cell >= s->cells) cell = s->cells - 1;
+    for (int r = 0; r < row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, s->cell_key[cell], rows[r], &lo, &hi);
+        cur->first[r] = lower_bound(s->cell_key, s->cells, lo);
+        cur->last[r] = lower_bound(s->cell_key, s->cells, hi + 1);
+    }
+}
+
+/* Moves the cursor to `cell` and returns the sorted-slot range of each row. */
+static inline void row_ranges(const cpu_search *s, const int64_t *rows, int row_count,
+                              size_t cell, row_cursor *cur, size_t *begin, size_t *end)
+{
+    for (int r = 0; r < row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, s->cell_key[cell], rows[r], &lo, &hi);
+        cur->first[r] = advance_to(s->cell_key, s->cells, cur->first[r], lo);
+        cur->last[r] = advance_to(s->cell_key, s->cells, cur->last[r], hi + 1);
+        begin[r] = s->cell_start[cur->first[r]];
+        end[r] = s->cell_start[cur->last[r]];
+    }
+}
+
+/* The rows of the half stencil strictly ahead of a cell, as key offsets
+ * (the own row, offset 0, is handled apart). */
+static inline void make_stencil(grid *g)
+{
+    g->half_row_count = 0;
+    int64_t s1 = g->dims > 1 ? (int64_t)1 << g->shift[1] : 0;
+    int64_t s2 = g->dims > 2 ? (int64_t)1 << g->shift[2] : 0;
+    int r1 = g->dims > 1 ? 1 : 0, r2 = g->dims > 2 ? 1 : 0;
+    for (int d2 = -r2; d2 <= r2; d2++)
+        for (int d1 = -r1; d1 <= r1; d1++) {
+            int64_t off = d1 * s1 + d2 * s2;
+            if (d2 > 0 || (d2 == 0 && d1 > 0)) g->half_rows[g->half_row_count++] = off;
+        }
+}
+
+typedef struct half_rows {
+    row_cursor own, ahead;
+    size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
+    /* With point sets / masks, the rows as queries of one role see them,
+     * worked out from the group summaries for the first query of the cell
+     * with these roles and kept for the next ones (a cell's particles are
+     * grouped by set): the pieces of the own row (from the start of the
+     * query's cell) and of the rows ahead that can form an active pair with
+     * such a query, ascending, with in `filter` those that still hold a
+     * pair inactive in some direction. */
+    size_t cell; /* the query cell */
+    int roles_known;
+    uint32_t roles_targets, roles_mine;
+    sphnb_ranges role;
+} half_rows;
+
+static inline void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
+{
+    static const int64_t own_row[1] = {0};
+    init_cursor(s, own_row, 1, cell, &h->own);
+    init_cursor(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead);
+}
+
+static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
+{
+    static const int64_t own_row[1] = {0};
+    size_t own_begin;
+    row_ranges(s, own_row, 1, cell, &h->own, &own_begin, &h->own_end);
+    row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
+    h->cell = cell;
+    h->roles_known = 0;
+}
+
+/* cpu_groups.c: fills h's view of the rows for queries with target sets
+ * `targets` and candidate bit `mine` (see there). */
+void sphnb__cpu_role_view(const cpu_search *s, half_rows *h, uint32_t targets, uint32_t mine);
+
+/* The candidate ranges of the query in slot a (in cell h->cell): the rest of
+ * its own row and the rows ahead. With point sets or masks, the pieces of
+ * the rows that can form an active pair with a (role_view): a group of
+ * boundary particles for a boundary query when boundary-boundary is off
+ * goes, whether a whole row or part of a cell; a piece whose pairs with a
+ * are all active in both directions is not marked in ranges->filter: the
+ * kernels test it without per-candidate role tests. Count, measure and emit
+ * all call this, so they agree on what was tested. */
+static inline void whole_rows(const cpu_search *s, const half_rows *h, size_t a,
+                              sphnb_ranges *ranges)
+{
+    int count = 0;
+    for (int r = -1; r < s->g.half_row_count; r++) {
+        size_t b = r < 0 ? a + 1 : h->begin[r], e = r < 0 ? h->own_end : h->end[r];
+        if (b >= e) continue;
+        ranges->begin[count] = b;
+        ranges->end[count++] = e;
+    }
+    ranges->count = count;
+}
+
+static inline void query_ranges(const cpu_search *s, half_rows *h, size_t a,
+                                sphnb_ranges *ranges)
+{
+    ranges->count = 0;
+    ranges->filter = 0;
+    if (!s->qmask) {
+        whole_rows(s, h, a, ranges);
+        return;
+    }
+    uint32_t targets = s->qmask[a], mine = s->cbit[a];
+    if ((mine & s->every_queries_and) && s->every_candidates && !(s->every_candidate & ~targets)) {
+        whole_rows(s, h, a, ranges); /* every pair active both ways */
+        return;
+    }
+    if (!targets && !mine) return; /* neither query nor candidate */
+    if (!h->roles_known || h->roles_targets != targets || h->roles_mine != mine)
+        sphnb__cpu_role_view(s, h, targets, mine);
+    const sphnb_ranges *v = &h->role;
+    int p = 0;
+    while (p < v->count && v->end[p] <= a + 1) p++; /* before a, in its own cell */
+    if (p == v->count) return;
+    ranges->begin[0] = v->begin[p] > a + 1 ? v->begin[p] : a + 1;
+    ranges->end[0] = v->end[p];
+    for (int k = p + 1; k < v->count; k++) {
+        ranges->begin[k - p] = v->begin[k];
+        ranges->end[k - p] = v->end[k];
+    }
+    ranges->count = v->count - p;
+    ranges->filter = v->filter >> p;
+}
+
+#endif
