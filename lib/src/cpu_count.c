@@ -20,62 +20,62 @@
 
 #include <string.h>
 
+/* Thread t's count: the walk with the count kernel into its window. */
+typedef struct count_visit {
+    const sphnb_kernels *K;
+    size_t base;
+    uint32_t *cnt, *low; /* the thread's window (low: sorted pairs only) */
+    sphnb_bitwriter *bits;
+    uint64_t pairs;
+} count_visit;
+
+static WALK_INLINE void count_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                    const sphnb_ranges *ranges)
+{
+    count_visit *v = visitor;
+    const size_t a = q->slot;
+    uint32_t low_a = 0;
+    uint32_t found = v->K->count(&s->soa, q, ranges, v->base, v->cnt, v->low, &low_a, v->bits);
+    v->cnt[a - v->base] += found;
+    if (v->low)
+        v->low[a - v->base] += low_a; /* the pairs are counted by owner instead */
+    else
+        v->pairs += s->qmask ? low_a : found; /* filtered: the active pairs tested */
+}
+
+DEFINE_WALK(walk_count, walk_no_cell, count_query)
+
 static void count_chunk(void *arg, int t, int threads)
 {
     (void)threads;
     cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
-    s->thread_pairs[t] = 0;
-    if (c0 >= c1) return;
-    const sphnb_kernels *K = s->kernels;
-    const size_t base = s->priv_begin[t];
-    uint32_t *cnt = s->priv_count + s->priv_offset[t];
-    uint32_t *low = s->want_low ? s->priv_low + s->priv_offset[t] : NULL;
     sphnb_bitwriter writer = {s->use_bits ? s->bits + s->bits_offset[t] : NULL, 0, 0};
-    sphnb_bitwriter *bits = s->use_bits ? &writer : NULL;
-    uint64_t pairs = 0;
-    half_rows h;
-    half_rows_init(s, c0, &h);
-    for (size_t c = c0; c < c1; c++) {
-        half_rows_at(s, c, &h);
-        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            sphnb_query q;
-            sphnb__make_query(&s->soa, a, &q);
-            uint32_t low_a = 0;
-            sphnb_ranges ranges;
-            query_ranges(s, &h, a, &ranges);
-            uint32_t found = K->count(&s->soa, &q, &ranges, base, cnt, low, &low_a, bits);
-            cnt[a - base] += found;
-            if (low)
-                low[a - base] += low_a; /* the pairs are counted by owner instead */
-            else
-                pairs += s->qmask ? low_a : found; /* filtered: the active pairs tested */
-        }
-    }
-    s->thread_pairs[t] = pairs;
-    if (bits) sphnb__flush_bits(bits);
+    count_visit v = {s->kernels, s->priv_begin[t], s->priv_count + s->priv_offset[t],
+                     s->want_low ? s->priv_low + s->priv_offset[t] : NULL,
+                     s->use_bits ? &writer : NULL, 0};
+    walk_count(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, 1);
+    s->thread_pairs[t] = v.pairs;
+    if (v.bits) sphnb__flush_bits(v.bits);
 }
 
 /* Bits of hit masks the count phase of thread t will record (in words). */
+static WALK_INLINE void measure_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                      const sphnb_ranges *ranges)
+{
+    (void)s, (void)q;
+    uint64_t *nbits = visitor;
+    for (int r = 0; r < ranges->count; r++)
+        *nbits += sphnb__mask_bits(ranges->end[r] - ranges->begin[r]);
+}
+
+DEFINE_WALK(walk_measure, walk_no_cell, measure_query)
+
 static void measure_bits(void *arg, int t, int threads)
 {
     (void)threads;
     cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
     uint64_t nbits = 0;
-    if (c0 < c1) {
-        half_rows h;
-        half_rows_init(s, c0, &h);
-        for (size_t c = c0; c < c1; c++) {
-            half_rows_at(s, c, &h);
-            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-                sphnb_ranges ranges;
-                query_ranges(s, &h, a, &ranges);
-                for (int r = 0; r < ranges.count; r++)
-                    nbits += sphnb__mask_bits(ranges.end[r] - ranges.begin[r]);
-            }
-        }
-    }
+    walk_measure(s, s->chunk_cell[t], s->chunk_cell[t + 1], &nbits, 0);
     s->bits_offset[t + 1] = (size_t)((nbits + 63) / 64); /* words; made offsets later */
 }
 
@@ -114,14 +114,8 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
             s->priv_begin[t] = s->priv_end[t] = 0;
             continue;
         }
-        uint64_t last_key = s->cell_key[c1 - 1], reach = last_key + (s->g.dims ? 1 : 0);
-        for (int r = 0; r < s->g.half_row_count; r++) {
-            uint64_t lo, hi;
-            row_keys(&s->g, last_key, s->g.half_rows[r], &lo, &hi);
-            if (hi > reach) reach = hi;
-        }
         s->priv_begin[t] = s->cell_start[c0];
-        s->priv_end[t] = s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+        s->priv_end[t] = stencil_reach_end(s, c1 - 1);
         /* +8: the SIMD kernels may rewrite up to 7 counters past a range */
         total += s->priv_end[t] - s->priv_begin[t] + 8;
     }
@@ -184,17 +178,18 @@ typedef struct fused_round {
     uint64_t filled[1025];
 } fused_round;
 
-/* The last slot (exclusive) any query in cells [.., last] can pair with. */
-static size_t reach_end(const cpu_search *s, size_t last)
+/* Candidates the queries of cell c test, from its rows alone: every query
+ * takes the rest of its cell, the +x cell and the rows ahead (an upper bound
+ * when groups are skipped). */
+static WALK_INLINE void cell_candidates(void *visitor, const cpu_search *s, const half_rows *h,
+                                        size_t c)
 {
-    uint64_t key = s->cell_key[last], reach = key + (s->g.dims ? 1 : 0);
-    for (int r = 0; r < s->g.half_row_count; r++) {
-        uint64_t lo, hi;
-        row_keys(&s->g, key, s->g.half_rows[r], &lo, &hi);
-        if (hi > reach) reach = hi;
-    }
-    return s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+    uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
+    for (int r = 0; r < s->g.half_row_count; r++) ahead += h->end[r] - h->begin[r];
+    *(uint64_t *)visitor += m * (ahead + (h->own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
 }
+
+DEFINE_WALK(walk_candidates, cell_candidates, walk_no_query)
 
 static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
                                      uint64_t *pair_capacity)
@@ -211,25 +206,36 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
      * (a bound; the pages a buffer does not fill are never touched). */
     *window_capacity = 0;
     *pair_capacity = 0;
-    half_rows h;
-    half_rows_init(s, 0, &h);
     for (size_t k = 0; k < parts; k++) {
         size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1];
-        s->fused_window_end[k] = reach_end(s, c1 - 1);
+        s->fused_window_end[k] = stencil_reach_end(s, c1 - 1);
         size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
         *window_capacity = window > *window_capacity ? window : *window_capacity;
         uint64_t candidates = 0;
-        for (size_t c = c0; c < c1; c++) {
-            half_rows_at(s, c, &h);
-            uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
-            for (int r = 0; r < s->g.half_row_count; r++) ahead += h.end[r] - h.begin[r];
-            /* own row: the rest of the cell and the +x cell */
-            candidates += m * (ahead + (h.own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
-        }
+        walk_candidates(s, c0, c1, &candidates, 0);
         *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
     }
     return SPHNB_OK;
 }
+
+/* Part k of a round: the walk with the count kernel that also writes the
+ * pairs, into the thread's window and buffer. */
+typedef struct fused_visit {
+    const sphnb_kernels *K;
+    size_t base;
+    uint32_t *cnt, *at;
+} fused_visit;
+
+static WALK_INLINE void fused_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                    const sphnb_ranges *ranges)
+{
+    fused_visit *v = visitor;
+    uint32_t active = 0;
+    v->cnt[q->slot - v->base] +=
+        v->K->count_emit(&s->soa, q, ranges, v->base, v->cnt, &active, &v->at);
+}
+
+DEFINE_WALK(walk_fused, walk_no_cell, fused_query)
 
 static void fused_part(void *arg, int t, int threads)
 {
@@ -239,25 +245,13 @@ static void fused_part(void *arg, int t, int threads)
     size_t k = round->first + (size_t)t;
     round->filled[t] = 0;
     if (k >= s->part_count) return;
-    const sphnb_kernels *K = s->kernels;
     size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1], base = s->cell_start[c0];
     uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
     memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
-    uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t, *at = out;
-    half_rows h;
-    half_rows_init(s, c0, &h);
-    for (size_t c = c0; c < c1; c++) {
-        half_rows_at(s, c, &h);
-        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            sphnb_query q;
-            sphnb__make_query(&s->soa, a, &q);
-            uint32_t active = 0;
-            sphnb_ranges ranges;
-            query_ranges(s, &h, a, &ranges);
-            cnt[a - base] += K->count_emit(&s->soa, &q, &ranges, base, cnt, &active, &at);
-        }
-    }
-    round->filled[t] = (uint64_t)(at - out) / 2;
+    uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t;
+    fused_visit v = {s->kernels, base, cnt, out};
+    walk_fused(s, c0, c1, &v, 1);
+    round->filled[t] = (uint64_t)(v.at - out) / 2;
 }
 
 static void fused_counts(void *arg, int t, int threads)

@@ -104,69 +104,69 @@ static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uin
     }
 }
 
-/* Thread t's emission: replays the hit masks it recorded when counting, or,
- * when they did not fit the budget, tests the distances again. */
-static void emit_cells(const cpu_search *s, size_t c0, size_t c1, const uint64_t *stream,
-                       stage_cursor *cur)
-{
-    uint64_t pos = 0; /* bit position in the stream */
-    const sphnb_kernels *K = s->kernels;
-    const size_t base = cur->base;
+/* Thread t's emission: the walk again, replaying the hit masks it recorded
+ * when counting, or, when they did not fit the budget, testing the distances
+ * again. */
+typedef struct emit_visit {
+    stage_cursor cur;
+    const uint64_t *stream; /* the thread's hit masks, or NULL */
+    uint64_t pos;           /* bit position in the stream */
     uint32_t hits[HIT_BLOCK + 8];
-    half_rows h;
-    half_rows_init(s, c0, &h);
-    for (size_t c = c0; c < c1; c++) {
-        half_rows_at(s, c, &h);
-        for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {
-            sphnb_query q;
-            if (!stream) sphnb__make_query(&s->soa, a, &q);
-            const uint32_t pa = s->perm[a];
-            if (cur->lc) cur->own_l = cur->lc[a - base];
-            if (cur->pc) cur->own_p = cur->pc[a - base];
-            sphnb_ranges ranges;
-            query_ranges(s, &h, a, &ranges);
-            for (int r = 0; r < ranges.count; r++) {
-                size_t b = ranges.begin[r], e = ranges.end[r];
-                if (stream) { /* a range's masks are contiguous bits: a word at a time */
-                    const uint64_t span = sphnb__mask_bits(e - b);
-                    for (uint64_t off = 0; off < span; off += 64) {
-                        uint64_t word = take_bits(stream, pos + off, span - off < 64 ? span - off : 64);
-                        while (word) {
-                            size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
-                            word &= word - 1;
-                            stage_hit(s, cur, a, pa, j);
-                        }
-                    }
-                    pos += span;
-                    continue;
-                }
-                for (; b < e; b += HIT_BLOCK) {
-                    size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
-                    size_t found = K->find(&s->soa, &q, b, len, hits);
-                    for (size_t k = 0; k < found; k++) stage_hit(s, cur, a, pa, b + hits[k]);
+} emit_visit;
+
+static WALK_INLINE void emit_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                   const sphnb_ranges *ranges)
+{
+    emit_visit *v = visitor;
+    stage_cursor *cur = &v->cur;
+    const uint64_t *stream = v->stream;
+    const size_t base = cur->base, a = q->slot;
+    const uint32_t pa = s->perm[a];
+    if (cur->lc) cur->own_l = cur->lc[a - base];
+    if (cur->pc) cur->own_p = cur->pc[a - base];
+    for (int r = 0; r < ranges->count; r++) {
+        size_t b = ranges->begin[r], e = ranges->end[r];
+        if (stream) { /* a range's masks are contiguous bits: a word at a time */
+            const uint64_t span = sphnb__mask_bits(e - b);
+            for (uint64_t off = 0; off < span; off += 64) {
+                uint64_t word = take_bits(stream, v->pos + off, span - off < 64 ? span - off : 64);
+                while (word) {
+                    size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
+                    word &= word - 1;
+                    stage_hit(s, cur, a, pa, j);
                 }
             }
-            if (cur->lc) cur->lc[a - base] = cur->own_l;
-            if (cur->pc) cur->pc[a - base] = cur->own_p;
+            v->pos += span;
+            continue;
+        }
+        for (; b < e; b += HIT_BLOCK) {
+            size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
+            size_t found = s->kernels->find(&s->soa, q, b, len, v->hits);
+            for (size_t k = 0; k < found; k++) stage_hit(s, cur, a, pa, b + v->hits[k]);
         }
     }
+    if (cur->lc) cur->lc[a - base] = cur->own_l;
+    if (cur->pc) cur->pc[a - base] = cur->own_p;
 }
+
+DEFINE_WALK(walk_emit, walk_no_cell, emit_query)
 
 static void emit_chunk(void *arg, int t, int threads)
 {
     (void)threads;
     cpu_search *s = arg;
-    size_t c0 = s->chunk_cell[t], c1 = s->chunk_cell[t + 1];
-    if (c0 >= c1) return;
-    stage_cursor cur = {s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
-                        s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL,
-                        s->priv_begin[t], 0, 0, NULL};
+    emit_visit v;
+    v.cur = (stage_cursor){s->emit_lists ? s->list_cursor + s->priv_offset[t] : NULL,
+                           s->pair_cursor ? s->pair_cursor + s->priv_offset[t] : NULL,
+                           s->priv_begin[t], 0, 0, NULL};
+    v.stream = s->use_bits ? s->bits + s->bits_offset[t] : NULL;
+    v.pos = 0;
     if (s->emit_pairs && !s->sorted_output) {
         uint64_t first = 0; /* this thread's pairs follow those of the threads before */
         for (int w = 0; w < t; w++) first += s->thread_pairs[w];
-        cur.grid_out = s->pairs + 2 * first;
+        v.cur.grid_out = s->pairs + 2 * first;
     }
-    emit_cells(s, c0, c1, s->use_bits ? s->bits + s->bits_offset[t] : NULL, &cur);
+    walk_emit(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, !v.stream);
 }
 
 /* Moves the staged segments of particles [b, e) to their place in the

@@ -1,7 +1,7 @@
 /*
  * The one cell walk of the CPU backend. Every mode (counts, the hit-mask
  * budget, the emit replay, the one-pass sink, its buffer estimate) visits
- * cells and queries through walk_cells() below, so they agree on what is
+ * cells and queries through DEFINE_WALK below, so they agree on what is
  * tested.
  *
  * Phases of a walk over cells c0 .. c1:
@@ -188,5 +188,71 @@ static inline void query_ranges(const cpu_search *s, half_rows *h, size_t a,
     ranges->count = v->count - p;
     ranges->filter = v->filter >> p;
 }
+
+/* The slot after the last one any query in cells [.., last] can pair with:
+ * the end of the furthest row ahead of `last` (a thread's or a part's count
+ * window ends there). */
+static inline size_t stencil_reach_end(const cpu_search *s, size_t last)
+{
+    uint64_t key = s->cell_key[last], reach = key + (s->g.dims ? 1 : 0);
+    for (int r = 0; r < s->g.half_row_count; r++) {
+        uint64_t lo, hi;
+        row_keys(&s->g, key, s->g.half_rows[r], &lo, &hi);
+        if (hi > reach) reach = hi;
+    }
+    return s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
+}
+
+/* ---- the walk ----
+ *
+ * DEFINE_WALK(name, at_cell, at_query) defines
+ *     static void name(const cpu_search *s, size_t c0, size_t c1, void *visitor,
+ *                      int with_query)
+ * (always inlined), which visits cells c0 .. c1 in sorted order:
+ * at_cell(visitor, s, h, c) once a cell with its rows (h), then
+ * at_query(visitor, s, q, ranges) for each query of the cell: q its slot
+ * (q->slot) and, when with_query, everything the pair test needs of it
+ * (sphnb__make_query), with its candidate ranges. walk_no_cell /
+ * walk_no_query leave a step out (the estimate of a part's buffer needs only
+ * the rows; without a query step the ranges are not made). Each mode gets
+ * its own copy of the loop with its steps called directly and inlined, as
+ * fast as the hand-written loops this replaced. */
+#define WALK_INLINE inline __attribute__((always_inline))
+
+static WALK_INLINE void walk_no_cell(void *visitor, const cpu_search *s, const half_rows *h,
+                                     size_t c)
+{
+    (void)visitor, (void)s, (void)h, (void)c;
+}
+
+static WALK_INLINE void walk_no_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                      const sphnb_ranges *ranges)
+{
+    (void)visitor, (void)s, (void)q, (void)ranges;
+}
+
+#define DEFINE_WALK(name, at_cell, at_query)                                                  \
+    static WALK_INLINE void name(const cpu_search *s, size_t c0, size_t c1, void *visitor,    \
+                                 int with_query)                                               \
+    {                                                                                          \
+        if (c0 >= c1) return;                                                                  \
+        half_rows h;                                                                           \
+        half_rows_init(s, c0, &h);                                                             \
+        for (size_t c = c0; c < c1; c++) {                                                     \
+            half_rows_at(s, c, &h);                                                            \
+            at_cell(visitor, s, &h, c);                                                        \
+            if (at_query == walk_no_query) continue;                                           \
+            for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {                 \
+                sphnb_query q;                                                                 \
+                if (with_query)                                                                \
+                    sphnb__make_query(&s->soa, a, &q);                                         \
+                else                                                                           \
+                    q.slot = a;                                                                \
+                sphnb_ranges ranges;                                                           \
+                query_ranges(s, &h, a, &ranges);                                               \
+                at_query(visitor, s, &q, &ranges);                                             \
+            }                                                                                  \
+        }                                                                                      \
+    }
 
 #endif
