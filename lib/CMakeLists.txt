@@ -17,6 +17,7 @@ set(sphnb_sources
   src/cpu_emit.c
   src/cpu_kernels.c
   src/output.c
+  src/writer.c
   src/skin.c)
 
 if(SPHNB_WITH_GLSL)

@@ -4,6 +4,7 @@
  * search. The search itself lives in the backends (cpu_backend.c, glsl/).
  */
 #include "internal.h"
+#include "writer.h"
 
 #include <assert.h>
 #include <stdarg.h>
@@ -138,31 +139,6 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count, 
     return SPHNB_OK;
 }
 
-static void format_bytes(char *buf, size_t cap, double bytes)
-{
-    const char *units[] = {"bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"};
-    int u = 0;
-    while (bytes >= 1024.0 && u < 6) {
-        bytes /= 1024.0;
-        u++;
-    }
-    snprintf(buf, cap, u ? "%.1f %s" : "%.0f %s", bytes, units[u]);
-}
-
-sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
-                                      const char *what)
-{
-    double need = (double)items * (double)item_size;
-    if (items <= SIZE_MAX / item_size && need <= (double)ctx->output_limit) return SPHNB_OK;
-    char need_text[32], limit_text[32];
-    format_bytes(need_text, sizeof need_text, need);
-    format_bytes(limit_text, sizeof limit_text, (double)ctx->output_limit);
-    return sphnb__fail(ctx, SPHNB_ERR_OUTPUT_TOO_LARGE,
-                       "%s would need %s but the output limit is %s; ask for counts only, "
-                       "or raise sphnb_config.output_limit_bytes",
-                       what, need_text, limit_text);
-}
-
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction)
 {
     if (!ctx->config.progress) return SPHNB_OK;
@@ -170,18 +146,6 @@ sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fract
                     SPHNB_ERR_ABORTED, "search aborted by the progress callback");
     return SPHNB_OK;
 }
-
-sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count)
-{
-    ctx->pairs_streamed = 1;
-    if (count == 0) return SPHNB_OK;
-    RETURN_ERROR_IF(ctx->pair_sink(pairs, (size_t)count, ctx->pair_sink_user), ctx,
-                    SPHNB_ERR_ABORTED, "search stopped by the pair sink");
-    return SPHNB_OK;
-}
-
-/* Pairs a backend left in an array go to the sink in blocks of this many. */
-#define SINK_BLOCK_PAIRS ((uint64_t)1 << 16)
 
 sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, void *user)
 {
@@ -385,17 +349,18 @@ static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *p
 }
 
 sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                   const sphnb_backend_ops **ops, const char **reason)
+                                   sphnb_writer *out, const sphnb_backend_ops **ops,
+                                   const char **reason)
 {
     if (!in->filtered && sphnb__all_pairs_within(in)) {
         /* The box is within r: every pair is a neighbour, no backend needed. */
         *ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         *reason = "every pair is within r (bounding box)";
-        return sphnb__all_pairs_result(ctx, in, res);
+        return sphnb__all_pairs_result(ctx, in, res, out);
     }
     /* Every backend honours point sets, activation tables and masks. */
     *ops = choose_backend(ctx, in, reason);
-    return (*ops)->search(ctx, in, res);
+    return (*ops)->search(ctx, in, res, out);
 }
 
 static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
@@ -407,7 +372,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     const char *reason = "requested";
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
-    ctx->pairs_streamed = 0;
+    sphnb_writer out = {ctx->pair_sink, ctx->pair_sink_user, 0};
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
@@ -422,24 +387,16 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     } else {
         int handled = 0;
         if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped)
-            st = sphnb__skin_search(ctx, in, res, &ops, &reason, &handled);
+            st = sphnb__skin_search(ctx, in, res, &out, &ops, &reason, &handled);
         if (st == SPHNB_OK && !handled) {
             st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
             if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
             res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
             if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
-            if (st == SPHNB_OK) st = sphnb__backend_search(ctx, in, res, &ops, &reason);
+            if (st == SPHNB_OK) st = sphnb__backend_search(ctx, in, res, &out, &ops, &reason);
         }
     }
-    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {
-        /* Pairs the backend built as an array go to the sink in blocks. */
-        const uint64_t total = ctx->pairs_streamed ? 0 : res->pair_count;
-        for (uint64_t k = 0; k < total && st == SPHNB_OK; k += SINK_BLOCK_PAIRS)
-            st = sphnb__sink_pairs(ctx, ctx->pairs + 2 * k,
-                                   total - k < SINK_BLOCK_PAIRS ? total - k : SINK_BLOCK_PAIRS);
-        sphnb__free(ctx, ctx->pairs);
-        ctx->pairs = NULL;
-    }
+    if (st == SPHNB_OK) st = sphnb__writer_finish(ctx, &out, what, res->pair_count);
     if (st != SPHNB_OK) {
         char saved[SPHNB_ERROR_CAPACITY];
         memcpy(saved, ctx->error, sizeof saved);

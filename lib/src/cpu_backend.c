@@ -66,6 +66,7 @@
  * grid-order pairs follow the cells, whichever thread replays them.
  */
 #include "cpu_search.h"
+#include "writer.h"
 
 #include <string.h>
 
@@ -218,7 +219,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     /* A sink taking the pairs in any order, and no lists: one pass. */
     int one_pass = 0;
-    if (ctx->pair_sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
+    if (s->out->sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
         !(in->what & SPHNB_LISTS))
         FORWARD_IF_ERROR(sphnb__cpu_count_and_stream(s, &one_pass));
     if (!one_pass) FORWARD_IF_ERROR(sphnb__cpu_count_neighbours(s));
@@ -267,11 +268,12 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
 }
 
 static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input *in,
-                                   sphnb_result *res)
+                                   sphnb_result *res, sphnb_writer *out)
 {
     cpu_search s;
     memset(&s, 0, sizeof s);
     s.ctx = ctx;
+    s.out = out;
     s.in = in;
     s.n = in->n;
     s.r2 = in->radius * in->radius;

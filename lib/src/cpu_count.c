@@ -17,6 +17,7 @@
  * part by part; no masks, no second walk.
  */
 #include "cpu_walk.h"
+#include "writer.h"
 
 #include <string.h>
 
@@ -170,12 +171,9 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
 
 typedef struct fused_round {
     cpu_search *s;
-    size_t first;       /* this round's first part */
-    uint32_t *buffers;  /* per thread: 2 * pair_capacity */
     uint64_t pair_capacity;
     uint32_t *windows;  /* per thread: window_capacity counters */
     size_t window_capacity;
-    uint64_t filled[1025];
 } fused_round;
 
 /* Candidates the queries of cell c test, from its rows alone: every query
@@ -237,21 +235,27 @@ static WALK_INLINE void fused_query(void *visitor, const cpu_search *s, const sp
 
 DEFINE_WALK(walk_fused, walk_no_cell, fused_query)
 
-static void fused_part(void *arg, int t, int threads)
+static uint64_t fused_part(void *arg, size_t k, int t, uint32_t *buffer)
 {
-    (void)threads;
     fused_round *round = arg;
     cpu_search *s = round->s;
-    size_t k = round->first + (size_t)t;
-    round->filled[t] = 0;
-    if (k >= s->part_count) return;
     size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1], base = s->cell_start[c0];
     uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
     memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
-    uint32_t *out = round->buffers + 2 * round->pair_capacity * (size_t)t;
-    fused_visit v = {s->kernels, base, cnt, out};
+    fused_visit v = {s->kernels, base, cnt, buffer};
     walk_fused(s, c0, c1, &v, 1);
-    round->filled[t] = (uint64_t)(v.at - out) / 2;
+    return (uint64_t)(v.at - buffer) / 2;
+}
+
+/* On the calling thread, in part order: the part's window into the counts. */
+static void fused_part_done(void *arg, size_t part, int t, uint64_t pairs)
+{
+    fused_round *round = arg;
+    cpu_search *s = round->s;
+    size_t base = s->cell_start[s->part_cell[part]];
+    const uint32_t *w = round->windows + round->window_capacity * (size_t)t;
+    for (size_t i = 0; i < s->fused_window_end[part] - base; i++) s->count_sorted_all[base + i] += w[i];
+    s->pair_total += pairs;
 }
 
 static void fused_counts(void *arg, int t, int threads)
@@ -290,29 +294,13 @@ sphnb_status sphnb__cpu_count_and_stream(cpu_search *s, int *done)
     memset(s->count_sorted_all, 0, (s->n + 8) * sizeof *s->count_sorted_all);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
                                  "per-part counts"));
-    round.pair_capacity += SPHNB_EMIT_SLACK; /* the kernel stores whole groups of 8 */
-    sphnb_status st = SPHNB_ALLOC(ctx, round.buffers,
-                                  2 * (size_t)round.pair_capacity * (size_t)s->threads,
-                                  "pair sink buffers");
     s->pair_total = 0;
-    for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {
-        round.first = k;
-        int used = s->threads;
-        sphnb__parallel(&used, fused_part, &round);
-        for (int t = 0; t < used && st == SPHNB_OK && k + (size_t)t < s->part_count; t++) {
-            size_t part = k + (size_t)t, base = s->cell_start[s->part_cell[part]];
-            const uint32_t *w = round.windows + round.window_capacity * (size_t)t;
-            for (size_t i = 0; i < s->fused_window_end[part] - base; i++)
-                s->count_sorted_all[base + i] += w[i];
-            s->pair_total += round.filled[t];
-            st = sphnb__sink_pairs(ctx, round.buffers + 2 * round.pair_capacity * (size_t)t,
-                                   round.filled[t]);
-        }
-    }
+    /* +slack: the kernel stores whole groups of 8 */
+    sphnb_status st = sphnb__writer_stream_parts(ctx, s->out, s->threads, s->part_count,
+                                                 round.pair_capacity + SPHNB_EMIT_SLACK,
+                                                 fused_part, fused_part_done, &round);
     sphnb__free(ctx, round.windows);
-    sphnb__free(ctx, round.buffers);
     FORWARD_IF_ERROR(st);
-    sphnb__sink_pairs(ctx, NULL, 0); /* streamed, even if empty */
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));
     int used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, fused_counts, s);

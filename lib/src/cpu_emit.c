@@ -14,8 +14,8 @@
  *             into per-thread buffers handed out in order (stream_pairs).
  */
 #include "cpu_walk.h"
+#include "writer.h"
 
-#include <stdio.h>
 #include <string.h>
 
 /* At most this many pairs a part of the sorted output (dense clusters), so
@@ -205,55 +205,27 @@ static void place_segments(void *arg, int t, int threads)
     place_range(s, t, b, e, s->pairs, 0);
 }
 
-/* Sorted pairs to a pair sink: a round gives each thread one part (a range
- * of original indices, see make_index_parts) whose staged segments it
- * places into its own buffer; the calling thread then hands the buffers to
- * the sink in order. (Grid order streams in one pass: count_and_stream.) */
-typedef struct sink_round {
-    cpu_search *s;
-    size_t first;             /* this round's first part */
-    uint32_t *buffers;        /* 2 * capacity indices a thread */
-    uint64_t capacity;        /* pairs of the largest part */
-    uint64_t filled[1025];
-} sink_round;
-
-static void fill_part(void *arg, int t, int threads)
+/* Sorted pairs to a pair sink: the writer's rounds give each thread one part
+ * (a range of original indices, see make_index_parts) whose staged segments
+ * it places into its own buffer. (Grid order streams in one pass:
+ * sphnb__cpu_count_and_stream.) */
+static uint64_t fill_part(void *arg, size_t k, int t, uint32_t *buffer)
 {
-    (void)threads;
-    sink_round *round = arg;
-    cpu_search *s = round->s;
-    size_t k = round->first + (size_t)t;
-    uint32_t *out = round->buffers + 2 * round->capacity * (size_t)t;
-    round->filled[t] = 0;
-    if (k >= s->part_count) return;
+    cpu_search *s = arg;
     size_t b = s->index_part[k], e = s->index_part[k + 1];
-    place_range(s, t, b, e, out, s->pair_offsets[b]);
-    round->filled[t] = s->pair_offsets[e] - s->pair_offsets[b];
+    place_range(s, t, b, e, buffer, s->pair_offsets[b]);
+    return s->pair_offsets[e] - s->pair_offsets[b];
 }
 
 static sphnb_status stream_pairs(cpu_search *s)
 {
-    sink_round round;
-    memset(&round, 0, sizeof round);
-    round.s = s;
+    uint64_t capacity = 0; /* pairs of the largest part */
     for (size_t k = 0; k < s->part_count; k++) {
         uint64_t m = s->pair_offsets[s->index_part[k + 1]] - s->pair_offsets[s->index_part[k]];
-        round.capacity = m > round.capacity ? m : round.capacity;
+        capacity = m > capacity ? m : capacity;
     }
-    sphnb_status st = SPHNB_ALLOC(s->ctx, round.buffers,
-                                  2 * (size_t)round.capacity * (size_t)s->threads + 1,
-                                  "pair sink buffers");
-    for (size_t k = 0; st == SPHNB_OK && k < s->part_count; k += (size_t)s->threads) {
-        round.first = k;
-        int used = s->threads;
-        sphnb__parallel(&used, fill_part, &round);
-        for (int t = 0; t < used && st == SPHNB_OK; t++)
-            st = sphnb__sink_pairs(s->ctx, round.buffers + 2 * round.capacity * (size_t)t,
-                                   round.filled[t]);
-    }
-    sphnb__free(s->ctx, round.buffers);
-    if (st == SPHNB_OK) sphnb__sink_pairs(s->ctx, NULL, 0); /* streamed, even if empty */
-    return st;
+    return sphnb__writer_stream_parts(s->ctx, s->out, s->threads, s->part_count, capacity,
+                                      fill_part, NULL, s);
 }
 
 /* Sorted-order parts for a pair sink: runs of particles (original order) of
@@ -273,7 +245,6 @@ static sphnb_status make_index_parts(cpu_search *s)
     return SPHNB_OK;
 }
 
-/* Exclusive prefix sums of `n` counts into offsets[0..n]. */
 sphnb_status sphnb__cpu_emit_neighbours(cpu_search *s, uint32_t max_count)
 {
     sphnb_context *ctx = s->ctx;
@@ -281,36 +252,18 @@ sphnb_status sphnb__cpu_emit_neighbours(cpu_search *s, uint32_t max_count)
     uint64_t pairs = s->pair_total, entries = 0;
     /* A pair sink takes sorted pairs part by part, without a pair array.
      * Grid order reaches here only when the one pass could not be used
-     * (lists asked for, or a dense cluster): then the front end hands the
+     * (lists asked for, or a dense cluster): then the writer hands the
      * array over. */
-    s->stream = ctx->pair_sink && stage_pairs;
+    s->stream = sphnb__writer_sinks(s->out, s->in->what) && stage_pairs;
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_offsets, s->n + 1, "pair offsets"));
         pairs = sphnb__prefix_sum(s->low, s->n, s->pair_offsets);
     }
-    if (s->stream && s->sorted_output) FORWARD_IF_ERROR(make_index_parts(s));
-    if (s->emit_lists) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, s->n + 1, "list offsets"));
-        entries = sphnb__prefix_sum(s->counts, s->n, ctx->list_offsets);
-    }
-    /* Output plus staging, checked before either is allocated: 8 bytes a
-     * pair (12 when staged for sorting), 8 bytes a list entry. */
-    char what[160];
-    const char *staged = stage_pairs || s->emit_lists ? " (with their staging copy)" : "";
-    if (s->emit_pairs && s->emit_lists)
-        snprintf(what, sizeof what, "%llu pairs and %llu list entries%s",
-                 (unsigned long long)pairs, (unsigned long long)entries, staged);
-    else if (s->emit_pairs)
-        snprintf(what, sizeof what, "the pair list of %llu pairs%s", (unsigned long long)pairs,
-                 staged);
-    else
-        snprintf(what, sizeof what, "the neighbour lists of %llu entries%s",
-                 (unsigned long long)entries, staged);
-    uint64_t pair_words = (s->stream ? 0 : 2) + (stage_pairs ? 1 : 0);
-    FORWARD_IF_ERROR(sphnb__check_output_size(ctx, pair_words * pairs + 2 * entries,
-                                              sizeof(uint32_t), what));
-    if (s->emit_pairs && !s->stream)
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pairs, "pairs"));
+    if (s->stream) FORWARD_IF_ERROR(make_index_parts(s));
+    /* the output checked (with its staging, by the writer's rule) before it
+     * or the staging is allocated */
+    FORWARD_IF_ERROR(sphnb__writer_open(ctx, s->out, s->in->what, s->n, pairs, s->counts,
+                                        s->emit_pairs && !s->stream, &entries));
     if (stage_pairs) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pairs, pairs, "staged pairs"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_pair_offsets, s->n + 1, "staged pair offsets"));
@@ -318,7 +271,6 @@ sphnb_status sphnb__cpu_emit_neighbours(cpu_search *s, uint32_t max_count)
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->pair_cursor, s->priv_total, "pair cursors"));
     }
     if (s->emit_lists) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, entries, "list indices"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_lists, entries, "staged lists"));
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->stage_list_offsets, s->n + 1, "staged list offsets"));
         sphnb__prefix_sum(s->slot_count, s->n, s->stage_list_offsets);

@@ -59,6 +59,7 @@ typedef struct group_roles {
 
 typedef struct cpu_search {
     sphnb_context *ctx;
+    sphnb_writer *out;  /* where the pairs go */
     const sphnb_search_input *in;
     grid g;
     size_t n;

@@ -101,6 +101,9 @@ static inline unsigned sphnb__mask_of(const sphnb_search_input *in, size_t i)
 
 /* ---- Backend table, selected at create time like GLFW's platforms ---- */
 
+/* Where a search's pairs go (writer.h). */
+typedef struct sphnb_writer sphnb_writer;
+
 typedef struct sphnb_backend_ops {
     sphnb_backend id;
     const char *name;
@@ -109,10 +112,11 @@ typedef struct sphnb_backend_ops {
     sphnb_status (*init)(sphnb_context *ctx);
     /* Frees backend state. NULL = nothing to do. */
     void (*shutdown)(sphnb_context *ctx);
-    /* Runs one search and fills the result through the output helpers in
-     * output.c. It may not keep pointers into `in`. */
-    sphnb_status (*search)(sphnb_context *ctx, const sphnb_search_input *in,
-                           sphnb_result *res);
+    /* Runs one search and fills the result through the writer (writer.h):
+     * pairs to `out`'s sink when it has one, else into the result. It may not
+     * keep pointers into `in`. */
+    sphnb_status (*search)(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res,
+                           sphnb_writer *out);
 } sphnb_backend_ops;
 
 extern const sphnb_backend_ops sphnb__cpu_backend;
@@ -185,7 +189,6 @@ struct sphnb_context {
     int cached;
     sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
     void *pair_sink_user;
-    int pairs_streamed;                /* the backend handed this search's pairs to the sink */
 };
 
 /* ---- Allocation through the configured allocator ---- */
@@ -206,24 +209,23 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,
 /* Frees the arrays of the last result. */
 void sphnb__release_result(sphnb_context *ctx);
 
-/* Checks that `bytes` of output fit the limit before anything is allocated. */
+/* Checks that `items` of `item_size` bytes fit the output limit (writer.c;
+ * a search's output goes through sphnb__writer_check instead). */
 sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
                                       const char *what);
-
-/* Hands `count` pairs to the pair sink (which must be set) and marks the
- * search's pairs as streamed; SPHNB_ERR_ABORTED if the sink asks to stop. */
-sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count);
 
 /* Runs the backend on a validated input (or, when the bounding box is
  * within r, fills every pair without one); sets *ops and *reason. */
 sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                   const sphnb_backend_ops **ops, const char **reason);
+                                   sphnb_writer *out, const sphnb_backend_ops **ops,
+                                   const char **reason);
 
 /* sphnb_config::skin (skin.c): validates `in`, then answers it from the kept
  * rows or keeps new ones; *handled 0 (with SPHNB_OK) when the search should
  * run without a skin (radius out of range, wider rows too large). */
 sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                const sphnb_backend_ops **ops, const char **reason, int *handled);
+                                sphnb_writer *out, const sphnb_backend_ops **ops,
+                                const char **reason, int *handled);
 /* Frees the kept rows. */
 void sphnb__skin_release(sphnb_context *ctx);
 
@@ -286,7 +288,7 @@ sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_
 int sphnb__all_pairs_within(const sphnb_search_input *in);
 /* Fills the result of such a search: every particle neighbours every other. */
 sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
-                                     sphnb_result *res);
+                                     sphnb_result *res, sphnb_writer *out);
 
 /* offsets[i] = counts[0] + ... + counts[i - 1] for i = 0 .. n (n + 1
  * offsets); returns the total. */

@@ -2,7 +2,7 @@
  * Helpers that put results into their documented, backend-independent form:
  * count statistics, and ascending neighbour segments.
  */
-#include "internal.h"
+#include "writer.h"
 
 #include <math.h>
 #include <string.h>
@@ -106,26 +106,20 @@ int sphnb__all_pairs_within(const sphnb_search_input *in)
 }
 
 sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
-                                     sphnb_result *res)
+                                     sphnb_result *res, sphnb_writer *out)
 {
     size_t n = in->n;
     uint64_t pairs = (uint64_t)n * (uint64_t)(n - 1) / 2;
-    /* pairs and lists together, as for a search (no staging here) */
-    uint64_t entries = ((in->what & SPHNB_PAIRS) ? 2 * pairs : 0) + ((in->what & SPHNB_LISTS) ? 2 * pairs : 0);
-    if (entries)
-        FORWARD_IF_ERROR(sphnb__check_output_size(
-            ctx, entries, sizeof(uint32_t),
-            (in->what & SPHNB_LISTS) ? "the neighbour lists (every pair is within r)"
-                                     : "the pair list (every pair is within r)"));
     uint32_t *counts;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     for (size_t i = 0; i < n; i++) counts[i] = (uint32_t)(n - 1);
+    /* the pairs as an array, which the writer hands to a sink if one is set */
+    sphnb_status st = sphnb__writer_open(ctx, out, in->what, n, pairs, counts, 1, NULL);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
+    }
     if (in->what & SPHNB_PAIRS) {
-        sphnb_status st = SPHNB_ALLOC(ctx, ctx->pairs, 2 * (size_t)pairs, "pairs");
-        if (st != SPHNB_OK) {
-            sphnb__free(ctx, counts);
-            return st;
-        }
         uint32_t *p = ctx->pairs;
         for (size_t i = 0; i < n; i++)
             for (size_t j = i + 1; j < n; j++) {
@@ -134,19 +128,10 @@ sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_inpu
             }
     }
     if (in->what & SPHNB_LISTS) {
-        sphnb_status st = SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets");
-        if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 2 * (size_t)pairs, "lists");
-        if (st != SPHNB_OK) {
-            sphnb__free(ctx, counts);
-            return st;
-        }
         uint32_t *l = ctx->list_indices;
-        for (size_t i = 0; i < n; i++) {
-            ctx->list_offsets[i] = (uint64_t)i * (n - 1);
+        for (size_t i = 0; i < n; i++)
             for (size_t j = 0; j < n; j++)
                 if (j != i) *l++ = (uint32_t)j;
-        }
-        ctx->list_offsets[n] = (uint64_t)n * (n - 1);
     }
     res->n = n;
     res->threads = 1;

@@ -34,7 +34,7 @@
  * built, and sorted output needs no sort. What it costs: keeping new rows is
  * a search at R plus the rows (measured in bench/bench_skin.c).
  */
-#include "internal.h"
+#include "writer.h"
 
 #include <math.h>
 #include <string.h>
@@ -322,22 +322,16 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
         for (int s = 0; s < in->set_count; s++)
             if (in->sets[s].mask) wide.sets[s].mask = symmetric + in->set_offset[s];
     }
-    /* The candidates go to the library's own sink, not the caller's. */
-    sphnb_pair_sink_fn sink = ctx->pair_sink;
-    void *sink_user = ctx->pair_sink_user;
+    /* The candidates go to the skin's own sink, not the caller's. */
     pair_buffer buffer = {ctx, NULL, 0, 0, SPHNB_OK};
     if (previous) { /* about as many as last time */
         buffer.capacity = previous + previous / 8;
         buffer.pairs = sphnb__alloc(ctx, 2 * (size_t)buffer.capacity, sizeof *buffer.pairs);
         if (!buffer.pairs) buffer.capacity = 0;
     }
-    ctx->pair_sink = collect_pairs;
-    ctx->pair_sink_user = &buffer;
-    sphnb_status st = sphnb__backend_search(ctx, &wide, res, ops, reason);
-    ctx->pair_sink = sink;
-    ctx->pair_sink_user = sink_user;
-    const int streamed = ctx->pairs_streamed;
-    ctx->pairs_streamed = 0; /* this search's own pairs are still to come */
+    sphnb_writer candidates = {collect_pairs, &buffer, 0};
+    sphnb_status st = sphnb__backend_search(ctx, &wide, res, &candidates, ops, reason);
+    const int streamed = candidates.streamed;
     sphnb__free(ctx, symmetric);
     if (st == SPHNB_ERR_ABORTED && buffer.status != SPHNB_OK)
         st = sphnb__fail(ctx, buffer.status, "the candidate pairs (skin) do not fit in memory");
@@ -591,26 +585,21 @@ static void write_rows(void *arg, int t, int threads)
 
 #define STREAM_PART_PAIRS ((uint64_t)1 << 18)
 
-typedef struct stream_round {
+typedef struct stream_job {
     retest_job *job;
     const size_t *part; /* rows part[p] .. part[p + 1] */
-    size_t first, parts;
-    uint32_t *buffer[1024];
-    uint64_t written[1024];
-} stream_round;
+} stream_job;
 
-static void write_part(void *arg, int t, int threads)
+static uint64_t write_part(void *arg, size_t p, int t, uint32_t *buffer)
 {
-    (void)threads;
-    stream_round *round = arg;
-    size_t p = round->first + (size_t)t;
-    round->written[t] = 0;
-    if (p >= round->parts) return;
-    uint32_t *end = write_range(round->job, round->part[p], round->part[p + 1], NULL, round->buffer[t]);
-    round->written[t] = (uint64_t)(end - round->buffer[t]) / 2;
+    (void)t;
+    stream_job *sj = arg;
+    uint32_t *end = write_range(sj->job, sj->part[p], sj->part[p + 1], NULL, buffer);
+    return (uint64_t)(end - buffer) / 2;
 }
 
-static sphnb_status stream_pairs(sphnb_context *ctx, retest_job *job, int threads)
+static sphnb_status stream_pairs(sphnb_context *ctx, sphnb_writer *out, retest_job *job,
+                                 int threads)
 {
     const sphnb_skin *k = job->k;
     const size_t n = k->n;
@@ -635,33 +624,15 @@ static sphnb_status stream_pairs(sphnb_context *ctx, retest_job *job, int thread
     }
     largest = acc > largest ? acc : largest;
     part[parts] = n;
-    stream_round *round;
-    sphnb_status st = SPHNB_ALLOC(ctx, round, 1, "pair round");
-    if (st != SPHNB_OK) {
-        sphnb__free(ctx, part);
-        return st;
-    }
-    memset(round, 0, sizeof *round);
-    round->job = job;
-    round->part = part;
-    round->parts = parts;
-    if ((size_t)threads > parts) threads = (int)parts;
-    for (int t = 0; t < threads && st == SPHNB_OK; t++)
-        st = SPHNB_ALLOC(ctx, round->buffer[t], 2 * (size_t)largest + 2, "pair buffer");
-    for (size_t first = 0; first < parts && st == SPHNB_OK; first += (size_t)threads) {
-        round->first = first;
-        int used = threads;
-        sphnb__parallel(&used, write_part, round);
-        for (int t = 0; t < used && st == SPHNB_OK; t++)
-            if (round->written[t]) st = sphnb__sink_pairs(ctx, round->buffer[t], round->written[t]);
-    }
-    for (int t = 0; t < threads; t++) sphnb__free(ctx, round->buffer[t]);
-    sphnb__free(ctx, round);
+    stream_job sj = {job, part};
+    sphnb_status st = sphnb__writer_stream_parts(ctx, out, threads, parts, largest + 1, write_part,
+                                                 NULL, &sj);
     sphnb__free(ctx, part);
     return st;
 }
 
-static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res)
+static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res,
+                           sphnb_writer *out)
 {
     sphnb_skin *k = &ctx->skin;
     const size_t n = in->n;
@@ -676,7 +647,7 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     job->want_lists = (what & SPHNB_LISTS) != 0;
     const int want_pairs = (what & SPHNB_PAIRS) != 0;
     /* pairs to a sink without lists: streamed in parts, no pair array */
-    const int stream = want_pairs && ctx->pair_sink && !job->want_lists;
+    const int stream = sphnb__writer_sinks(out, what) && !job->want_lists;
     const uint64_t entries = k->row_offsets[n];
     int threads = k->half_threads;
     size_t window_total = 0;
@@ -712,24 +683,13 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     }
     if (st == SPHNB_OK && stream) {
         st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0);
-        if (st == SPHNB_OK) st = stream_pairs(ctx, job, threads);
+        if (st == SPHNB_OK) st = stream_pairs(ctx, out, job, threads);
         if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 1.0);
         res->phase_seconds[SPHNB_PHASE_EMIT] += sphnb__now() - t1;
     } else if (st == SPHNB_OK && (job->want_lists || want_pairs)) {
-        uint64_t list_entries = 0;
-        for (size_t i = 0; job->want_lists && i < n; i++) list_entries += counts[i];
         st = sphnb__progress(ctx, SPHNB_PHASE_EMIT, 0.0);
         if (st == SPHNB_OK)
-            st = sphnb__check_output_size(ctx, 2 * pair_total + 2 * list_entries, sizeof(uint32_t),
-                                          job->want_lists ? "the neighbour lists"
-                                                          : "the pair list");
-        if (st == SPHNB_OK && want_pairs)
-            st = SPHNB_ALLOC(ctx, ctx->pairs, 2 * (size_t)pair_total, "pairs");
-        if (st == SPHNB_OK && job->want_lists) {
-            st = SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets");
-            if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, list_entries, "lists");
-            if (st == SPHNB_OK) sphnb__prefix_sum(counts, n, ctx->list_offsets);
-        }
+            st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
         if (st == SPHNB_OK) {
             job->pairs = want_pairs ? ctx->pairs : NULL;
             job->list_offsets = ctx->list_offsets;
@@ -759,7 +719,8 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
 }
 
 sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                const sphnb_backend_ops **ops, const char **reason, int *handled)
+                                sphnb_writer *out, const sphnb_backend_ops **ops,
+                                const char **reason, int *handled)
 {
     sphnb_skin *k = &ctx->skin;
     const double r = in->radius, R = r * (1.0 + ctx->config.skin);
@@ -799,7 +760,7 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
         res->skin_displacement = D;
         *ops = k->backend;
         *reason = "skin: kept candidates retested";
-        return retest(ctx, in, res);
+        return retest(ctx, in, res, out);
     }
     sphnb_status st = keep_rows(ctx, in, R, res, ops, reason);
     if (st != SPHNB_OK) {
@@ -812,5 +773,5 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     }
     res->skin_reused = 0;
     res->skin_displacement = 0.0;
-    return retest(ctx, in, res);
+    return retest(ctx, in, res, out);
 }

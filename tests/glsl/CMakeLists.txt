@@ -13,6 +13,12 @@ target_compile_definitions(test_glsl PRIVATE _POSIX_C_SOURCE=200809L
 add_test(NAME glsl.backend COMMAND test_glsl)
 set_tests_properties(glsl.backend PROPERTIES TIMEOUT 300)
 
+# The output limit refuses the same searches on both backends.
+add_executable(test_glsl_output_limit test_output_limit.c)
+target_link_libraries(test_glsl_output_limit PRIVATE sphnb cmocka_lib)
+add_test(NAME glsl.output_limit COMMAND test_glsl_output_limit)
+set_tests_properties(glsl.output_limit PROPERTIES TIMEOUT 120)
+
 # A machine without any EGL vendor: the GLSL backend reports
 # SPHNB_ERR_BACKEND_UNAVAILABLE and AUTO falls back to the CPU.
 add_executable(test_glsl_no_egl test_glsl_no_egl.c)

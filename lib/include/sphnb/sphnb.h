@@ -173,12 +173,13 @@ typedef struct sphnb_config {
      *  does not depend on it. */
     int threads;
     /** Upper bound in bytes for the pair and list outputs of one search,
-     *  together with the staging copy the CPU backend builds them from (in
-     *  all: 12 bytes a pair, 8 with SPHNB_ANY_ORDER, 4 or 0 with a pair
-     *  sink; 8 bytes a list entry); 0 = the machine's
-     *  physical memory (the default). A search whose output would exceed it
-     *  fails with SPHNB_ERR_OUTPUT_TOO_LARGE before allocating it. Counts
-     *  alone are never refused. */
+     *  checked together, with the staging copy they are built from: 12 bytes
+     *  a pair, 8 with SPHNB_ANY_ORDER; with a pair sink 4 (sorted) or 0 (any
+     *  order; 8 when lists are asked for too); 8 bytes a list entry. The
+     *  same rule on every backend, so they refuse the same searches. 0 = the
+     *  machine's physical memory (the default). A search whose output would
+     *  exceed it fails with SPHNB_ERR_OUTPUT_TOO_LARGE before allocating it.
+     *  Counts alone are never refused. */
     uint64_t output_limit_bytes;
     /** Allocator; all members NULL (the default) means malloc / free. */
     sphnb_allocator allocator;

@@ -29,6 +29,7 @@
  * The result is therefore the CPU backend's, bit for bit.
  */
 #include "glsl_internal.h"
+#include "writer.h"
 
 #include <float.h>
 #include <math.h>
@@ -205,6 +206,7 @@ static int setup_grid(const sphnb_search_input *in, int reach, glsl_grid *g)
 typedef struct glsl_search {
     sphnb_context *ctx;
     const sphnb_search_input *in;
+    sphnb_writer *out; /* where the pairs go */
     sphnb_gl_worker *worker;
     glsl_grid g;
     sphnb_gl_job job;
@@ -572,33 +574,18 @@ static sphnb_status emit(glsl_search *s, uint64_t pair_total)
     size_t n = s->in->n;
     unsigned what = s->in->what;
     const uint32_t *listed = s->directed ? s->directed : s->counts;
-    uint64_t entries = 0, listed_total = 0; /* row entries (both directions), list entries */
+    uint64_t entries = 0; /* row entries (both directions) */
     uint32_t widest = 0;
     for (size_t i = 0; i < n; i++) {
         entries += s->counts[i];
-        listed_total += listed[i];
         if (s->counts[i] > widest) widest = s->counts[i];
     }
     RETURN_ERROR_IF(!s->capped && (entries % 2 != 0 || pair_total != entries / 2), ctx,
                     SPHNB_ERR_BACKEND_FAILURE,
                     "GLSL: neighbour relation is not symmetric (internal error)");
-    if (what & SPHNB_PAIRS) {
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
-                                                  "the pair list"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
-    }
-    if (what & SPHNB_LISTS) {
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, listed_total, sizeof(uint32_t),
-                                                  "the neighbour lists"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, listed_total, "list indices"));
-        uint64_t at = 0;
-        for (size_t i = 0; i < n; i++) {
-            ctx->list_offsets[i] = at;
-            at += listed[i];
-        }
-        ctx->list_offsets[n] = at;
-    }
+    /* pairs and lists checked together, as on every backend; the pairs
+     * are an array (the writer hands them to a sink after the search) */
+    FORWARD_IF_ERROR(sphnb__writer_open(ctx, s->out, what, n, pair_total, listed, 1, NULL));
     s->emit_buffer_size = (size_t)widest + 1;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
                                  (size_t)s->threads * 2 * s->emit_buffer_size,
@@ -653,11 +640,10 @@ static sphnb_status empty_result(glsl_search *s, sphnb_result *res)
     uint32_t *counts = NULL;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     memset(counts, 0, n * sizeof *counts);
-    if (what & SPHNB_PAIRS) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs"));
-    if (what & SPHNB_LISTS) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
-        memset(ctx->list_offsets, 0, (n + 1) * sizeof *ctx->list_offsets);
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices"));
+    sphnb_status st = sphnb__writer_open(ctx, s->out, what, n, 0, counts, 1, NULL);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
     }
     res->n = n;
     res->dimensions = 0;
@@ -936,13 +922,14 @@ static void free_search(glsl_search *s)
 }
 
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
-                                    sphnb_result *res)
+                                    sphnb_result *res, sphnb_writer *out)
 {
     if (!ctx->backend_state) FORWARD_IF_ERROR(glsl_init(ctx));
     glsl_search s;
     memset(&s, 0, sizeof s);
     s.ctx = ctx;
     s.in = in;
+    s.out = out;
     s.worker = ctx->backend_state;
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
@@ -977,7 +964,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
          * textures hold, or a radius whose square underflows: the CPU does
          * the whole search. */
         free_search(&s);
-        st = sphnb__cpu_backend.search(ctx, in, res);
+        st = sphnb__cpu_backend.search(ctx, in, res, out);
         res->glsl_cpu_particles = in->n;
         return st;
     }
