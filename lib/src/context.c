@@ -184,15 +184,22 @@ static int online_processors(void)
     return n < 1 ? 1 : (n > 1024 ? 1024 : (int)n);
 }
 
+/* The compiled backends, in AUTO's order of preference: the first whose
+ * auto_choice takes the search runs it; the CPU backend, last, takes the
+ * rest. */
+static const sphnb_backend_ops *const backends[] = {
+#if SPHNB_HAS_GLSL
+    &sphnb__glsl_backend,
+#endif
+    &sphnb__cpu_backend,
+};
+#define BACKEND_COUNT (sizeof backends / sizeof backends[0])
+
 static const sphnb_backend_ops *backend_ops(sphnb_backend id)
 {
-    switch (id) {
-    case SPHNB_BACKEND_CPU: return &sphnb__cpu_backend;
-#if SPHNB_HAS_GLSL
-    case SPHNB_BACKEND_GLSL: return &sphnb__glsl_backend;
-#endif
-    default: return NULL;
-    }
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->id == id) return backends[b];
+    return NULL;
 }
 
 sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
@@ -264,9 +271,8 @@ void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->reset) backends[b]->reset(ctx);
     sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
@@ -276,16 +282,11 @@ void sphnb_destroy(sphnb_context *ctx)
 {
     if (!ctx) return;
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__skin_release(ctx);
+    /* every backend that holds state: the one asked for, or those AUTO ran */
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->shutdown && ctx->backend_state[backends[b]->id]) backends[b]->shutdown(ctx);
     sphnb__drop_cache(ctx);
-    if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
-#if SPHNB_HAS_GLSL
-    else if (!ctx->backend && ctx->backend_state) /* AUTO started GLSL lazily */
-        sphnb__glsl_backend.shutdown(ctx);
-#endif
     sphnb_allocator a = ctx->config.allocator;
     if (a.deallocate)
         a.deallocate(ctx, a.user);
@@ -295,12 +296,6 @@ void sphnb_destroy(sphnb_context *ctx)
 
 /* ---- search ---- */
 
-#if SPHNB_HAS_GLSL
-/* glsl/glsl_backend.c: 1 if AUTO should run GLSL for this input; sets *reason. */
-int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
-                            const char **reason);
-#endif
-
 static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_search_input *in,
                                                const char **reason)
 {
@@ -308,12 +303,10 @@ static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_s
         *reason = "requested";
         return ctx->backend;
     }
-#if SPHNB_HAS_GLSL
-    if (sphnb__glsl_auto_choice(ctx, in, reason)) return &sphnb__glsl_backend;
-#else
-    (void)in;
-    *reason = "auto: built without the GLSL backend";
-#endif
+    *reason = "auto: built without the GLSL backend"; /* unless one below says otherwise */
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (!backends[b]->auto_choice || backends[b]->auto_choice(ctx, in, reason))
+            return backends[b];
     return &sphnb__cpu_backend;
 }
 
@@ -378,12 +371,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         reason = "empty input";
         res->threads = 1; /* the calling thread, which did all there was to do */
         st = sphnb__finish_counts(ctx, res, NULL, what);
-        if (st == SPHNB_OK && (what & SPHNB_PAIRS)) st = SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs");
-        if (st == SPHNB_OK && (what & SPHNB_LISTS)) {
-            st = SPHNB_ALLOC(ctx, ctx->list_offsets, 1, "list offsets");
-            if (st == SPHNB_OK) ctx->list_offsets[0] = 0;
-            if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices");
-        }
+        if (st == SPHNB_OK) st = sphnb__writer_open(ctx, &out, what, 0, 0, NULL, 1, NULL);
     } else {
         int handled = 0;
         if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped)

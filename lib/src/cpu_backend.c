@@ -72,6 +72,18 @@
 
 /* ---- the whole search ---- */
 
+/* Drops the order kept for the next search (the CPU backend's only state
+ * between searches): sphnb_reset, sphnb_destroy, and every search first. */
+static void cpu_forget(sphnb_context *ctx)
+{
+    sphnb_reuse *r = sphnb__cpu_reuse(ctx);
+    if (!r) return;
+    sphnb__free(ctx, r->order);
+    sphnb__free(ctx, r->keys);
+    sphnb__free(ctx, r);
+    ctx->backend_state[SPHNB_BACKEND_CPU] = NULL;
+}
+
 static void free_search(cpu_search *s, int64_t **coords)
 {
     sphnb_context *ctx = s->ctx;
@@ -246,11 +258,11 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
     if (in->filtered) res->pair_count = s->pair_total;
     /* Keep this search's order, keys and grid as the next one's start. */
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    cpu_forget(ctx);
     if (!ctx->config.reuse_order) return SPHNB_OK; /* perm / keys go with the search */
-    sphnb_reuse *keep = &ctx->reuse;
+    sphnb_reuse *keep;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, keep, 1, "kept sort order"));
+    ctx->backend_state[SPHNB_BACKEND_CPU] = keep;
     keep->order = s->perm;
     keep->keys = s->sorted_keys;
     keep->n = s->n;
@@ -286,6 +298,11 @@ static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input 
     return st;
 }
 
+/* Always compiled; AUTO's fallback (no auto_choice of its own). */
 const sphnb_backend_ops sphnb__cpu_backend = {
-    SPHNB_BACKEND_CPU, "cpu", NULL, NULL, cpu_search_run,
+    .id = SPHNB_BACKEND_CPU,
+    .name = "cpu",
+    .shutdown = cpu_forget,
+    .reset = cpu_forget,
+    .search = cpu_search_run,
 };

@@ -159,8 +159,8 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
          * lattice-like data clear of the lattice planes: cells cut through
          * them cost twice the emit time measured on a jittered block.) */
         double origin = in->lo[a];
-        const sphnb_reuse *prev = &s->ctx->reuse;
-        if (prev->order && prev->h == g->h) {
+        const sphnb_reuse *prev = sphnb__cpu_reuse(s->ctx);
+        if (prev && prev->order && prev->h == g->h) {
             double shift = ceil((prev->origin[a] - in->lo[a]) / g->h);
             double moved = prev->origin[a] - shift * g->h;
             if (isfinite(moved) && moved <= in->lo[a] && in->lo[a] - moved < 2.0 * g->h)

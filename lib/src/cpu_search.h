@@ -142,6 +142,23 @@ typedef struct key_job {
     int64_t *coord[3]; /* compression path: per-axis coordinates, or NULL */
 } key_job;
 
+/* What the last search leaves for the next one's sort (reuse between steps,
+ * sphnb_config::reuse_order): its sorted order and keys, and the grid they
+ * refer to. The CPU backend's own state, ctx->backend_state[SPHNB_BACKEND_CPU]
+ * (NULL until a search keeps one). */
+typedef struct sphnb_reuse {
+    uint32_t *order; /* sorted slot -> particle, or NULL */
+    uint64_t *keys;  /* sorted keys */
+    size_t n;
+    int dims, key_bits, axis[3], shift[3];
+    double origin[3], h;
+} sphnb_reuse;
+
+static inline sphnb_reuse *sphnb__cpu_reuse(const sphnb_context *ctx)
+{
+    return ctx->backend_state[SPHNB_BACKEND_CPU];
+}
+
 /* ---- phases, in the order cpu_backend.c runs them ---- */
 
 /* cpu_grid.c: chooses the cell size and key layout (and compresses axes of

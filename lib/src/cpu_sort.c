@@ -41,7 +41,7 @@
 static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
                      uint64_t *delta)
 {
-    const sphnb_reuse *r = &ctx->reuse;
+    const sphnb_reuse *r = sphnb__cpu_reuse(ctx);
     if (r->dims != g->dims || r->key_bits != g->key_bits || r->h != g->h) return 0;
     *delta = 0;
     for (int f = 0; f < g->dims; f++) {
@@ -62,10 +62,10 @@ int sphnb__cpu_resort_previous_order(cpu_search *s, const double *origin, uint64
 {
     sphnb_context *ctx = s->ctx;
     size_t n = s->n;
-    const sphnb_reuse *r = &ctx->reuse;
+    const sphnb_reuse *r = sphnb__cpu_reuse(ctx);
     uint64_t delta;
     if (!ctx->config.reuse_order) return 0;
-    if (!r->order || r->n != n || n < 2) return 0;
+    if (!r || !r->order || r->n != n || n < 2) return 0;
     /* the movers are sorted by (key, index) packed into one 64-bit word */
     const int index_bits = bits_for((uint64_t)(n - 1));
     if (s->g.key_bits + index_bits > 64 || !same_grid(ctx, &s->g, origin, &delta)) return 0;

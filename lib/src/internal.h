@@ -107,11 +107,19 @@ typedef struct sphnb_writer sphnb_writer;
 typedef struct sphnb_backend_ops {
     sphnb_backend id;
     const char *name;
-    /* Creates backend state on ctx->backend_state; may fail with
-     * SPHNB_ERR_BACKEND_UNAVAILABLE and a message. NULL = nothing to do. */
+    /* Creates backend state on ctx->backend_state[id]; may fail with
+     * SPHNB_ERR_BACKEND_UNAVAILABLE and a message. NULL = nothing to do
+     * (state, if any, is made at the first search). */
     sphnb_status (*init)(sphnb_context *ctx);
-    /* Frees backend state. NULL = nothing to do. */
+    /* Frees backend state (sphnb_destroy). NULL = nothing to do. */
     void (*shutdown)(sphnb_context *ctx);
+    /* Forgets what one search left for the next (sphnb_reset), keeping the
+     * backend usable. NULL = nothing kept. */
+    void (*reset)(sphnb_context *ctx);
+    /* AUTO: 1 if this backend should run the search, with *reason set
+     * either way; NULL = never chosen by itself (the CPU backend, which AUTO
+     * falls back to). */
+    int (*auto_choice)(sphnb_context *ctx, const sphnb_search_input *in, const char **reason);
     /* Runs one search and fills the result through the writer (writer.h):
      * pairs to `out`'s sink when it has one, else into the result. It may not
      * keep pointers into `in`. */
@@ -126,44 +134,8 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 
 /* ---- The context ---- */
 
-/* CPU backend: what the last search leaves for the next one's sort (reuse
- * between steps): its sorted order and keys, and the grid they refer to. */
-typedef struct sphnb_reuse {
-    uint32_t *order; /* sorted slot -> particle, or NULL */
-    uint64_t *keys;  /* sorted keys */
-    size_t n;
-    int dims, key_bits, axis[3], shift[3];
-    double origin[3], h;
-} sphnb_reuse;
-
-/* Candidate rows kept between searches (sphnb_config::skin, skin.c): every
- * pair (i, j), i < j, within `radius` (R) at the positions kept_xyz that may
- * be active, as row i holding j; with the sets, table and roles they were
- * searched for. */
-typedef struct sphnb_skin {
-    int kept;                  /* the rows below are usable */
-    size_t n;
-    uint64_t *row_offsets;     /* [n + 1] */
-    uint32_t *rows;            /* [row_offsets[n]] */
-    double *kept_xyz;          /* [3n] positions the rows were searched at */
-    double *xyz;               /* [3n] this search's positions, when they differ */
-    double radius;             /* R */
-    int rows_sorted;           /* each row ascending (else the backend's order) */
-    /* a retest: thread t takes the rows half_begin[t] .. half_begin[t + 1]
-     * and counts into a window of particles up to window_end[t] */
-    int half_threads;
-    size_t half_begin[1025], window_end[1024];
-    int filtered, set_count;
-    size_t set_offset[SPHNB_MAX_SETS + 1];
-    uint32_t active_row[SPHNB_MAX_SETS];
-    /* filtered searches only, per particle: mask flags, target sets as a
-     * query, own set bit as a candidate */
-    uint8_t *roles;
-    uint32_t *query_sets, *candidate_bit;
-    const sphnb_backend_ops *backend; /* that searched the rows */
-    int dimensions;
-    double cell_size;
-} sphnb_skin;
+/* Candidate rows kept between searches (sphnb_config::skin), skin.c's own. */
+typedef struct sphnb_skin sphnb_skin;
 
 #define SPHNB_ERROR_CAPACITY 512
 #define SPHNB_CACHE_BLOCKS 32
@@ -175,15 +147,14 @@ struct sphnb_context {
     int threads;                       /* resolved worker count, >= 1 */
     uint64_t output_limit;             /* resolved, bytes */
     const sphnb_backend_ops *backend;  /* what was asked for (AUTO: NULL) */
-    void *backend_state;               /* owned by `backend` */
+    void *backend_state[SPHNB_BACKEND_GLSL + 1]; /* by backend id, each owned by that backend */
     sphnb_result result;               /* last result; arrays below own it */
     uint32_t *counts;
     uint32_t *pairs;
     uint64_t *list_offsets;
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
-    sphnb_reuse reuse;
-    sphnb_skin skin;
+    sphnb_skin *skin;                  /* NULL until a search with cfg.skin keeps rows */
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;

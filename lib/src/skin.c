@@ -49,9 +49,38 @@
 #define SKIN_R2_MIN 0x1p-900
 #define SKIN_R2_MAX 0x1p1000
 
-void sphnb__skin_release(sphnb_context *ctx)
+/* The skin's own state, kept between searches (ctx->skin): every
+ * pair (i, j), i < j, within `radius` (R) at the positions kept_xyz that may
+ * be active, as row i holding j; with the sets, table and roles they were
+ * searched for. */
+struct sphnb_skin {
+    int kept;                  /* the rows below are usable */
+    size_t n;
+    uint64_t *row_offsets;     /* [n + 1] */
+    uint32_t *rows;            /* [row_offsets[n]] */
+    double *kept_xyz;          /* [3n] positions the rows were searched at */
+    double *xyz;               /* [3n] this search's positions, when they differ */
+    double radius;             /* R */
+    int rows_sorted;           /* each row ascending (else the backend's order) */
+    /* a retest: thread t takes the rows half_begin[t] .. half_begin[t + 1]
+     * and counts into a window of particles up to window_end[t] */
+    int half_threads;
+    size_t half_begin[1025], window_end[1024];
+    int filtered, set_count;
+    size_t set_offset[SPHNB_MAX_SETS + 1];
+    uint32_t active_row[SPHNB_MAX_SETS];
+    /* filtered searches only, per particle: mask flags, target sets as a
+     * query, own set bit as a candidate */
+    uint8_t *roles;
+    uint32_t *query_sets, *candidate_bit;
+    const sphnb_backend_ops *backend; /* that searched the rows */
+    int dimensions;
+    double cell_size;
+};
+
+/* Frees the kept rows; the state stays, empty. */
+static void clear_rows(sphnb_context *ctx, sphnb_skin *k)
 {
-    sphnb_skin *k = &ctx->skin;
     sphnb__free(ctx, k->row_offsets);
     sphnb__free(ctx, k->rows);
     sphnb__free(ctx, k->kept_xyz);
@@ -60,6 +89,14 @@ void sphnb__skin_release(sphnb_context *ctx)
     sphnb__free(ctx, k->query_sets);
     sphnb__free(ctx, k->candidate_bit);
     memset(k, 0, sizeof *k);
+}
+
+void sphnb__skin_release(sphnb_context *ctx)
+{
+    if (!ctx->skin) return;
+    clear_rows(ctx, ctx->skin);
+    sphnb__free(ctx, ctx->skin);
+    ctx->skin = NULL;
 }
 
 /* ---- phase 1: check ---- */
@@ -290,13 +327,13 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
                               sphnb_result *res, const sphnb_backend_ops **ops,
                               const char **reason)
 {
-    sphnb_skin *k = &ctx->skin;
+    sphnb_skin *k = ctx->skin;
     const uint64_t previous = k->kept ? k->row_offsets[k->n] : 0; /* candidates last time */
     double *xyz = k->xyz;
     k->xyz = NULL;
     sphnb__free(ctx, k->kept_xyz);
     k->kept_xyz = NULL;
-    sphnb__skin_release(ctx);
+    clear_rows(ctx, k);
     k->kept_xyz = xyz; /* this search's positions are the rows' */
 
     sphnb_search_input wide = *in;
@@ -634,7 +671,7 @@ static sphnb_status stream_pairs(sphnb_context *ctx, sphnb_writer *out, retest_j
 static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res,
                            sphnb_writer *out)
 {
-    sphnb_skin *k = &ctx->skin;
+    sphnb_skin *k = ctx->skin;
     const size_t n = in->n;
     const unsigned what = in->what;
     retest_job *job;
@@ -722,10 +759,14 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
                                 sphnb_writer *out, const sphnb_backend_ops **ops,
                                 const char **reason, int *handled)
 {
-    sphnb_skin *k = &ctx->skin;
     const double r = in->radius, R = r * (1.0 + ctx->config.skin);
     *handled = 0;
     if (!(r * r >= SKIN_R2_MIN) || !(R * R <= SKIN_R2_MAX)) return SPHNB_OK;
+    if (!ctx->skin) {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->skin, 1, "skin state"));
+        memset(ctx->skin, 0, sizeof *ctx->skin);
+    }
+    sphnb_skin *k = ctx->skin;
 
     double start = sphnb__now();
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0));

@@ -52,20 +52,20 @@ static sphnb_status glsl_init(sphnb_context *ctx)
     sphnb_status st = sphnb__gl_worker_start(ctx->config.glsl_device, &w, message,
                                              sizeof message);
     RETURN_ERROR_IF(st != SPHNB_OK, ctx, st, "%s", message);
-    ctx->backend_state = w;
+    ctx->backend_state[SPHNB_BACKEND_GLSL] = w;
     return SPHNB_OK;
 }
 
 static void glsl_shutdown(sphnb_context *ctx)
 {
-    sphnb__gl_worker_stop(ctx->backend_state);
-    ctx->backend_state = NULL;
+    sphnb__gl_worker_stop(ctx->backend_state[SPHNB_BACKEND_GLSL]);
+    ctx->backend_state[SPHNB_BACKEND_GLSL] = NULL;
 }
 
 static pthread_mutex_t auto_lock = PTHREAD_MUTEX_INITIALIZER;
 static int auto_start_failed;
 
-int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
+static int glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
                             const char **reason)
 {
     int probe = sphnb__gl_probe(); /* once per process, no context created */
@@ -81,7 +81,7 @@ int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
         *reason = "auto: fewer than 131072 particles, CPU is faster";
         return 0;
     }
-    if (!ctx->backend_state) {
+    if (!ctx->backend_state[SPHNB_BACKEND_GLSL]) {
         /* A GPU that is listed but cannot be used (a container without
          * access to it) fails once per process, not once per search. */
         pthread_mutex_lock(&auto_lock);
@@ -96,7 +96,7 @@ int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
             return 0;
         }
     }
-    if (sphnb__gl_worker_is_software(ctx->backend_state)) {
+    if (sphnb__gl_worker_is_software(ctx->backend_state[SPHNB_BACKEND_GLSL])) {
         *reason = "auto: the GL context is a software renderer, CPU is faster";
         return 0;
     }
@@ -924,13 +924,13 @@ static void free_search(glsl_search *s)
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
                                     sphnb_result *res, sphnb_writer *out)
 {
-    if (!ctx->backend_state) FORWARD_IF_ERROR(glsl_init(ctx));
+    if (!ctx->backend_state[SPHNB_BACKEND_GLSL]) FORWARD_IF_ERROR(glsl_init(ctx));
     glsl_search s;
     memset(&s, 0, sizeof s);
     s.ctx = ctx;
     s.in = in;
     s.out = out;
-    s.worker = ctx->backend_state;
+    s.worker = ctx->backend_state[SPHNB_BACKEND_GLSL];
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
     s.capped = ctx->config.glsl_capped != 0;
@@ -974,5 +974,10 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
 }
 
 const sphnb_backend_ops sphnb__glsl_backend = {
-    SPHNB_BACKEND_GLSL, "glsl", glsl_init, glsl_shutdown, glsl_search_run,
+    .id = SPHNB_BACKEND_GLSL,
+    .name = "glsl",
+    .init = glsl_init,
+    .shutdown = glsl_shutdown,
+    .auto_choice = glsl_auto_choice,
+    .search = glsl_search_run,
 };
