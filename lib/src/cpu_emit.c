@@ -179,20 +179,17 @@ static void place_range(const cpu_search *s, int t, size_t b, size_t e, uint32_t
     for (size_t i = b; i < e; i++) {
         size_t k = s->rank[i];
         if (s->emit_lists) {
-            uint32_t *dst = s->list_indices + s->list_offsets[i];
             size_t m = (size_t)(s->list_offsets[i + 1] - s->list_offsets[i]);
-            memcpy(dst, s->stage_lists + s->stage_list_offsets[k], m * sizeof *dst);
-            if (s->sorted_output) sphnb__sort_u32(dst, m, scratch);
+            sphnb__put_segment(s->list_indices + s->list_offsets[i],
+                               s->stage_lists + s->stage_list_offsets[k], m, s->sorted_output,
+                               scratch);
         }
         if (s->pair_cursor) {
-            uint32_t *dst = pairs_out + 2 * (s->pair_offsets[i] - pairs_first);
             size_t m = (size_t)(s->pair_offsets[i + 1] - s->pair_offsets[i]);
-            memcpy(scratch, s->stage_pairs + s->stage_pair_offsets[k], m * sizeof *scratch);
-            sphnb__sort_u32(scratch, m, scratch + s->emit_buffer_size);
-            for (size_t q = 0; q < m; q++) {
-                dst[2 * q] = (uint32_t)i;
-                dst[2 * q + 1] = scratch[q];
-            }
+            sphnb__put_segment(scratch, s->stage_pairs + s->stage_pair_offsets[k], m, 1,
+                               scratch + s->emit_buffer_size);
+            sphnb__put_pair_row(pairs_out + 2 * (s->pair_offsets[i] - pairs_first), (uint32_t)i,
+                                scratch, m);
         }
     }
 }

@@ -13,6 +13,10 @@
  *     (see sphnb__cpu_choose_precision in cpu_sort.c), so outside it float and double
  *     agree; in a jittered fluid block about 1 candidate in 10^5 is re-decided.
  * Every variant (scalar, AVX2) gives bit-identical results.
+ *
+ * These are the walk's pair test (cpu_walk.h): the one place a per-particle
+ * radius (issue 14: d2 <= R_i^2 and / or R_j^2) would enter, through the
+ * query (sphnb_query) and a per-slot radius array beside the positions.
  */
 #ifndef SPHNB_CPU_KERNELS_H
 #define SPHNB_CPU_KERNELS_H

@@ -264,6 +264,8 @@ sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_inpu
 /* offsets[i] = counts[0] + ... + counts[i - 1] for i = 0 .. n (n + 1
  * offsets); returns the total. */
 uint64_t sphnb__prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets);
+/* The same in place: v[0..n) counts become offsets v[0..n] (v holds n + 1). */
+uint64_t sphnb__prefix_sum_in_place(uint64_t *v, size_t n);
 
 /* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
  * and on arrays made of a few ascending runs. */

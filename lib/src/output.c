@@ -40,6 +40,18 @@ uint64_t sphnb__prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets)
     return total;
 }
 
+uint64_t sphnb__prefix_sum_in_place(uint64_t *v, size_t n)
+{
+    uint64_t total = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint64_t count = v[i];
+        v[i] = total;
+        total += count;
+    }
+    v[n] = total;
+    return total;
+}
+
 static void insertion_sort(uint32_t *v, size_t m)
 {
     for (size_t i = 1; i < m; i++) {

@@ -21,6 +21,8 @@
 
 #include "internal.h"
 
+#include <string.h>
+
 /* Where one search's pairs go. The front end makes one per search from the
  * caller's sphnb_set_pair_sink(); the skin makes its own to collect the
  * candidates of the wider search it runs through a backend. */
@@ -68,6 +70,27 @@ typedef void (*sphnb_part_done_fn)(void *arg, size_t part, int t, uint64_t pairs
 sphnb_status sphnb__writer_stream_parts(sphnb_context *ctx, sphnb_writer *w, int threads,
                                         size_t parts, uint64_t capacity, sphnb_fill_part_fn fill,
                                         sphnb_part_done_fn done, void *arg);
+
+/* A neighbour segment in the output's order: m entries from src to dst,
+ * sorted ascending for sorted output (scratch holds m). */
+static inline void sphnb__put_segment(uint32_t *dst, const uint32_t *src, size_t m, int sorted,
+                                      uint32_t *scratch)
+{
+    memcpy(dst, src, m * sizeof *dst);
+    if (sorted) sphnb__sort_u32(dst, m, scratch);
+}
+
+/* Row i's pairs (i, js[q]), q < m, at dst (js ascending: the canonical
+ * order); returns past them. */
+static inline uint32_t *sphnb__put_pair_row(uint32_t *dst, uint32_t i, const uint32_t *js,
+                                            size_t m)
+{
+    for (size_t q = 0; q < m; q++) {
+        *dst++ = i;
+        *dst++ = js[q];
+    }
+    return dst;
+}
 
 /* After a search: with SPHNB_PAIRS and a sink, pairs not streamed go from
  * ctx->pairs to the sink in blocks, and the array is freed. */

@@ -524,13 +524,7 @@ static sphnb_status pair_offsets(glsl_search *s, uint64_t *pair_total)
     if (s->qrow) FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->directed, n, "counts"));
     int threads = s->threads;
     sphnb__parallel(&threads, low_counts_part, s);
-    uint64_t total = 0;
-    for (size_t i = 0; i <= n; i++) {
-        uint64_t low = i < n ? s->pair_at[i] : 0;
-        s->pair_at[i] = total;
-        total += low;
-    }
-    *pair_total = total;
+    *pair_total = sphnb__prefix_sum_in_place(s->pair_at, n);
     return SPHNB_OK;
 }
 
@@ -546,8 +540,7 @@ static void emit_part(void *arg, int t, int threads)
     for (size_t i = b; i < e; i++) {
         size_t m;
         const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
-        memcpy(buf, list, m * sizeof *buf);
-        sphnb__sort_u32(buf, m, scratch);
+        sphnb__put_segment(buf, list, m, 1, scratch);
         if ((what & SPHNB_LISTS) && !s->qrow) {
             memcpy(ctx->list_indices + ctx->list_offsets[i], buf, m * sizeof *buf);
         } else if (what & SPHNB_LISTS) {
@@ -558,11 +551,7 @@ static void emit_part(void *arg, int t, int threads)
         if (what & SPHNB_PAIRS) {
             size_t q = 0;
             while (q < m && buf[q] < i) q++;
-            uint32_t *out = ctx->pairs + 2 * s->pair_at[i];
-            for (; q < m; q++) {
-                *out++ = (uint32_t)i;
-                *out++ = buf[q];
-            }
+            sphnb__put_pair_row(ctx->pairs + 2 * s->pair_at[i], (uint32_t)i, buf + q, m - q);
         }
     }
 }
