@@ -285,7 +285,8 @@ void sphnb_destroy(sphnb_context *ctx)
     sphnb__skin_release(ctx);
     /* every backend that holds state: the one asked for, or those AUTO ran */
     for (size_t b = 0; b < BACKEND_COUNT; b++)
-        if (backends[b]->shutdown && ctx->backend_state[backends[b]->id]) backends[b]->shutdown(ctx);
+        if (backends[b]->shutdown && ctx->backend_state[backends[b]->id])
+            backends[b]->shutdown(ctx);
     sphnb__drop_cache(ctx);
     sphnb_allocator a = ctx->config.allocator;
     if (a.deallocate)

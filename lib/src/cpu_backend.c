@@ -31,8 +31,9 @@
  *              ahead of it. Three cells along x are contiguous in sorted
  *              order, so each row is one range, found by a moving pointer.
  *              Every pair is tested once, in float with candidates in the
- *              rounding band re-decided in double (see choose_precision), so
- *              the decision is exactly the neighbour definition's; each thread
+ *              rounding band re-decided in double (see
+ *              sphnb__cpu_choose_precision), so the decision is exactly the
+ *              neighbour definition's; each thread
  *              counts into its own window of counters. With point sets or
  *              masks, a query's rows are cut into the pieces that can form
  *              an active pair with it, group by group: a group none of whose
@@ -46,7 +47,7 @@
  *              The hit masks are recorded (1 bit a candidate) when pairs or
  *              lists follow.
  *   4. emit  - only when pairs or lists are asked for, into outputs sized
- *              from the counts (the size is checked before allocating): the
+ *              from the counts (the writer checks the size before allocating): the
  *              recorded hits are replayed (or, past the mask budget, tested
  *              again) and staged in sorted order into slots reserved per
  *              thread; each particle's segment is then moved to its place in
@@ -58,8 +59,10 @@
  *              write into its own buffer, and the calling thread hands the
  *              buffers to the sink in order; in any order, without lists,
  *              there is no second pass at all: the count kernel writes each
- *              pair as it finds it (count_and_stream), part by part. (Other
- *              cases build the array, which the front end hands over.)
+ *              pair as it finds it (sphnb__cpu_count_and_stream), part by
+ *              part. (Other cases build the array, which the writer hands
+ *              over.) Count and emit run the one walk of cpu_walk.h; sizes,
+ *              arrays, the limit and the sink are the writer's (writer.h).
  *
  * Results are identical for every thread count: work is split by position in
  * the sorted order, counts are integer sums, every segment is sorted, and

@@ -254,7 +254,8 @@ static void fused_part_done(void *arg, size_t part, int t, uint64_t pairs)
     cpu_search *s = round->s;
     size_t base = s->cell_start[s->part_cell[part]];
     const uint32_t *w = round->windows + round->window_capacity * (size_t)t;
-    for (size_t i = 0; i < s->fused_window_end[part] - base; i++) s->count_sorted_all[base + i] += w[i];
+    for (size_t i = 0; i < s->fused_window_end[part] - base; i++)
+        s->count_sorted_all[base + i] += w[i];
     s->pair_total += pairs;
 }
 
