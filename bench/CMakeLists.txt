@@ -9,6 +9,7 @@
 #   bench_skin          candidates kept between steps (skin) against a search every step
 #   treensearch_bench,  the peers TreeNSearch and CompactNSearch (bench_peers.py), only
 #   compactnsearch_bench  with -DSPHNB_PEERS_DIR (see below)
+#   bench_modes         one search a mode, for callgrind instruction counts
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
 # test (tiny sizes, no timing asserted, BENCHMARKS.md left alone).
@@ -95,3 +96,7 @@ if(SPHNB_PEERS_DIR)
     message(WARNING "SPHNB_PEERS_DIR: ${cns}/src/CompactNSearch.cpp not found, no CompactNSearch peer")
   endif()
 endif()
+# One search a mode on a generated block, for callgrind instruction counts
+# before / after a change (BENCHMARKS.md, "Instruction counts by mode").
+add_executable(bench_modes bench_modes.c)
+target_link_libraries(bench_modes PRIVATE sphnb m)

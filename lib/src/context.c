@@ -4,6 +4,7 @@
  * search. The search itself lives in the backends (cpu_backend.c, glsl/).
  */
 #include "internal.h"
+#include "writer.h"
 
 #include <assert.h>
 #include <stdarg.h>
@@ -138,31 +139,6 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count, 
     return SPHNB_OK;
 }
 
-static void format_bytes(char *buf, size_t cap, double bytes)
-{
-    const char *units[] = {"bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"};
-    int u = 0;
-    while (bytes >= 1024.0 && u < 6) {
-        bytes /= 1024.0;
-        u++;
-    }
-    snprintf(buf, cap, u ? "%.1f %s" : "%.0f %s", bytes, units[u]);
-}
-
-sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
-                                      const char *what)
-{
-    double need = (double)items * (double)item_size;
-    if (items <= SIZE_MAX / item_size && need <= (double)ctx->output_limit) return SPHNB_OK;
-    char need_text[32], limit_text[32];
-    format_bytes(need_text, sizeof need_text, need);
-    format_bytes(limit_text, sizeof limit_text, (double)ctx->output_limit);
-    return sphnb__fail(ctx, SPHNB_ERR_OUTPUT_TOO_LARGE,
-                       "%s would need %s but the output limit is %s; ask for counts only, "
-                       "or raise sphnb_config.output_limit_bytes",
-                       what, need_text, limit_text);
-}
-
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction)
 {
     if (!ctx->config.progress) return SPHNB_OK;
@@ -170,18 +146,6 @@ sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fract
                     SPHNB_ERR_ABORTED, "search aborted by the progress callback");
     return SPHNB_OK;
 }
-
-sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count)
-{
-    ctx->pairs_streamed = 1;
-    if (count == 0) return SPHNB_OK;
-    RETURN_ERROR_IF(ctx->pair_sink(pairs, (size_t)count, ctx->pair_sink_user), ctx,
-                    SPHNB_ERR_ABORTED, "search stopped by the pair sink");
-    return SPHNB_OK;
-}
-
-/* Pairs a backend left in an array go to the sink in blocks of this many. */
-#define SINK_BLOCK_PAIRS ((uint64_t)1 << 16)
 
 sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, void *user)
 {
@@ -220,15 +184,22 @@ static int online_processors(void)
     return n < 1 ? 1 : (n > 1024 ? 1024 : (int)n);
 }
 
+/* The compiled backends, in AUTO's order of preference: the first whose
+ * auto_choice takes the search runs it; the CPU backend, last, takes the
+ * rest. */
+static const sphnb_backend_ops *const backends[] = {
+#if SPHNB_HAS_GLSL
+    &sphnb__glsl_backend,
+#endif
+    &sphnb__cpu_backend,
+};
+#define BACKEND_COUNT (sizeof backends / sizeof backends[0])
+
 static const sphnb_backend_ops *backend_ops(sphnb_backend id)
 {
-    switch (id) {
-    case SPHNB_BACKEND_CPU: return &sphnb__cpu_backend;
-#if SPHNB_HAS_GLSL
-    case SPHNB_BACKEND_GLSL: return &sphnb__glsl_backend;
-#endif
-    default: return NULL;
-    }
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->id == id) return backends[b];
+    return NULL;
 }
 
 sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
@@ -300,9 +271,8 @@ void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->reset) backends[b]->reset(ctx);
     sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
@@ -312,16 +282,12 @@ void sphnb_destroy(sphnb_context *ctx)
 {
     if (!ctx) return;
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__skin_release(ctx);
+    /* every backend that holds state: the one asked for, or those AUTO ran */
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (backends[b]->shutdown && ctx->backend_state[backends[b]->id])
+            backends[b]->shutdown(ctx);
     sphnb__drop_cache(ctx);
-    if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);
-#if SPHNB_HAS_GLSL
-    else if (!ctx->backend && ctx->backend_state) /* AUTO started GLSL lazily */
-        sphnb__glsl_backend.shutdown(ctx);
-#endif
     sphnb_allocator a = ctx->config.allocator;
     if (a.deallocate)
         a.deallocate(ctx, a.user);
@@ -331,12 +297,6 @@ void sphnb_destroy(sphnb_context *ctx)
 
 /* ---- search ---- */
 
-#if SPHNB_HAS_GLSL
-/* glsl/glsl_backend.c: 1 if AUTO should run GLSL for this input; sets *reason. */
-int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
-                            const char **reason);
-#endif
-
 static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_search_input *in,
                                                const char **reason)
 {
@@ -344,12 +304,10 @@ static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_s
         *reason = "requested";
         return ctx->backend;
     }
-#if SPHNB_HAS_GLSL
-    if (sphnb__glsl_auto_choice(ctx, in, reason)) return &sphnb__glsl_backend;
-#else
-    (void)in;
-    *reason = "auto: built without the GLSL backend";
-#endif
+    *reason = "auto: built without the GLSL backend"; /* unless one below says otherwise */
+    for (size_t b = 0; b < BACKEND_COUNT; b++)
+        if (!backends[b]->auto_choice || backends[b]->auto_choice(ctx, in, reason))
+            return backends[b];
     return &sphnb__cpu_backend;
 }
 
@@ -385,17 +343,18 @@ static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *p
 }
 
 sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                   const sphnb_backend_ops **ops, const char **reason)
+                                   sphnb_writer *out, const sphnb_backend_ops **ops,
+                                   const char **reason)
 {
     if (!in->filtered && sphnb__all_pairs_within(in)) {
         /* The box is within r: every pair is a neighbour, no backend needed. */
         *ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         *reason = "every pair is within r (bounding box)";
-        return sphnb__all_pairs_result(ctx, in, res);
+        return sphnb__all_pairs_result(ctx, in, res, out);
     }
     /* Every backend honours point sets, activation tables and masks. */
     *ops = choose_backend(ctx, in, reason);
-    return (*ops)->search(ctx, in, res);
+    return (*ops)->search(ctx, in, res, out);
 }
 
 static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
@@ -407,39 +366,26 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     const char *reason = "requested";
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
-    ctx->pairs_streamed = 0;
+    sphnb_writer out = {ctx->pair_sink, ctx->pair_sink_user, 0};
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
         res->threads = 1; /* the calling thread, which did all there was to do */
         st = sphnb__finish_counts(ctx, res, NULL, what);
-        if (st == SPHNB_OK && (what & SPHNB_PAIRS)) st = SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs");
-        if (st == SPHNB_OK && (what & SPHNB_LISTS)) {
-            st = SPHNB_ALLOC(ctx, ctx->list_offsets, 1, "list offsets");
-            if (st == SPHNB_OK) ctx->list_offsets[0] = 0;
-            if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices");
-        }
+        if (st == SPHNB_OK) st = sphnb__writer_open(ctx, &out, what, 0, 0, NULL, 1, NULL);
     } else {
         int handled = 0;
         if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped)
-            st = sphnb__skin_search(ctx, in, res, &ops, &reason, &handled);
+            st = sphnb__skin_search(ctx, in, res, &out, &ops, &reason, &handled);
         if (st == SPHNB_OK && !handled) {
             st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
             if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
             res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
             if (st == SPHNB_OK) st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 1.0);
-            if (st == SPHNB_OK) st = sphnb__backend_search(ctx, in, res, &ops, &reason);
+            if (st == SPHNB_OK) st = sphnb__backend_search(ctx, in, res, &out, &ops, &reason);
         }
     }
-    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {
-        /* Pairs the backend built as an array go to the sink in blocks. */
-        const uint64_t total = ctx->pairs_streamed ? 0 : res->pair_count;
-        for (uint64_t k = 0; k < total && st == SPHNB_OK; k += SINK_BLOCK_PAIRS)
-            st = sphnb__sink_pairs(ctx, ctx->pairs + 2 * k,
-                                   total - k < SINK_BLOCK_PAIRS ? total - k : SINK_BLOCK_PAIRS);
-        sphnb__free(ctx, ctx->pairs);
-        ctx->pairs = NULL;
-    }
+    if (st == SPHNB_OK) st = sphnb__writer_finish(ctx, &out, what, res->pair_count);
     if (st != SPHNB_OK) {
         char saved[SPHNB_ERROR_CAPACITY];
         memcpy(saved, ctx->error, sizeof saved);

@@ -101,18 +101,30 @@ static inline unsigned sphnb__mask_of(const sphnb_search_input *in, size_t i)
 
 /* ---- Backend table, selected at create time like GLFW's platforms ---- */
 
+/* Where a search's pairs go (writer.h). */
+typedef struct sphnb_writer sphnb_writer;
+
 typedef struct sphnb_backend_ops {
     sphnb_backend id;
     const char *name;
-    /* Creates backend state on ctx->backend_state; may fail with
-     * SPHNB_ERR_BACKEND_UNAVAILABLE and a message. NULL = nothing to do. */
+    /* Creates backend state on ctx->backend_state[id]; may fail with
+     * SPHNB_ERR_BACKEND_UNAVAILABLE and a message. NULL = nothing to do
+     * (state, if any, is made at the first search). */
     sphnb_status (*init)(sphnb_context *ctx);
-    /* Frees backend state. NULL = nothing to do. */
+    /* Frees backend state (sphnb_destroy). NULL = nothing to do. */
     void (*shutdown)(sphnb_context *ctx);
-    /* Runs one search and fills the result through the output helpers in
-     * output.c. It may not keep pointers into `in`. */
-    sphnb_status (*search)(sphnb_context *ctx, const sphnb_search_input *in,
-                           sphnb_result *res);
+    /* Forgets what one search left for the next (sphnb_reset), keeping the
+     * backend usable. NULL = nothing kept. */
+    void (*reset)(sphnb_context *ctx);
+    /* AUTO: 1 if this backend should run the search, with *reason set
+     * either way; NULL = never chosen by itself (the CPU backend, which AUTO
+     * falls back to). */
+    int (*auto_choice)(sphnb_context *ctx, const sphnb_search_input *in, const char **reason);
+    /* Runs one search and fills the result through the writer (writer.h):
+     * pairs to `out`'s sink when it has one, else into the result. It may not
+     * keep pointers into `in`. */
+    sphnb_status (*search)(sphnb_context *ctx, const sphnb_search_input *in, sphnb_result *res,
+                           sphnb_writer *out);
 } sphnb_backend_ops;
 
 extern const sphnb_backend_ops sphnb__cpu_backend;
@@ -122,44 +134,8 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 
 /* ---- The context ---- */
 
-/* CPU backend: what the last search leaves for the next one's sort (reuse
- * between steps): its sorted order and keys, and the grid they refer to. */
-typedef struct sphnb_reuse {
-    uint32_t *order; /* sorted slot -> particle, or NULL */
-    uint64_t *keys;  /* sorted keys */
-    size_t n;
-    int dims, key_bits, axis[3], shift[3];
-    double origin[3], h;
-} sphnb_reuse;
-
-/* Candidate rows kept between searches (sphnb_config::skin, skin.c): every
- * pair (i, j), i < j, within `radius` (R) at the positions kept_xyz that may
- * be active, as row i holding j; with the sets, table and roles they were
- * searched for. */
-typedef struct sphnb_skin {
-    int kept;                  /* the rows below are usable */
-    size_t n;
-    uint64_t *row_offsets;     /* [n + 1] */
-    uint32_t *rows;            /* [row_offsets[n]] */
-    double *kept_xyz;          /* [3n] positions the rows were searched at */
-    double *xyz;               /* [3n] this search's positions, when they differ */
-    double radius;             /* R */
-    int rows_sorted;           /* each row ascending (else the backend's order) */
-    /* a retest: thread t takes the rows half_begin[t] .. half_begin[t + 1]
-     * and counts into a window of particles up to window_end[t] */
-    int half_threads;
-    size_t half_begin[1025], window_end[1024];
-    int filtered, set_count;
-    size_t set_offset[SPHNB_MAX_SETS + 1];
-    uint32_t active_row[SPHNB_MAX_SETS];
-    /* filtered searches only, per particle: mask flags, target sets as a
-     * query, own set bit as a candidate */
-    uint8_t *roles;
-    uint32_t *query_sets, *candidate_bit;
-    const sphnb_backend_ops *backend; /* that searched the rows */
-    int dimensions;
-    double cell_size;
-} sphnb_skin;
+/* Candidate rows kept between searches (sphnb_config::skin), skin.c's own. */
+typedef struct sphnb_skin sphnb_skin;
 
 #define SPHNB_ERROR_CAPACITY 512
 #define SPHNB_CACHE_BLOCKS 32
@@ -171,21 +147,19 @@ struct sphnb_context {
     int threads;                       /* resolved worker count, >= 1 */
     uint64_t output_limit;             /* resolved, bytes */
     const sphnb_backend_ops *backend;  /* what was asked for (AUTO: NULL) */
-    void *backend_state;               /* owned by `backend` */
+    void *backend_state[SPHNB_BACKEND_GLSL + 1]; /* by backend id, each owned by that backend */
     sphnb_result result;               /* last result; arrays below own it */
     uint32_t *counts;
     uint32_t *pairs;
     uint64_t *list_offsets;
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
-    sphnb_reuse reuse;
-    sphnb_skin skin;
+    sphnb_skin *skin;                  /* NULL until a search with cfg.skin keeps rows */
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
     sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
     void *pair_sink_user;
-    int pairs_streamed;                /* the backend handed this search's pairs to the sink */
 };
 
 /* ---- Allocation through the configured allocator ---- */
@@ -206,24 +180,23 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,
 /* Frees the arrays of the last result. */
 void sphnb__release_result(sphnb_context *ctx);
 
-/* Checks that `bytes` of output fit the limit before anything is allocated. */
+/* Checks that `items` of `item_size` bytes fit the output limit (writer.c;
+ * a search's output goes through sphnb__writer_check instead). */
 sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
                                       const char *what);
-
-/* Hands `count` pairs to the pair sink (which must be set) and marks the
- * search's pairs as streamed; SPHNB_ERR_ABORTED if the sink asks to stop. */
-sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count);
 
 /* Runs the backend on a validated input (or, when the bounding box is
  * within r, fills every pair without one); sets *ops and *reason. */
 sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                   const sphnb_backend_ops **ops, const char **reason);
+                                   sphnb_writer *out, const sphnb_backend_ops **ops,
+                                   const char **reason);
 
 /* sphnb_config::skin (skin.c): validates `in`, then answers it from the kept
  * rows or keeps new ones; *handled 0 (with SPHNB_OK) when the search should
  * run without a skin (radius out of range, wider rows too large). */
 sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphnb_result *res,
-                                const sphnb_backend_ops **ops, const char **reason, int *handled);
+                                sphnb_writer *out, const sphnb_backend_ops **ops,
+                                const char **reason, int *handled);
 /* Frees the kept rows. */
 void sphnb__skin_release(sphnb_context *ctx);
 
@@ -286,11 +259,13 @@ sphnb_status sphnb__finish_counts(sphnb_context *ctx, sphnb_result *res, uint32_
 int sphnb__all_pairs_within(const sphnb_search_input *in);
 /* Fills the result of such a search: every particle neighbours every other. */
 sphnb_status sphnb__all_pairs_result(sphnb_context *ctx, const sphnb_search_input *in,
-                                     sphnb_result *res);
+                                     sphnb_result *res, sphnb_writer *out);
 
 /* offsets[i] = counts[0] + ... + counts[i - 1] for i = 0 .. n (n + 1
  * offsets); returns the total. */
 uint64_t sphnb__prefix_sum(const uint32_t *counts, size_t n, uint64_t *offsets);
+/* The same in place: v[0..n) counts become offsets v[0..n] (v holds n + 1). */
+uint64_t sphnb__prefix_sum_in_place(uint64_t *v, size_t n);
 
 /* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
  * and on arrays made of a few ascending runs. */

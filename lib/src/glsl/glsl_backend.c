@@ -29,6 +29,7 @@
  * The result is therefore the CPU backend's, bit for bit.
  */
 #include "glsl_internal.h"
+#include "writer.h"
 
 #include <float.h>
 #include <math.h>
@@ -51,20 +52,20 @@ static sphnb_status glsl_init(sphnb_context *ctx)
     sphnb_status st = sphnb__gl_worker_start(ctx->config.glsl_device, &w, message,
                                              sizeof message);
     RETURN_ERROR_IF(st != SPHNB_OK, ctx, st, "%s", message);
-    ctx->backend_state = w;
+    ctx->backend_state[SPHNB_BACKEND_GLSL] = w;
     return SPHNB_OK;
 }
 
 static void glsl_shutdown(sphnb_context *ctx)
 {
-    sphnb__gl_worker_stop(ctx->backend_state);
-    ctx->backend_state = NULL;
+    sphnb__gl_worker_stop(ctx->backend_state[SPHNB_BACKEND_GLSL]);
+    ctx->backend_state[SPHNB_BACKEND_GLSL] = NULL;
 }
 
 static pthread_mutex_t auto_lock = PTHREAD_MUTEX_INITIALIZER;
 static int auto_start_failed;
 
-int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
+static int glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
                             const char **reason)
 {
     int probe = sphnb__gl_probe(); /* once per process, no context created */
@@ -80,7 +81,7 @@ int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
         *reason = "auto: fewer than 131072 particles, CPU is faster";
         return 0;
     }
-    if (!ctx->backend_state) {
+    if (!ctx->backend_state[SPHNB_BACKEND_GLSL]) {
         /* A GPU that is listed but cannot be used (a container without
          * access to it) fails once per process, not once per search. */
         pthread_mutex_lock(&auto_lock);
@@ -95,7 +96,7 @@ int sphnb__glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
             return 0;
         }
     }
-    if (sphnb__gl_worker_is_software(ctx->backend_state)) {
+    if (sphnb__gl_worker_is_software(ctx->backend_state[SPHNB_BACKEND_GLSL])) {
         *reason = "auto: the GL context is a software renderer, CPU is faster";
         return 0;
     }
@@ -205,6 +206,7 @@ static int setup_grid(const sphnb_search_input *in, int reach, glsl_grid *g)
 typedef struct glsl_search {
     sphnb_context *ctx;
     const sphnb_search_input *in;
+    sphnb_writer *out; /* where the pairs go */
     sphnb_gl_worker *worker;
     glsl_grid g;
     sphnb_gl_job job;
@@ -524,13 +526,7 @@ static sphnb_status pair_offsets(glsl_search *s, uint64_t *pair_total)
     if (s->qrow) FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->directed, n, "counts"));
     int threads = s->threads;
     sphnb__parallel(&threads, low_counts_part, s);
-    uint64_t total = 0;
-    for (size_t i = 0; i <= n; i++) {
-        uint64_t low = i < n ? s->pair_at[i] : 0;
-        s->pair_at[i] = total;
-        total += low;
-    }
-    *pair_total = total;
+    *pair_total = sphnb__prefix_sum_in_place(s->pair_at, n);
     return SPHNB_OK;
 }
 
@@ -546,8 +542,7 @@ static void emit_part(void *arg, int t, int threads)
     for (size_t i = b; i < e; i++) {
         size_t m;
         const uint32_t *list = neighbours_of(s, (uint32_t)i, &m);
-        memcpy(buf, list, m * sizeof *buf);
-        sphnb__sort_u32(buf, m, scratch);
+        sphnb__put_segment(buf, list, m, 1, scratch);
         if ((what & SPHNB_LISTS) && !s->qrow) {
             memcpy(ctx->list_indices + ctx->list_offsets[i], buf, m * sizeof *buf);
         } else if (what & SPHNB_LISTS) {
@@ -558,11 +553,7 @@ static void emit_part(void *arg, int t, int threads)
         if (what & SPHNB_PAIRS) {
             size_t q = 0;
             while (q < m && buf[q] < i) q++;
-            uint32_t *out = ctx->pairs + 2 * s->pair_at[i];
-            for (; q < m; q++) {
-                *out++ = (uint32_t)i;
-                *out++ = buf[q];
-            }
+            sphnb__put_pair_row(ctx->pairs + 2 * s->pair_at[i], (uint32_t)i, buf + q, m - q);
         }
     }
 }
@@ -574,33 +565,18 @@ static sphnb_status emit(glsl_search *s, uint64_t pair_total)
     size_t n = s->in->n;
     unsigned what = s->in->what;
     const uint32_t *listed = s->directed ? s->directed : s->counts;
-    uint64_t entries = 0, listed_total = 0; /* row entries (both directions), list entries */
+    uint64_t entries = 0; /* row entries (both directions) */
     uint32_t widest = 0;
     for (size_t i = 0; i < n; i++) {
         entries += s->counts[i];
-        listed_total += listed[i];
         if (s->counts[i] > widest) widest = s->counts[i];
     }
     RETURN_ERROR_IF(!s->capped && (entries % 2 != 0 || pair_total != entries / 2), ctx,
                     SPHNB_ERR_BACKEND_FAILURE,
                     "GLSL: neighbour relation is not symmetric (internal error)");
-    if (what & SPHNB_PAIRS) {
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, 2 * pair_total, sizeof(uint32_t),
-                                                  "the pair list"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 2 * pair_total, "pairs"));
-    }
-    if (what & SPHNB_LISTS) {
-        FORWARD_IF_ERROR(sphnb__check_output_size(ctx, listed_total, sizeof(uint32_t),
-                                                  "the neighbour lists"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, listed_total, "list indices"));
-        uint64_t at = 0;
-        for (size_t i = 0; i < n; i++) {
-            ctx->list_offsets[i] = at;
-            at += listed[i];
-        }
-        ctx->list_offsets[n] = at;
-    }
+    /* pairs and lists checked together, as on every backend; the pairs
+     * are an array (the writer hands them to a sink after the search) */
+    FORWARD_IF_ERROR(sphnb__writer_open(ctx, s->out, what, n, pair_total, listed, 1, NULL));
     s->emit_buffer_size = (size_t)widest + 1;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->emit_buffers,
                                  (size_t)s->threads * 2 * s->emit_buffer_size,
@@ -655,11 +631,10 @@ static sphnb_status empty_result(glsl_search *s, sphnb_result *res)
     uint32_t *counts = NULL;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     memset(counts, 0, n * sizeof *counts);
-    if (what & SPHNB_PAIRS) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->pairs, 0, "pairs"));
-    if (what & SPHNB_LISTS) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_offsets, n + 1, "list offsets"));
-        memset(ctx->list_offsets, 0, (n + 1) * sizeof *ctx->list_offsets);
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->list_indices, 0, "list indices"));
+    sphnb_status st = sphnb__writer_open(ctx, s->out, what, n, 0, counts, 1, NULL);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
     }
     res->n = n;
     res->dimensions = 0;
@@ -938,14 +913,15 @@ static void free_search(glsl_search *s)
 }
 
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
-                                    sphnb_result *res)
+                                    sphnb_result *res, sphnb_writer *out)
 {
-    if (!ctx->backend_state) FORWARD_IF_ERROR(glsl_init(ctx));
+    if (!ctx->backend_state[SPHNB_BACKEND_GLSL]) FORWARD_IF_ERROR(glsl_init(ctx));
     glsl_search s;
     memset(&s, 0, sizeof s);
     s.ctx = ctx;
     s.in = in;
-    s.worker = ctx->backend_state;
+    s.out = out;
+    s.worker = ctx->backend_state[SPHNB_BACKEND_GLSL];
     s.r2 = in->radius * in->radius;
     s.k = (uint32_t)ctx->config.glsl_row_width;
     s.capped = ctx->config.glsl_capped != 0;
@@ -979,7 +955,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
          * textures hold, or a radius whose square underflows: the CPU does
          * the whole search. */
         free_search(&s);
-        st = sphnb__cpu_backend.search(ctx, in, res);
+        st = sphnb__cpu_backend.search(ctx, in, res, out);
         res->glsl_cpu_particles = in->n;
         return st;
     }
@@ -989,5 +965,10 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
 }
 
 const sphnb_backend_ops sphnb__glsl_backend = {
-    SPHNB_BACKEND_GLSL, "glsl", glsl_init, glsl_shutdown, glsl_search_run,
+    .id = SPHNB_BACKEND_GLSL,
+    .name = "glsl",
+    .init = glsl_init,
+    .shutdown = glsl_shutdown,
+    .auto_choice = glsl_auto_choice,
+    .search = glsl_search_run,
 };
