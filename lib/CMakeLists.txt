@@ -6,6 +6,7 @@ find_package(Threads REQUIRED)
 set(SPHNB_HAS_GLSL 0)
 set(sphnb_sources
   src/context.c
+  src/config.c
   src/validate.c
   src/parallel.c
   src/radix_sort.c

@@ -193,20 +193,6 @@ sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, vo
 
 /* ---- configuration and lifecycle ---- */
 
-void sphnb_config_init(sphnb_config *cfg)
-{
-    assert(cfg);
-    memset(cfg, 0, sizeof *cfg);
-    cfg->backend = SPHNB_BACKEND_AUTO;
-    cfg->threads = 0;
-    cfg->output_limit_bytes = 0;
-    cfg->glsl_device = -1;
-    cfg->glsl_row_width = 64;
-    cfg->glsl_capped = 0;
-    cfg->reuse_order = 0;
-    cfg->skin = 0.0;
-}
-
 static uint64_t physical_memory(void)
 {
     long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
@@ -236,11 +222,9 @@ sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
     create_error[0] = '\0';
     RETURN_ERROR_IF(!out, NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: out is NULL");
     *out = NULL;
-    sphnb_config defaults;
-    if (!cfg) {
-        sphnb_config_init(&defaults);
-        cfg = &defaults;
-    }
+    sphnb_config resolved; /* the caller's version of the struct, defaults for the rest */
+    FORWARD_IF_ERROR(sphnb__config_resolve(cfg, &resolved));
+    cfg = &resolved;
     RETURN_ERROR_IF(cfg->backend != SPHNB_BACKEND_AUTO && cfg->backend != SPHNB_BACKEND_CPU &&
                         cfg->backend != SPHNB_BACKEND_GLSL,
                     NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: unknown backend %d",

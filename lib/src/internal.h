@@ -31,6 +31,11 @@ sphnb_status sphnb__fail(sphnb_context *ctx, sphnb_status code, const char *fmt,
         if (forward_status_ != SPHNB_OK) return forward_status_;                 \
     } while (0)
 
+/* Fills `out` from the caller's config (any version of the struct, see
+ * config.c; NULL: the defaults); SPHNB_ERR_INVALID_ARGUMENT for a bad size,
+ * with the message in sphnb_create_error(). */
+sphnb_status sphnb__config_resolve(const sphnb_config *cfg, sphnb_config *out);
+
 /* ---- The search as the backends see it (validated by the front end) ---- */
 
 typedef struct sphnb_set_input {

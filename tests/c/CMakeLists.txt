@@ -3,6 +3,7 @@
 #
 #   test_search     correctness cases, every flag combination (CMocka)
 #   test_threads    N >= 70000, threads 1 / 2 / 3 give identical, exact results
+#   test_config_abi callers built against a smaller sphnb_config; bad sizes
 #   test_api        misuse, error codes and messages, output limit, injected
 #                   allocation failure (counting allocator), progress abort
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
@@ -21,7 +22,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse
+set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_reuse
   test_sink test_skin)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)

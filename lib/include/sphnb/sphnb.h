@@ -165,8 +165,20 @@ typedef int (*sphnb_progress_fn)(sphnb_phase phase, double fraction, void *user)
 typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
 
 /** Context configuration. Always fill it with sphnb_config_init() first, then
- *  change the fields you need; that keeps code working when fields are added. */
+ *  change the fields you need.
+ *
+ *  Binary compatibility: `size` (set by sphnb_config_init() to the size of
+ *  the struct the caller was compiled with) tells the library which fields
+ *  the caller has. New fields are only ever appended, so a program compiled
+ *  against an older sphnb.h keeps working with a newer library: the fields
+ *  its struct lacks take their defaults. sphnb_create() refuses a size that
+ *  no version of this struct has (a config that sphnb_config_init() did not
+ *  fill, or one from a newer sphnb.h than the library) with
+ *  SPHNB_ERR_INVALID_ARGUMENT and a message giving both sizes. */
 typedef struct sphnb_config {
+    /** Size in bytes of the caller's struct; set by sphnb_config_init(),
+     *  never by hand. */
+    size_t size;
     /** Backend to use. Default SPHNB_BACKEND_AUTO. */
     sphnb_backend backend;
     /** Worker threads, 0 = one per online processor (the default). The result
@@ -336,14 +348,34 @@ typedef struct sphnb_result {
     double skin_displacement;
 } sphnb_result;
 
-/** Fills `cfg` with the defaults documented on each field.
+/** The smallest sphnb_config a caller may pass: `size` up to and including
+ *  `allocator`. */
+#define SPHNB_CONFIG_MIN_SIZE (offsetof(sphnb_config, progress))
+
+/** Fills the first `size` bytes of `cfg` with the defaults documented on each
+ *  field and sets cfg->size = size. Called through sphnb_config_init(),
+ *  which passes the size of the caller's struct.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing written) when `size` is not
+ *          the size of a version of sphnb_config (see sphnb_create()).
  *  @thread_safety Any thread. */
-SPHNB_API void sphnb_config_init(sphnb_config *cfg);
+SPHNB_API sphnb_status sphnb_config_init_size(sphnb_config *cfg, size_t size);
+
+/** Fills `cfg` with the defaults documented on each field, `size` included.
+ *  Inline, so that the size is the one of the struct this program was
+ *  compiled with.
+ *  @thread_safety Any thread. */
+static inline void sphnb_config_init(sphnb_config *cfg)
+{
+    sphnb_config_init_size(cfg, sizeof *cfg);
+}
 
 /** Creates a context from `cfg` (copied; `cfg` may be freed afterwards).
  *  @param cfg  configuration, NULL for the defaults.
  *  @param out  receives the new context, or NULL on failure.
- *  @errors SPHNB_ERR_INVALID_ARGUMENT (out NULL, unknown backend, half an
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (out NULL, cfg->size not the size of
+ *          a version of sphnb_config -- at least SPHNB_CONFIG_MIN_SIZE, at
+ *          most sizeof(sphnb_config) of the library, ending after a field on
+ *          a multiple of the struct's alignment --, unknown backend, half an
  *          allocator, threads < 0), SPHNB_ERR_OUT_OF_MEMORY,
  *          SPHNB_ERR_BACKEND_UNAVAILABLE (GLSL asked for and not usable; the
  *          reason is in sphnb_create_error()).
