@@ -7,6 +7,7 @@ set(SPHNB_HAS_GLSL 0)
 set(sphnb_sources
   src/context.c
   src/config.c
+  src/labels.c
   src/validate.c
   src/parallel.c
   src/radix_sort.c

@@ -183,6 +183,17 @@ sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64
 /* Pairs a backend left in an array go to the sink in blocks of this many. */
 #define SINK_BLOCK_PAIRS ((uint64_t)1 << 16)
 
+sphnb_status sphnb__sink_pair_array(sphnb_context *ctx, uint64_t count)
+{
+    sphnb_status st = SPHNB_OK;
+    for (uint64_t k = 0; k < count && st == SPHNB_OK; k += SINK_BLOCK_PAIRS)
+        st = sphnb__sink_pairs(ctx, ctx->pairs + 2 * k,
+                               count - k < SINK_BLOCK_PAIRS ? count - k : SINK_BLOCK_PAIRS);
+    sphnb__free(ctx, ctx->pairs);
+    ctx->pairs = NULL;
+    return st;
+}
+
 sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, void *user)
 {
     assert(ctx && "sphnb_set_pair_sink: ctx is NULL");
@@ -280,6 +291,15 @@ void sphnb__release_result(sphnb_context *ctx)
     memset(&ctx->result, 0, sizeof ctx->result);
 }
 
+sphnb_status sphnb__release_failed(sphnb_context *ctx, sphnb_status st)
+{
+    char saved[SPHNB_ERROR_CAPACITY];
+    memcpy(saved, ctx->error, sizeof saved);
+    sphnb__release_result(ctx);
+    memcpy(ctx->error, saved, sizeof saved);
+    return st;
+}
+
 void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
@@ -338,7 +358,7 @@ static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_s
 }
 
 /* Checks one position array; `name` is "positions" or "sets[1].positions". */
-static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *pos,
+sphnb_status sphnb__check_positions(sphnb_context *ctx, const sphnb_positions *pos,
                                     const char *name, sphnb_set_input *out)
 {
     RETURN_ERROR_IF(pos->type != SPHNB_FLOAT32 && pos->type != SPHNB_FLOAT64, ctx,
@@ -417,20 +437,9 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && ctx->pair_sink) {
         /* Pairs the backend built as an array go to the sink in blocks. */
-        const uint64_t total = ctx->pairs_streamed ? 0 : res->pair_count;
-        for (uint64_t k = 0; k < total && st == SPHNB_OK; k += SINK_BLOCK_PAIRS)
-            st = sphnb__sink_pairs(ctx, ctx->pairs + 2 * k,
-                                   total - k < SINK_BLOCK_PAIRS ? total - k : SINK_BLOCK_PAIRS);
-        sphnb__free(ctx, ctx->pairs);
-        ctx->pairs = NULL;
+        st = sphnb__sink_pair_array(ctx, ctx->pairs_streamed ? 0 : res->pair_count);
     }
-    if (st != SPHNB_OK) {
-        char saved[SPHNB_ERROR_CAPACITY];
-        memcpy(saved, ctx->error, sizeof saved);
-        sphnb__release_result(ctx);
-        memcpy(ctx->error, saved, sizeof saved);
-        return st;
-    }
+    if (st != SPHNB_OK) return sphnb__release_failed(ctx, st);
     res->n = in->n;
     res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
     res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
@@ -446,7 +455,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     return SPHNB_OK;
 }
 
-static sphnb_status check_common(sphnb_context *ctx, double radius, unsigned what,
+sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned what,
                                  const sphnb_result **result)
 {
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
@@ -470,10 +479,10 @@ sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double
     if (result) *result = NULL;
     sphnb__release_result(ctx);
     RETURN_ERROR_IF(!pos, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: pos is NULL");
-    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    FORWARD_IF_ERROR(sphnb__check_request(ctx, radius, what, result));
     sphnb_search_input in;
     memset(&in, 0, sizeof in);
-    FORWARD_IF_ERROR(check_positions(ctx, pos, "positions", &in.sets[0]));
+    FORWARD_IF_ERROR(sphnb__check_positions(ctx, pos, "positions", &in.sets[0]));
     in.data = in.sets[0].data;
     in.n = in.sets[0].n;
     in.type = in.sets[0].type;
@@ -498,14 +507,14 @@ sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets, 
     RETURN_ERROR_IF(set_count < 1 || set_count > SPHNB_MAX_SETS, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search_sets: set_count is %d, must be 1 .. %d", set_count,
                     SPHNB_MAX_SETS);
-    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    FORWARD_IF_ERROR(sphnb__check_request(ctx, radius, what, result));
     sphnb_search_input in;
     memset(&in, 0, sizeof in);
     size_t total = 0;
     for (int s = 0; s < set_count; s++) {
         char name[32];
         snprintf(name, sizeof name, "sets[%d].positions", s);
-        FORWARD_IF_ERROR(check_positions(ctx, &sets[s].positions, name, &in.sets[s]));
+        FORWARD_IF_ERROR(sphnb__check_positions(ctx, &sets[s].positions, name, &in.sets[s]));
         in.sets[s].mask = sets[s].mask;
         in.set_offset[s] = total;
         total += in.sets[s].n;

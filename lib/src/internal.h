@@ -210,6 +210,8 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,
 
 /* Frees the arrays of the last result. */
 void sphnb__release_result(sphnb_context *ctx);
+/* The same for a failed search, keeping its message; returns `st`. */
+sphnb_status sphnb__release_failed(sphnb_context *ctx, sphnb_status st);
 
 /* Checks that `bytes` of output fit the limit before anything is allocated. */
 sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
@@ -218,6 +220,17 @@ sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t
 /* Hands `count` pairs to the pair sink (which must be set) and marks the
  * search's pairs as streamed; SPHNB_ERR_ABORTED if the sink asks to stop. */
 sphnb_status sphnb__sink_pairs(sphnb_context *ctx, const uint32_t *pairs, uint64_t count);
+/* Hands the first `count` pairs of ctx->pairs to the sink in blocks, then
+ * frees the array (ctx->pairs NULL). */
+sphnb_status sphnb__sink_pair_array(sphnb_context *ctx, uint64_t count);
+
+/* Checks one position array (`name` is "positions" or "sets[1].positions"
+ * in the messages) and fills `out` but its mask (context.c). */
+sphnb_status sphnb__check_positions(sphnb_context *ctx, const sphnb_positions *pos,
+                                    const char *name, sphnb_set_input *out);
+/* Checks a search's result pointer, `what` and radius (context.c). */
+sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned what,
+                                  const sphnb_result **result);
 
 /* Runs the backend on a validated input (or, when the bounding box is
  * within r, fills every pair without one); sets *ops and *reason. */

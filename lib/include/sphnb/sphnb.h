@@ -330,7 +330,8 @@ typedef struct sphnb_result {
      *  the particle numbering of this result: particle k of set s is index
      *  set_offsets[s] + k in counts, pairs and lists; set_offsets[set_count]
      *  is n. The set of a neighbour j is the s with
-     *  set_offsets[s] <= j < set_offsets[s + 1]. */
+     *  set_offsets[s] <= j < set_offsets[s + 1]. NULL after
+     *  sphnb_search_labelled(), whose particles keep the caller's order. */
     int set_count;
     const size_t *set_offsets;
     /** CPU backend with sphnb_config::reuse_order: 1 when the sort started
@@ -467,6 +468,46 @@ SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *p
 SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets,
                                          int set_count, const uint8_t *active, double radius,
                                          unsigned what, const sphnb_result **result);
+
+/** sphnb_search_sets() for particles labelled by set, as SPH files and
+ *  VTK arrays have them: one array of positions, `set_of[i]` the set of
+ *  particle i (0 .. set_count - 1), and results in the caller's particle
+ *  order. The library groups the particles by set and maps the results back
+ *  itself, so no front end regroups or remaps: counts[i], list i and the
+ *  pairs (i, j), i < j, sorted by i then j (with SPHNB_ANY_ORDER: in an order
+ *  that is deterministic for a given input), all name the caller's indices.
+ *  The answer is sphnb_search_sets()'s on the sets gathered in order, renamed
+ *  to the caller's indices.
+ *
+ *  When each set is one run of consecutive particles (set ids sorted, as in
+ *  files written set after set), the positions and mask are searched in
+ *  place and nothing is copied or renamed; otherwise the positions and the
+ *  mask are gathered (one copy, 3 scalars and a byte a particle) and the
+ *  results renamed and re-sorted (about 8 bytes a pair and 16 a particle
+ *  while it runs). A pair sink then receives the pairs after the search, in
+ *  blocks, from an array built for it.
+ *
+ *  @param pos        the positions of all particles; read during the call.
+ *  @param set_of     [pos->count] set ids, or NULL: every particle in set 0.
+ *  @param set_count  1 .. SPHNB_MAX_SETS; sets without particles are allowed.
+ *  @param active     set_count * set_count flags as in sphnb_search_sets()
+ *                    (active[q * set_count + c]: set q looks in set c), or
+ *                    NULL for all.
+ *  @param mask       [pos->count] SPHNB_MASK_* flags in the caller's order,
+ *                    or NULL (every particle is query and candidate).
+ *  @errors those of sphnb_search(), and SPHNB_ERR_INVALID_ARGUMENT for a
+ *          set_count out of range or a set id not below set_count (the
+ *          message names the first such particle: "set_of[1042] is 7, but
+ *          set_count is 3"). A non-finite position is named by the caller's
+ *          index ("positions[1042].y is NaN").
+ *  @pointer_lifetime As sphnb_search(); result->set_offsets is NULL (the
+ *          particles keep the caller's order), result->set_count is set_count.
+ *  @thread_safety As sphnb_search(). */
+SPHNB_API sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *pos,
+                                             const uint8_t *set_of, int set_count,
+                                             const uint8_t *active, const uint8_t *mask,
+                                             double radius, unsigned what,
+                                             const sphnb_result **result);
 
 /** The most particles one search accepts (indices are 32-bit; the largest
  *  value is reserved). */
