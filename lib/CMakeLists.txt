@@ -8,6 +8,7 @@ set(sphnb_sources
   src/context.c
   src/config.c
   src/labels.c
+  src/table.c
   src/validate.c
   src/parallel.c
   src/radix_sort.c

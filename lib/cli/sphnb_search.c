@@ -5,8 +5,9 @@
  *                [--counts OUT] [--pairs OUT] [--order sorted|any]
  *                [--format f32|f64|text] INPUT
  *
- * With --sets / --active / --mask the particles are split into point sets
- * (sphnb_search_sets); counts and pairs stay in INPUT's numbering.
+ * With --sets / --active / --mask the particles are labelled by set
+ * (sphnb_search_labelled, which groups them and maps the results back);
+ * counts and pairs stay in INPUT's numbering.
  *
  * Prints one JSON line with the statistics of the search; writes counts
  * (N little-endian uint32) and pairs (uint32 i, j with i < j, sorted by i
@@ -48,7 +49,9 @@ static const char usage[] =
     "  --sets IDS       N little-endian uint32 set ids (0..31), one per particle\n"
     "  --active LIST    only these (query set:candidate set) combinations are\n"
     "                   searched, e.g. 0:0,0:1 for fluid 0 / boundary 1 without\n"
-    "                   boundary-boundary; default all\n"
+    "                   boundary-boundary (separated by commas, semicolons or\n"
+    "                   blanks; * = every set); 'all' or 'auto': every\n"
+    "                   combination, the default\n"
     "  --mask MASK      N bytes, 0 = inactive as query and candidate; counts then\n"
     "                   count, for each particle, its neighbours in the sets it\n"
     "                   is active against (0 for an inactive particle)\n"
@@ -131,20 +134,20 @@ static int write_pairs(const uint32_t *pairs, size_t count, void *user)
 
 /* ---- point sets from --sets / --active / --mask ---- */
 
-typedef struct split {
-    sphnb_point_set sets[SPHNB_MAX_SETS];
+/* The particles' sets, table and mask for sphnb_search_labelled(), in
+ * INPUT's order: the library groups the sets and maps the results back. */
+typedef struct labels {
+    uint8_t *set_of;  /* set id of each particle, NULL: one set */
     int set_count;
     uint8_t active[SPHNB_MAX_SETS * SPHNB_MAX_SETS];
-    uint32_t *order;   /* set-major position -> INPUT index, NULL if identity */
-    void *positions;   /* reordered copy, when order != NULL */
-    uint8_t *masks;    /* the mask, reordered like the positions */
-} split;
+    int has_table;
+    uint8_t *mask;    /* SPHNB_MASK_* of each particle, or NULL */
+} labels;
 
-static void free_split(split *sp)
+static void free_labels(labels *lb)
 {
-    free(sp->order);
-    free(sp->positions);
-    free(sp->masks);
+    free(lb->set_of);
+    free(lb->mask);
 }
 
 /* Reads exactly `bytes` from path. */
@@ -167,140 +170,56 @@ static int read_exact(const char *path, void *out, size_t bytes, const char *wha
     return 0;
 }
 
-static int make_sets(const points *pts, const char *sets_path, const char *active_text,
-                     const char *mask_path, split *sp, char *error, size_t cap)
+static int make_labels(size_t n, const char *sets_path, const char *active_text,
+                       const char *mask_path, labels *lb, char *error, size_t cap)
 {
-    memset(sp, 0, sizeof *sp);
-    size_t n = pts->n, scalar = pts->format == POINTS_F32 ? 4 : 8;
-    sphnb_scalar type = pts->format == POINTS_F32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64;
-    uint32_t *ids = NULL;
+    memset(lb, 0, sizeof *lb);
+    lb->set_count = 1;
     if (sets_path) {
-        ids = malloc(n * sizeof *ids + 1);
-        if (!ids) return snprintf(error, cap, "out of memory"), 1;
+        uint32_t *ids = malloc(n * sizeof *ids + 1);
+        lb->set_of = malloc(n + 1);
+        if (!ids || !lb->set_of) {
+            free(ids);
+            return snprintf(error, cap, "out of memory"), 1;
+        }
         if (read_exact(sets_path, ids, n * sizeof *ids, "--sets", error, cap)) {
             free(ids);
             return 1;
         }
         for (size_t i = 0; i < n; i++) {
             const unsigned char *b = (const unsigned char *)&ids[i];
-            ids[i] = (uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 |
-                     (uint32_t)b[3] << 24;
-            if (ids[i] >= SPHNB_MAX_SETS) {
+            uint32_t id = (uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 |
+                          (uint32_t)b[3] << 24;
+            if (id >= SPHNB_MAX_SETS) {
                 snprintf(error, cap, "--sets %s: particle %zu has set %u; sets are 0..%d",
-                         sets_path, i, ids[i], SPHNB_MAX_SETS - 1);
+                         sets_path, i, id, SPHNB_MAX_SETS - 1);
                 free(ids);
                 return 1;
             }
-            if ((int)ids[i] + 1 > sp->set_count) sp->set_count = (int)ids[i] + 1;
+            lb->set_of[i] = (uint8_t)id;
+            if ((int)id + 1 > lb->set_count) lb->set_count = (int)id + 1;
         }
+        free(ids);
     }
-    if (sp->set_count == 0) sp->set_count = 1;
     if (mask_path) {
-        sp->masks = malloc(n + 1);
-        if (!sp->masks || read_exact(mask_path, sp->masks, n, "--mask", error, cap)) {
-            free(ids);
-            if (!sp->masks) snprintf(error, cap, "out of memory");
-            return 1;
-        }
+        lb->mask = malloc(n + 1);
+        if (!lb->mask) return snprintf(error, cap, "out of memory"), 1;
+        if (read_exact(mask_path, lb->mask, n, "--mask", error, cap)) return 1;
         for (size_t i = 0; i < n; i++) /* 0: out as query and candidate; else both roles */
-            sp->masks[i] = sp->masks[i] ? SPHNB_MASK_QUERY | SPHNB_MASK_CANDIDATE : 0;
+            lb->mask[i] = lb->mask[i] ? SPHNB_MASK_QUERY | SPHNB_MASK_CANDIDATE : 0;
     }
     if (active_text) {
-        const char *p = active_text;
-        while (*p) {
-            char *end;
-            long q = strtol(p, &end, 10);
-            if (end == p || *end != ':') break;
-            p = end + 1;
-            long c = strtol(p, &end, 10);
-            if (end == p || q < 0 || c < 0 || q >= sp->set_count || c >= sp->set_count) {
-                p = NULL;
-                break;
-            }
-            sp->active[q * sp->set_count + c] = 1;
-            p = end;
-            if (*p == ',') p++;
-            else if (*p) {
-                p = NULL;
-                break;
-            }
-        }
-        if (!p || *p) {
-            snprintf(error, cap,
-                     "--active '%s': expected Q:C[,Q:C...] with sets 0..%d", active_text,
-                     sp->set_count - 1);
-            free(ids);
+        char why[256];
+        int unmatched = 0;
+        if (sphnb_parse_table(active_text, NULL, lb->set_count, lb->active, NULL, &unmatched, why,
+                              sizeof why) != SPHNB_OK ||
+            unmatched) {
+            snprintf(error, cap, "--active '%s': %s (sets 0..%d)", active_text, why,
+                     lb->set_count - 1);
             return 1;
         }
+        lb->has_table = 1;
     }
-    if (!ids) {
-        sp->sets[0].positions = (sphnb_positions){pts->data, n, type, 0};
-        sp->sets[0].mask = sp->masks;
-        return 0;
-    }
-    /* Stable split by set id into one position array per set. */
-    size_t count[SPHNB_MAX_SETS + 1] = {0};
-    for (size_t i = 0; i < n; i++) count[ids[i] + 1]++;
-    for (int s = 0; s < sp->set_count; s++) count[s + 1] += count[s];
-    sp->order = malloc(n * sizeof *sp->order + 1);
-    sp->positions = malloc(n * 3 * scalar + 1);
-    uint8_t *masks = sp->masks ? malloc(n + 1) : NULL;
-    if (!sp->order || !sp->positions || (sp->masks && !masks)) {
-        free(ids);
-        free(masks);
-        return snprintf(error, cap, "out of memory"), 1;
-    }
-    size_t at[SPHNB_MAX_SETS];
-    for (int s = 0; s < sp->set_count; s++) at[s] = count[s];
-    for (size_t i = 0; i < n; i++) {
-        size_t g = at[ids[i]]++;
-        sp->order[g] = (uint32_t)i;
-        memcpy((char *)sp->positions + g * 3 * scalar, (const char *)pts->data + i * 3 * scalar,
-               3 * scalar);
-        if (masks) masks[g] = sp->masks[i];
-    }
-    free(sp->masks);
-    sp->masks = masks;
-    for (int s = 0; s < sp->set_count; s++) {
-        sp->sets[s].positions = (sphnb_positions){(char *)sp->positions + count[s] * 3 * scalar,
-                                                  count[s + 1] - count[s], type, 0};
-        sp->sets[s].mask = masks ? masks + count[s] : NULL;
-    }
-    free(ids);
-    return 0;
-}
-
-static int compare_u64(const void *a, const void *b)
-{
-    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
-    return (x > y) - (x < y);
-}
-
-/* Renames the pairs through `order` and, unless `any_order`, sorts them by
- * i, then j, again. Returns non-zero when out of memory. */
-static int renumber_pairs(const uint32_t *pairs, uint64_t count, const uint32_t *order,
-                          int any_order, uint32_t *out)
-{
-    if (any_order) {
-        for (uint64_t k = 0; k < count; k++) {
-            uint32_t i = order[pairs[2 * k]], j = order[pairs[2 * k + 1]];
-            out[2 * k] = i < j ? i : j;
-            out[2 * k + 1] = i < j ? j : i;
-        }
-        return 0;
-    }
-    uint64_t *keys = (uint64_t *)malloc(count * sizeof *keys + 1);
-    if (!keys) return 1;
-    for (uint64_t k = 0; k < count; k++) {
-        uint64_t i = order[pairs[2 * k]], j = order[pairs[2 * k + 1]];
-        keys[k] = i < j ? (i << 32 | j) : (j << 32 | i);
-    }
-    qsort(keys, (size_t)count, sizeof *keys, compare_u64);
-    for (uint64_t k = 0; k < count; k++) {
-        out[2 * k] = (uint32_t)(keys[k] >> 32);
-        out[2 * k + 1] = (uint32_t)keys[k];
-    }
-    free(keys);
     return 0;
 }
 
@@ -425,59 +344,45 @@ int main(int argc, char **argv)
     unsigned what = SPHNB_COUNTS;
     if (pairs_path) what |= SPHNB_PAIRS;
     if (any_order) what |= SPHNB_ANY_ORDER;
-    split split;
-    if (make_sets(&pts, sets_path, active_text, mask_path, &split, error, sizeof error)) {
-        free_split(&split); /* whatever it had allocated before failing */
+    labels lb;
+    if (make_labels(pts.n, sets_path, active_text, mask_path, &lb, error, sizeof error)) {
+        free_labels(&lb); /* whatever it had allocated before failing */
         sphnb_destroy(ctx);
         free_points(&pts);
         return fail("%s", error);
     }
-    /* In INPUT's numbering already (no --sets reordering): stream the pairs. */
+    /* Pairs go to the file as the search hands them over, in INPUT's
+     * numbering (the library maps --sets groupings back itself). */
     pair_file streamed = {NULL, 1, 0.0};
-    if (pairs_path && !split.order) {
+    if (pairs_path) {
         streamed.f = fopen(pairs_path, "wb");
         if (!streamed.f) {
-            free_split(&split);
+            free_labels(&lb);
             sphnb_destroy(ctx);
             free_points(&pts);
             return fail("cannot write %s", pairs_path);
         }
         sphnb_set_pair_sink(ctx, write_pairs, &streamed);
     }
+    const sphnb_positions pos = {pts.data, pts.n,
+                                 pts.format == POINTS_F32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, 0};
     const sphnb_result *res;
-    sphnb_status st = sphnb_search_sets(ctx, split.sets, split.set_count,
-                                        active_text ? split.active : NULL, radius, what, &res);
+    sphnb_status st = sphnb_search_labelled(ctx, &pos, lb.set_of, lb.set_count,
+                                            lb.has_table ? lb.active : NULL, lb.mask, radius,
+                                            what, &res);
     if (streamed.f && fclose(streamed.f) != 0) streamed.ok = 0;
     if (st != SPHNB_OK || !streamed.ok) {
         if (!streamed.ok)
             fprintf(stderr, "sphnb-search: cannot write %s\n", pairs_path);
         else
             fprintf(stderr, "sphnb-search: %s: %s\n", input, sphnb_last_error(ctx));
-        free_split(&split);
+        free_labels(&lb);
         sphnb_destroy(ctx);
         free_points(&pts);
         return 1;
     }
     int rc = 0;
-    const uint32_t *counts = res->counts, *pairs = res->pairs;
-    uint32_t *counts_in_order = NULL, *pairs_in_order = NULL;
-    if (split.order) { /* back to INPUT's numbering */
-        counts_in_order = malloc(res->n * sizeof *counts_in_order + 1);
-        pairs_in_order = pairs_path ? malloc(2 * (size_t)res->pair_count * sizeof(uint32_t) + 1) : NULL;
-        if (!counts_in_order || (pairs_path && !pairs_in_order)) {
-            rc = fail("%s", "out of memory");
-        } else {
-            for (size_t g = 0; g < res->n; g++) counts_in_order[split.order[g]] = counts[g];
-            if (pairs_path && renumber_pairs(pairs, res->pair_count, split.order, any_order,
-                                           pairs_in_order))
-                rc = fail("%s", "out of memory sorting the pairs");
-            counts = counts_in_order;
-            pairs = pairs_in_order;
-        }
-    }
-    if (counts_path && !rc) rc |= write_u32(counts_path, counts, res->n);
-    if (pairs_path && !streamed.f && !rc)
-        rc |= write_u32(pairs_path, pairs, 2 * (size_t)res->pair_count);
+    if (counts_path) rc |= write_u32(counts_path, res->counts, res->n);
     if (!rc) {
         /* Streamed pairs were written while the search ran (in its last
          * phase): that time is the file's, not the search's. */
@@ -496,9 +401,7 @@ int main(int argc, char **argv)
                phase[SPHNB_PHASE_VALIDATE], phase[SPHNB_PHASE_GRID], phase[SPHNB_PHASE_SORT],
                phase[SPHNB_PHASE_COUNT], phase[SPHNB_PHASE_EMIT]);
     }
-    free(counts_in_order);
-    free(pairs_in_order);
-    free_split(&split);
+    free_labels(&lb);
     sphnb_destroy(ctx);
     free_points(&pts);
     return rc;

@@ -9,6 +9,7 @@
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   test_sets       point sets, activation tables and masks (sphnb_search_sets)
 #   test_labels     particles labelled by set (sphnb_search_labelled), caller order
+#   test_table      the activation-table grammar (sphnb_parse_table) of both front ends
 #   test_reuse      reuse of the previous order between steps (Enright field)
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
@@ -23,7 +24,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_reuse
+set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_reuse
   test_sink test_skin)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)

@@ -509,6 +509,51 @@ SPHNB_API sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_pos
                                              double radius, unsigned what,
                                              const sphnb_result **result);
 
+/** What the text of an activation table said (sphnb_parse_table()). */
+typedef enum sphnb_table_kind {
+    /** Empty text, or "auto": the front end's default rule (the table is
+     *  filled with every combination, which the front end may narrow). */
+    SPHNB_TABLE_DEFAULT = 0,
+    /** "all": every combination. */
+    SPHNB_TABLE_ALL = 1,
+    /** A list of query:candidate items. */
+    SPHNB_TABLE_LIST = 2
+} sphnb_table_kind;
+
+/** Reads an activation table from text, the one grammar that front ends
+ *  share (sphnb-search --active, the ParaView filter's ActivePairs):
+ *
+ *    ""  or "auto"    the front end's default (SPHNB_TABLE_DEFAULT)
+ *    "all"            every combination (SPHNB_TABLE_ALL)
+ *    "0:0, 0:1; 1:0"  these query:candidate combinations, and no others;
+ *                     items separated by commas, semicolons or blanks,
+ *                     blanks allowed around ':'; an id is an integer
+ *                     (sign allowed) or * for every set
+ *
+ *  Keywords in any case; "(auto)" is "auto".
+ *
+ *  @param text      the table, NULL as "".
+ *  @param set_ids   [set_count] the id by which text names set s (a Type or
+ *                   Mk value), or NULL: set s is named s.
+ *  @param set_count 1 .. SPHNB_MAX_SETS.
+ *  @param active    receives set_count * set_count flags for
+ *                   sphnb_search_sets() / sphnb_search_labelled(); left
+ *                   alone on error.
+ *  @param kind      receives what the text was, or NULL.
+ *  @param unmatched receives how many items name an id that no set has
+ *                   (they switch nothing on; not an error), or NULL.
+ *  @param message   receives, on error, what is wrong ("expected Auto, All,
+ *                   or query:candidate pairs ..., not '0-1' (at character
+ *                   1)"); on success with unmatched items, which ("4:5 names
+ *                   no set 4"); else "". NULL or capacity 0: no message.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT for text outside the grammar, active
+ *          NULL or set_count out of range.
+ *  @pointer_lifetime Nothing is kept.
+ *  @thread_safety Any thread. */
+SPHNB_API sphnb_status sphnb_parse_table(const char *text, const int64_t *set_ids, int set_count,
+                                         uint8_t *active, sphnb_table_kind *kind, int *unmatched,
+                                         char *message, size_t capacity);
+
 /** The most particles one search accepts (indices are 32-bit; the largest
  *  value is reserved). */
 #define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
