@@ -9,6 +9,7 @@ set(sphnb_sources
   src/config.c
   src/labels.c
   src/table.c
+  src/take.c
   src/validate.c
   src/parallel.c
   src/radix_sort.c

@@ -123,6 +123,8 @@ void sphnb__free(sphnb_context *ctx, void *block)
     ctx->cache[ctx->cached++] = h;
 }
 
+void *sphnb__block_of(void *data) { return data ? (block_header *)data - 1 : NULL; }
+
 void sphnb__drop_cache(sphnb_context *ctx)
 {
     for (int k = 0; k < ctx->cached; k++) raw_free(ctx, ctx->cache[k]);

@@ -199,6 +199,9 @@ struct sphnb_context {
  * freed with sphnb__free() are cached in the context and reused. */
 void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size);
 void sphnb__free(sphnb_context *ctx, void *block);
+/* The allocator's block that holds a block of sphnb__alloc() (for handing it
+ * over: freeing that with the allocator frees the block). */
+void *sphnb__block_of(void *data);
 /* Returns every cached block to the allocator. */
 void sphnb__drop_cache(sphnb_context *ctx);
 

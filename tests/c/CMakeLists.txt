@@ -10,6 +10,8 @@
 #   test_sets       point sets, activation tables and masks (sphnb_search_sets)
 #   test_labels     particles labelled by set (sphnb_search_labelled), caller order
 #   test_table      the activation-table grammar (sphnb_parse_table) of both front ends
+#   test_take       result arrays handed to the caller (sphnb_take_output), also
+#                   under valgrind: they outlive the context, freed once
 #   test_reuse      reuse of the previous order between steps (Enright field)
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
@@ -24,7 +26,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_reuse
+set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take test_reuse
   test_sink test_skin)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
@@ -35,6 +37,15 @@ foreach(t IN LISTS _sphnb_c_tests)
     TIMEOUT 120
     LABELS "c")
 endforeach()
+
+# Ownership transfer under valgrind: a taken block is freed exactly once, by
+# the caller, after the context is gone; nothing else leaks.
+find_program(SPHNB_VALGRIND valgrind)
+if(SPHNB_VALGRIND)
+  add_test(NAME c_test_take_valgrind COMMAND ${SPHNB_VALGRIND} --error-exitcode=9
+    --leak-check=full --errors-for-leak-kinds=definite,indirect $<TARGET_FILE:test_take>)
+  set_tests_properties(c_test_take_valgrind PROPERTIES TIMEOUT 300 LABELS "c")
+endif()
 
 # The CPU backend picks its kernels (AVX2 or scalar) and its precision (float
 # with an exact double re-decision band, or double) at run time; these

@@ -509,6 +509,37 @@ SPHNB_API sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_pos
                                              double radius, unsigned what,
                                              const sphnb_result **result);
 
+/** The arrays of a result that sphnb_take_output() hands over. */
+typedef enum sphnb_output {
+    SPHNB_OUTPUT_COUNTS = 0,       /**< result->counts, uint32_t [n] */
+    SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
+    SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
+    SPHNB_OUTPUT_LIST_INDICES = 3  /**< result->list_indices, uint32_t [list_offsets[n]] */
+} sphnb_output;
+
+/** Takes one array of the last result away from the context, so that it
+ *  outlives the next search and sphnb_destroy() without a copy (VTK arrays
+ *  adopting the pairs as line connectivity, a solver keeping the lists).
+ *  The array lies inside one block of the context's allocator, which the
+ *  caller now owns and frees exactly once with that allocator's deallocate
+ *  (free() when the config left the allocator NULL), from any thread, at any
+ *  time, before or after sphnb_destroy(). The context never touches it again.
+ *
+ *  @param ctx    the context whose last search succeeded.
+ *  @param which  the array.
+ *  @param data   receives the array (the pointer the result held).
+ *  @param block  receives the allocator block to free (`data` lies inside it,
+ *                not necessarily at its start).
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing handed over, *data and *block
+ *          NULL) when the last result does not hold that array: not asked
+ *          for, given to a pair sink, already taken, or the last search
+ *          failed; or for an unknown `which` or NULL data / block.
+ *  @pointer_lifetime The result's pointer to the array becomes NULL; the
+ *          other arrays of the result stay as they were.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data,
+                                         void **block);
+
 /** What the text of an activation table said (sphnb_parse_table()). */
 typedef enum sphnb_table_kind {
     /** Empty text, or "auto": the front end's default rule (the table is
