@@ -10,16 +10,17 @@
  *   2. radius   Radius, else SupportFactor x max(h), else 2 x the median
  *               nearest-neighbour distance of a sample of the points
  *   2b. sets    PointSets: one set, one per block (contiguous in the
- *               appended points) or one per value of SetIdArray (regrouped
- *               set after set when the values are not in runs); which sets
- *               are boundary (block name, DualSPHysics Type 0/1); the
- *               activation table from ActivePairs; the mask from MaskArray
+ *               appended points) or one per value of SetIdArray: the set of
+ *               each particle, in the output's order; which sets are
+ *               boundary (block name, DualSPHysics Type 0/1); the
+ *               activation table from ActivePairs (the library's grammar,
+ *               sphnb_parse_table); the mask from MaskArray
  *   3. search   sphnb_search (COUNTS, plus PAIRS when GenerateLines), or
- *               sphnb_search_sets when a combination is off or a mask is
- *               set; its phases reported through the library's progress
- *               callback, which also carries the abort request back
- *                                                              [0.02 - 0.8]
- *   3b. remap   regrouped sets: counts and pairs back to the output order
+ *               sphnb_search_labelled when a combination is off or a mask
+ *               is set (the library groups the sets and gives the results
+ *               in the output's order); its phases reported through the
+ *               library's progress callback, which also carries the abort
+ *               request back                                   [0.02 - 0.8]
  *   4. output   NeighborCount, vertex cells, line cells: the offset and
  *               connectivity arrays are filled directly in chunks (abort is
  *               checked between chunks) and handed to vtkCellArray::SetData
@@ -75,52 +76,14 @@
 
 vtkStandardNewMacro(vtkSPHNeighbors);
 
-// The sphnb context, and the allocator handed to it: malloc / free that also
-// remember the live blocks, so that the block holding the pair list can be
-// adopted by the output's line connectivity instead of being copied (see
-// "Zero copy" in RequestData). sphnb calls both from the calling thread only.
+// The sphnb context, kept between executions. It allocates with malloc / free
+// (the default), so a pair block taken from it (sphnb_take_output) is freed
+// with std::free.
 struct vtkSPHNeighbors::Internals
 {
   sphnb_context* Context = nullptr;
   int ContextBackend = -1;
   int ContextThreads = -1;
-  std::unordered_map<void*, size_t> Live; // block -> size
-  void* Adopted = nullptr;                // a block the filter keeps
-  bool AdoptedReleased = false;           // sphnb has deallocated it
-
-  static void* Allocate(size_t size, void* user)
-  {
-    Internals* self = static_cast<Internals*>(user);
-    void* block = std::malloc(size ? size : 1);
-    if (block)
-    {
-      try
-      {
-        self->Live[block] = size;
-      }
-      catch (...)
-      {
-        std::free(block);
-        return nullptr;
-      }
-    }
-    return block;
-  }
-  static void Deallocate(void* block, void* user)
-  {
-    if (!block)
-    {
-      return;
-    }
-    Internals* self = static_cast<Internals*>(user);
-    self->Live.erase(block);
-    if (block == self->Adopted)
-    {
-      self->AdoptedReleased = true; // now the filter's: freed by VTK
-      return;
-    }
-    std::free(block);
-  }
   ~Internals() { sphnb_destroy(this->Context); }
 };
 
@@ -132,7 +95,7 @@ constexpr double SearchEnd = 0.8;
 // Items written between two abort checks / progress updates.
 constexpr vtkIdType Chunk = vtkIdType(1) << 20;
 
-// Pair lists adopted as line connectivity: data pointer -> allocator block.
+// Pair lists adopted as line connectivity: data pointer -> malloc block.
 // The arrays free them through FreeAdoptedBlock, from any thread, possibly
 // after the filter is gone.
 std::mutex& AdoptedMutex()
@@ -171,6 +134,26 @@ void FreeAdoptedBlock(void* data)
     }
   }
   std::free(block);
+}
+
+// The pair block taken from sphnb as 32-bit line connectivity, without a
+// copy: `block` (malloc'd, `data` inside it) is freed once by the array.
+vtkSmartPointer<vtkTypeInt32Array> AdoptPairs(void* data, void* block, vtkIdType npairs)
+{
+  vtkSmartPointer<vtkTypeInt32Array> conn = vtkSmartPointer<vtkTypeInt32Array>::New();
+  vtkTypeInt32* values = static_cast<vtkTypeInt32*>(data);
+  if (AdoptBlock(values, block))
+  {
+    conn->SetArray(values, 2 * npairs, 0, vtkAbstractArray::VTK_DATA_ARRAY_USER_DEFINED);
+    conn->SetArrayFreeFunction(&FreeAdoptedBlock);
+  }
+  else
+  {
+    conn->SetNumberOfValues(2 * npairs);
+    std::memcpy(conn->GetPointer(0), values, static_cast<size_t>(2 * npairs) * sizeof(uint32_t));
+    std::free(block);
+  }
+  return conn;
 }
 
 // Names SPH codes give their smoothing-length array, in order of preference.
@@ -787,67 +770,6 @@ bool NameSaysBoundary(const std::string& name)
   return Lower(name.c_str()).find("bound") != std::string::npos;
 }
 
-// Parses ActivePairs: "", "auto" (the default rule), "all", or pairs Q:C of
-// set ids separated by commas, semicolons or blanks; * stands for every set.
-// Returns false for text it cannot read.
-bool ParseActivePairs(const char* text, bool& automatic, bool& all,
-  std::vector<std::pair<long long, long long>>& pairs)
-{
-  const long long anySet = std::numeric_limits<long long>::min();
-  automatic = all = false;
-  pairs.clear();
-  std::string s = Lower(text);
-  for (char& c : s)
-  {
-    if (c == ',' || c == ';' || c == '\t' || c == '\n')
-    {
-      c = ' ';
-    }
-  }
-  std::istringstream in(s);
-  std::string token;
-  std::vector<std::string> tokens;
-  while (in >> token)
-  {
-    tokens.push_back(token);
-  }
-  if (tokens.empty() || (tokens.size() == 1 && (tokens[0] == "auto" || tokens[0] == "(auto)")))
-  {
-    automatic = true;
-    return true;
-  }
-  if (tokens.size() == 1 && tokens[0] == "all")
-  {
-    all = true;
-    return true;
-  }
-  auto parseId = [&](const std::string& t, long long& v) {
-    if (t == "*")
-    {
-      v = anySet;
-      return true;
-    }
-    if (t.empty())
-    {
-      return false;
-    }
-    char* end = nullptr;
-    v = std::strtoll(t.c_str(), &end, 10);
-    return end && *end == '\0';
-  };
-  for (const std::string& t : tokens)
-  {
-    const size_t colon = t.find(':');
-    long long q = 0, c = 0;
-    if (colon == std::string::npos || !parseId(t.substr(0, colon), q) ||
-      !parseId(t.substr(colon + 1), c))
-    {
-      return false;
-    }
-    pairs.emplace_back(q, c);
-  }
-  return true;
-}
 // The point sets of one execution, in the library's order (blocks in input
 // order; set-id values in order of first appearance), and what is searched.
 struct SetPlan
@@ -1047,80 +969,65 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
   }
   const size_t S = plan.Ids.size();
 
-  // The activation table.
-  bool automatic = false, all = false;
-  std::vector<std::pair<long long, long long>> listed;
-  if (!ParseActivePairs(activeText, automatic, all, listed))
+  // The activation table, in the library's grammar (sphnb_parse_table).
   {
-    error = std::string("ActivePairs '") + activeText +
-      "': expected Auto, All, or query:candidate pairs of set ids such as '0:0, 0:1, 1:0' "
-      "(* = every set)";
-    return false;
-  }
-  plan.Active.assign(S * S, 1);
-  if (automatic)
-  {
-    bool anyBoundary = false, anyOther = false;
-    for (const std::string& why : plan.Boundary)
+    std::vector<int64_t> ids(plan.Ids.begin(), plan.Ids.end());
+    const int64_t none = 0;
+    std::vector<uint8_t> table(S ? S * S : 1, 1);
+    sphnb_table_kind kind = SPHNB_TABLE_DEFAULT;
+    int unmatched = 0;
+    char message[512];
+    // No particles, no sets: the text is still checked.
+    if (sphnb_parse_table(activeText, S ? ids.data() : &none, S ? static_cast<int>(S) : 1,
+          table.data(), &kind, &unmatched, message, sizeof message) != SPHNB_OK)
     {
-      (why.empty() ? anyOther : anyBoundary) = true;
+      error = std::string("ActivePairs '") + activeText + "': " + message;
+      return false;
     }
-    if (anyBoundary && anyOther)
+    plan.Active.assign(S * S, 1);
+    if (kind == SPHNB_TABLE_DEFAULT)
     {
-      for (size_t q = 0; q < S; ++q)
+      bool anyBoundary = false, anyOther = false;
+      for (const std::string& why : plan.Boundary)
       {
-        for (size_t c = 0; c < S; ++c)
+        (why.empty() ? anyOther : anyBoundary) = true;
+      }
+      if (anyBoundary && anyOther)
+      {
+        for (size_t q = 0; q < S; ++q)
         {
-          if (!plan.Boundary[q].empty() && !plan.Boundary[c].empty())
+          for (size_t c = 0; c < S; ++c)
           {
-            plan.Active[q * S + c] = 0;
+            if (!plan.Boundary[q].empty() && !plan.Boundary[c].empty())
+            {
+              plan.Active[q * S + c] = 0;
+            }
           }
         }
+        plan.AutoOff = true;
+        plan.ActiveSource = "Auto: every combination except boundary -> boundary";
       }
-      plan.AutoOff = true;
-      plan.ActiveSource = "Auto: every combination except boundary -> boundary";
+      else
+      {
+        plan.ActiveSource = "Auto: every combination (no boundary set told apart from others)";
+      }
+    }
+    else if (kind == SPHNB_TABLE_ALL)
+    {
+      plan.ActiveSource = "All: every combination";
     }
     else
     {
-      plan.ActiveSource = "Auto: every combination (no boundary set told apart from others)";
-    }
-  }
-  else if (all)
-  {
-    plan.ActiveSource = "All: every combination";
-  }
-  else
-  {
-    const long long anySet = std::numeric_limits<long long>::min();
-    std::fill(plan.Active.begin(), plan.Active.end(), 0);
-    for (const auto& qc : listed)
-    {
-      bool qFound = false, cFound = false;
-      for (size_t q = 0; q < S; ++q)
+      if (S)
       {
-        if (qc.first != anySet && plan.Ids[q] != qc.first)
-        {
-          continue;
-        }
-        qFound = true;
-        for (size_t c = 0; c < S; ++c)
-        {
-          if (qc.second == anySet || plan.Ids[c] == qc.second)
-          {
-            cFound = true;
-            plan.Active[q * S + c] = 1;
-          }
-        }
+        plan.Active.assign(table.begin(), table.end());
       }
-      if (!qFound || !cFound)
+      if (unmatched)
       {
-        auto idText = [&](long long v) { return v == anySet ? std::string("*") : std::to_string(v); };
-        notes << "ActivePairs names " << idText(qc.first) << ":" << idText(qc.second)
-              << ", but the data has no set " << (qFound ? idText(qc.second) : idText(qc.first))
-              << "; ";
+        notes << "ActivePairs: " << message << " in the data; ";
       }
+      plan.ActiveSource = std::string("ActivePairs '") + activeText + "'";
     }
-    plan.ActiveSource = std::string("ActivePairs '") + activeText + "'";
   }
 
   // The mask.
@@ -1507,63 +1414,12 @@ int vtkSPHNeighbors::RequestData(
   // Every combination and no mask: one plain search (any backend) gives the
   // same answer as the sets would.
   const bool plain = n == 0 || (everyCombination && plan.Mask.empty());
-  // Library particle k is output particle order[k] (empty: the same): set-id
-  // values that are not in runs are regrouped, set after set.
-  std::vector<vtkIdType> order;
-  std::vector<unsigned char> grouped;
-  std::vector<uint8_t> groupedMask;
-  std::vector<sphnb_point_set> sets;
-  if (!plain)
+  // Otherwise the library searches the particles labelled by set, in the
+  // output's order, and gives the results in that order.
+  std::vector<uint8_t> setOf;
+  if (!plain && S > 1)
   {
-    bool runs = true;
-    for (size_t i = 1; i < plan.Of.size() && runs; ++i)
-    {
-      runs = plan.Of[i] >= plan.Of[i - 1];
-    }
-    const size_t item = 3 * (pos.type == SPHNB_FLOAT32 ? sizeof(float) : sizeof(double));
-    const unsigned char* base = static_cast<const unsigned char*>(pos.data);
-    const uint8_t* mask = plan.Mask.empty() ? nullptr : plan.Mask.data();
-    if (!runs)
-    {
-      std::vector<vtkIdType> next(S, 0);
-      for (size_t k = 1; k < S; ++k)
-      {
-        next[k] = next[k - 1] + plan.Sizes[k - 1];
-      }
-      order.resize(static_cast<size_t>(n));
-      for (vtkIdType i = 0; i < n; ++i)
-      {
-        order[static_cast<size_t>(next[static_cast<size_t>(plan.Of[static_cast<size_t>(i)])]++)] = i;
-      }
-      grouped.resize(static_cast<size_t>(n) * item);
-      for (vtkIdType k = 0; k < n; ++k)
-      {
-        std::memcpy(&grouped[static_cast<size_t>(k) * item],
-          base + static_cast<size_t>(order[static_cast<size_t>(k)]) * item, item);
-      }
-      base = grouped.data();
-      if (mask)
-      {
-        groupedMask.resize(static_cast<size_t>(n));
-        for (vtkIdType k = 0; k < n; ++k)
-        {
-          groupedMask[static_cast<size_t>(k)] = mask[order[static_cast<size_t>(k)]];
-        }
-        mask = groupedMask.data();
-      }
-    }
-    size_t offset = 0;
-    for (size_t k = 0; k < S; ++k)
-    {
-      sphnb_point_set set;
-      set.positions.data = base + offset * item;
-      set.positions.count = static_cast<size_t>(plan.Sizes[k]);
-      set.positions.type = pos.type;
-      set.positions.stride = 0;
-      set.mask = mask ? mask + offset : nullptr;
-      sets.push_back(set);
-      offset += static_cast<size_t>(plan.Sizes[k]);
-    }
+    setOf.assign(plan.Of.begin(), plan.Of.end());
   }
 
   const Clock::time_point tRadius = Clock::now();
@@ -1579,9 +1435,6 @@ int vtkSPHNeighbors::RequestData(
     cfg.threads = this->NumberOfThreads;
     cfg.progress = &SearchProgress;
     cfg.progress_user = this;
-    cfg.allocator.allocate = &Internals::Allocate;
-    cfg.allocator.deallocate = &Internals::Deallocate;
-    cfg.allocator.user = &in;
     const sphnb_status st = sphnb_create(&cfg, &in.Context);
     if (st != SPHNB_OK)
     {
@@ -1602,8 +1455,9 @@ int vtkSPHNeighbors::RequestData(
   const sphnb_result* res = nullptr;
   const sphnb_status st = plain
     ? sphnb_search(in.Context, &pos, radius, what, &res)
-    : sphnb_search_sets(
-        in.Context, sets.data(), static_cast<int>(S), plan.Active.data(), radius, what, &res);
+    : sphnb_search_labelled(in.Context, &pos, setOf.empty() ? nullptr : setOf.data(),
+        static_cast<int>(S), plan.Active.data(), plan.Mask.empty() ? nullptr : plan.Mask.data(),
+        radius, what, &res);
   if (st == SPHNB_ERR_ABORTED)
   {
     sphnb_reset(in.Context);
@@ -1639,60 +1493,8 @@ int vtkSPHNeighbors::RequestData(
   }
   this->UpdateProgress(SearchEnd);
 
-  // Back to the output's order: counts by index, pairs (i, j), i < j, sorted
-  // by i then j again (a counting sort by i, then j within each i).
   const uint32_t* countsPtr = res->counts;
   const uint32_t* pairsPtr = res->pairs;
-  std::vector<uint32_t> countsBuf, pairsBuf;
-  if (!order.empty())
-  {
-    countsBuf.resize(static_cast<size_t>(n));
-    for (vtkIdType k = 0; k < n; ++k)
-    {
-      countsBuf[static_cast<size_t>(order[static_cast<size_t>(k)])] = res->counts[k];
-    }
-    countsPtr = countsBuf.data();
-    if (res->pairs)
-    {
-      const size_t np = static_cast<size_t>(res->pair_count);
-      std::vector<size_t> row(static_cast<size_t>(n) + 1, 0);
-      auto ends = [&](size_t k, uint32_t& i, uint32_t& j) {
-        const uint32_t a = static_cast<uint32_t>(order[res->pairs[2 * k]]);
-        const uint32_t b = static_cast<uint32_t>(order[res->pairs[2 * k + 1]]);
-        i = std::min(a, b);
-        j = std::max(a, b);
-      };
-      uint32_t i = 0, j = 0;
-      for (size_t k = 0; k < np; ++k)
-      {
-        ends(k, i, j);
-        ++row[static_cast<size_t>(i) + 1];
-      }
-      for (size_t k = 0; k < static_cast<size_t>(n); ++k)
-      {
-        row[k + 1] += row[k];
-      }
-      std::vector<uint32_t> js(np);
-      std::vector<size_t> fill(row.begin(), row.end() - 1);
-      for (size_t k = 0; k < np; ++k)
-      {
-        ends(k, i, j);
-        js[fill[i]++] = j;
-      }
-      pairsBuf.resize(2 * np);
-      for (size_t r = 0; r < static_cast<size_t>(n); ++r)
-      {
-        std::sort(js.begin() + static_cast<std::ptrdiff_t>(row[r]),
-          js.begin() + static_cast<std::ptrdiff_t>(row[r + 1]));
-        for (size_t k = row[r]; k < row[r + 1]; ++k)
-        {
-          pairsBuf[2 * k] = static_cast<uint32_t>(r);
-          pairsBuf[2 * k + 1] = js[k];
-        }
-      }
-      pairsPtr = pairsBuf.data();
-    }
-  }
 
   const Clock::time_point tSearched = Clock::now();
   // 5. The output.
@@ -1727,12 +1529,11 @@ int vtkSPHNeighbors::RequestData(
   }
   const Clock::time_point tVertices = Clock::now();
   // Zero copy: with 32-bit storage the pair list (i, j), i < j, is the line
-  // connectivity bit for bit. When it is a block of its own (from the
-  // allocator above) the connectivity array takes it over once sphnb_reset
-  // has let go of it, and frees it with free(); otherwise it is copied.
+  // connectivity bit for bit. The filter takes the pair block from the
+  // context (sphnb_take_output) and the connectivity array adopts it, freeing
+  // it with free(); otherwise the pairs are copied.
   vtkSmartPointer<vtkCellArray> lines;
   vtkSmartPointer<vtkDataArray> lineOffsets;
-  void* adopt = nullptr;
   if (this->GenerateLines)
   {
     lines = vtkSmartPointer<vtkCellArray>::New();
@@ -1741,26 +1542,12 @@ int vtkSPHNeighbors::RequestData(
       vtkSmartPointer<vtkTypeInt32Array> offsets =
         LineOffsets<vtkTypeInt32Array>(this, npairs, this->NumberOfThreads);
       lineOffsets = offsets;
-      const size_t need = static_cast<size_t>(2 * npairs) * sizeof(uint32_t);
-      // The allocator block that holds the pair list (sphnb may put a small
-      // header in front), adopted when the pairs fill most of it.
-      const char* p = reinterpret_cast<const char*>(pairsPtr);
+      void* data = nullptr;
       void* block = nullptr;
-      for (const auto& live : in.Live)
+      if (offsets && npairs > 0 &&
+        sphnb_take_output(in.Context, SPHNB_OUTPUT_PAIRS, &data, &block) == SPHNB_OK)
       {
-        const char* b = static_cast<const char*>(live.first);
-        if (p >= b && p < b + live.second && static_cast<size_t>(b + live.second - p) >= need &&
-          live.second <= need + need / 4 + 65536)
-        {
-          block = live.first;
-          break;
-        }
-      }
-      if (offsets && npairs > 0 && block && order.empty())
-      {
-        adopt = block;
-        in.Adopted = adopt;
-        in.AdoptedReleased = false;
+        lines->SetData(offsets, AdoptPairs(data, block, npairs));
       }
       else if (offsets)
       {
@@ -1803,38 +1590,8 @@ int vtkSPHNeighbors::RequestData(
   this->SearchSeconds = res->seconds;
   this->PairCount = npairs;
   const std::string reason = res->backend_reason ? res->backend_reason : "";
-  const uint32_t* pairs = res->pairs;
   sphnb_reset(in.Context);
   res = nullptr;
-  if (adopt)
-  {
-    vtkNew<vtkTypeInt32Array> conn;
-    if (in.AdoptedReleased)
-    {
-      vtkTypeInt32* data = const_cast<vtkTypeInt32*>(reinterpret_cast<const vtkTypeInt32*>(pairs));
-      if (AdoptBlock(data, adopt))
-      {
-        conn->SetArray(data, 2 * npairs, 0, vtkAbstractArray::VTK_DATA_ARRAY_USER_DEFINED);
-        conn->SetArrayFreeFunction(&FreeAdoptedBlock);
-      }
-      else
-      {
-        conn->SetNumberOfValues(2 * npairs);
-        std::memcpy(conn->GetPointer(0), pairs, static_cast<size_t>(2 * npairs) * sizeof(uint32_t));
-        std::free(adopt);
-      }
-    }
-    else
-    {
-      // sphnb kept the block (reused it for itself): still intact until the
-      // next search, so copy it now.
-      conn->SetNumberOfValues(2 * npairs);
-      std::memcpy(conn->GetPointer(0), pairs, static_cast<size_t>(2 * npairs) * sizeof(uint32_t));
-    }
-    in.Adopted = nullptr;
-    in.AdoptedReleased = false;
-    lines->SetData(vtkTypeInt32Array::SafeDownCast(lineOffsets), conn);
-  }
   if (lines)
   {
     output->SetLines(lines);
