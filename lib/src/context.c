@@ -414,6 +414,12 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
     ctx->pairs_streamed = 0;
+    memset(ctx->phase_seconds, 0, sizeof ctx->phase_seconds);
+    memset(ctx->glsl_pass_seconds, 0, sizeof ctx->glsl_pass_seconds);
+    res->phase_seconds = ctx->phase_seconds;
+    res->phase_count = SPHNB_PHASE_COUNT_OF;
+    res->glsl_pass_seconds = ctx->glsl_pass_seconds;
+    res->glsl_pass_count = SPHNB_GLSL_PASS_COUNT_OF;
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";

@@ -3,7 +3,8 @@
  * smaller sphnb_config (its `size` set by that header's inline
  * sphnb_config_init) still works with this library, which reads only the
  * caller's bytes and gives the missing fields their defaults; a size no
- * version of the struct has is a clear error.
+ * version of the struct has is a clear error. The result's phase arrays are
+ * pointers with a count, so that adding a phase keeps its layout.
  *
  * The older callers are simulated by structs laid out like a prefix of
  * today's sphnb_config, allocated with exactly their own size, so that a
@@ -183,6 +184,37 @@ static void test_bad_sizes(void **state)
     assert_int_equal(((unsigned char *)&cfg)[0], 0x5a); /* nothing written */
 }
 
+/* The result keeps its layout when phases are added: the phase arrays are
+ * pointers with a count, not arrays sized by the enums. */
+static void test_result_phases(void **state)
+{
+    (void)state;
+    _Static_assert(sizeof(((sphnb_result *)0)->phase_seconds) == sizeof(double *),
+                   "phase_seconds is a pointer");
+    _Static_assert(sizeof(((sphnb_result *)0)->glsl_pass_seconds) == sizeof(double *),
+                   "glsl_pass_seconds is a pointer");
+    point_set ps;
+    ps_init(&ps);
+    rng g = {5};
+    for (int i = 0; i < 2000; i++) ps_add(&ps, rng_uniform(&g), rng_uniform(&g), rng_uniform(&g));
+    sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
+    sphnb_context *ctx = make_context(1, NULL);
+    const sphnb_result *res = NULL;
+    assert_int_equal(sphnb_search(ctx, &pos, 0.08, SPHNB_PAIRS, &res), SPHNB_OK);
+    assert_int_equal(res->phase_count, SPHNB_PHASE_COUNT_OF);
+    assert_non_null(res->phase_seconds);
+    double sum = 0.0;
+    for (int k = 0; k < res->phase_count; k++) {
+        assert_true(res->phase_seconds[k] >= 0.0);
+        sum += res->phase_seconds[k];
+    }
+    assert_true(sum > 0.0 && sum <= res->seconds * 1.01 + 1e-6);
+    assert_int_equal(res->glsl_pass_count, SPHNB_GLSL_PASS_COUNT_OF);
+    for (int k = 0; k < res->glsl_pass_count; k++) assert_true(res->glsl_pass_seconds[k] == 0.0);
+    sphnb_destroy(ctx);
+    ps_free(&ps);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -190,6 +222,7 @@ int main(void)
         cmocka_unit_test(test_init_writes_only_the_callers_bytes),
         cmocka_unit_test(test_old_callers_work),
         cmocka_unit_test(test_bad_sizes),
+        cmocka_unit_test(test_result_phases),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

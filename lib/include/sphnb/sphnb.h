@@ -276,7 +276,10 @@ typedef struct sphnb_point_set {
 } sphnb_point_set;
 
 /** The result of a search. Owned by the context: valid until the next
- *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy(). */
+ *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy().
+ *  Fields are only ever appended, and arrays whose length may grow between
+ *  versions (the phases) are pointers with a count, so a caller built
+ *  against an older sphnb.h reads the fields it knows. */
 typedef struct sphnb_result {
     /** Number of particles searched. */
     size_t n;
@@ -299,9 +302,14 @@ typedef struct sphnb_result {
     const char *backend_reason;
     /** Worker threads used. */
     int threads;
-    /** Wall time of the whole search and of each phase, in seconds. */
+    /** Wall time of the whole search, in seconds. */
     double seconds;
-    double phase_seconds[SPHNB_PHASE_COUNT_OF];
+    /** [phase_count] wall time of each phase (sphnb_phase), in seconds. An
+     *  array of the context's, not of the struct, so that a later version
+     *  with more phases keeps this struct's layout: a caller built against
+     *  this header reads the phases it knows. Valid as long as the result. */
+    double *phase_seconds;
+    int phase_count;
     /** Number of non-degenerate axes found (3, 2 for a sheet, 1 for a line,
      *  0 when all particles coincide). */
     int dimensions;
@@ -318,9 +326,11 @@ typedef struct sphnb_result {
      *  all n when the domain is too wide for the GPU's 63-bit cell keys or N
      *  for its largest textures. */
     uint64_t glsl_cpu_particles;
-    /** GLSL backend only: seconds of each stage (sphnb_glsl_pass), GPU stages
-     *  measured up to glFinish. */
-    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];
+    /** GLSL backend only (zeros otherwise): [glsl_pass_count] seconds of each
+     *  stage (sphnb_glsl_pass), GPU stages measured up to glFinish; an array
+     *  of the context's like phase_seconds. */
+    double *glsl_pass_seconds;
+    int glsl_pass_count;
     /** GLSL backend with glsl_capped only: particles whose row was cut to
      *  glsl_row_width, and the candidates cut off them in all (neighbours,
      *  plus the few that lay within the rounding band and were not decided). */
