@@ -27,6 +27,11 @@
  *     list come in the backend's own order (still identical for every thread
  *     count), which is cheaper.
  *
+ * The header in four parts: 1. the core (config, create, search, result,
+ * destroy), 2. point sets and masks, 3. stepping (pair sink, skin),
+ * 4. diagnostics and names. Every function documents its errors, how long
+ * the pointers it returns stay valid, and its thread safety.
+ *
  * Typical use:
  *
  *   sphnb_config cfg;
@@ -52,6 +57,12 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* ======================================================================== */
+/* 1. Core: configure, create, search, read the result, destroy             */
+/* sphnb_config_init -> sphnb_create -> sphnb_search -> sphnb_result        */
+/* -> sphnb_destroy; errors through sphnb_status and sphnb_last_error.      */
+/* ======================================================================== */
 
 /** An opaque search context: backend, threads, scratch memory and the last
  *  result. Create with sphnb_create(), free with sphnb_destroy(). */
@@ -131,19 +142,6 @@ typedef enum sphnb_phase {
     SPHNB_PHASE_COUNT_OF = 5  /**< number of phases, not a phase */
 } sphnb_phase;
 
-/** Timed stages of a GLSL search, indexing sphnb_result::glsl_pass_seconds. */
-typedef enum sphnb_glsl_pass {
-    SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
-    SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
-    SPHNB_GLSL_SORT = 2,          /**< bitonic sort of (key, index) */
-    SPHNB_GLSL_CELL_RANGES = 3,   /**< sorted-slot ranges of each cell's stencil rows */
-    SPHNB_GLSL_REORDER = 4,       /**< positions gathered into cell order */
-    SPHNB_GLSL_NEIGHBOUR_MAP = 5, /**< neighbour rows and exact counts (all draws) */
-    SPHNB_GLSL_READBACK = 6,      /**< neighbour map read back to the CPU */
-    SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
-    SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
-} sphnb_glsl_pass;
-
 /** Memory allocator, like GLFW's GLFWallocator and zstd's ZSTD_customMem.
  *  Both functions are called only from the thread that called the sphnb_
  *  function, never from worker threads. `free` must accept NULL. */
@@ -157,12 +155,6 @@ typedef struct sphnb_allocator {
  *  the calling thread only. Return non-zero to abort the search, which then
  *  returns SPHNB_ERR_ABORTED. */
 typedef int (*sphnb_progress_fn)(sphnb_phase phase, double fraction, void *user);
-
-/** Pair sink (see sphnb_set_pair_sink()): receives `count` pairs, 2 * count
- *  indices (i, j), valid during the call only. Called from the thread that
- *  called the search, never from worker threads. Return non-zero to stop the
- *  search, which then returns SPHNB_ERR_ABORTED. */
-typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
 
 /** Context configuration. Always fill it with sphnb_config_init() first, then
  *  change the fields you need.
@@ -245,6 +237,31 @@ typedef struct sphnb_config {
     double skin;
 } sphnb_config;
 
+/** The smallest sphnb_config a caller may pass: `size` up to and including
+ *  `allocator`. */
+#define SPHNB_CONFIG_MIN_SIZE (offsetof(sphnb_config, progress))
+
+/** Fills the first `size` bytes of `cfg` with the defaults documented on each
+ *  field and sets cfg->size = size. Called through sphnb_config_init(),
+ *  which passes the size of the caller's struct.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing written) when `size` is not
+ *          the size of a version of sphnb_config (see sphnb_create()); the
+ *          message is in sphnb_create_error().
+ *  @pointer_lifetime Nothing is kept.
+ *  @thread_safety Any thread. */
+SPHNB_API sphnb_status sphnb_config_init_size(sphnb_config *cfg, size_t size);
+
+/** Fills `cfg` with the defaults documented on each field, `size` included.
+ *  Inline, so that the size is the one of the struct this program was
+ *  compiled with.
+ *  @errors None.
+ *  @pointer_lifetime Nothing is kept.
+ *  @thread_safety Any thread. */
+static inline void sphnb_config_init(sphnb_config *cfg)
+{
+    sphnb_config_init_size(cfg, sizeof *cfg);
+}
+
 /** Caller's positions: `count` points, x y z contiguous within a point, one
  *  point every `stride` bytes (0 means 3 * sizeof(scalar), i.e. packed).
  *  A VTK float or double point array, or an array of particle structs, is
@@ -256,24 +273,9 @@ typedef struct sphnb_positions {
     size_t stride;
 } sphnb_positions;
 
-/** Roles of a particle in sphnb_point_set::mask (combine with |). A particle
- *  without SPHNB_MASK_QUERY gets no neighbours (count 0, empty list); one
- *  without SPHNB_MASK_CANDIDATE is nobody's neighbour. 0 takes it out. */
-enum {
-    SPHNB_MASK_QUERY = 1u << 0,
-    SPHNB_MASK_CANDIDATE = 1u << 1
-};
-
-/** The most point sets one search takes. */
-#define SPHNB_MAX_SETS 32
-
-/** One point set of sphnb_search_sets(): its own position array (used in
- *  place, never copied into one buffer) and an optional per-particle mask of
- *  SPHNB_MASK_* flags (NULL: every particle is query and candidate). */
-typedef struct sphnb_point_set {
-    sphnb_positions positions;
-    const uint8_t *mask;
-} sphnb_point_set;
+/** The most particles one search accepts (indices are 32-bit; the largest
+ *  value is reserved). */
+#define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
 
 /** The result of a search. Owned by the context: valid until the next
  *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy().
@@ -359,27 +361,6 @@ typedef struct sphnb_result {
     double skin_displacement;
 } sphnb_result;
 
-/** The smallest sphnb_config a caller may pass: `size` up to and including
- *  `allocator`. */
-#define SPHNB_CONFIG_MIN_SIZE (offsetof(sphnb_config, progress))
-
-/** Fills the first `size` bytes of `cfg` with the defaults documented on each
- *  field and sets cfg->size = size. Called through sphnb_config_init(),
- *  which passes the size of the caller's struct.
- *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing written) when `size` is not
- *          the size of a version of sphnb_config (see sphnb_create()).
- *  @thread_safety Any thread. */
-SPHNB_API sphnb_status sphnb_config_init_size(sphnb_config *cfg, size_t size);
-
-/** Fills `cfg` with the defaults documented on each field, `size` included.
- *  Inline, so that the size is the one of the struct this program was
- *  compiled with.
- *  @thread_safety Any thread. */
-static inline void sphnb_config_init(sphnb_config *cfg)
-{
-    sphnb_config_init_size(cfg, sizeof *cfg);
-}
-
 /** Creates a context from `cfg` (copied; `cfg` may be freed afterwards).
  *  @param cfg  configuration, NULL for the defaults.
  *  @param out  receives the new context, or NULL on failure.
@@ -390,39 +371,27 @@ static inline void sphnb_config_init(sphnb_config *cfg)
  *          allocator, threads < 0), SPHNB_ERR_OUT_OF_MEMORY,
  *          SPHNB_ERR_BACKEND_UNAVAILABLE (GLSL asked for and not usable; the
  *          reason is in sphnb_create_error()).
+ *  @pointer_lifetime `cfg` is copied; the allocator and progress callback
+ *          it names (and their user pointers) are used until sphnb_destroy().
  *  @thread_safety Any thread. */
 SPHNB_API sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out);
 
 /** Frees a context and everything it owns, its last result included.
  *  NULL is accepted and does nothing.
+ *  @errors None.
+ *  @pointer_lifetime Every pointer the context gave out (results, messages)
+ *          is invalid afterwards; arrays taken with sphnb_take_output() are
+ *          the caller's and stay valid.
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_destroy(sphnb_context *ctx);
 
 /** Frees the last result and the memory the context keeps between searches
  *  (a context reuses its buffers, so a solver searching every step pays for
  *  allocation once); the context stays usable.
+ *  @errors None.
+ *  @pointer_lifetime The last result and its arrays are invalid afterwards.
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_reset(sphnb_context *ctx);
-
-/** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
- *  instead of one array: result->pairs is then NULL and pair_count still
- *  says how many there were. The blocks come in the order result->pairs
- *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
- *  writes them out in turn writes what the array would hold. The CPU backend
- *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
- *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
- *  except where one grid cell alone holds millions of pairs, in blocks of
- *  at most a few million pairs; other backends build the array and the
- *  front end hands it over. So a tool writing pairs to a file, or a solver
- *  folding them into its own structure, skips building the array. NULL
- *  `sink` goes back to arrays (the default). A search whose sink stops it
- *  has delivered only a part of its pairs.
- *  @errors SPHNB_OK always.
- *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
- *          until changed or the context is destroyed.
- *  @thread_safety Not concurrently with other calls on the same context. */
-SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
-                                           void *user);
 
 /** Finds the neighbours of every particle within `radius`.
  *  @param ctx     the context.
@@ -446,6 +415,81 @@ SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_f
 SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos,
                                     double radius, unsigned what,
                                     const sphnb_result **result);
+
+/** The arrays of a result that sphnb_take_output() hands over. */
+typedef enum sphnb_output {
+    SPHNB_OUTPUT_COUNTS = 0,       /**< result->counts, uint32_t [n] */
+    SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
+    SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
+    SPHNB_OUTPUT_LIST_INDICES = 3  /**< result->list_indices, uint32_t [list_offsets[n]] */
+} sphnb_output;
+
+/** Takes one array of the last result away from the context, so that it
+ *  outlives the next search and sphnb_destroy() without a copy (VTK arrays
+ *  adopting the pairs as line connectivity, a solver keeping the lists).
+ *  The array lies inside one block of the context's allocator, which the
+ *  caller now owns and frees exactly once with that allocator's deallocate
+ *  (free() when the config left the allocator NULL), from any thread, at any
+ *  time, before or after sphnb_destroy(). The context never touches it again.
+ *
+ *  @param ctx    the context whose last search succeeded.
+ *  @param which  the array.
+ *  @param data   receives the array (the pointer the result held).
+ *  @param block  receives the allocator block to free (`data` lies inside it,
+ *                not necessarily at its start).
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing handed over, *data and *block
+ *          NULL) when the last result does not hold that array: not asked
+ *          for, given to a pair sink, already taken, or the last search
+ *          failed; or for an unknown `which` or NULL data / block.
+ *  @pointer_lifetime The result's pointer to the array becomes NULL; the
+ *          other arrays of the result stay as they were.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data,
+                                         void **block);
+
+/** Message for the last failed call on `ctx` ("positions[1042].y is NaN"),
+ *  or "" when the last call succeeded.
+ *  @errors None.
+ *  @pointer_lifetime Valid until the next call on `ctx`.
+ *  @thread_safety As for the context. */
+SPHNB_API const char *sphnb_last_error(const sphnb_context *ctx);
+
+/** Message for the last failed sphnb_create() on this thread, "" if none.
+ *  Also the message of a failed sphnb_config_init_size().
+ *  @errors None.
+ *  @pointer_lifetime Valid until the next sphnb_create() on this thread.
+ *  @thread_safety Any thread (thread-local storage). */
+SPHNB_API const char *sphnb_create_error(void);
+
+/** Name of a status code ("SPHNB_ERR_INVALID_RADIUS"); "unknown status" for
+ *  values outside the enum.
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
+SPHNB_API const char *sphnb_status_string(sphnb_status status);
+
+/* ======================================================================== */
+/* 2. Point sets and masks                                                  */
+/* Several sets (fluid, boundary, ...), an activation table saying which    */
+/* set looks for neighbours in which, and per-particle roles.               */
+/* ======================================================================== */
+
+/** Roles of a particle in sphnb_point_set::mask (combine with |). A particle
+ *  without SPHNB_MASK_QUERY gets no neighbours (count 0, empty list); one
+ *  without SPHNB_MASK_CANDIDATE is nobody's neighbour. 0 takes it out. */
+enum {
+    SPHNB_MASK_QUERY = 1u << 0,
+    SPHNB_MASK_CANDIDATE = 1u << 1
+};
+
+/** The most point sets one search takes. */
+#define SPHNB_MAX_SETS 32
+
+/** One point set of sphnb_search_sets(): its own position array (used in
+ *  place, never copied into one buffer) and an optional per-particle mask of
+ *  SPHNB_MASK_* flags (NULL: every particle is query and candidate). */
+typedef struct sphnb_point_set {
+    sphnb_positions positions;
+    const uint8_t *mask;
+} sphnb_point_set;
 
 /** Finds neighbours across several point sets, in the manner of
  *  CompactNSearch's activation table: `active[q * set_count + c]` non-zero
@@ -519,37 +563,6 @@ SPHNB_API sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_pos
                                              double radius, unsigned what,
                                              const sphnb_result **result);
 
-/** The arrays of a result that sphnb_take_output() hands over. */
-typedef enum sphnb_output {
-    SPHNB_OUTPUT_COUNTS = 0,       /**< result->counts, uint32_t [n] */
-    SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
-    SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
-    SPHNB_OUTPUT_LIST_INDICES = 3  /**< result->list_indices, uint32_t [list_offsets[n]] */
-} sphnb_output;
-
-/** Takes one array of the last result away from the context, so that it
- *  outlives the next search and sphnb_destroy() without a copy (VTK arrays
- *  adopting the pairs as line connectivity, a solver keeping the lists).
- *  The array lies inside one block of the context's allocator, which the
- *  caller now owns and frees exactly once with that allocator's deallocate
- *  (free() when the config left the allocator NULL), from any thread, at any
- *  time, before or after sphnb_destroy(). The context never touches it again.
- *
- *  @param ctx    the context whose last search succeeded.
- *  @param which  the array.
- *  @param data   receives the array (the pointer the result held).
- *  @param block  receives the allocator block to free (`data` lies inside it,
- *                not necessarily at its start).
- *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing handed over, *data and *block
- *          NULL) when the last result does not hold that array: not asked
- *          for, given to a pair sink, already taken, or the last search
- *          failed; or for an unknown `which` or NULL data / block.
- *  @pointer_lifetime The result's pointer to the array becomes NULL; the
- *          other arrays of the result stay as they were.
- *  @thread_safety Not concurrently with other calls on the same context. */
-SPHNB_API sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data,
-                                         void **block);
-
 /** What the text of an activation table said (sphnb_parse_table()). */
 typedef enum sphnb_table_kind {
     /** Empty text, or "auto": the front end's default rule (the table is
@@ -595,36 +608,67 @@ SPHNB_API sphnb_status sphnb_parse_table(const char *text, const int64_t *set_id
                                          uint8_t *active, sphnb_table_kind *kind, int *unmatched,
                                          char *message, size_t capacity);
 
-/** The most particles one search accepts (indices are 32-bit; the largest
- *  value is reserved). */
-#define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
+/* ======================================================================== */
+/* 3. Stepping: a pair sink, and the skin between searches                  */
+/* The skin is a config field (sphnb_config::skin).                         */
+/* ======================================================================== */
 
-/** Message for the last failed call on `ctx` ("positions[1042].y is NaN"),
- *  or "" when the last call succeeded.
- *  @pointer_lifetime Valid until the next call on `ctx`.
- *  @thread_safety As for the context. */
-SPHNB_API const char *sphnb_last_error(const sphnb_context *ctx);
+/** Pair sink (see sphnb_set_pair_sink()): receives `count` pairs, 2 * count
+ *  indices (i, j), valid during the call only. Called from the thread that
+ *  called the search, never from worker threads. Return non-zero to stop the
+ *  search, which then returns SPHNB_ERR_ABORTED. */
+typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
 
-/** Message for the last failed sphnb_create() on this thread, "" if none.
- *  @pointer_lifetime Valid until the next sphnb_create() on this thread.
- *  @thread_safety Any thread (thread-local storage). */
-SPHNB_API const char *sphnb_create_error(void);
+/** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
+ *  instead of one array: result->pairs is then NULL and pair_count still
+ *  says how many there were. The blocks come in the order result->pairs
+ *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
+ *  writes them out in turn writes what the array would hold. The CPU backend
+ *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
+ *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
+ *  except where one grid cell alone holds millions of pairs, in blocks of
+ *  at most a few million pairs; other backends build the array and the
+ *  front end hands it over. So a tool writing pairs to a file, or a solver
+ *  folding them into its own structure, skips building the array. NULL
+ *  `sink` goes back to arrays (the default). A search whose sink stops it
+ *  has delivered only a part of its pairs.
+ *  @errors SPHNB_OK always.
+ *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
+ *          until changed or the context is destroyed.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
+                                           void *user);
 
-/** Name of a status code ("SPHNB_ERR_INVALID_RADIUS"); "unknown status" for
- *  values outside the enum. The string is static.
- *  @thread_safety Any thread. */
-SPHNB_API const char *sphnb_status_string(sphnb_status status);
+/* ======================================================================== */
+/* 4. Diagnostics and names                                                 */
+/* Phase and GLSL stage times are in sphnb_result (phase_seconds,           */
+/* glsl_pass_seconds, glsl_*).                                              */
+/* ======================================================================== */
 
-/** Name of a backend: "auto", "cpu" or "glsl" (static string).
- *  @thread_safety Any thread. */
+/** Timed stages of a GLSL search, indexing sphnb_result::glsl_pass_seconds. */
+typedef enum sphnb_glsl_pass {
+    SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
+    SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
+    SPHNB_GLSL_SORT = 2,          /**< bitonic sort of (key, index) */
+    SPHNB_GLSL_CELL_RANGES = 3,   /**< sorted-slot ranges of each cell's stencil rows */
+    SPHNB_GLSL_REORDER = 4,       /**< positions gathered into cell order */
+    SPHNB_GLSL_NEIGHBOUR_MAP = 5, /**< neighbour rows and exact counts (all draws) */
+    SPHNB_GLSL_READBACK = 6,      /**< neighbour map read back to the CPU */
+    SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
+    SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
+} sphnb_glsl_pass;
+
+/** Name of a backend: "auto", "cpu" or "glsl"; "unknown" otherwise.
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
 SPHNB_API const char *sphnb_backend_name(sphnb_backend backend);
 
 /** Whether a backend was compiled into this library (1) or not (0). CPU
  *  and AUTO always are. It does not probe for a GPU.
- *  @thread_safety Any thread. */
+ *  @errors None. @pointer_lifetime Nothing is kept. @thread_safety Any thread. */
 SPHNB_API int sphnb_backend_compiled(sphnb_backend backend);
 
-/** Version string, e.g. "0.1.0". @thread_safety Any thread. */
+/** Version string, e.g. "0.1.0".
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
 SPHNB_API const char *sphnb_version(void);
 
 #ifdef __cplusplus
