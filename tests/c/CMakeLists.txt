@@ -51,7 +51,7 @@ endif()
 # with an exact double re-decision band, or double) at run time; these
 # environment switches of the backend force the other paths, so each one is
 # checked against the brute force whatever this machine would pick.
-foreach(t IN ITEMS test_search test_real_data test_sets test_sink test_skin)
+foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
   set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"

@@ -460,6 +460,45 @@ static void test_allocation_failures(void **state)
     lb_free(&lb);
 }
 
+/* With a skin the context keeps candidates between searches; labelled
+ * particles that move a little are re-tested, exactly, in the caller's order. */
+static void test_skin_steps(void **state)
+{
+    (void)state;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    cfg.threads = 2;
+    cfg.skin = 0.2;
+    sphnb_context *ctx = NULL;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    rng g = {31};
+    for (int shuffled = 0; shuffled < 2; shuffled++) {
+        labelled lb;
+        lb_init(&lb, 1500, 4, &g);
+        for (size_t i = 0; i < lb.n; i++)
+            lb.set_of[i] = (uint8_t)(shuffled ? rng_next(&g) % 4 : i * 4 / lb.n);
+        random_table_and_mask(&lb, &g);
+        int reused = 0;
+        for (int step = 0; step < 4; step++) {
+            expected e;
+            brute_force(&lb, 0.09, &e);
+            const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+            const sphnb_result *res = run(ctx, &lb, 0.09, what);
+            reused += res->skin_reused;
+            check(res, &e, &lb, what, shuffled ? "skin, shuffled" : "skin, runs");
+            expect_free(&e);
+            for (size_t k = 0; k < 3 * lb.n; k++) { /* move by up to 0.5% of r an axis */
+                lb.xyz[k] += 0.09 * 0.005 * (2.0 * rng_uniform(&g) - 1.0);
+                lb.xyz32[k] = (float)lb.xyz[k];
+            }
+        }
+        assert_true(reused >= 2); /* the candidates were re-tested, not searched again */
+        lb_free(&lb);
+    }
+    sphnb_destroy(ctx);
+}
+
 static int setup(void **state)
 {
     *state = make_context(2, NULL);
@@ -482,6 +521,7 @@ int main(void)
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_pair_sink),
         cmocka_unit_test(test_allocation_failures),
+        cmocka_unit_test(test_skin_steps),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
