@@ -131,8 +131,8 @@ static void scene(const char *name, sphnb_context *glsl, sphnb_context *cpu, poi
             }
             if (k == 0) continue; /* warm-up: shader JIT, first allocations */
             keep_min(&best[t][0], g->seconds);
-            keep_min(&best[t][1], g->glsl_pass_seconds[SPHNB_GLSL_SORT]);
-            keep_min(&best[t][2], g->glsl_pass_seconds[SPHNB_GLSL_NEIGHBOUR_MAP]);
+            keep_min(&best[t][1], g->glsl->pass_seconds[SPHNB_GLSL_SORT]);
+            keep_min(&best[t][2], g->glsl->pass_seconds[SPHNB_GLSL_NEIGHBOUR_MAP]);
             keep_min(&best[t][3], cpu_s);
         }
     for (int t = 0; t < 3; t++)

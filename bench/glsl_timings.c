@@ -91,9 +91,9 @@ int main(int argc, char **argv)
             total[k] = res->seconds;
             emit[k] = res->phase_seconds[SPHNB_PHASE_EMIT];
             for (int p = 0; p < SPHNB_GLSL_PASS_COUNT_OF; p++)
-                pass[p][k] = res->glsl_pass_seconds[p];
-            redecided = res->glsl_redecided;
-            cpu_rows = res->glsl_cpu_particles;
+                pass[p][k] = res->glsl->pass_seconds[p];
+            redecided = res->glsl->redecided;
+            cpu_rows = res->glsl->cpu_particles;
         }
         uint64_t pairs = res->pair_count;
         uint32_t *copy = malloc(2 * pairs * sizeof *copy + 1);

@@ -268,14 +268,14 @@ int main(int argc, char **argv)
         "complete"};
     printf("\"glsl_passes\":{");
     for (int p = 0; p < SPHNB_GLSL_PASS_COUNT_OF; p++)
-        printf("%s\"%s\":%.6f", p ? "," : "", pass_names[p], res->glsl_pass_seconds[p]);
+        printf("%s\"%s\":%.6f", p ? "," : "", pass_names[p], res->glsl->pass_seconds[p]);
     printf("},\"glsl_redecided\":%llu,\"glsl_cpu_particles\":%llu,\"glsl_row_width\":%d,"
            "\"glsl_capped\":%d,\"glsl_truncated_particles\":%llu,"
            "\"glsl_truncated_candidates\":%llu,\"rss_loaded_kib\":%ld,\"hwm_kib\":%ld,\"lib_peak_bytes\":%zu}\n",
-           (unsigned long long)res->glsl_redecided, (unsigned long long)res->glsl_cpu_particles,
+           (unsigned long long)res->glsl->redecided, (unsigned long long)res->glsl->cpu_particles,
            cfg.glsl_row_width, cfg.glsl_capped,
-           (unsigned long long)res->glsl_truncated_particles,
-           (unsigned long long)res->glsl_truncated_candidates, rss_loaded, hwm, mem.peak);
+           (unsigned long long)res->glsl->truncated_particles,
+           (unsigned long long)res->glsl->truncated_candidates, rss_loaded, hwm, mem.peak);
     fflush(stdout);
     int rc = 0;
     if (counts_out) rc |= write_file(counts_out, res->counts, res->n * sizeof(uint32_t));

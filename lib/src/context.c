@@ -418,8 +418,10 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     memset(ctx->glsl_pass_seconds, 0, sizeof ctx->glsl_pass_seconds);
     res->phase_seconds = ctx->phase_seconds;
     res->phase_count = SPHNB_PHASE_COUNT_OF;
-    res->glsl_pass_seconds = ctx->glsl_pass_seconds;
-    res->glsl_pass_count = SPHNB_GLSL_PASS_COUNT_OF;
+    memset(&ctx->glsl_stats, 0, sizeof ctx->glsl_stats);
+    ctx->glsl_stats.pass_seconds = ctx->glsl_pass_seconds;
+    ctx->glsl_stats.pass_count = SPHNB_GLSL_PASS_COUNT_OF;
+    res->glsl = &ctx->glsl_stats;
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";

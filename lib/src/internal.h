@@ -184,7 +184,8 @@ struct sphnb_context {
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
     double phase_seconds[SPHNB_PHASE_COUNT_OF];          /* result.phase_seconds */
-    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];  /* result.glsl_pass_seconds */
+    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];  /* glsl_stats.pass_seconds */
+    sphnb_glsl_stats glsl_stats;                         /* result.glsl */
     sphnb_reuse reuse;
     sphnb_skin skin;
     char error[SPHNB_ERROR_CAPACITY];

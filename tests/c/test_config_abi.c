@@ -3,8 +3,9 @@
  * smaller sphnb_config (its `size` set by that header's inline
  * sphnb_config_init) still works with this library, which reads only the
  * caller's bytes and gives the missing fields their defaults; a size no
- * version of the struct has is a clear error. The result's phase arrays are
- * pointers with a count, so that adding a phase keeps its layout.
+ * version of the struct has is a clear error. The result's phase times (and
+ * the GLSL statistics' stage times) are pointers with a count, so that
+ * adding a phase keeps the layout.
  *
  * The older callers are simulated by structs laid out like a prefix of
  * today's sphnb_config, allocated with exactly their own size, so that a
@@ -191,8 +192,8 @@ static void test_result_phases(void **state)
     (void)state;
     _Static_assert(sizeof(((sphnb_result *)0)->phase_seconds) == sizeof(double *),
                    "phase_seconds is a pointer");
-    _Static_assert(sizeof(((sphnb_result *)0)->glsl_pass_seconds) == sizeof(double *),
-                   "glsl_pass_seconds is a pointer");
+    _Static_assert(sizeof(((sphnb_glsl_stats *)0)->pass_seconds) == sizeof(double *),
+                   "the GLSL stage times are a pointer");
     point_set ps;
     ps_init(&ps);
     rng g = {5};
@@ -209,8 +210,11 @@ static void test_result_phases(void **state)
         sum += res->phase_seconds[k];
     }
     assert_true(sum > 0.0 && sum <= res->seconds * 1.01 + 1e-6);
-    assert_int_equal(res->glsl_pass_count, SPHNB_GLSL_PASS_COUNT_OF);
-    for (int k = 0; k < res->glsl_pass_count; k++) assert_true(res->glsl_pass_seconds[k] == 0.0);
+    /* the CPU ran: the GLSL statistics are there, and zero */
+    assert_non_null(res->glsl);
+    assert_int_equal(res->glsl->pass_count, SPHNB_GLSL_PASS_COUNT_OF);
+    for (int k = 0; k < res->glsl->pass_count; k++) assert_true(res->glsl->pass_seconds[k] == 0.0);
+    assert_true(res->glsl->redecided == 0 && res->glsl->cpu_particles == 0);
     sphnb_destroy(ctx);
     ps_free(&ps);
 }

@@ -198,15 +198,15 @@ static void clustered(void **state)
                 blob == 4 ? uniform01() : 0.2 * (blob + 1) + w * gauss();
     }
     const sphnb_result *res = compare(&c, 0.02); /* dense blobs: rows longer than K */
-    assert_true(res->glsl_cpu_particles > 0);
+    assert_true(res->glsl->cpu_particles > 0);
     print_message("clustered: max %u, completed on CPU %llu, re-decided %llu\n",
-                  res->max_count, (unsigned long long)res->glsl_cpu_particles,
-                  (unsigned long long)res->glsl_redecided);
+                  res->max_count, (unsigned long long)res->glsl->cpu_particles,
+                  (unsigned long long)res->glsl->redecided);
     /* rows widened to up to 16 draws (what a GPU does), the rest on the CPU */
     setenv("SPHNB_GLSL_WIDEN", "1", 1);
-    uint64_t on_cpu = res->glsl_cpu_particles;
+    uint64_t on_cpu = res->glsl->cpu_particles;
     res = compare(&c, 0.02);
-    assert_true(res->glsl_cpu_particles > 0 && res->glsl_cpu_particles < on_cpu);
+    assert_true(res->glsl->cpu_particles > 0 && res->glsl->cpu_particles < on_cpu);
     unsetenv("SPHNB_GLSL_WIDEN");
     free(c.xyz);
 }
@@ -230,7 +230,7 @@ static void lattice_at_radius(void **state)
                     c.xyz[3 * i + 2] = z * spacing[s];
                 }
         const sphnb_result *res = compare(&c, spacing[s]);
-        assert_true(res->glsl_redecided > 0);
+        assert_true(res->glsl->redecided > 0);
         /* and at the face diagonal, sqrt(2) spacing */
         compare(&c, spacing[s] * 1.4142135623730951);
         free(c.xyz);
@@ -267,10 +267,10 @@ static void identical_points(void **state)
     c.xyz[3 * 150 + 2] = 1e9 + 1.0; /* one loner, so that not every pair is within r */
     const sphnb_result *res = compare(&c, 1e-3);
     assert_int_equal(res->max_count, 149);
-    assert_int_equal(res->glsl_cpu_particles, 150);
+    assert_int_equal(res->glsl->cpu_particles, 150);
     setenv("SPHNB_GLSL_WIDEN", "1", 1); /* 6 draws of 28: no CPU rows */
     res = compare(&c, 1e-3);
-    assert_int_equal(res->glsl_cpu_particles, 0);
+    assert_int_equal(res->glsl->cpu_particles, 0);
     unsetenv("SPHNB_GLSL_WIDEN");
     /* two coincident groups and a few loose points */
     for (size_t i = 0; i < 40; i++) c.xyz[3 * i] = 0.5;
@@ -337,14 +337,14 @@ static void dam_break_block(void **state)
         const sphnb_result *res = compare(&c, 0.02);
         print_message("n %zu: %.3f s, upload %.3f grid %.3f sort %.3f ranges %.3f reorder %.3f "
                       "map %.3f readback %.3f complete %.3f\n",
-                      n, res->seconds, res->glsl_pass_seconds[SPHNB_GLSL_UPLOAD],
-                      res->glsl_pass_seconds[SPHNB_GLSL_GRID_MAP],
-                      res->glsl_pass_seconds[SPHNB_GLSL_SORT],
-                      res->glsl_pass_seconds[SPHNB_GLSL_CELL_RANGES],
-                      res->glsl_pass_seconds[SPHNB_GLSL_REORDER],
-                      res->glsl_pass_seconds[SPHNB_GLSL_NEIGHBOUR_MAP],
-                      res->glsl_pass_seconds[SPHNB_GLSL_READBACK],
-                      res->glsl_pass_seconds[SPHNB_GLSL_COMPLETE]);
+                      n, res->seconds, res->glsl->pass_seconds[SPHNB_GLSL_UPLOAD],
+                      res->glsl->pass_seconds[SPHNB_GLSL_GRID_MAP],
+                      res->glsl->pass_seconds[SPHNB_GLSL_SORT],
+                      res->glsl->pass_seconds[SPHNB_GLSL_CELL_RANGES],
+                      res->glsl->pass_seconds[SPHNB_GLSL_REORDER],
+                      res->glsl->pass_seconds[SPHNB_GLSL_NEIGHBOUR_MAP],
+                      res->glsl->pass_seconds[SPHNB_GLSL_READBACK],
+                      res->glsl->pass_seconds[SPHNB_GLSL_COMPLETE]);
         free(c.xyz);
     }
 }
@@ -361,11 +361,11 @@ static void row_width(void **state)
         sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
         const sphnb_result *res =
             compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
-        if (widths[k] == 200) assert_int_equal(res->glsl_cpu_particles, 0);
-        if (widths[k] < 20) assert_true(res->glsl_cpu_particles > 0);
+        if (widths[k] == 200) assert_int_equal(res->glsl->cpu_particles, 0);
+        if (widths[k] < 20) assert_true(res->glsl->cpu_particles > 0);
         setenv("SPHNB_GLSL_WIDEN", "1", 1); /* more draws instead of the CPU */
         res = compare_with(ctx, &pos, 0.1, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS);
-        if (widths[k] < 20) assert_true(res->glsl_cpu_particles <= 64);
+        if (widths[k] < 20) assert_true(res->glsl->cpu_particles <= 64);
         unsetenv("SPHNB_GLSL_WIDEN");
         /* each output alone */
         compare_with(ctx, &pos, 0.1, SPHNB_COUNTS);
@@ -419,17 +419,17 @@ static void capped_rows(void **state)
             }
             longer += kept < exact;
             missing += exact - kept;
-            if (got->glsl_truncated_particles == 0) assert_int_equal(kept, exact);
+            if (got->glsl->truncated_particles == 0) assert_int_equal(kept, exact);
             for (uint32_t q = 0; q < kept; q++) pairs += g[q] > i;
         }
         assert_int_equal(got->pair_count, pairs);
-        assert_true(got->glsl_truncated_particles >= longer);
-        assert_true(got->glsl_truncated_candidates >= missing);
-        assert_int_equal(got->glsl_cpu_particles, 0);
-        if (widths[w] == 1000) assert_int_equal(got->glsl_truncated_particles, 0);
+        assert_true(got->glsl->truncated_particles >= longer);
+        assert_true(got->glsl->truncated_candidates >= missing);
+        assert_int_equal(got->glsl->cpu_particles, 0);
+        if (widths[w] == 1000) assert_int_equal(got->glsl->truncated_particles, 0);
         print_message("capped K = %d: %llu particles truncated, %llu candidates cut\n",
-                      widths[w], (unsigned long long)got->glsl_truncated_particles,
-                      (unsigned long long)got->glsl_truncated_candidates);
+                      widths[w], (unsigned long long)got->glsl->truncated_particles,
+                      (unsigned long long)got->glsl->truncated_candidates);
         /* counts alone give the same counts and pair count */
         uint64_t pair_count = got->pair_count;
         uint32_t *counts = malloc(c.n * sizeof *counts);
@@ -604,8 +604,8 @@ static void near_radius(void **state)
         const sphnb_result *res = compare(&c, r);
         print_message("near radius, base %g: %llu pairs, %llu re-decided\n", bases[b],
                       (unsigned long long)res->pair_count,
-                      (unsigned long long)res->glsl_redecided);
-        assert_true(res->glsl_redecided > 0);
+                      (unsigned long long)res->glsl->redecided);
+        assert_true(res->glsl->redecided > 0);
     }
     free(c.xyz);
 }
@@ -683,7 +683,7 @@ static void real_frames(void **state)
         const sphnb_result *res = compare(&c, frames[k].r);
         print_message("%s: n %zu, directed pairs %llu, max %u, re-decided %llu\n",
                       frames[k].files[0], c.n, 2 * (unsigned long long)res->pair_count,
-                      res->max_count, (unsigned long long)res->glsl_redecided);
+                      res->max_count, (unsigned long long)res->glsl->redecided);
         if (frames[k].directed) assert_int_equal(2 * res->pair_count, frames[k].directed);
         ran++;
         free(c.xyz);
@@ -802,7 +802,7 @@ static void sets_fluid_boundary(void **state)
         print_message("tank %s: n %zu, pairs %llu, max %u\n", tables[k].what, res->n,
                       (unsigned long long)res->pair_count, res->max_count);
         if (k == 6) assert_int_equal(res->pair_count, 0);
-        assert_int_equal(res->glsl_cpu_particles, 0); /* all on the GPU */
+        assert_int_equal(res->glsl->cpu_particles, 0); /* all on the GPU */
     }
     /* the sets the other way round, and h = r / 2 cells (dense fluid) */
     sphnb_point_set swapped[2] = {sets[1], sets[0]};
@@ -927,8 +927,8 @@ static void sets_long_rows(void **state)
         sphnb_context *ctx = glsl_context(0, widths[w]);
         const sphnb_result *res = compare_sets_with(ctx, sets, 2, off, 0.05);
         print_message("K = %d: completed on CPU %llu\n", widths[w],
-                      (unsigned long long)res->glsl_cpu_particles);
-        if (widths[w] < 20) assert_true(res->glsl_cpu_particles > 0);
+                      (unsigned long long)res->glsl->cpu_particles);
+        if (widths[w] < 20) assert_true(res->glsl->cpu_particles > 0);
         setenv("SPHNB_GLSL_WIDEN", "1", 1);
         compare_sets_with(ctx, sets, 2, off, 0.05);
         unsetenv("SPHNB_GLSL_WIDEN");
@@ -948,7 +948,7 @@ static void sets_long_rows(void **state)
     const sphnb_result *want = NULL, *got = NULL;
     assert_int_equal(sphnb_search_sets(cpu, sets, 2, off, 0.05, all, &want), SPHNB_OK);
     assert_int_equal(sphnb_search_sets(ctx, sets, 2, off, 0.05, all, &got), SPHNB_OK);
-    assert_true(got->glsl_truncated_particles > 0);
+    assert_true(got->glsl->truncated_particles > 0);
     for (size_t i = 0; i < got->n; i++) {
         uint64_t e0 = want->list_offsets[i], e1 = want->list_offsets[i + 1];
         assert_int_equal(got->list_offsets[i + 1] - got->list_offsets[i], got->counts[i]);

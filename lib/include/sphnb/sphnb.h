@@ -277,6 +277,8 @@ typedef struct sphnb_positions {
  *  value is reserved). */
 #define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
 
+typedef struct sphnb_glsl_stats sphnb_glsl_stats;
+
 /** The result of a search. Owned by the context: valid until the next
  *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy().
  *  Fields are only ever appended, and arrays whose length may grow between
@@ -318,26 +320,9 @@ typedef struct sphnb_result {
     /** Edge length of the grid cells used (>= radius; radius / 2 where the
      *  GLSL backend uses a 5-cell stencil). */
     double cell_size;
-    /** GLSL backend only (0 otherwise): candidate pairs, each (i, j) seen from
-     *  i, whose float squared distance fell within the rounding band around
-     *  r*r and that were re-decided in double on the CPU. */
-    uint64_t glsl_redecided;
-    /** GLSL backend only: particles whose neighbours the CPU found exactly:
-     *  those with more candidates than the row holds (glsl_row_width; on a
-     *  hardware GPU the row is first widened by up to 16 draws of 28), or
-     *  all n when the domain is too wide for the GPU's 63-bit cell keys or N
-     *  for its largest textures. */
-    uint64_t glsl_cpu_particles;
-    /** GLSL backend only (zeros otherwise): [glsl_pass_count] seconds of each
-     *  stage (sphnb_glsl_pass), GPU stages measured up to glFinish; an array
-     *  of the context's like phase_seconds. */
-    double *glsl_pass_seconds;
-    int glsl_pass_count;
-    /** GLSL backend with glsl_capped only: particles whose row was cut to
-     *  glsl_row_width, and the candidates cut off them in all (neighbours,
-     *  plus the few that lay within the rounding band and were not decided). */
-    uint64_t glsl_truncated_particles;
-    uint64_t glsl_truncated_candidates;
+    /** Statistics of the GLSL backend (zeros when another backend ran):
+     *  see sphnb_glsl_stats. Never NULL in a result; valid as the result. */
+    const struct sphnb_glsl_stats *glsl;
     /** Point sets searched (1 for sphnb_search()) and where each starts in
      *  the particle numbering of this result: particle k of set s is index
      *  set_offsets[s] + k in counts, pairs and lists; set_offsets[set_count]
@@ -641,11 +626,11 @@ SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_f
 
 /* ======================================================================== */
 /* 4. Diagnostics and names                                                 */
-/* Phase and GLSL stage times are in sphnb_result (phase_seconds,           */
-/* glsl_pass_seconds, glsl_*).                                              */
+/* Phase times are in sphnb_result::phase_seconds; what the GLSL backend    */
+/* did, its stage times included, in sphnb_result::glsl.                    */
 /* ======================================================================== */
 
-/** Timed stages of a GLSL search, indexing sphnb_result::glsl_pass_seconds. */
+/** Timed stages of a GLSL search, indexing sphnb_glsl_stats::pass_seconds. */
 typedef enum sphnb_glsl_pass {
     SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
     SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
@@ -657,6 +642,32 @@ typedef enum sphnb_glsl_pass {
     SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
     SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
 } sphnb_glsl_pass;
+
+/** What the GLSL backend did in a search (sphnb_result::glsl; zeros when
+ *  another backend ran). Owned by the context, valid as the result. Fields
+ *  are only ever appended. */
+struct sphnb_glsl_stats {
+    /** Candidate pairs, each (i, j) seen from i, whose float squared
+     *  distance fell within the rounding band around r*r and that were
+     *  re-decided in double on the CPU. */
+    uint64_t redecided;
+    /** Particles whose neighbours the CPU found exactly: those with more
+     *  candidates than the row holds (glsl_row_width; on a hardware GPU the
+     *  row is first widened by up to 16 draws of 28), or all n when the
+     *  domain is too wide for the GPU's 63-bit cell keys or N for its
+     *  largest textures. */
+    uint64_t cpu_particles;
+    /** With sphnb_config::glsl_capped only: particles whose row was cut to
+     *  glsl_row_width, and the candidates cut off them in all (neighbours,
+     *  plus the few that lay within the rounding band and were not
+     *  decided). */
+    uint64_t truncated_particles;
+    uint64_t truncated_candidates;
+    /** [pass_count] seconds of each stage (sphnb_glsl_pass), GPU stages
+     *  measured up to glFinish. */
+    const double *pass_seconds;
+    int pass_count;
+};
 
 /** Name of a backend: "auto", "cpu" or "glsl"; "unknown" otherwise.
  *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */

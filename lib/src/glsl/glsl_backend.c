@@ -875,14 +875,14 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
         }
     }
     double t3 = sphnb__now();
-    res->glsl_pass_seconds[SPHNB_GLSL_COMPLETE] = t3 - tc - gpu;
+    ctx->glsl_pass_seconds[SPHNB_GLSL_COMPLETE] = t3 - tc - gpu;
     uint64_t pair_total = 0;
     res->phase_seconds[SPHNB_PHASE_COUNT] = first_map + (t3 - t2);
-    for (int p = 0; p < SPHNB_GLSL_COMPLETE; p++) res->glsl_pass_seconds[p] = js[p];
-    res->glsl_redecided = s->redecided;
-    res->glsl_cpu_particles = s->long_count;
-    res->glsl_truncated_particles = s->truncated;
-    res->glsl_truncated_candidates = s->cut;
+    for (int p = 0; p < SPHNB_GLSL_COMPLETE; p++) ctx->glsl_pass_seconds[p] = js[p];
+    ctx->glsl_stats.redecided = s->redecided;
+    ctx->glsl_stats.cpu_particles = s->long_count;
+    ctx->glsl_stats.truncated_particles = s->truncated;
+    ctx->glsl_stats.truncated_candidates = s->cut;
 
     /* filtered, counts and pairs count one direction, pairs either: both
      * come from the rows' owners, as in capped mode */
@@ -978,7 +978,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
          * the whole search. */
         free_search(&s);
         st = sphnb__cpu_backend.search(ctx, in, res);
-        res->glsl_cpu_particles = in->n;
+        ctx->glsl_stats.cpu_particles = in->n;
         return st;
     }
     st = run(&s, res);
