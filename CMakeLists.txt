@@ -13,6 +13,11 @@ option(SPHNB_BUILD_CLI   "Build the sphnb-search command-line tool" ON)
 option(SPHNB_BUILD_TESTS "Build the tests (needs CMocka)" ON)
 option(SPHNB_BUILD_BENCH "Build the benchmark programs in bench/" ON)
 option(BUILD_SHARED_LIBS "Build shared libraries" ON)
+# Environment switches that make the library inexact (SPHNB_CPU_BAND=off: a
+# float test without the exactness band, for the benchmark that measures what
+# exactness costs) exist only in a library built with this option: never in
+# a library in use.
+option(SPHNB_INEXACT_SWITCHES "Test/benchmark builds: honour SPHNB_CPU_BAND=off (inexact)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

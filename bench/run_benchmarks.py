@@ -1120,6 +1120,18 @@ def write_csv(path, rows):
             w.writerow({k: ("%.6g" % v if isinstance(v, float) else v) for k, v in r.items()})
 
 
+def inexact_switches(build):
+    """Whether the library in `build` honours SPHNB_CPU_BAND=off: configured with
+    -DSPHNB_INEXACT_SWITCHES=ON (UNINITIALIZED: a snapshot from before the option,
+    whose library always honoured it)."""
+    try:
+        with open(os.path.join(build, "CMakeCache.txt")) as f:
+            return any(line.strip() in ("SPHNB_INEXACT_SWITCHES:BOOL=ON",
+                                        "SPHNB_INEXACT_SWITCHES:UNINITIALIZED=ON") for line in f)
+    except OSError:
+        return False
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (the ctest smoke run)")
@@ -1207,6 +1219,10 @@ def main():
             glsl_mid = GLSL_MID
             glsl_big = ["glsl_k64"]
         full = SPHNB_CPU + PEERS
+        if not inexact_switches(build):
+            full = [k for k in full if k != "cpu2_noband"]
+            notes.append("cpu2_noband left out: SPHNB_CPU_BAND=off needs a build configured with "
+                         "-DSPHNB_INEXACT_SWITCHES=ON")
         datasets = []   # (Dataset, section)
         frames, fnotes = real_frames(work)
         notes += fnotes
@@ -1357,7 +1373,8 @@ def snapshot_build(rev, work):
         f.write(commit + "\n")
     log("snapshot %s: configuring and building in %s ..." % (commit, build))
     subprocess.run(["cmake", "-S", src, "-B", build, "-DCMAKE_BUILD_TYPE=Release", "-DSPHNB_WITH_PLUGIN=OFF",
-                    "-DSPHNB_BUILD_TESTS=OFF"], check=True, stdout=subprocess.DEVNULL)
+                    "-DSPHNB_BUILD_TESTS=OFF", "-DSPHNB_INEXACT_SWITCHES=ON"], check=True,
+                   stdout=subprocess.DEVNULL)
     for target in ("sphnb-search", "sphnb_bench", "compare_result", "plain_grid", "vtk_locator_bench"):
         r = subprocess.run(["cmake", "--build", build, "-j2", "--target", target], stdout=subprocess.DEVNULL,
                            stderr=subprocess.PIPE, text=True)

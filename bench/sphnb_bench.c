@@ -10,7 +10,8 @@
  * positions in memory (a fresh context: allocation included; with --warmup
  * two untimed searches on the same context come before, e.g. for the GLSL
  * backend's shader compilation and the context's block cache). Environment switches of the library
- * (SPHNB_CPU_PRECISION, SPHNB_CPU_BAND, SPHNB_EGL_DEVICE) apply as usual.
+ * (SPHNB_CPU_PRECISION, SPHNB_EGL_DEVICE; SPHNB_CPU_BAND in a library built
+ * with -DSPHNB_INEXACT_SWITCHES=ON) apply as usual.
  *
  * Prints one JSON line: the result's statistics, total and per-phase seconds,
  * the GLSL per-pass seconds, the CPU seconds (all threads) and minor page

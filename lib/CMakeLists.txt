@@ -51,6 +51,9 @@ target_compile_options(sphnb PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off -fno-math-errno>)
 # POSIX (clock_gettime, sysconf, pthreads) on top of strict C11.
 target_compile_definitions(sphnb PRIVATE _POSIX_C_SOURCE=200809L)
+if(SPHNB_INEXACT_SWITCHES)
+  target_compile_definitions(sphnb PRIVATE SPHNB_INEXACT_SWITCHES=1)
+endif()
 target_link_libraries(sphnb PRIVATE Threads::Threads m)
 if(SPHNB_WITH_GLSL)
   sphnb_add_glsl(sphnb)

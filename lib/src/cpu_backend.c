@@ -607,10 +607,13 @@ static void choose_precision(cpu_search *s)
     s->soa.precision = SPHNB_SOA_FLOAT;
     s->soa.r2_in = nextafterf((float)(s->r2 - band), 0.0f);
     s->soa.r2_out = nextafterf((float)(s->r2 + band), INFINITY);
+#if SPHNB_INEXACT_SWITCHES
     /* Benchmarks only (BENCHMARKS.md, "time against error"): a plain float
-     * test without the band, to measure what exactness costs. Not exact. */
+     * test without the band, to measure what exactness costs. Not exact:
+     * only in builds configured with -DSPHNB_INEXACT_SWITCHES=ON. */
     const char *band_env = getenv("SPHNB_CPU_BAND");
     if (band_env && strcmp(band_env, "off") == 0) s->soa.r2_in = s->soa.r2_out = (float)s->r2;
+#endif
 }
 
 static sphnb_status find_cells(cpu_search *s)

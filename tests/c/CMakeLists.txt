@@ -60,6 +60,14 @@ foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink te
     ENVIRONMENT "SPHNB_CPU_PRECISION=double")
 endforeach()
 
+# SPHNB_CPU_BAND=off would make the float test inexact: a library built
+# without SPHNB_INEXACT_SWITCHES ignores it, and stays exact.
+if(NOT SPHNB_INEXACT_SWITCHES)
+  add_test(NAME c_test_search_band_switch_ignored COMMAND test_search)
+  set_tests_properties(c_test_search_band_switch_ignored PROPERTIES TIMEOUT 120 LABELS "c"
+    ENVIRONMENT "SPHNB_CPU_BAND=off")
+endif()
+
 # The real frames: VTU appended data is zlib-compressed; without zlib that
 # frame is skipped with a message.
 find_package(ZLIB QUIET)
