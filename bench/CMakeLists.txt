@@ -4,8 +4,7 @@
 #   sphnb_bench         one timed search through the C API, every setting
 #   compare_result      error of a result against the exact reference
 #   vtk_locator_bench   VTK's vtkStaticPointLocator peer (only with ParaView)
-#   bench_steps         point sets in a tank, reuse between steps (bench_sets.sh)
-#   bench_reuse         reuse_order against a fresh sort by share of movers
+#   bench_steps         point sets in a tank, a fresh and a kept context per step (bench_sets.sh)
 #   bench_skin          candidates kept between steps (skin) against a search every step
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
@@ -50,9 +49,6 @@ add_executable(bench_steps bench_steps.c)
 target_compile_definitions(bench_steps PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(bench_steps PRIVATE sphnb m)
 
-# sphnb_config::reuse_order against a fresh sort, by share of movers (bench_sets.sh).
-add_executable(bench_reuse bench_reuse.c)
-target_link_libraries(bench_reuse PRIVATE sphnb m)
 add_executable(bench_skin bench_skin.c)
 target_compile_definitions(bench_skin PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(bench_skin PRIVATE sphnb m)

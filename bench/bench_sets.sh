@@ -19,10 +19,6 @@ out=bench/SETS_AND_REUSE.md
   echo
   "$build/bench/bench_steps" --fluid 40 --layers 4 --steps 0 --threads 2 | sed '1,2d'
   echo
-  echo "### Reuse of the order, by share of movers"
-  echo
-  "$build/bench/bench_reuse" 216000 15
-  echo
   echo "### Candidates kept between steps (skin)"
   echo
   "$build/bench/bench_skin" --side 60 --steps 30 --threads 2

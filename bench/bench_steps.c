@@ -1,6 +1,6 @@
 /*
  * bench_steps: what skipping saves (point sets with an activation table) and
- * what reuse between steps saves, measured side by side in one run.
+ * what a context kept between steps saves, measured side by side in one run.
  *
  *   bench_steps [--fluid SIDE] [--layers L] [--steps S] [--threads T]
  *
@@ -12,9 +12,9 @@
  *    only fluid->fluid). Each filtered result is checked against the
  *    unfiltered pair list with the same rules applied.
  * 2. Steps: the fluid block advected by Enright's velocity field for S
- *    steps; each step searched by a fresh context, by one context kept
- *    between steps with sphnb_config::reuse_order, and by another kept one
- *    without it, in an order that rotates from step to step. Every result is compared with the first of the step.
+ *    steps; each step searched by a fresh context and by one context kept
+ *    between steps (which reuses its memory), in an order that alternates
+ *    from step to step. Every result is compared with the first of the step.
  * Prints markdown tables: medians (and CPU seconds of the process, both
  * threads, which the other users of a shared machine disturb less).
  */
@@ -178,26 +178,20 @@ int main(int argc, char **argv)
     }
 
     /* ---- 2. steps ---- */
-    printf("\n### Reuse between steps: Enright's vortex\n\n%zu particles advected for %d steps "
-           "(dt = 0.002, domain scaled to the unit cube), r = %g, all pairs each step, %d threads. "
-           "Fresh: a new context every step (created and destroyed outside the timing); kept: one "
-           "context for all steps, which starts its sort from the previous order; kept, no reuse: "
-           "another kept context without sphnb_config::reuse_order (only its memory is reused). The three "
-           "run in an order that rotates from step to step; per step: median (min) of the %d "
-           "steps after the first.\n\n", nf, steps, r, threads, steps - 1);
+    printf("\n### A context kept between steps: Enright's vortex\n\n%zu particles advected for "
+           "%d steps (dt = 0.002, domain scaled to the unit cube), r = %g, all pairs each step, %d "
+           "threads. Fresh: a new context every step (created and destroyed outside the timing); "
+           "kept: one context for all steps (its memory is reused). The two run in an order that "
+           "alternates from step to step; per step: median (min) of the %d steps after the "
+           "first.\n\n", nf, steps, r, threads, steps - 1);
     double scale = 1.0 / (spacing * side) * 0.5; /* block to [0, 0.5]^3, offset 0.25 */
     for (size_t i = 0; i < 3 * nf; i++) fluid[i] = 0.25 + fluid[i] * scale;
     double rr = r * scale;
     const double pi = 3.14159265358979323846;
-    enum { FRESH, KEPT, NO_REUSE, KINDS };
-    static const char *kind_name[KINDS] = {"fresh each step", "kept between steps",
-                                           "kept, no reuse"};
-    sphnb_context *kept[KINDS] = {NULL, NULL, NULL};
-    for (int k = KEPT; k < KINDS; k++) {
-        sphnb_config kc = cfg;
-        kc.reuse_order = k == KEPT; /* the other kept context reuses memory only */
-        if (sphnb_create(&kc, &kept[k]) != SPHNB_OK) die(NULL, sphnb_create_error());
-    }
+    enum { FRESH, KEPT, KINDS };
+    static const char *kind_name[KINDS] = {"fresh each step", "kept between steps"};
+    sphnb_context *kept[KINDS] = {NULL, NULL};
+    if (sphnb_create(&cfg, &kept[KEPT]) != SPHNB_OK) die(NULL, sphnb_create_error());
     int m = steps > 1 ? steps - 1 : 1;
     double *wall[KINDS], *cpu[KINDS], *sort[KINDS], *count[KINDS];
     for (int k = 0; k < KINDS; k++) {
@@ -206,9 +200,8 @@ int main(int argc, char **argv)
         sort[k] = calloc((size_t)m, sizeof(double));
         count[k] = calloc((size_t)m, sizeof(double));
     }
-    long faults[KINDS] = {0, 0, 0};
-    uint64_t movers = 0;
-    int reused = 0, same = 1;
+    long faults[KINDS] = {0, 0};
+    int same = 1;
     uint32_t *first = NULL;
     size_t first_cap = 0;
     uint64_t first_count = 0;
@@ -230,10 +223,6 @@ int main(int argc, char **argv)
                 sort[k][s - 1] = res->phase_seconds[SPHNB_PHASE_SORT];
                 count[k][s - 1] = res->phase_seconds[SPHNB_PHASE_COUNT];
                 faults[k] += f1 - f0;
-                if (k == KEPT) {
-                    reused += res->sort_reused;
-                    movers += res->sort_movers;
-                }
             }
             size_t words = 2 * (size_t)res->pair_count;
             if (o == 0) { /* the step's first result: kept for the others */
@@ -259,8 +248,8 @@ int main(int argc, char **argv)
         }
     }
     printf("| context | search s / step | CPU s / step | sort phase s | count phase s | "
-           "page faults / step | steps reused | movers / step |\n"
-           "|---|---:|---:|---:|---:|---:|---:|---:|\n");
+           "page faults / step |\n"
+           "|---|---:|---:|---:|---:|---:|\n");
     double med_wall[KINDS], med_cpu[KINDS], med_sort[KINDS];
     for (int k = 0; k < KINDS; k++) {
         double min_wall = wall[k][0];
@@ -268,19 +257,13 @@ int main(int argc, char **argv)
         med_wall[k] = median(wall[k], m);
         med_cpu[k] = median(cpu[k], m);
         med_sort[k] = median(sort[k], m);
-        printf("| %s | %.4f (%.4f) | %.4f | %.4f | %.4f | %.0f | ", kind_name[k], med_wall[k],
+        printf("| %s | %.4f (%.4f) | %.4f | %.4f | %.4f | %.0f |\n", kind_name[k], med_wall[k],
                min_wall, med_cpu[k], med_sort[k], median(count[k], m), (double)faults[k] / m);
-        if (k == KEPT)
-            printf("%d of %d | %.0f (%.1f%%) |\n", reused, m, (double)movers / m,
-                   100.0 * (double)movers / m / (double)nf);
-        else
-            printf("0 | - |\n");
     }
     printf("\nResults identical every step: %s. A kept context against a fresh one: %.2fx "
-           "(CPU %.2fx, sort phase %.2fx); without reuse of the order: %.2fx (CPU %.2fx).\n",
+           "(CPU %.2fx, sort phase %.2fx).\n",
            same ? "yes" : "NO", med_wall[FRESH] / med_wall[KEPT], med_cpu[FRESH] / med_cpu[KEPT],
-           med_sort[FRESH] / med_sort[KEPT], med_wall[FRESH] / med_wall[NO_REUSE],
-           med_cpu[FRESH] / med_cpu[NO_REUSE]);
+           med_sort[FRESH] / med_sort[KEPT]);
     for (int k = 0; k < KINDS; k++) {
         free(wall[k]);
         free(cpu[k]);
@@ -288,7 +271,7 @@ int main(int argc, char **argv)
         free(count[k]);
     }
     free(first);
-    for (int k = KEPT; k < KINDS; k++) sphnb_destroy(kept[k]);
+    sphnb_destroy(kept[KEPT]);
     sphnb_destroy(ctx);
     free(fluid);
     free(bound);

@@ -31,7 +31,6 @@ static void config_defaults(sphnb_config *cfg)
     cfg->glsl_device = -1;
     cfg->glsl_row_width = 64;
     cfg->glsl_capped = 0;
-    cfg->reuse_order = 0;
     cfg->skin = 0.0;
 }
 
@@ -43,7 +42,7 @@ static int config_size_valid(size_t size)
     static const size_t ends[] = {
         FIELD_END(allocator),      FIELD_END(progress),       FIELD_END(progress_user),
         FIELD_END(glsl_device),    FIELD_END(glsl_row_width), FIELD_END(glsl_capped),
-        FIELD_END(reuse_order),    FIELD_END(skin),
+        FIELD_END(skin),
     };
     if (size % alignof(sphnb_config) != 0) return 0;
     for (size_t k = 0; k < sizeof ends / sizeof ends[0]; k++) {

@@ -306,9 +306,6 @@ void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     ctx->error[0] = '\0';
@@ -318,9 +315,6 @@ void sphnb_destroy(sphnb_context *ctx)
 {
     if (!ctx) return;
     sphnb__release_result(ctx);
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
     sphnb__skin_release(ctx);
     sphnb__drop_cache(ctx);
     if (ctx->backend && ctx->backend->shutdown) ctx->backend->shutdown(ctx);

@@ -167,7 +167,6 @@ typedef struct cpu_search {
     int threads;
     /* sorted order */
     uint64_t *keys;     /* per particle, then per sorted slot */
-    uint64_t *sorted_keys; /* the sorted keys once cells are found */
     double origin[3];   /* grid origin */
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
@@ -392,21 +391,10 @@ static sphnb_status build_grid(cpu_search *s, key_job *job, int64_t **coord_stor
     /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
-        /* The box corner, or, when the context searched with this cell size
-         * before, that search's origin moved by whole cells to just below the
-         * box: the cell boundaries then stay put while particles move a
-         * little, so the next step's sort can start from this one's order.
-         * (The corner itself, not a multiple of h from 0, keeps the cells of
-         * lattice-like data clear of the lattice planes: cells cut through
-         * them cost twice the emit time measured on a jittered block.) */
+        /* The box corner (not a multiple of h from 0: that keeps the cells of
+         * lattice-like data clear of the lattice planes; cells cut through
+         * them cost twice the emit time measured on a jittered block). */
         double origin = in->lo[a];
-        const sphnb_reuse *prev = &s->ctx->reuse;
-        if (prev->order && prev->h == g->h) {
-            double shift = ceil((prev->origin[a] - in->lo[a]) / g->h);
-            double moved = prev->origin[a] - shift * g->h;
-            if (isfinite(moved) && moved <= in->lo[a] && in->lo[a] - moved < 2.0 * g->h)
-                origin = moved;
-        }
         job->lo[a] = origin;
         job->coord[a] = NULL;
         max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], origin, job->inv_h_ld)
@@ -414,8 +402,7 @@ static sphnb_status build_grid(cpu_search *s, key_job *job, int64_t **coord_stor
     }
     /* Axes along which everything lies in one cell layer carry no key bits.
      * The others keep their natural order (x fastest): an order chosen from
-     * the extents could flip between steps and spoil the reuse of the
-     * previous step's sort. */
+     * the extents could flip between steps. */
     const int order[3] = {0, 1, 2};
     g->dims = 0;
     for (int i = 0; i < 3; i++)
@@ -645,112 +632,6 @@ static sphnb_status find_cells(cpu_search *s)
         s->chunk_cell[t] = t == s->threads ? cells : lo;
     }
     return SPHNB_OK;
-}
-
-/* ---- reuse between steps ----
- *
- * A solver searches every step on particles that moved a little: most keep
- * their cell. The context keeps the last search's sorted order and sorted
- * keys; when the grid is the same (origin, key layout), the particles whose
- * key did not change are, in that order, still sorted. Only the others (a
- * few percent of a fluid per step) are sorted, then merged in. Too many
- * movers, or another grid, and the full radix sort runs instead. Within a
- * cell the order then differs from a fresh sort, which changes no output:
- * every output segment is sorted. */
-
-/* At most n / 10 movers: beyond ~10% a fresh sort was faster (bench/bench_reuse.c). */
-#define REUSE_MOVERS_MAX 10
-
-/* Whether the previous keys can be compared with this search's: the same key
- * layout, and an origin moved by whole cells at most (the box grew, shrank or
- * moved past a multiple of h), which adds the same `delta` to every key of a
- * particle that kept its cell (modulo 2^64: a cell coordinate of such a
- * particle stays >= 1, so the sum is its new key when the origin rose). */
-static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
-                     uint64_t *delta)
-{
-    const sphnb_reuse *r = &ctx->reuse;
-    if (r->dims != g->dims || r->key_bits != g->key_bits || r->h != g->h) return 0;
-    *delta = 0;
-    for (int f = 0; f < g->dims; f++) {
-        if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
-        double cells = (r->origin[g->axis[f]] - origin[g->axis[f]]) / g->h;
-        double whole = nearbyint(cells);
-        if (fabs(cells - whole) > 1e-6 || whole < -1024 || whole > 1024) return 0;
-        *delta += (uint64_t)((int64_t)whole * ((int64_t)1 << g->shift[f]));
-    }
-    return 1;
-}
-
-/* Sorts keys / perm (in identity order on entry) starting from the previous
- * search's order. Returns 0, with keys / perm unchanged, when that does not
- * pay. */
-static int resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2, uint32_t *v2,
-                                 sphnb_result *res)
-{
-    sphnb_context *ctx = s->ctx;
-    size_t n = s->n;
-    const sphnb_reuse *r = &ctx->reuse;
-    uint64_t delta;
-    if (!ctx->config.reuse_order) return 0;
-    if (!r->order || r->n != n || n < 2) return 0;
-    /* the movers are sorted by (key, index) packed into one 64-bit word */
-    const int index_bits = bits_for((uint64_t)(n - 1));
-    if (s->g.key_bits + index_bits > 64 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
-    const uint32_t *prev = r->order;
-    const uint64_t *old = r->keys;
-    /* One pass, writing only k2 / v2 (so that giving up leaves keys / perm
-     * as they were): keepers, still sorted, from the front; movers, packed,
-     * from the back (never meeting the keepers: kept + movers <= n). */
-    size_t kept = 0, movers = 0, max_movers = n / REUSE_MOVERS_MAX;
-    for (size_t k = 0; k < n; k++) {
-        uint32_t i = prev[k];
-        uint64_t key = s->keys[i];
-        if (key == old[k] + delta) {
-            k2[kept] = key;
-            v2[kept++] = i;
-        } else {
-            if (++movers > max_movers) return 0;
-            k2[n - movers] = key << index_bits | i;
-        }
-    }
-    /* Sort the movers by (key, index) in the tail of keys / perm, with the
-     * head of perm as value scratch: the result is then exactly a fresh
-     * sort's, ties included (a fresh sort keeps a cell's particles in index
-     * order), so later phases see the same order, and the same speed, as
-     * without reuse. */
-    uint64_t *mk = s->keys, *move_keys = mk + (n - movers), *scratch_keys = mk;
-    uint32_t *mv = s->perm, *move_vals = mv + (n - movers), *scratch_vals = mv;
-    memcpy(move_keys, k2 + (n - movers), movers * sizeof *move_keys);
-    sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
-                      s->g.key_bits + index_bits, s->threads);
-    /* The sorted movers sit either in the tail or in the head of keys: to
-     * the tail of k2 / v2, then merge from the front into keys / perm. */
-    const uint64_t index_mask = ((uint64_t)1 << index_bits) - 1;
-    uint64_t *tail_keys = k2 + (n - movers);
-    uint32_t *tail_vals = v2 + (n - movers);
-    for (size_t t = 0; t < movers; t++) {
-        tail_keys[t] = move_keys[t] >> index_bits;
-        tail_vals[t] = (uint32_t)(move_keys[t] & index_mask);
-    }
-    size_t i = 0, j = 0, out = 0;
-    while (i < kept && j < movers) {
-        if (k2[i] < tail_keys[j] || (k2[i] == tail_keys[j] && v2[i] < tail_vals[j])) {
-            mk[out] = k2[i];
-            mv[out++] = v2[i++];
-        } else {
-            mk[out] = tail_keys[j];
-            mv[out++] = tail_vals[j++];
-        }
-    }
-    memcpy(mk + out, k2 + i, (kept - i) * sizeof *mk);
-    memcpy(mv + out, v2 + i, (kept - i) * sizeof *mv);
-    out += kept - i;
-    memcpy(mk + out, tail_keys + j, (movers - j) * sizeof *mk);
-    memcpy(mv + out, tail_vals + j, (movers - j) * sizeof *mv);
-    res->sort_reused = 1;
-    res->sort_movers = movers;
-    return 1;
 }
 
 /* ---- phase 3: count (half stencil) ---- */
@@ -1541,7 +1422,6 @@ static void free_search(cpu_search *s, int64_t **coords)
 {
     sphnb_context *ctx = s->ctx;
     sphnb__free(ctx, s->keys);
-    sphnb__free(ctx, s->sorted_keys);
     sphnb__free(ctx, s->perm);
     sphnb__free(ctx, s->x);
     sphnb__free(ctx, s->y);
@@ -1613,8 +1493,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
             sphnb__free(ctx, k2);
             return st;
         }
-        if (!resort_previous_order(s, s->origin, k2, v2, res))
-            sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
+        sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
         sphnb__free(ctx, k2);
         sphnb__free(ctx, v2);
     }
@@ -1688,7 +1567,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
             s->every_candidates &= s->group_role[g].candidates_and != 0;
         }
     }
-    s->sorted_keys = s->keys; /* kept for the next step's sort */
+    sphnb__free(ctx, s->keys); /* the cells are found */
     s->keys = NULL;
     double t2 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
@@ -1729,25 +1608,6 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->counts = NULL; /* ownership moves to the result */
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
     if (in->filtered) res->pair_count = s->pair_total;
-    /* Keep this search's order, keys and grid as the next one's start. */
-    sphnb__free(ctx, ctx->reuse.order);
-    sphnb__free(ctx, ctx->reuse.keys);
-    memset(&ctx->reuse, 0, sizeof ctx->reuse);
-    if (!ctx->config.reuse_order) return SPHNB_OK; /* perm / keys go with the search */
-    sphnb_reuse *keep = &ctx->reuse;
-    keep->order = s->perm;
-    keep->keys = s->sorted_keys;
-    keep->n = s->n;
-    keep->dims = s->g.dims;
-    keep->key_bits = s->g.key_bits;
-    keep->h = s->g.h;
-    for (int f = 0; f < 3; f++) {
-        keep->axis[f] = s->g.axis[f];
-        keep->shift[f] = s->g.shift[f];
-        keep->origin[f] = s->origin[f];
-    }
-    s->perm = NULL;
-    s->sorted_keys = NULL;
     return SPHNB_OK;
 }
 

@@ -127,16 +127,6 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 
 /* ---- The context ---- */
 
-/* CPU backend: what the last search leaves for the next one's sort (reuse
- * between steps): its sorted order and keys, and the grid they refer to. */
-typedef struct sphnb_reuse {
-    uint32_t *order; /* sorted slot -> particle, or NULL */
-    uint64_t *keys;  /* sorted keys */
-    size_t n;
-    int dims, key_bits, axis[3], shift[3];
-    double origin[3], h;
-} sphnb_reuse;
-
 /* Candidate rows kept between searches (sphnb_config::skin, skin.c): every
  * pair (i, j), i < j, within `radius` (R) at the positions kept_xyz that may
  * be active, as row i holding j; with the sets, table and roles they were
@@ -186,7 +176,6 @@ struct sphnb_context {
     double phase_seconds[SPHNB_PHASE_COUNT_OF];          /* result.phase_seconds */
     double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];  /* glsl_stats.pass_seconds */
     sphnb_glsl_stats glsl_stats;                         /* result.glsl */
-    sphnb_reuse reuse;
     sphnb_skin skin;
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */

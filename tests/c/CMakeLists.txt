@@ -12,7 +12,6 @@
 #   test_table      the activation-table grammar (sphnb_parse_table) of both front ends
 #   test_take       result arrays handed to the caller (sphnb_take_output), also
 #                   under valgrind: they outlive the context, freed once
-#   test_reuse      reuse of the previous order between steps (Enright field)
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
@@ -26,7 +25,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take test_reuse
+set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take
   test_sink test_skin)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)

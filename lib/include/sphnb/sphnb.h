@@ -200,17 +200,9 @@ typedef struct sphnb_config {
      *  exactly on the CPU. 1 keeps Zhao's fixed-width map instead: such a
      *  particle keeps its first glsl_row_width candidates (in cell order),
      *  so counts and lists are truncated, pairs are (i, j), i < j, with j in
-     *  i's row, pair_count counts those, and sphnb_result says how many
+     *  i's row, pair_count counts those, and sphnb_result::glsl says how many
      *  particles were truncated and by how much. Other backends ignore it. */
     int glsl_capped;
-    /** CPU backend: 1 keeps each search's sorted order for the next one,
-     *  which, when the particles kept their count and mostly their cells,
-     *  sorts only the movers and merges them in (the same order as a fresh
-     *  sort). 0 (the default): every search sorts afresh, which measured
-     *  faster here even at 0.5% movers (bench/SETS_AND_REUSE.md): a radix
-     *  sort is a few passes over the keys, and the merge is not less.
-     *  What does save between steps is `skin`, below. */
-    int reuse_order;
     /** Candidates kept between searches (a Verlet skin), as a fraction of
      *  the radius, 0 .. 1; 0 (the default) searches afresh every time. With
      *  s > 0 a search also keeps every pair within R = r (1 + s) and where
@@ -331,12 +323,6 @@ typedef struct sphnb_result {
      *  sphnb_search_labelled(), whose particles keep the caller's order. */
     int set_count;
     const size_t *set_offsets;
-    /** CPU backend with sphnb_config::reuse_order: 1 when the sort started
-     *  from the previous search's order (same particle count; the particles
-     *  moved little) instead of a full radix sort, and how many particles
-     *  had to be moved. */
-    int sort_reused;
-    uint64_t sort_movers;
     /** With sphnb_config::skin: 1 when this search re-tested the candidates
      *  kept by an earlier one (0: it searched at the wider radius and kept
      *  new ones), the candidate pairs kept, and the largest distance a
