@@ -5,7 +5,8 @@
  * points, offsets of 1e6 and 1e9, N = 1 and N not a power of two, rows longer
  * than K, pairs within 1e-12 r of the radius, real SPH frames from
  * ../shared/data, a caller with its own GL context current, device selection,
- * point sets with activation tables and masks (sphnb_search_sets).
+ * point sets with activation tables and masks (sphnb_search_sets, and
+ * sphnb_search_labelled for particles labelled by set).
  * Without an EGL display every test skips with the reason.
  */
 #include <setjmp.h>
@@ -730,6 +731,50 @@ static const sphnb_result *compare_sets(const sphnb_point_set *sets, int count,
     return compare_sets_with(glsl_ctx, sets, count, active, r);
 }
 
+/* Particles labelled by set (sphnb_search_labelled), interleaved so that the
+ * library groups them: GLSL gives the CPU's result in the caller's order. */
+static void sets_labelled(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    cloud c = uniform_cloud(12000, 1.0, 77);
+    uint8_t *set_of = malloc(c.n), *mask = malloc(c.n);
+    assert_non_null(set_of);
+    assert_non_null(mask);
+    for (size_t i = 0; i < c.n; i++) {
+        set_of[i] = (uint8_t)(uniform01() * 4.0);
+        mask[i] = (uint8_t)(uniform01() * 4.0);
+    }
+    const uint8_t active[16] = {1, 1, 0, 1, 1, 0, 0, 0, 0, 1, 1, 0, 1, 0, 0, 0};
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    const unsigned whats[3] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
+                               SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_ANY_ORDER,
+                               SPHNB_COUNTS};
+    for (int w = 0; w < 3; w++) {
+        const sphnb_result *want = NULL, *got = NULL;
+        assert_int_equal(sphnb_search_labelled(cpu, &pos, set_of, 4, active, mask, 0.03,
+                                               whats[w], &want),
+                         SPHNB_OK);
+        sphnb_status st = sphnb_search_labelled(glsl_ctx, &pos, set_of, 4, active, mask, 0.03,
+                                                whats[w], &got);
+        if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(glsl_ctx));
+        assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+        if (whats[w] & SPHNB_ANY_ORDER) /* each backend's own order: compare the counts */
+            check_equal(want, got, SPHNB_COUNTS);
+        else
+            check_equal(want, got, whats[w]);
+    }
+    sphnb_destroy(cpu);
+    free(set_of);
+    free(mask);
+    free(c.xyz);
+}
+
 /* A fluid block in a tank: fluid (jittered lattice, spacing dp) from 2 dp on
  * along every axis, in the corner of the tank's floor and four walls (two
  * layers thick at 0 and dp, and at cells + 2 and cells + 3 dp; height
@@ -1211,7 +1256,7 @@ int main(void)
         cmocka_unit_test(progress_abort),    cmocka_unit_test(concurrent_contexts),
         cmocka_unit_test(sets_fluid_boundary), cmocka_unit_test(sets_masks),
         cmocka_unit_test(sets_many),         cmocka_unit_test(sets_long_rows),
-        cmocka_unit_test(sets_real_frame),
+        cmocka_unit_test(sets_real_frame),   cmocka_unit_test(sets_labelled),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
