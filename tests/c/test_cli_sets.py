@@ -66,6 +66,16 @@ def main():
             if not np.array_equal(c, counts) or not np.array_equal(pp, pairs):
                 failures.append("%s: counts %s, pairs %d (expected %d)" % (
                     extra, "equal" if np.array_equal(c, counts) else "differ", len(pp), len(pairs)))
+    # the library's table grammar (sphnb_parse_table): the same tables written
+    # other ways give the same files
+    for text, same_as in (("0:*", "0:0,0:1,0:2"), ("0 : 1; 2:0\t1:1", "0:1,2:0,1:1"),
+                          ("All", None), ("auto", None)):
+        c1, p1 = run(["--sets", w("ids.u32"), "--active", text])
+        c2, p2 = run(["--sets", w("ids.u32")] + (["--active", same_as] if same_as else []))
+        if c1 is not None and c2 is not None and (not np.array_equal(c1, c2) or
+                                                  not np.array_equal(p1, p2)):
+            failures.append("--active %r differs from %r" % (text, same_as or "no --active"))
+
     # a mask alone (one set)
     finds = near & (mask[:, None] > 0) & (mask[None, :] > 0)
     c, pp = run(["--mask", w("mask.u8")])
