@@ -303,7 +303,8 @@ typedef struct sphnb_result {
     /** [phase_count] wall time of each phase (sphnb_phase), in seconds. An
      *  array of the context's, not of the struct, so that a later version
      *  with more phases keeps this struct's layout: a caller built against
-     *  this header reads the phases it knows. Valid as long as the result. */
+     *  this header reads the phases it knows. Valid as long as the result;
+     *  read only (not const only so that the backends fill it in place). */
     double *phase_seconds;
     int phase_count;
     /** Number of non-degenerate axes found (3, 2 for a sheet, 1 for a line,
@@ -314,7 +315,7 @@ typedef struct sphnb_result {
     double cell_size;
     /** Statistics of the GLSL backend (zeros when another backend ran):
      *  see sphnb_glsl_stats. Never NULL in a result; valid as the result. */
-    const struct sphnb_glsl_stats *glsl;
+    const sphnb_glsl_stats *glsl;
     /** Point sets searched (1 for sphnb_search()) and where each starts in
      *  the particle numbering of this result: particle k of set s is index
      *  set_offsets[s] + k in counts, pairs and lists; set_offsets[set_count]
