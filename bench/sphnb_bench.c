@@ -10,7 +10,8 @@
  * positions in memory (a fresh context: allocation included; with --warmup
  * two untimed searches on the same context come before, e.g. for the GLSL
  * backend's shader compilation and the context's block cache). Environment switches of the library
- * (SPHNB_CPU_PRECISION, SPHNB_CPU_BAND, SPHNB_EGL_DEVICE) apply as usual.
+ * (SPHNB_CPU_PRECISION, SPHNB_EGL_DEVICE; SPHNB_CPU_BAND in a library built
+ * with -DSPHNB_INEXACT_SWITCHES=ON) apply as usual.
  *
  * Prints one JSON line: the result's statistics, total and per-phase seconds,
  * the GLSL per-pass seconds, the CPU seconds (all threads) and minor page
@@ -270,14 +271,14 @@ int main(int argc, char **argv)
         "complete"};
     printf("\"glsl_passes\":{");
     for (int p = 0; p < SPHNB_GLSL_PASS_COUNT_OF; p++)
-        printf("%s\"%s\":%.6f", p ? "," : "", pass_names[p], res->glsl_pass_seconds[p]);
+        printf("%s\"%s\":%.6f", p ? "," : "", pass_names[p], res->glsl->pass_seconds[p]);
     printf("},\"glsl_redecided\":%llu,\"glsl_cpu_particles\":%llu,\"glsl_row_width\":%d,"
            "\"glsl_capped\":%d,\"glsl_truncated_particles\":%llu,"
            "\"glsl_truncated_candidates\":%llu,\"rss_loaded_kib\":%ld,\"hwm_kib\":%ld,\"lib_peak_bytes\":%zu}\n",
-           (unsigned long long)res->glsl_redecided, (unsigned long long)res->glsl_cpu_particles,
+           (unsigned long long)res->glsl->redecided, (unsigned long long)res->glsl->cpu_particles,
            cfg.glsl_row_width, cfg.glsl_capped,
-           (unsigned long long)res->glsl_truncated_particles,
-           (unsigned long long)res->glsl_truncated_candidates, rss_loaded, hwm, mem.peak);
+           (unsigned long long)res->glsl->truncated_particles,
+           (unsigned long long)res->glsl->truncated_candidates, rss_loaded, hwm, mem.peak);
     fflush(stdout);
     int rc = 0;
     if (counts_out) rc |= write_file(counts_out, res->counts, res->n * sizeof(uint32_t));

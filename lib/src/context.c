@@ -124,6 +124,8 @@ void sphnb__free(sphnb_context *ctx, void *block)
     ctx->cache[ctx->cached++] = h;
 }
 
+void *sphnb__block_of(void *data) { return data ? (block_header *)data - 1 : NULL; }
+
 void sphnb__drop_cache(sphnb_context *ctx)
 {
     for (int k = 0; k < ctx->cached; k++) raw_free(ctx, ctx->cache[k]);
@@ -156,20 +158,6 @@ sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, vo
 }
 
 /* ---- configuration and lifecycle ---- */
-
-void sphnb_config_init(sphnb_config *cfg)
-{
-    assert(cfg);
-    memset(cfg, 0, sizeof *cfg);
-    cfg->backend = SPHNB_BACKEND_AUTO;
-    cfg->threads = 0;
-    cfg->output_limit_bytes = 0;
-    cfg->glsl_device = -1;
-    cfg->glsl_row_width = 64;
-    cfg->glsl_capped = 0;
-    cfg->reuse_order = 0;
-    cfg->skin = 0.0;
-}
 
 static uint64_t physical_memory(void)
 {
@@ -207,11 +195,9 @@ sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out)
     create_error[0] = '\0';
     RETURN_ERROR_IF(!out, NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: out is NULL");
     *out = NULL;
-    sphnb_config defaults;
-    if (!cfg) {
-        sphnb_config_init(&defaults);
-        cfg = &defaults;
-    }
+    sphnb_config resolved; /* the caller's version of the struct, defaults for the rest */
+    FORWARD_IF_ERROR(sphnb__config_resolve(cfg, &resolved));
+    cfg = &resolved;
     RETURN_ERROR_IF(cfg->backend != SPHNB_BACKEND_AUTO && cfg->backend != SPHNB_BACKEND_CPU &&
                         cfg->backend != SPHNB_BACKEND_GLSL,
                     NULL, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_create: unknown backend %d",
@@ -267,6 +253,15 @@ void sphnb__release_result(sphnb_context *ctx)
     memset(&ctx->result, 0, sizeof ctx->result);
 }
 
+sphnb_status sphnb__release_failed(sphnb_context *ctx, sphnb_status st)
+{
+    char saved[SPHNB_ERROR_CAPACITY];
+    memcpy(saved, ctx->error, sizeof saved);
+    sphnb__release_result(ctx);
+    memcpy(ctx->error, saved, sizeof saved);
+    return st;
+}
+
 void sphnb_reset(sphnb_context *ctx)
 {
     assert(ctx);
@@ -312,7 +307,7 @@ static const sphnb_backend_ops *choose_backend(sphnb_context *ctx, const sphnb_s
 }
 
 /* Checks one position array; `name` is "positions" or "sets[1].positions". */
-static sphnb_status check_positions(sphnb_context *ctx, const sphnb_positions *pos,
+sphnb_status sphnb__check_positions(sphnb_context *ctx, const sphnb_positions *pos,
                                     const char *name, sphnb_set_input *out)
 {
     RETURN_ERROR_IF(pos->type != SPHNB_FLOAT32 && pos->type != SPHNB_FLOAT64, ctx,
@@ -367,6 +362,14 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     const sphnb_backend_ops *ops = NULL;
     sphnb_status st = SPHNB_OK;
     sphnb_writer out = {ctx->pair_sink, ctx->pair_sink_user, 0};
+    memset(ctx->phase_seconds, 0, sizeof ctx->phase_seconds);
+    memset(ctx->glsl_pass_seconds, 0, sizeof ctx->glsl_pass_seconds);
+    res->phase_seconds = ctx->phase_seconds;
+    res->phase_count = SPHNB_PHASE_COUNT_OF;
+    memset(&ctx->glsl_stats, 0, sizeof ctx->glsl_stats);
+    ctx->glsl_stats.pass_seconds = ctx->glsl_pass_seconds;
+    ctx->glsl_stats.pass_count = SPHNB_GLSL_PASS_COUNT_OF;
+    res->glsl = &ctx->glsl_stats;
     if (in->n == 0) {
         ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;
         reason = "empty input";
@@ -386,13 +389,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         }
     }
     if (st == SPHNB_OK) st = sphnb__writer_finish(ctx, &out, what, res->pair_count);
-    if (st != SPHNB_OK) {
-        char saved[SPHNB_ERROR_CAPACITY];
-        memcpy(saved, ctx->error, sizeof saved);
-        sphnb__release_result(ctx);
-        memcpy(ctx->error, saved, sizeof saved);
-        return st;
-    }
+    if (st != SPHNB_OK) return sphnb__release_failed(ctx, st);
     res->n = in->n;
     res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
     res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
@@ -408,7 +405,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     return SPHNB_OK;
 }
 
-static sphnb_status check_common(sphnb_context *ctx, double radius, unsigned what,
+sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned what,
                                  const sphnb_result **result)
 {
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
@@ -432,10 +429,10 @@ sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos, double
     if (result) *result = NULL;
     sphnb__release_result(ctx);
     RETURN_ERROR_IF(!pos, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: pos is NULL");
-    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    FORWARD_IF_ERROR(sphnb__check_request(ctx, radius, what, result));
     sphnb_search_input in;
     memset(&in, 0, sizeof in);
-    FORWARD_IF_ERROR(check_positions(ctx, pos, "positions", &in.sets[0]));
+    FORWARD_IF_ERROR(sphnb__check_positions(ctx, pos, "positions", &in.sets[0]));
     in.data = in.sets[0].data;
     in.n = in.sets[0].n;
     in.type = in.sets[0].type;
@@ -460,14 +457,14 @@ sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_set *sets, 
     RETURN_ERROR_IF(set_count < 1 || set_count > SPHNB_MAX_SETS, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search_sets: set_count is %d, must be 1 .. %d", set_count,
                     SPHNB_MAX_SETS);
-    FORWARD_IF_ERROR(check_common(ctx, radius, what, result));
+    FORWARD_IF_ERROR(sphnb__check_request(ctx, radius, what, result));
     sphnb_search_input in;
     memset(&in, 0, sizeof in);
     size_t total = 0;
     for (int s = 0; s < set_count; s++) {
         char name[32];
         snprintf(name, sizeof name, "sets[%d].positions", s);
-        FORWARD_IF_ERROR(check_positions(ctx, &sets[s].positions, name, &in.sets[s]));
+        FORWARD_IF_ERROR(sphnb__check_positions(ctx, &sets[s].positions, name, &in.sets[s]));
         in.sets[s].mask = sets[s].mask;
         in.set_offset[s] = total;
         total += in.sets[s].n;

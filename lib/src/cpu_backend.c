@@ -75,23 +75,10 @@
 
 /* ---- the whole search ---- */
 
-/* Drops the order kept for the next search (the CPU backend's only state
- * between searches): sphnb_reset, sphnb_destroy, and every search first. */
-static void cpu_forget(sphnb_context *ctx)
-{
-    sphnb_reuse *r = sphnb__cpu_reuse(ctx);
-    if (!r) return;
-    sphnb__free(ctx, r->order);
-    sphnb__free(ctx, r->keys);
-    sphnb__free(ctx, r);
-    ctx->backend_state[SPHNB_BACKEND_CPU] = NULL;
-}
-
 static void free_search(cpu_search *s, int64_t **coords)
 {
     sphnb_context *ctx = s->ctx;
     sphnb__free(ctx, s->keys);
-    sphnb__free(ctx, s->sorted_keys);
     sphnb__free(ctx, s->perm);
     sphnb__free(ctx, s->x);
     sphnb__free(ctx, s->y);
@@ -163,8 +150,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
             sphnb__free(ctx, k2);
             return st;
         }
-        if (!sphnb__cpu_resort_previous_order(s, s->origin, k2, v2, res))
-            sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
+        sphnb__radix_sort(&s->keys, &s->perm, &k2, &v2, s->n, s->g.key_bits, s->threads);
         sphnb__free(ctx, k2);
         sphnb__free(ctx, v2);
     }
@@ -219,7 +205,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     FORWARD_IF_ERROR(sphnb__cpu_find_cells(s));
     if (s->qmask) /* what each group of a cell holds, so groups can be skipped */
         FORWARD_IF_ERROR(sphnb__cpu_build_groups(s));
-    s->sorted_keys = s->keys; /* kept for the next step's sort */
+    sphnb__free(ctx, s->keys); /* the cells are found */
     s->keys = NULL;
     double t2 = sphnb__now();
     res->phase_seconds[SPHNB_PHASE_SORT] = t2 - t1;
@@ -260,25 +246,6 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->counts = NULL; /* ownership moves to the result */
     FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, in->what));
     if (in->filtered) res->pair_count = s->pair_total;
-    /* Keep this search's order, keys and grid as the next one's start. */
-    cpu_forget(ctx);
-    if (!ctx->config.reuse_order) return SPHNB_OK; /* perm / keys go with the search */
-    sphnb_reuse *keep;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, keep, 1, "kept sort order"));
-    ctx->backend_state[SPHNB_BACKEND_CPU] = keep;
-    keep->order = s->perm;
-    keep->keys = s->sorted_keys;
-    keep->n = s->n;
-    keep->dims = s->g.dims;
-    keep->key_bits = s->g.key_bits;
-    keep->h = s->g.h;
-    for (int f = 0; f < 3; f++) {
-        keep->axis[f] = s->g.axis[f];
-        keep->shift[f] = s->g.shift[f];
-        keep->origin[f] = s->origin[f];
-    }
-    s->perm = NULL;
-    s->sorted_keys = NULL;
     return SPHNB_OK;
 }
 
@@ -305,7 +272,5 @@ static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input 
 const sphnb_backend_ops sphnb__cpu_backend = {
     .id = SPHNB_BACKEND_CPU,
     .name = "cpu",
-    .shutdown = cpu_forget,
-    .reset = cpu_forget,
     .search = cpu_search_run,
 };

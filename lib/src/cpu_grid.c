@@ -151,21 +151,10 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
     /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
-        /* The box corner, or, when the context searched with this cell size
-         * before, that search's origin moved by whole cells to just below the
-         * box: the cell boundaries then stay put while particles move a
-         * little, so the next step's sort can start from this one's order.
-         * (The corner itself, not a multiple of h from 0, keeps the cells of
-         * lattice-like data clear of the lattice planes: cells cut through
-         * them cost twice the emit time measured on a jittered block.) */
+        /* The box corner (not a multiple of h from 0: that keeps the cells of
+         * lattice-like data clear of the lattice planes; cells cut through
+         * them cost twice the emit time measured on a jittered block). */
         double origin = in->lo[a];
-        const sphnb_reuse *prev = sphnb__cpu_reuse(s->ctx);
-        if (prev && prev->order && prev->h == g->h) {
-            double shift = ceil((prev->origin[a] - in->lo[a]) / g->h);
-            double moved = prev->origin[a] - shift * g->h;
-            if (isfinite(moved) && moved <= in->lo[a] && in->lo[a] - moved < 2.0 * g->h)
-                origin = moved;
-        }
         job->lo[a] = origin;
         job->coord[a] = NULL;
         max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], origin, job->inv_h_ld)
@@ -173,8 +162,7 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
     }
     /* Axes along which everything lies in one cell layer carry no key bits.
      * The others keep their natural order (x fastest): an order chosen from
-     * the extents could flip between steps and spoil the reuse of the
-     * previous step's sort. */
+     * the extents could flip between steps. */
     const int order[3] = {0, 1, 2};
     g->dims = 0;
     for (int i = 0; i < 3; i++)

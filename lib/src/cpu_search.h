@@ -1,7 +1,7 @@
 /*
  * The CPU backend's search state, shared by its phase files:
  *   cpu_grid.c    1. grid   - cell size, cell keys, axis compression
- *   cpu_sort.c    2. sort   - radix sort (or the previous order re-sorted),
+ *   cpu_sort.c    2. sort   - radix sort,
  *                             positions gathered in cell order, precision,
  *                             unique cells
  *   cpu_groups.c  2b. groups - point sets / masks: each cell's runs of one
@@ -67,7 +67,6 @@ typedef struct cpu_search {
     int threads;
     /* sorted order */
     uint64_t *keys;     /* per particle, then per sorted slot */
-    uint64_t *sorted_keys; /* the sorted keys once cells are found */
     double origin[3];   /* grid origin */
     uint32_t *perm;     /* sorted slot -> original index */
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
@@ -142,23 +141,6 @@ typedef struct key_job {
     int64_t *coord[3]; /* compression path: per-axis coordinates, or NULL */
 } key_job;
 
-/* What the last search leaves for the next one's sort (reuse between steps,
- * sphnb_config::reuse_order): its sorted order and keys, and the grid they
- * refer to. The CPU backend's own state, ctx->backend_state[SPHNB_BACKEND_CPU]
- * (NULL until a search keeps one). */
-typedef struct sphnb_reuse {
-    uint32_t *order; /* sorted slot -> particle, or NULL */
-    uint64_t *keys;  /* sorted keys */
-    size_t n;
-    int dims, key_bits, axis[3], shift[3];
-    double origin[3], h;
-} sphnb_reuse;
-
-static inline sphnb_reuse *sphnb__cpu_reuse(const sphnb_context *ctx)
-{
-    return ctx->backend_state[SPHNB_BACKEND_CPU];
-}
-
 /* ---- phases, in the order cpu_backend.c runs them ---- */
 
 /* cpu_grid.c: chooses the cell size and key layout (and compresses axes of
@@ -168,8 +150,6 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
 void sphnb__cpu_compute_keys(void *job, int t, int threads);
 
 /* cpu_sort.c */
-int sphnb__cpu_resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2,
-                                     uint32_t *v2, sphnb_result *res);
 void sphnb__cpu_choose_precision(cpu_search *s);
 void sphnb__cpu_gather_positions(void *s, int t, int threads);
 sphnb_status sphnb__cpu_find_cells(cpu_search *s);

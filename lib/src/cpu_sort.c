@@ -2,10 +2,7 @@
  * CPU backend, phase 2: the sort.
  *
  * Phases:
- *   sort      - the radix sort of (key, index) runs in cpu_backend.c; when the
- *               context kept the previous search's order (reuse_order) and
- *               most particles kept their cell, only the movers are sorted and
- *               merged in (sphnb__cpu_resort_previous_order);
+ *   sort      - the radix sort of (key, index) runs in cpu_backend.c;
  *   precision - floats with a rounding band, or doubles
  *               (sphnb__cpu_choose_precision);
  *   gather    - positions (and, filtered, roles) into cell order, structure
@@ -18,112 +15,6 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-/* ---- reuse between steps ----
- *
- * A solver searches every step on particles that moved a little: most keep
- * their cell. The context keeps the last search's sorted order and sorted
- * keys; when the grid is the same (origin, key layout), the particles whose
- * key did not change are, in that order, still sorted. Only the others (a
- * few percent of a fluid per step) are sorted, then merged in. Too many
- * movers, or another grid, and the full radix sort runs instead. Within a
- * cell the order then differs from a fresh sort, which changes no output:
- * every output segment is sorted. */
-
-/* At most n / 10 movers: beyond ~10% a fresh sort was faster (bench/bench_reuse.c). */
-#define REUSE_MOVERS_MAX 10
-
-/* Whether the previous keys can be compared with this search's: the same key
- * layout, and an origin moved by whole cells at most (the box grew, shrank or
- * moved past a multiple of h), which adds the same `delta` to every key of a
- * particle that kept its cell (modulo 2^64: a cell coordinate of such a
- * particle stays >= 1, so the sum is its new key when the origin rose). */
-static int same_grid(const sphnb_context *ctx, const grid *g, const double *origin,
-                     uint64_t *delta)
-{
-    const sphnb_reuse *r = sphnb__cpu_reuse(ctx);
-    if (r->dims != g->dims || r->key_bits != g->key_bits || r->h != g->h) return 0;
-    *delta = 0;
-    for (int f = 0; f < g->dims; f++) {
-        if (r->axis[f] != g->axis[f] || r->shift[f] != g->shift[f]) return 0;
-        double cells = (r->origin[g->axis[f]] - origin[g->axis[f]]) / g->h;
-        double whole = nearbyint(cells);
-        if (fabs(cells - whole) > 1e-6 || whole < -1024 || whole > 1024) return 0;
-        *delta += (uint64_t)((int64_t)whole * ((int64_t)1 << g->shift[f]));
-    }
-    return 1;
-}
-
-/* Sorts keys / perm (in identity order on entry) starting from the previous
- * search's order. Returns 0, with keys / perm unchanged, when that does not
- * pay. */
-int sphnb__cpu_resort_previous_order(cpu_search *s, const double *origin, uint64_t *k2,
-                                     uint32_t *v2, sphnb_result *res)
-{
-    sphnb_context *ctx = s->ctx;
-    size_t n = s->n;
-    const sphnb_reuse *r = sphnb__cpu_reuse(ctx);
-    uint64_t delta;
-    if (!ctx->config.reuse_order) return 0;
-    if (!r || !r->order || r->n != n || n < 2) return 0;
-    /* the movers are sorted by (key, index) packed into one 64-bit word */
-    const int index_bits = bits_for((uint64_t)(n - 1));
-    if (s->g.key_bits + index_bits > 64 || !same_grid(ctx, &s->g, origin, &delta)) return 0;
-    const uint32_t *prev = r->order;
-    const uint64_t *old = r->keys;
-    /* One pass, writing only k2 / v2 (so that giving up leaves keys / perm
-     * as they were): keepers, still sorted, from the front; movers, packed,
-     * from the back (never meeting the keepers: kept + movers <= n). */
-    size_t kept = 0, movers = 0, max_movers = n / REUSE_MOVERS_MAX;
-    for (size_t k = 0; k < n; k++) {
-        uint32_t i = prev[k];
-        uint64_t key = s->keys[i];
-        if (key == old[k] + delta) {
-            k2[kept] = key;
-            v2[kept++] = i;
-        } else {
-            if (++movers > max_movers) return 0;
-            k2[n - movers] = key << index_bits | i;
-        }
-    }
-    /* Sort the movers by (key, index) in the tail of keys / perm, with the
-     * head of perm as value scratch: the result is then exactly a fresh
-     * sort's, ties included (a fresh sort keeps a cell's particles in index
-     * order), so later phases see the same order, and the same speed, as
-     * without reuse. */
-    uint64_t *mk = s->keys, *move_keys = mk + (n - movers), *scratch_keys = mk;
-    uint32_t *mv = s->perm, *move_vals = mv + (n - movers), *scratch_vals = mv;
-    memcpy(move_keys, k2 + (n - movers), movers * sizeof *move_keys);
-    sphnb__radix_sort(&move_keys, &move_vals, &scratch_keys, &scratch_vals, movers,
-                      s->g.key_bits + index_bits, s->threads);
-    /* The sorted movers sit either in the tail or in the head of keys: to
-     * the tail of k2 / v2, then merge from the front into keys / perm. */
-    const uint64_t index_mask = ((uint64_t)1 << index_bits) - 1;
-    uint64_t *tail_keys = k2 + (n - movers);
-    uint32_t *tail_vals = v2 + (n - movers);
-    for (size_t t = 0; t < movers; t++) {
-        tail_keys[t] = move_keys[t] >> index_bits;
-        tail_vals[t] = (uint32_t)(move_keys[t] & index_mask);
-    }
-    size_t i = 0, j = 0, out = 0;
-    while (i < kept && j < movers) {
-        if (k2[i] < tail_keys[j] || (k2[i] == tail_keys[j] && v2[i] < tail_vals[j])) {
-            mk[out] = k2[i];
-            mv[out++] = v2[i++];
-        } else {
-            mk[out] = tail_keys[j];
-            mv[out++] = tail_vals[j++];
-        }
-    }
-    memcpy(mk + out, k2 + i, (kept - i) * sizeof *mk);
-    memcpy(mv + out, v2 + i, (kept - i) * sizeof *mv);
-    out += kept - i;
-    memcpy(mk + out, tail_keys + j, (movers - j) * sizeof *mk);
-    memcpy(mv + out, tail_vals + j, (movers - j) * sizeof *mv);
-    res->sort_reused = 1;
-    res->sort_movers = movers;
-    return 1;
-}
 
 /* Float positions with a rounding band, or doubles.
  *
@@ -156,10 +47,13 @@ void sphnb__cpu_choose_precision(cpu_search *s)
     s->soa.precision = SPHNB_SOA_FLOAT;
     s->soa.r2_in = nextafterf((float)(s->r2 - band), 0.0f);
     s->soa.r2_out = nextafterf((float)(s->r2 + band), INFINITY);
+#if SPHNB_INEXACT_SWITCHES
     /* Benchmarks only (BENCHMARKS.md, "time against error"): a plain float
-     * test without the band, to measure what exactness costs. Not exact. */
+     * test without the band, to measure what exactness costs. Not exact:
+     * only in builds configured with -DSPHNB_INEXACT_SWITCHES=ON. */
     const char *band_env = getenv("SPHNB_CPU_BAND");
     if (band_env && strcmp(band_env, "off") == 0) s->soa.r2_in = s->soa.r2_out = (float)s->r2;
+#endif
 }
 
 void sphnb__cpu_gather_positions(void *arg, int t, int threads)

@@ -31,6 +31,11 @@ sphnb_status sphnb__fail(sphnb_context *ctx, sphnb_status code, const char *fmt,
         if (forward_status_ != SPHNB_OK) return forward_status_;                 \
     } while (0)
 
+/* Fills `out` from the caller's config (any version of the struct, see
+ * config.c; NULL: the defaults); SPHNB_ERR_INVALID_ARGUMENT for a bad size,
+ * with the message in sphnb_create_error(). */
+sphnb_status sphnb__config_resolve(const sphnb_config *cfg, sphnb_config *out);
+
 /* ---- The search as the backends see it (validated by the front end) ---- */
 
 typedef struct sphnb_set_input {
@@ -154,6 +159,9 @@ struct sphnb_context {
     uint64_t *list_offsets;
     uint32_t *list_indices;
     size_t set_offsets[SPHNB_MAX_SETS + 1];
+    double phase_seconds[SPHNB_PHASE_COUNT_OF];          /* result.phase_seconds */
+    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];  /* glsl_stats.pass_seconds */
+    sphnb_glsl_stats glsl_stats;                         /* result.glsl */
     sphnb_skin *skin;                  /* NULL until a search with cfg.skin keeps rows */
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
@@ -168,6 +176,9 @@ struct sphnb_context {
  * freed with sphnb__free() are cached in the context and reused. */
 void *sphnb__alloc(sphnb_context *ctx, size_t count, size_t size);
 void sphnb__free(sphnb_context *ctx, void *block);
+/* The allocator's block that holds a block of sphnb__alloc() (for handing it
+ * over: freeing that with the allocator frees the block). */
+void *sphnb__block_of(void *data);
 /* Returns every cached block to the allocator. */
 void sphnb__drop_cache(sphnb_context *ctx);
 
@@ -179,11 +190,21 @@ sphnb_status sphnb__alloc_or_fail(sphnb_context *ctx, void **out, size_t count,
 
 /* Frees the arrays of the last result. */
 void sphnb__release_result(sphnb_context *ctx);
+/* The same for a failed search, keeping its message; returns `st`. */
+sphnb_status sphnb__release_failed(sphnb_context *ctx, sphnb_status st);
 
 /* Checks that `items` of `item_size` bytes fit the output limit (writer.c;
  * a search's output goes through sphnb__writer_check instead). */
 sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t item_size,
                                       const char *what);
+
+/* Checks one position array (`name` is "positions" or "sets[1].positions"
+ * in the messages) and fills `out` but its mask (context.c). */
+sphnb_status sphnb__check_positions(sphnb_context *ctx, const sphnb_positions *pos,
+                                    const char *name, sphnb_set_input *out);
+/* Checks a search's result pointer, `what` and radius (context.c). */
+sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned what,
+                                  const sphnb_result **result);
 
 /* Runs the backend on a validated input (or, when the bounding box is
  * within r, fills every pair without one); sets *ops and *reason. */

@@ -3,11 +3,15 @@
 #
 #   test_search     correctness cases, every flag combination (CMocka)
 #   test_threads    N >= 70000, threads 1 / 2 / 3 give identical, exact results
+#   test_config_abi callers built against a smaller sphnb_config; bad sizes
 #   test_api        misuse, error codes and messages, output limit, injected
 #                   allocation failure (counting allocator), progress abort
 #   test_real_data  real SPH frames from SPHNB_SHARED_DATA (skipped if absent)
 #   test_sets       point sets, activation tables and masks (sphnb_search_sets)
-#   test_reuse      reuse of the previous order between steps (Enright field)
+#   test_labels     particles labelled by set (sphnb_search_labelled), caller order
+#   test_table      the activation-table grammar (sphnb_parse_table) of both front ends
+#   test_take       result arrays handed to the caller (sphnb_take_output), also
+#                   under valgrind: they outlive the context, freed once
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
@@ -21,7 +25,7 @@ target_compile_definitions(sphnb_test_common PUBLIC _POSIX_C_SOURCE=200809L)
 target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
-set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse
+set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take
   test_sink test_skin)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
@@ -33,11 +37,20 @@ foreach(t IN LISTS _sphnb_c_tests)
     LABELS "c")
 endforeach()
 
+# Ownership transfer under valgrind: a taken block is freed exactly once, by
+# the caller, after the context is gone; nothing else leaks.
+find_program(SPHNB_VALGRIND valgrind)
+if(SPHNB_VALGRIND)
+  add_test(NAME c_test_take_valgrind COMMAND ${SPHNB_VALGRIND} --error-exitcode=9
+    --leak-check=full --errors-for-leak-kinds=definite,indirect $<TARGET_FILE:test_take>)
+  set_tests_properties(c_test_take_valgrind PROPERTIES TIMEOUT 300 LABELS "c")
+endif()
+
 # The CPU backend picks its kernels (AVX2 or scalar) and its precision (float
 # with an exact double re-decision band, or double) at run time; these
 # environment switches of the backend force the other paths, so each one is
 # checked against the brute force whatever this machine would pick.
-foreach(t IN ITEMS test_search test_real_data test_sets test_sink test_skin)
+foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
   set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"
@@ -45,6 +58,14 @@ foreach(t IN ITEMS test_search test_real_data test_sets test_sink test_skin)
   set_tests_properties(c_${t}_double_precision PROPERTIES TIMEOUT 120 LABELS "c"
     ENVIRONMENT "SPHNB_CPU_PRECISION=double")
 endforeach()
+
+# SPHNB_CPU_BAND=off would make the float test inexact: a library built
+# without SPHNB_INEXACT_SWITCHES ignores it, and stays exact.
+if(NOT SPHNB_INEXACT_SWITCHES)
+  add_test(NAME c_test_search_band_switch_ignored COMMAND test_search)
+  set_tests_properties(c_test_search_band_switch_ignored PROPERTIES TIMEOUT 120 LABELS "c"
+    ENVIRONMENT "SPHNB_CPU_BAND=off")
+endif()
 
 # The real frames: VTU appended data is zlib-compressed; without zlib that
 # frame is skipped with a message.

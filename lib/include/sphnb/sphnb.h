@@ -27,6 +27,11 @@
  *     list come in the backend's own order (still identical for every thread
  *     count), which is cheaper.
  *
+ * The header in four parts: 1. the core (config, create, search, result,
+ * destroy), 2. point sets and masks, 3. stepping (pair sink, skin),
+ * 4. diagnostics and names. Every function documents its errors, how long
+ * the pointers it returns stay valid, and its thread safety.
+ *
  * Typical use:
  *
  *   sphnb_config cfg;
@@ -74,6 +79,12 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* ======================================================================== */
+/* 1. Core: configure, create, search, read the result, destroy             */
+/* sphnb_config_init -> sphnb_create -> sphnb_search -> sphnb_result        */
+/* -> sphnb_destroy; errors through sphnb_status and sphnb_last_error.      */
+/* ======================================================================== */
 
 /** An opaque search context: backend, threads, scratch memory and the last
  *  result. Create with sphnb_create(), free with sphnb_destroy(). */
@@ -153,19 +164,6 @@ typedef enum sphnb_phase {
     SPHNB_PHASE_COUNT_OF = 5  /**< number of phases, not a phase */
 } sphnb_phase;
 
-/** Timed stages of a GLSL search, indexing sphnb_result::glsl_pass_seconds. */
-typedef enum sphnb_glsl_pass {
-    SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
-    SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
-    SPHNB_GLSL_SORT = 2,          /**< bitonic sort of (key, index) */
-    SPHNB_GLSL_CELL_RANGES = 3,   /**< sorted-slot ranges of each cell's stencil rows */
-    SPHNB_GLSL_REORDER = 4,       /**< positions gathered into cell order */
-    SPHNB_GLSL_NEIGHBOUR_MAP = 5, /**< neighbour rows and exact counts (all draws) */
-    SPHNB_GLSL_READBACK = 6,      /**< neighbour map read back to the CPU */
-    SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
-    SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
-} sphnb_glsl_pass;
-
 /** Memory allocator, like GLFW's GLFWallocator and zstd's ZSTD_customMem.
  *  Both functions are called only from the thread that called the sphnb_
  *  function, never from worker threads. `free` must accept NULL. */
@@ -180,15 +178,21 @@ typedef struct sphnb_allocator {
  *  returns SPHNB_ERR_ABORTED. */
 typedef int (*sphnb_progress_fn)(sphnb_phase phase, double fraction, void *user);
 
-/** Pair sink (see sphnb_set_pair_sink()): receives `count` pairs, 2 * count
- *  indices (i, j), valid during the call only. Called from the thread that
- *  called the search, never from worker threads. Return non-zero to stop the
- *  search, which then returns SPHNB_ERR_ABORTED. */
-typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
-
 /** Context configuration. Always fill it with sphnb_config_init() first, then
- *  change the fields you need; that keeps code working when fields are added. */
+ *  change the fields you need.
+ *
+ *  Binary compatibility: `size` (set by sphnb_config_init() to the size of
+ *  the struct the caller was compiled with) tells the library which fields
+ *  the caller has. New fields are only ever appended, so a program compiled
+ *  against an older sphnb.h keeps working with a newer library: the fields
+ *  its struct lacks take their defaults. sphnb_create() refuses a size that
+ *  no version of this struct has (a config that sphnb_config_init() did not
+ *  fill, or one from a newer sphnb.h than the library) with
+ *  SPHNB_ERR_INVALID_ARGUMENT and a message giving both sizes. */
 typedef struct sphnb_config {
+    /** Size in bytes of the caller's struct; set by sphnb_config_init(),
+     *  never by hand. */
+    size_t size;
     /** Backend to use. Default SPHNB_BACKEND_AUTO. */
     sphnb_backend backend;
     /** Worker threads, 0 = one per online processor (the default). The result
@@ -219,17 +223,9 @@ typedef struct sphnb_config {
      *  exactly on the CPU. 1 keeps Zhao's fixed-width map instead: such a
      *  particle keeps its first glsl_row_width candidates (in cell order),
      *  so counts and lists are truncated, pairs are (i, j), i < j, with j in
-     *  i's row, pair_count counts those, and sphnb_result says how many
+     *  i's row, pair_count counts those, and sphnb_result::glsl says how many
      *  particles were truncated and by how much. Other backends ignore it. */
     int glsl_capped;
-    /** CPU backend: 1 keeps each search's sorted order for the next one,
-     *  which, when the particles kept their count and mostly their cells,
-     *  sorts only the movers and merges them in (the same order as a fresh
-     *  sort). 0 (the default): every search sorts afresh, which measured
-     *  faster here even at 0.5% movers (bench/SETS_AND_REUSE.md): a radix
-     *  sort is a few passes over the keys, and the merge is not less.
-     *  What does save between steps is `skin`, below. */
-    int reuse_order;
     /** Candidates kept between searches (a Verlet skin), as a fraction of
      *  the radius, 0 .. 1; 0 (the default) searches afresh every time. With
      *  s > 0 a search also keeps every pair within R = r (1 + s) and where
@@ -256,6 +252,31 @@ typedef struct sphnb_config {
     double skin;
 } sphnb_config;
 
+/** The smallest sphnb_config a caller may pass: `size` up to and including
+ *  `allocator`. */
+#define SPHNB_CONFIG_MIN_SIZE (offsetof(sphnb_config, progress))
+
+/** Fills the first `size` bytes of `cfg` with the defaults documented on each
+ *  field and sets cfg->size = size. Called through sphnb_config_init(),
+ *  which passes the size of the caller's struct.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing written) when `size` is not
+ *          the size of a version of sphnb_config (see sphnb_create()); the
+ *          message is in sphnb_create_error().
+ *  @pointer_lifetime Nothing is kept.
+ *  @thread_safety Any thread. */
+SPHNB_API sphnb_status sphnb_config_init_size(sphnb_config *cfg, size_t size);
+
+/** Fills `cfg` with the defaults documented on each field, `size` included.
+ *  Inline, so that the size is the one of the struct this program was
+ *  compiled with.
+ *  @errors None.
+ *  @pointer_lifetime Nothing is kept.
+ *  @thread_safety Any thread. */
+static inline void sphnb_config_init(sphnb_config *cfg)
+{
+    sphnb_config_init_size(cfg, sizeof *cfg);
+}
+
 /** Caller's positions: `count` points, x y z contiguous within a point, one
  *  point every `stride` bytes (0 means 3 * sizeof(scalar), i.e. packed).
  *  A VTK float or double point array, or an array of particle structs, is
@@ -267,27 +288,17 @@ typedef struct sphnb_positions {
     size_t stride;
 } sphnb_positions;
 
-/** Roles of a particle in sphnb_point_set::mask (combine with |). A particle
- *  without SPHNB_MASK_QUERY gets no neighbours (count 0, empty list); one
- *  without SPHNB_MASK_CANDIDATE is nobody's neighbour. 0 takes it out. */
-enum {
-    SPHNB_MASK_QUERY = 1u << 0,
-    SPHNB_MASK_CANDIDATE = 1u << 1
-};
+/** The most particles one search accepts (indices are 32-bit; the largest
+ *  value is reserved). */
+#define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
 
-/** The most point sets one search takes. */
-#define SPHNB_MAX_SETS 32
-
-/** One point set of sphnb_search_sets(): its own position array (used in
- *  place, never copied into one buffer) and an optional per-particle mask of
- *  SPHNB_MASK_* flags (NULL: every particle is query and candidate). */
-typedef struct sphnb_point_set {
-    sphnb_positions positions;
-    const uint8_t *mask;
-} sphnb_point_set;
+typedef struct sphnb_glsl_stats sphnb_glsl_stats;
 
 /** The result of a search. Owned by the context: valid until the next
- *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy(). */
+ *  sphnb_search() or sphnb_reset() on that context, or sphnb_destroy().
+ *  Fields are only ever appended, and arrays whose length may grow between
+ *  versions (the phases) are pointers with a count, so a caller built
+ *  against an older sphnb.h reads the fields it knows. */
 typedef struct sphnb_result {
     /** Number of particles searched. */
     size_t n;
@@ -310,46 +321,32 @@ typedef struct sphnb_result {
     const char *backend_reason;
     /** Worker threads used. */
     int threads;
-    /** Wall time of the whole search and of each phase, in seconds. */
+    /** Wall time of the whole search, in seconds. */
     double seconds;
-    double phase_seconds[SPHNB_PHASE_COUNT_OF];
+    /** [phase_count] wall time of each phase (sphnb_phase), in seconds. An
+     *  array of the context's, not of the struct, so that a later version
+     *  with more phases keeps this struct's layout: a caller built against
+     *  this header reads the phases it knows. Valid as long as the result;
+     *  read only (not const only so that the backends fill it in place). */
+    double *phase_seconds;
+    int phase_count;
     /** Number of non-degenerate axes found (3, 2 for a sheet, 1 for a line,
      *  0 when all particles coincide). */
     int dimensions;
     /** Edge length of the grid cells used (>= radius; radius / 2 where the
      *  GLSL backend uses a 5-cell stencil). */
     double cell_size;
-    /** GLSL backend only (0 otherwise): candidate pairs, each (i, j) seen from
-     *  i, whose float squared distance fell within the rounding band around
-     *  r*r and that were re-decided in double on the CPU. */
-    uint64_t glsl_redecided;
-    /** GLSL backend only: particles whose neighbours the CPU found exactly:
-     *  those with more candidates than the row holds (glsl_row_width; on a
-     *  hardware GPU the row is first widened by up to 16 draws of 28), or
-     *  all n when the domain is too wide for the GPU's 63-bit cell keys or N
-     *  for its largest textures. */
-    uint64_t glsl_cpu_particles;
-    /** GLSL backend only: seconds of each stage (sphnb_glsl_pass), GPU stages
-     *  measured up to glFinish. */
-    double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];
-    /** GLSL backend with glsl_capped only: particles whose row was cut to
-     *  glsl_row_width, and the candidates cut off them in all (neighbours,
-     *  plus the few that lay within the rounding band and were not decided). */
-    uint64_t glsl_truncated_particles;
-    uint64_t glsl_truncated_candidates;
+    /** Statistics of the GLSL backend (zeros when another backend ran):
+     *  see sphnb_glsl_stats. Never NULL in a result; valid as the result. */
+    const sphnb_glsl_stats *glsl;
     /** Point sets searched (1 for sphnb_search()) and where each starts in
      *  the particle numbering of this result: particle k of set s is index
      *  set_offsets[s] + k in counts, pairs and lists; set_offsets[set_count]
      *  is n. The set of a neighbour j is the s with
-     *  set_offsets[s] <= j < set_offsets[s + 1]. */
+     *  set_offsets[s] <= j < set_offsets[s + 1]. NULL after
+     *  sphnb_search_labelled(), whose particles keep the caller's order. */
     int set_count;
     const size_t *set_offsets;
-    /** CPU backend with sphnb_config::reuse_order: 1 when the sort started
-     *  from the previous search's order (same particle count; the particles
-     *  moved little) instead of a full radix sort, and how many particles
-     *  had to be moved. */
-    int sort_reused;
-    uint64_t sort_movers;
     /** With sphnb_config::skin: 1 when this search re-tested the candidates
      *  kept by an earlier one (0: it searched at the wider radius and kept
      *  new ones), the candidate pairs kept, and the largest distance a
@@ -359,23 +356,28 @@ typedef struct sphnb_result {
     double skin_displacement;
 } sphnb_result;
 
-/** Fills `cfg` with the defaults documented on each field.
- *  @thread_safety Any thread. */
-SPHNB_API void sphnb_config_init(sphnb_config *cfg);
-
 /** Creates a context from `cfg` (copied; `cfg` may be freed afterwards).
  *  @param cfg  configuration, NULL for the defaults.
  *  @param out  receives the new context, or NULL on failure.
- *  @errors SPHNB_ERR_INVALID_ARGUMENT (out NULL, unknown backend, half an
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (out NULL, cfg->size not the size of
+ *          a version of sphnb_config -- at least SPHNB_CONFIG_MIN_SIZE, at
+ *          most sizeof(sphnb_config) of the library, ending after a field on
+ *          a multiple of the struct's alignment --, unknown backend, half an
  *          allocator, threads < 0), SPHNB_ERR_OUT_OF_MEMORY,
  *          SPHNB_ERR_BACKEND_UNAVAILABLE (GLSL asked for and not usable; the
  *          reason is in sphnb_create_error()).
+ *  @pointer_lifetime `cfg` is copied; the allocator and progress callback
+ *          it names (and their user pointers) are used until sphnb_destroy().
  *  @thread_safety Any thread. */
 SPHNB_API sphnb_status sphnb_create(const sphnb_config *cfg, sphnb_context **out);
 
 /** Frees a context and everything it owns, its last result included.
  *  NULL is accepted and does nothing. Safe during process exit, in any
  *  order of library finalisation (see "Threads the library owns" above).
+ *  @errors None.
+ *  @pointer_lifetime Every pointer the context gave out (results, messages)
+ *          is invalid afterwards; arrays taken with sphnb_take_output() are
+ *          the caller's and stay valid.
  *  @thread_safety Not concurrently with other calls on the same context;
  *  from any thread, not only the one that created the context. */
 SPHNB_API void sphnb_destroy(sphnb_context *ctx);
@@ -383,28 +385,10 @@ SPHNB_API void sphnb_destroy(sphnb_context *ctx);
 /** Frees the last result and the memory the context keeps between searches
  *  (a context reuses its buffers, so a solver searching every step pays for
  *  allocation once); the context stays usable.
+ *  @errors None.
+ *  @pointer_lifetime The last result and its arrays are invalid afterwards.
  *  @thread_safety Not concurrently with other calls on the same context. */
 SPHNB_API void sphnb_reset(sphnb_context *ctx);
-
-/** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
- *  instead of one array: result->pairs is then NULL and pair_count still
- *  says how many there were. The blocks come in the order result->pairs
- *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
- *  writes them out in turn writes what the array would hold. The CPU backend
- *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
- *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
- *  except where one grid cell alone holds millions of pairs, in blocks of
- *  at most a few million pairs; other backends build the array and the
- *  front end hands it over. So a tool writing pairs to a file, or a solver
- *  folding them into its own structure, skips building the array. NULL
- *  `sink` goes back to arrays (the default). A search whose sink stops it
- *  has delivered only a part of its pairs.
- *  @errors SPHNB_OK always.
- *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
- *          until changed or the context is destroyed.
- *  @thread_safety Not concurrently with other calls on the same context. */
-SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
-                                           void *user);
 
 /** Finds the neighbours of every particle within `radius`.
  *  @param ctx     the context.
@@ -428,6 +412,81 @@ SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_f
 SPHNB_API sphnb_status sphnb_search(sphnb_context *ctx, const sphnb_positions *pos,
                                     double radius, unsigned what,
                                     const sphnb_result **result);
+
+/** The arrays of a result that sphnb_take_output() hands over. */
+typedef enum sphnb_output {
+    SPHNB_OUTPUT_COUNTS = 0,       /**< result->counts, uint32_t [n] */
+    SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
+    SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
+    SPHNB_OUTPUT_LIST_INDICES = 3  /**< result->list_indices, uint32_t [list_offsets[n]] */
+} sphnb_output;
+
+/** Takes one array of the last result away from the context, so that it
+ *  outlives the next search and sphnb_destroy() without a copy (VTK arrays
+ *  adopting the pairs as line connectivity, a solver keeping the lists).
+ *  The array lies inside one block of the context's allocator, which the
+ *  caller now owns and frees exactly once with that allocator's deallocate
+ *  (free() when the config left the allocator NULL), from any thread, at any
+ *  time, before or after sphnb_destroy(). The context never touches it again.
+ *
+ *  @param ctx    the context whose last search succeeded.
+ *  @param which  the array.
+ *  @param data   receives the array (the pointer the result held).
+ *  @param block  receives the allocator block to free (`data` lies inside it,
+ *                not necessarily at its start).
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT (nothing handed over, *data and *block
+ *          NULL) when the last result does not hold that array: not asked
+ *          for, given to a pair sink, already taken, or the last search
+ *          failed; or for an unknown `which` or NULL data / block.
+ *  @pointer_lifetime The result's pointer to the array becomes NULL; the
+ *          other arrays of the result stay as they were.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data,
+                                         void **block);
+
+/** Message for the last failed call on `ctx` ("positions[1042].y is NaN"),
+ *  or "" when the last call succeeded.
+ *  @errors None.
+ *  @pointer_lifetime Valid until the next call on `ctx`.
+ *  @thread_safety As for the context. */
+SPHNB_API const char *sphnb_last_error(const sphnb_context *ctx);
+
+/** Message for the last failed sphnb_create() on this thread, "" if none.
+ *  Also the message of a failed sphnb_config_init_size().
+ *  @errors None.
+ *  @pointer_lifetime Valid until the next sphnb_create() on this thread.
+ *  @thread_safety Any thread (thread-local storage). */
+SPHNB_API const char *sphnb_create_error(void);
+
+/** Name of a status code ("SPHNB_ERR_INVALID_RADIUS"); "unknown status" for
+ *  values outside the enum.
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
+SPHNB_API const char *sphnb_status_string(sphnb_status status);
+
+/* ======================================================================== */
+/* 2. Point sets and masks                                                  */
+/* Several sets (fluid, boundary, ...), an activation table saying which    */
+/* set looks for neighbours in which, and per-particle roles.               */
+/* ======================================================================== */
+
+/** Roles of a particle in sphnb_point_set::mask (combine with |). A particle
+ *  without SPHNB_MASK_QUERY gets no neighbours (count 0, empty list); one
+ *  without SPHNB_MASK_CANDIDATE is nobody's neighbour. 0 takes it out. */
+enum {
+    SPHNB_MASK_QUERY = 1u << 0,
+    SPHNB_MASK_CANDIDATE = 1u << 1
+};
+
+/** The most point sets one search takes. */
+#define SPHNB_MAX_SETS 32
+
+/** One point set of sphnb_search_sets(): its own position array (used in
+ *  place, never copied into one buffer) and an optional per-particle mask of
+ *  SPHNB_MASK_* flags (NULL: every particle is query and candidate). */
+typedef struct sphnb_point_set {
+    sphnb_positions positions;
+    const uint8_t *mask;
+} sphnb_point_set;
 
 /** Finds neighbours across several point sets, in the manner of
  *  CompactNSearch's activation table: `active[q * set_count + c]` non-zero
@@ -461,36 +520,178 @@ SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_s
                                          int set_count, const uint8_t *active, double radius,
                                          unsigned what, const sphnb_result **result);
 
-/** The most particles one search accepts (indices are 32-bit; the largest
- *  value is reserved). */
-#define SPHNB_MAX_POINTS ((size_t)UINT32_MAX - 1u)
+/** sphnb_search_sets() for particles labelled by set, as SPH files and
+ *  VTK arrays have them: one array of positions, `set_of[i]` the set of
+ *  particle i (0 .. set_count - 1), and results in the caller's particle
+ *  order. The library groups the particles by set and maps the results back
+ *  itself, so no front end regroups or remaps: counts[i], list i and the
+ *  pairs (i, j), i < j, sorted by i then j (with SPHNB_ANY_ORDER: in an order
+ *  that is deterministic for a given input), all name the caller's indices.
+ *  The answer is sphnb_search_sets()'s on the sets gathered in order, renamed
+ *  to the caller's indices.
+ *
+ *  When each set is one run of consecutive particles (set ids sorted, as in
+ *  files written set after set), the positions and mask are searched in
+ *  place and nothing is copied or renamed; otherwise the positions and the
+ *  mask are gathered (one copy, 3 scalars and a byte a particle) and the
+ *  results renamed and re-sorted (about 8 bytes a pair and 16 a particle
+ *  while it runs). A pair sink then receives the pairs after the search, in
+ *  blocks, from an array built for it.
+ *
+ *  @param pos        the positions of all particles; read during the call.
+ *  @param set_of     [pos->count] set ids, or NULL: every particle in set 0.
+ *  @param set_count  1 .. SPHNB_MAX_SETS; sets without particles are allowed.
+ *  @param active     set_count * set_count flags as in sphnb_search_sets()
+ *                    (active[q * set_count + c]: set q looks in set c), or
+ *                    NULL for all.
+ *  @param mask       [pos->count] SPHNB_MASK_* flags in the caller's order,
+ *                    or NULL (every particle is query and candidate).
+ *  @errors those of sphnb_search(), and SPHNB_ERR_INVALID_ARGUMENT for a
+ *          set_count out of range or a set id not below set_count (the
+ *          message names the first such particle: "set_of[1042] is 7, but
+ *          set_count is 3"). A non-finite position is named by the caller's
+ *          index ("positions[1042].y is NaN").
+ *  @pointer_lifetime As sphnb_search(); result->set_offsets is NULL (the
+ *          particles keep the caller's order), result->set_count is set_count.
+ *  @thread_safety As sphnb_search(). */
+SPHNB_API sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *pos,
+                                             const uint8_t *set_of, int set_count,
+                                             const uint8_t *active, const uint8_t *mask,
+                                             double radius, unsigned what,
+                                             const sphnb_result **result);
 
-/** Message for the last failed call on `ctx` ("positions[1042].y is NaN"),
- *  or "" when the last call succeeded.
- *  @pointer_lifetime Valid until the next call on `ctx`.
- *  @thread_safety As for the context. */
-SPHNB_API const char *sphnb_last_error(const sphnb_context *ctx);
+/** What the text of an activation table said (sphnb_parse_table()). */
+typedef enum sphnb_table_kind {
+    /** Empty text, or "auto": the front end's default rule (the table is
+     *  filled with every combination, which the front end may narrow). */
+    SPHNB_TABLE_DEFAULT = 0,
+    /** "all": every combination. */
+    SPHNB_TABLE_ALL = 1,
+    /** A list of query:candidate items. */
+    SPHNB_TABLE_LIST = 2
+} sphnb_table_kind;
 
-/** Message for the last failed sphnb_create() on this thread, "" if none.
- *  @pointer_lifetime Valid until the next sphnb_create() on this thread.
- *  @thread_safety Any thread (thread-local storage). */
-SPHNB_API const char *sphnb_create_error(void);
-
-/** Name of a status code ("SPHNB_ERR_INVALID_RADIUS"); "unknown status" for
- *  values outside the enum. The string is static.
+/** Reads an activation table from text, the one grammar that front ends
+ *  share (sphnb-search --active, the ParaView filter's ActivePairs):
+ *
+ *    ""  or "auto"    the front end's default (SPHNB_TABLE_DEFAULT)
+ *    "all"            every combination (SPHNB_TABLE_ALL)
+ *    "0:0, 0:1; 1:0"  these query:candidate combinations, and no others;
+ *                     items separated by commas, semicolons or blanks,
+ *                     blanks allowed around ':'; an id is an integer
+ *                     (sign allowed) or * for every set
+ *
+ *  Keywords in any case; "(auto)" is "auto".
+ *
+ *  @param text      the table, NULL as "".
+ *  @param set_ids   [set_count] the id by which text names set s (a Type or
+ *                   Mk value), or NULL: set s is named s.
+ *  @param set_count 1 .. SPHNB_MAX_SETS.
+ *  @param active    receives set_count * set_count flags for
+ *                   sphnb_search_sets() / sphnb_search_labelled(); left
+ *                   alone on error.
+ *  @param kind      receives what the text was, or NULL.
+ *  @param unmatched receives how many items name an id that no set has
+ *                   (they switch nothing on; not an error), or NULL.
+ *  @param message   receives, on error, what is wrong ("expected Auto, All,
+ *                   or query:candidate pairs ..., not '0-1' (at character
+ *                   1)"); on success with unmatched items, which ("4:5 names
+ *                   no set 4"); else "". NULL or capacity 0: no message.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT for text outside the grammar, active
+ *          NULL or set_count out of range.
+ *  @pointer_lifetime Nothing is kept.
  *  @thread_safety Any thread. */
-SPHNB_API const char *sphnb_status_string(sphnb_status status);
+SPHNB_API sphnb_status sphnb_parse_table(const char *text, const int64_t *set_ids, int set_count,
+                                         uint8_t *active, sphnb_table_kind *kind, int *unmatched,
+                                         char *message, size_t capacity);
 
-/** Name of a backend: "auto", "cpu" or "glsl" (static string).
- *  @thread_safety Any thread. */
+/* ======================================================================== */
+/* 3. Stepping: a pair sink, and the skin between searches                  */
+/* The skin is a config field (sphnb_config::skin).                         */
+/* ======================================================================== */
+
+/** Pair sink (see sphnb_set_pair_sink()): receives `count` pairs, 2 * count
+ *  indices (i, j), valid during the call only. Called from the thread that
+ *  called the search, never from worker threads. Return non-zero to stop the
+ *  search, which then returns SPHNB_ERR_ABORTED. */
+typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *user);
+
+/** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
+ *  instead of one array: result->pairs is then NULL and pair_count still
+ *  says how many there were. The blocks come in the order result->pairs
+ *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
+ *  writes them out in turn writes what the array would hold. The CPU backend
+ *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
+ *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
+ *  except where one grid cell alone holds millions of pairs, in blocks of
+ *  at most a few million pairs; other backends build the array and the
+ *  front end hands it over. So a tool writing pairs to a file, or a solver
+ *  folding them into its own structure, skips building the array. NULL
+ *  `sink` goes back to arrays (the default). A search whose sink stops it
+ *  has delivered only a part of its pairs.
+ *  @errors SPHNB_OK always.
+ *  @pointer_lifetime `user` is passed to `sink` as it is; both are kept
+ *          until changed or the context is destroyed.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
+                                           void *user);
+
+/* ======================================================================== */
+/* 4. Diagnostics and names                                                 */
+/* Phase times are in sphnb_result::phase_seconds; what the GLSL backend    */
+/* did, its stage times included, in sphnb_result::glsl.                    */
+/* ======================================================================== */
+
+/** Timed stages of a GLSL search, indexing sphnb_glsl_stats::pass_seconds. */
+typedef enum sphnb_glsl_pass {
+    SPHNB_GLSL_UPLOAD = 0,        /**< cell coordinates and in-cell positions to textures */
+    SPHNB_GLSL_GRID_MAP = 1,      /**< cell key per particle */
+    SPHNB_GLSL_SORT = 2,          /**< bitonic sort of (key, index) */
+    SPHNB_GLSL_CELL_RANGES = 3,   /**< sorted-slot ranges of each cell's stencil rows */
+    SPHNB_GLSL_REORDER = 4,       /**< positions gathered into cell order */
+    SPHNB_GLSL_NEIGHBOUR_MAP = 5, /**< neighbour rows and exact counts (all draws) */
+    SPHNB_GLSL_READBACK = 6,      /**< neighbour map read back to the CPU */
+    SPHNB_GLSL_COMPLETE = 7,      /**< CPU: band re-decided, long rows completed */
+    SPHNB_GLSL_PASS_COUNT_OF = 8  /**< number of stages, not a stage */
+} sphnb_glsl_pass;
+
+/** What the GLSL backend did in a search (sphnb_result::glsl; zeros when
+ *  another backend ran). Owned by the context, valid as the result. Fields
+ *  are only ever appended. */
+struct sphnb_glsl_stats {
+    /** Candidate pairs, each (i, j) seen from i, whose float squared
+     *  distance fell within the rounding band around r*r and that were
+     *  re-decided in double on the CPU. */
+    uint64_t redecided;
+    /** Particles whose neighbours the CPU found exactly: those with more
+     *  candidates than the row holds (glsl_row_width; on a hardware GPU the
+     *  row is first widened by up to 16 draws of 28), or all n when the
+     *  domain is too wide for the GPU's 63-bit cell keys or N for its
+     *  largest textures. */
+    uint64_t cpu_particles;
+    /** With sphnb_config::glsl_capped only: particles whose row was cut to
+     *  glsl_row_width, and the candidates cut off them in all (neighbours,
+     *  plus the few that lay within the rounding band and were not
+     *  decided). */
+    uint64_t truncated_particles;
+    uint64_t truncated_candidates;
+    /** [pass_count] seconds of each stage (sphnb_glsl_pass), GPU stages
+     *  measured up to glFinish. */
+    const double *pass_seconds;
+    int pass_count;
+};
+
+/** Name of a backend: "auto", "cpu" or "glsl"; "unknown" otherwise.
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
 SPHNB_API const char *sphnb_backend_name(sphnb_backend backend);
 
 /** Whether a backend was compiled into this library (1) or not (0). CPU
  *  and AUTO always are. It does not probe for a GPU.
- *  @thread_safety Any thread. */
+ *  @errors None. @pointer_lifetime Nothing is kept. @thread_safety Any thread. */
 SPHNB_API int sphnb_backend_compiled(sphnb_backend backend);
 
-/** Version string, e.g. "0.1.0". @thread_safety Any thread. */
+/** Version string, e.g. "0.1.0".
+ *  @errors None. @pointer_lifetime Static. @thread_safety Any thread. */
 SPHNB_API const char *sphnb_version(void);
 
 #ifdef __cplusplus
