@@ -38,9 +38,11 @@ foreach(t IN LISTS _sphnb_c_tests)
 endforeach()
 
 # Ownership transfer under valgrind: a taken block is freed exactly once, by
-# the caller, after the context is gone; nothing else leaks.
+# the caller, after the context is gone; nothing else leaks. Not in
+# sanitizer builds (scripts/sanitize.sh): ASan and valgrind exclude each
+# other, and ASan's leak check covers test_take there.
 find_program(SPHNB_VALGRIND valgrind)
-if(SPHNB_VALGRIND)
+if(SPHNB_VALGRIND AND NOT CMAKE_C_FLAGS MATCHES "sanitize")
   add_test(NAME c_test_take_valgrind COMMAND ${SPHNB_VALGRIND} --error-exitcode=9
     --leak-check=full --errors-for-leak-kinds=definite,indirect $<TARGET_FILE:test_take>)
   set_tests_properties(c_test_take_valgrind PROPERTIES TIMEOUT 300 LABELS "c")
