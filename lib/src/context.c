@@ -7,6 +7,7 @@
 #include "writer.h"
 
 #include <assert.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -152,6 +153,34 @@ sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, vo
     assert(ctx && "sphnb_set_pair_sink: ctx is NULL");
     ctx->pair_sink = sink;
     ctx->pair_sink_user = sink ? user : NULL;
+    return SPHNB_OK;
+}
+
+sphnb_status sphnb_set_periodic_box(sphnb_context *ctx, const double bounds[6], unsigned axes)
+{
+    assert(ctx && "sphnb_set_periodic_box: ctx is NULL");
+    ctx->error[0] = '\0';
+    const unsigned every = SPHNB_PERIODIC_X | SPHNB_PERIODIC_Y | SPHNB_PERIODIC_Z;
+    RETURN_ERROR_IF(axes & ~every, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_periodic_box: axes is 0x%x; use SPHNB_PERIODIC_X, _Y and/or _Z",
+                    axes);
+    RETURN_ERROR_IF(axes && !bounds, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_periodic_box: bounds is NULL with periodic axes");
+    for (int a = 0; a < 3; a++) {
+        if (!(axes >> a & 1u)) continue;
+        double lo = bounds[2 * a], hi = bounds[2 * a + 1];
+        char axis = "xyz"[a];
+        RETURN_ERROR_IF(!isfinite(lo) || !isfinite(hi), ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                        "periodic box: %cmin %g / %cmax %g must be finite", axis, lo, axis, hi);
+        RETURN_ERROR_IF(!(hi - lo > 0.0), ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                        "periodic box: %cmax %.17g must be greater than %cmin %.17g", axis, hi,
+                        axis, lo);
+        RETURN_ERROR_IF(!isfinite(hi - lo), ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                        "periodic box: the %c length %cmax - %cmin overflows a double", axis,
+                        axis, axis);
+    }
+    ctx->periodic_axes = axes;
+    for (int k = 0; k < 6; k++) ctx->periodic_bounds[k] = axes ? bounds[k] : 0.0;
     return SPHNB_OK;
 }
 
@@ -362,6 +391,24 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
 {
     unsigned what = in->what;
     sphnb_result *res = &ctx->result;
+    in->periodic = ctx->periodic_axes;
+    for (int a = 0; a < 3; a++) {
+        in->box_lo[a] = ctx->periodic_bounds[2 * a];
+        in->box_hi[a] = ctx->periodic_bounds[2 * a + 1];
+        in->box_len[a] = in->box_hi[a] - in->box_lo[a];
+    }
+    /* Only the CPU backend searches periodic boxes. */
+    RETURN_ERROR_IF(in->periodic && ctx->backend && ctx->backend->id != SPHNB_BACKEND_CPU, ctx,
+                    SPHNB_ERR_BACKEND_UNAVAILABLE,
+                    "the %s backend does not search periodic boxes; use SPHNB_BACKEND_CPU or "
+                    "SPHNB_BACKEND_AUTO",
+                    ctx->backend->name);
+    for (int a = 0; a < 3; a++)
+        RETURN_ERROR_IF((in->periodic >> a & 1u) && !(2.0 * in->radius <= in->box_len[a]), ctx,
+                        SPHNB_ERR_INVALID_RADIUS,
+                        "radius %.17g is more than half the periodic box length %.17g along %c: "
+                        "a pair would need several images (2r <= L is required)",
+                        in->radius, in->box_len[a], "xyz"[a]);
     double start = sphnb__now();
     const char *reason = "requested";
     const sphnb_backend_ops *ops = NULL;
@@ -375,7 +422,9 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         if (st == SPHNB_OK) st = sphnb__writer_open(ctx, &out, what, 0, 0, NULL, 1, NULL);
     } else {
         int handled = 0;
-        if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped)
+        /* The skin's displacement bound is not periodic-aware (a particle
+         * crossing a face jumps by L): periodic searches run without it. */
+        if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped && !in->periodic)
             st = sphnb__skin_search(ctx, in, res, &out, &ops, &reason, &handled);
         if (st == SPHNB_OK && !handled) {
             st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);

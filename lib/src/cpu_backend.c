@@ -169,6 +169,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         sphnb__free(ctx, v2);
     }
     sphnb__cpu_choose_precision(s);
+    /* Periodic shifts on doubles and free axes: the portable kernels only
+     * (the SIMD ones shift the float query and re-decide exactly). */
+    if ((s->g.wraps || s->soa.free_axes) && s->soa.precision == SPHNB_SOA_DOUBLE)
+        s->kernels = sphnb__cpu_scalar_kernels();
     size_t scalar = s->soa.precision == SPHNB_SOA_FLOAT ? sizeof(float) : sizeof(double);
     void **xyz[3] = {&s->x, &s->y, &s->z};
     for (int a = 0; a < 3; a++) { /* padded by 8 for the SIMD kernels */

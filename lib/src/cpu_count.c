@@ -116,7 +116,7 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
             continue;
         }
         s->priv_begin[t] = s->cell_start[c0];
-        s->priv_end[t] = stencil_reach_end(s, c1 - 1);
+        s->priv_end[t] = walk_reach_end(s, c0, c1);
         /* +8: the SIMD kernels may rewrite up to 7 counters past a range */
         total += s->priv_end[t] - s->priv_begin[t] + 8;
     }
@@ -184,6 +184,7 @@ static WALK_INLINE void cell_candidates(void *visitor, const cpu_search *s, cons
 {
     uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
     for (int r = 0; r < s->g.half_row_count; r++) ahead += h->end[r] - h->begin[r];
+    for (int w = 0; w < h->wrap_count; w++) ahead += h->wrap_end[w] - h->wrap_begin[w];
     *(uint64_t *)visitor += m * (ahead + (h->own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
 }
 
@@ -206,7 +207,7 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
     *pair_capacity = 0;
     for (size_t k = 0; k < parts; k++) {
         size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1];
-        s->fused_window_end[k] = stencil_reach_end(s, c1 - 1);
+        s->fused_window_end[k] = walk_reach_end(s, c0, c1);
         size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
         *window_capacity = window > *window_capacity ? window : *window_capacity;
         uint64_t candidates = 0;

@@ -26,7 +26,10 @@
 static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_long_double)
 {
     double r = in->radius, extent = 0.0;
-    for (int a = 0; a < 3; a++) extent = fmax(extent, in->hi[a] - in->lo[a]);
+    for (int a = 0; a < 3; a++) {
+        extent = fmax(extent, in->hi[a] - in->lo[a]);
+        if (in->periodic >> a & 1u) extent = fmax(extent, in->box_len[a]);
+    }
     /* Below r = 2^-511, r*r is subnormal or zero and the definition admits
      * every pair whose squares round down to it: each |dx| up to
      * sqrt(r*r + 2^-1075) (subnormal sums are exact; a square is off by at
@@ -58,6 +61,17 @@ static inline int64_t cell_coord_ld(double x, double lo, long double inv_h)
     return (int64_t)(((long double)x - (long double)lo) * inv_h) + 1;
 }
 
+/* Cell coordinate on a periodic axis: the box [lo, lo + L] cut into n whole
+ * cells of width L / n >= h, so two particles within r, through an image or
+ * not, land in cells at most one apart modulo n; x == lo + L (the same place
+ * as lo) goes to the last cell, next to the first one across the face. */
+static inline int64_t cell_coord_periodic(double x, double lo, double inv_w, int64_t n)
+{
+    int64_t c = (int64_t)((x - lo) * inv_w);
+    c = c < 0 ? 0 : c;
+    return (c > n - 1 ? n - 1 : c) + 1; /* 1 .. n: margin cells 0 and n + 1 stay empty */
+}
+
 void sphnb__cpu_compute_keys(void *arg, int t, int threads)
 {
     key_job *job = arg;
@@ -70,7 +84,10 @@ void sphnb__cpu_compute_keys(void *arg, int t, int threads)
         for (int f = 0; f < g->dims; f++) {
             int a = g->axis[f];
             int64_t c;
-            if (job->coord[a])
+            if (job->periodic_cells[a])
+                c = cell_coord_periodic(sphnb__coord(s->in, i, a), job->lo[a], job->inv_w[a],
+                                        job->periodic_cells[a]);
+            else if (job->coord[a])
                 c = job->coord[a][i];
             else if (job->use_long_double)
                 c = cell_coord_ld(sphnb__coord(s->in, i, a), job->lo[a], job->inv_h_ld);
@@ -148,9 +165,32 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
     job->use_long_double = use_ld;
     job->inv_h = 1.0 / g->h;
     job->inv_h_ld = 1.0L / (long double)g->h;
+    for (int a = 0; a < 3; a++) s->soa.box_len[a] = (in->periodic >> a & 1u) ? in->box_len[a] : 0.0;
     /* Largest cell coordinate per axis: the map is monotone, so it is that of hi. */
     uint64_t max_c[3];
     for (int a = 0; a < 3; a++) {
+        job->coord[a] = NULL;
+        job->periodic_cells[a] = 0;
+        job->inv_w[a] = 0.0;
+        if (in->periodic >> a & 1u) {
+            /* A periodic axis: the grid spans exactly the box in whole cells.
+             * Fewer than 3 cells would make the -1 and +1 neighbours of a cell
+             * one cell (a pair met twice): such an axis gets no key field,
+             * all its particles share one layer, and the kernels take the
+             * nearest of the three images along it (a "free" axis). */
+            double cells = floor(in->box_len[a] / g->h);
+            if (cells > (double)PERIODIC_CELLS_MAX) cells = (double)PERIODIC_CELLS_MAX;
+            job->lo[a] = in->box_lo[a];
+            if (cells >= 3.0) {
+                job->periodic_cells[a] = (int64_t)cells;
+                job->inv_w[a] = cells / in->box_len[a];
+                max_c[a] = (uint64_t)cells;
+            } else {
+                s->soa.free_axes |= 1u << a;
+                max_c[a] = 1;
+            }
+            continue;
+        }
         /* The box corner, or, when the context searched with this cell size
          * before, that search's origin moved by whole cells to just below the
          * box: the cell boundaries then stay put while particles move a
@@ -167,7 +207,6 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
                 origin = moved;
         }
         job->lo[a] = origin;
-        job->coord[a] = NULL;
         max_c[a] = (uint64_t)(use_ld ? cell_coord_ld(in->hi[a], origin, job->inv_h_ld)
                                      : cell_coord_d(in->hi[a], origin, job->inv_h));
     }
@@ -185,8 +224,12 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
     if (total > KEY_BITS_MAX) {
         /* Sparse over a huge domain: compress each axis to ranks. */
         int64_t max_rank[3] = {0, 0, 0};
+        /* Periodic axes keep their cells (at most 20 bits each: ranks would
+         * lose the wrap-around); the open ones are compressed. */
         for (int f = 0; f < g->dims; f++) {
             int a = g->axis[f];
+            max_rank[a] = (int64_t)max_c[a];
+            if (job->periodic_cells[a]) continue;
             FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, coord_storage[a], s->n, "cell coordinates"));
             job->coord[a] = coord_storage[a];
         }
@@ -194,6 +237,7 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
         sphnb__parallel(&used, compute_axis_coords, job);
         for (int f = 0; f < g->dims; f++) {
             int a = g->axis[f];
+            if (job->periodic_cells[a]) continue;
             FORWARD_IF_ERROR(compress_axis(s, job->coord[a], max_c[a] + 1, &max_rank[a]));
         }
         /* Still too wide (millions of distinct layers on every axis): merge
@@ -202,9 +246,12 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
             total = 0;
             for (int f = 0; f < g->dims; f++) total += bits_for((uint64_t)max_rank[g->axis[f]] + 1);
             if (total <= KEY_BITS_MAX) break;
-            int widest = g->axis[0];
-            for (int f = 1; f < g->dims; f++)
-                if (max_rank[g->axis[f]] > max_rank[widest]) widest = g->axis[f];
+            int widest = -1;
+            for (int f = 0; f < g->dims; f++)
+                if (!job->periodic_cells[g->axis[f]] &&
+                    (widest < 0 || max_rank[g->axis[f]] > max_rank[widest]))
+                    widest = g->axis[f];
+            if (widest < 0) break; /* periodic fields alone fit (PERIODIC_CELLS_MAX) */
             for (size_t i = 0; i < s->n; i++)
                 job->coord[widest][i] = ((job->coord[widest][i] - 1) >> 1) + 1;
             max_rank[widest] = ((max_rank[widest] - 1) >> 1) + 1;
@@ -217,6 +264,11 @@ sphnb_status sphnb__cpu_build_grid(cpu_search *s, key_job *job, int64_t **coord_
         shift += bits_for(max_c[g->axis[f]] + 1);
     }
     g->key_bits = shift;
+    g->wraps = 0;
+    for (int f = 0; f < 3; f++) {
+        g->wrap_cells[f] = f < g->dims ? job->periodic_cells[g->axis[f]] : 0;
+        g->wraps |= g->wrap_cells[f] != 0;
+    }
     make_stencil(g);
     return SPHNB_OK;
 }

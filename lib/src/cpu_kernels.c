@@ -18,6 +18,7 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->qmask = soa->qmask ? soa->qmask[slot] : 0u;
     q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
     sphnb__exact_xyz(soa, slot, &q->x, &q->y, &q->z);
+    q->sx = q->sy = q->sz = 0.0;
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
@@ -33,17 +34,17 @@ static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, si
 {
     double xk, yk, zk;
     sphnb__exact_xyz(soa, k, &xk, &yk, &zk);
-    double dx = q->x - xk, dy = q->y - yk, dz = q->z - zk;
+    const unsigned f = soa->free_axes;
+    double dx = sphnb__image_delta(q->x - xk, q->sx, f & 1u, soa->box_len[0]);
+    double dy = sphnb__image_delta(q->y - yk, q->sy, f >> 1 & 1u, soa->box_len[1]);
+    double dz = sphnb__image_delta(q->z - zk, q->sz, f >> 2 & 1u, soa->box_len[2]);
     return (dx * dx + dy * dy + dz * dz) <= soa->r2;
 }
 
 static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
-    if (soa->precision == SPHNB_SOA_DOUBLE) {
-        const double *x = soa->x, *y = soa->y, *z = soa->z;
-        double dx = q->x - x[k], dy = q->y - y[k], dz = q->z - z[k];
-        return (dx * dx + dy * dy + dz * dz) <= soa->r2;
-    }
+    if (soa->precision == SPHNB_SOA_DOUBLE) /* with a periodic box's shifts and free axes */
+        return exact_neighbour(soa, q, k);
     const float *x = soa->x, *y = soa->y, *z = soa->z;
     float dx = q->fx - x[k], dy = q->fy - y[k], dz = q->fz - z[k];
     float d2 = dx * dx + dy * dy + dz * dz;
@@ -270,7 +271,9 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                         maybe &= maybe - 1;
                         double xk, yk, zk;
                         sphnb__exact_xyz(soa, at + m, &xk, &yk, &zk);
-                        double ux = qx - xk, uy = qy - yk, uz = qz - zk;
+                        /* a row across a periodic face: the image shift (else 0) */
+                        double ux = (qx - xk) + q->sx, uy = (qy - yk) + q->sy,
+                               uz = (qz - zk) + q->sz;
                         if ((ux * ux + uy * uy + uz * uz) <= r2) mask |= 1u << m;
                     }
                     hit = _mm256_cmpeq_epi32(
@@ -429,3 +432,5 @@ const sphnb_kernels *sphnb__cpu_kernels(void)
 #else
 const sphnb_kernels *sphnb__cpu_kernels(void) { return &scalar_kernels; }
 #endif
+
+const sphnb_kernels *sphnb__cpu_scalar_kernels(void) { return &scalar_kernels; }

@@ -75,6 +75,12 @@ typedef struct sphnb_soa {
      * looks into and the slot's own set bit as a candidate. Slot a finds b
      * when qmask[a] & cbit[b]. */
     const uint32_t *qmask, *cbit;
+    /* Periodic box: axes with fewer than 3 cells ("free": no key field), on
+     * which a pair takes the nearest of its three images, and each periodic
+     * axis's length L. Free axes come with double precision and the scalar
+     * kernels only. */
+    unsigned free_axes;
+    double box_len[3];
 } sphnb_soa;
 
 /* The caller's coordinates of slot k, as doubles (exact for both types). */
@@ -98,7 +104,25 @@ typedef struct sphnb_query {
     uint32_t index;   /* its original index */
     double x, y, z;   /* its coordinates as doubles */
     float fx, fy, fz; /* its float coordinates (SPHNB_SOA_FLOAT) */
+    /* Periodic box: the image shift k * L per axis of the candidates tested
+     * with this query (0 but for a stencil row across a face), so that a
+     * pair's exact test is ((x_q - x_j) + sx)^2 + ...; the float
+     * coordinates above then carry the shift too. */
+    double sx, sy, sz;
 } sphnb_query;
+
+/* One axis of the periodic pair test: t = (x_i - x_j) + k L, with the shift
+ * of the query's row, or on a free axis the nearest of the three images
+ * (the squares and their sum are monotone in |t|, so the nearest image
+ * decides whether any image is within r). */
+static inline double sphnb__image_delta(double d, double shift, int free_axis, double len)
+{
+    if (!free_axis) return d + shift;
+    double up = d + len, down = d - len, best = d;
+    if ((up < 0 ? -up : up) < (best < 0 ? -best : best)) best = up;
+    if ((down < 0 ? -down : down) < (best < 0 ? -best : best)) best = down;
+    return best;
+}
 
 /* Ranges one query may have: one a stencil row without point sets; with
  * them, the pieces of its rows that can pair with the query (a cell's
@@ -156,6 +180,9 @@ typedef struct sphnb_kernels {
 /* The fastest variant this processor runs. SPHNB_CPU_KERNEL=scalar in the
  * environment forces the portable one (tests compare them). */
 const sphnb_kernels *sphnb__cpu_kernels(void);
+/* The portable variant, whatever the processor (periodic searches in double
+ * precision or with free axes: only it applies image shifts to doubles). */
+const sphnb_kernels *sphnb__cpu_scalar_kernels(void);
 
 /* Fills q for the particle in sorted slot `slot`. */
 void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q);

@@ -36,7 +36,17 @@ typedef struct grid {
     double h;          /* cell edge */
     int64_t half_rows[MAX_ROWS]; /* rows strictly ahead (count phase) */
     int half_row_count;
+    /* Periodic box: per key field, the cells of a periodic field (the box
+     * cut into n >= 3 whole cells, coordinates 1 .. n, margins 0 and n + 1
+     * empty), 0 for an open one; `wraps` when any field is periodic. The
+     * image shift of a field is k * box_len[axis[f]]. */
+    int64_t wrap_cells[3];
+    int wraps;
 } grid;
+
+/* Most cells along a periodic axis: 20 key bits with the margins, so three
+ * periodic axes fit a key (wider boxes get wider cells, still exact). */
+#define PERIODIC_CELLS_MAX (((int64_t)1 << 20) - 2)
 
 static inline int bits_for(uint64_t max_value)
 {
@@ -140,6 +150,8 @@ typedef struct key_job {
     long double inv_h_ld;
     int use_long_double;
     int64_t *coord[3]; /* compression path: per-axis coordinates, or NULL */
+    int64_t periodic_cells[3]; /* per axis: cells of a periodic key axis, else 0 */
+    double inv_w[3];           /* ... and their inverse width, cells / L */
 } key_job;
 
 /* What the last search leaves for the next one's sort (reuse between steps,

@@ -140,8 +140,14 @@ void sphnb__cpu_choose_precision(cpu_search *s)
 {
     const sphnb_search_input *in = s->in;
     double r = in->radius, M = 0.0;
-    for (int a = 0; a < 3; a++) M = fmax(M, in->hi[a] - in->lo[a]);
-    double ex = 2.0 * M * 0x1p-24;
+    for (int a = 0; a < 3; a++) {
+        M = fmax(M, in->hi[a] - in->lo[a]);
+        if (in->periodic >> a & 1u) M = fmax(M, in->box_len[a]);
+    }
+    /* A row across a periodic face is tested with the query moved by its
+     * image shift in float, fl32(fl32(x - lo) + fl32(k L)), up to 2M from lo:
+     * off by at most 4 M 2^-24, which the doubled ex covers. */
+    double ex = (s->g.wraps ? 4.0 : 2.0) * M * 0x1p-24;
     double rp = r * 1.01 + 2.0 * ex;
     double e = 2.0 * ex + rp * 0x1p-24;
     double per_axis = (2.0 * rp + e) * e + (rp + e) * (rp + e) * 0x1p-24;
@@ -151,6 +157,8 @@ void sphnb__cpu_choose_precision(cpu_search *s)
     /* SPHNB_CPU_PRECISION=double: test in double throughout (tests compare). */
     const char *precision = getenv("SPHNB_CPU_PRECISION");
     if (precision && strcmp(precision, "double") == 0) return;
+    /* Free periodic axes take the nearest image per pair: in double only. */
+    if (s->soa.free_axes) return;
     if (!(band <= 0.01 * s->r2) || !(s->r2 >= 0x1p-100 && s->r2 <= 0x1p100) || !(M <= 0x1p60))
         return;
     s->soa.precision = SPHNB_SOA_FLOAT;

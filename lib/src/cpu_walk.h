@@ -17,9 +17,21 @@
  *             test is the kernel's (cpu_kernels.c: float with the exactness
  *             band, double re-decision).
  *
- * Where coming features plug in: periodic boxes (issue 15) change only the
- * stencil - row_keys / row_ranges would wrap a row across a face and hand
- * out its image ranges with their shift; per-particle smoothing lengths
+ *   faces   - periodic boxes: the cells a face cell pairs with across the
+ *             box faces (wrap_rows), each with its image shift; every query
+ *             of the cell visits them after its own rows, as a query moved
+ *             by that shift. Interior cells have none and run unchanged.
+ *
+ * Periodic pairs once: on a periodic field of n >= 3 cells a cell's -1 and
+ * +1 neighbours (modulo n) are distinct cells, so each unordered pair of
+ * neighbouring cells is one stencil offset. Pairs of cells that are not
+ * neighbours without the wrap are visited from the cell with the lower key
+ * (whatever the offset's direction): the candidates then lie ahead in sorted
+ * order, inside the counting windows, like the half stencil's. Within r,
+ * only one image of such a pair can be (the others are >= (n - 2) cells of
+ * width >= h > r away), so the row's shift is the pair's k.
+ *
+ * Where coming features plug in: per-particle smoothing lengths
  * (issue 14) change the stencil (cells per h level, rows of the levels a
  * query reaches) and the pair test (d2 <= R_i^2 and / or R_j^2, in the
  * kernels, which already take the query as a struct). Neither touches the
@@ -100,6 +112,83 @@ static inline void make_stencil(grid *g)
         }
 }
 
+/* Most ranges across faces a cell has: 9 rows, each its run of unwrapped
+ * cells and its cell wrapped along field 0. */
+#define MAX_WRAPS 18
+
+/* The ranges across periodic faces that the queries of `cell` test, and the
+ * image shift k * L per axis of each (see "Periodic pairs once" above):
+ * none unless the cell lies on a face of a periodic field. */
+static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, size_t *end,
+                            double (*shift)[3])
+{
+    const grid *g = &s->g;
+    const uint64_t key = s->cell_key[cell];
+    int64_t c[3] = {0, 0, 0};
+    int on_face = 0;
+    for (int f = 0; f < g->dims; f++) {
+        int bits = (f + 1 < g->dims ? g->shift[f + 1] : g->key_bits) - g->shift[f];
+        c[f] = (int64_t)((key >> g->shift[f]) & (((uint64_t)1 << bits) - 1));
+        on_face |= g->wrap_cells[f] && (c[f] == 1 || c[f] == g->wrap_cells[f]);
+    }
+    if (!on_face) return 0;
+    int count = 0;
+    const int r1 = g->dims > 1, r2 = g->dims > 2;
+    for (int d2 = -r2; d2 <= r2; d2++)
+        for (int d1 = -r1; d1 <= r1; d1++) {
+            int64_t t[3] = {c[0], c[1] + d1, c[2] + d2};
+            int k[3] = {0, 0, 0};
+            for (int f = 1; f < g->dims; f++) { /* the row's field 1 and 2 across a face */
+                if (!g->wrap_cells[f]) continue;
+                if (t[f] == 0) {
+                    t[f] = g->wrap_cells[f];
+                    k[f] = 1; /* the candidate is near max, the query near min: + L */
+                } else if (t[f] == g->wrap_cells[f] + 1) {
+                    t[f] = 1;
+                    k[f] = -1;
+                }
+            }
+            uint64_t row = 0;
+            for (int f = 1; f < g->dims; f++) row |= (uint64_t)t[f] << g->shift[f];
+            for (int part = 0; part < 2; part++) {
+                uint64_t lo, hi;
+                if (part == 0) { /* the row's cells c0 - 1 .. c0 + 1, wrapped in field 1 / 2 */
+                    if (!k[1] && !k[2]) continue;
+                    lo = row | (uint64_t)(c[0] - 1);
+                    hi = row | (uint64_t)(c[0] + 1);
+                    k[0] = 0;
+                    if ((row | (uint64_t)c[0]) < key) continue; /* visited from there */
+                } else { /* the row's cell across the field 0 face */
+                    if (!g->wrap_cells[0] || g->dims == 0) continue;
+                    int64_t t0;
+                    if (c[0] == 1) {
+                        t0 = g->wrap_cells[0];
+                        k[0] = 1;
+                    } else if (c[0] == g->wrap_cells[0]) {
+                        t0 = 1;
+                        k[0] = -1;
+                    } else {
+                        continue;
+                    }
+                    lo = hi = row | (uint64_t)t0;
+                    if (lo < key) continue;
+                }
+                size_t b = s->cell_start[lower_bound(s->cell_key, s->cells, lo)];
+                size_t e = s->cell_start[lower_bound(s->cell_key, s->cells, hi + 1)];
+                if (b >= e) continue;
+                begin[count] = b;
+                end[count] = e;
+                shift[count][0] = shift[count][1] = shift[count][2] = 0.0;
+                for (int f = 0; f < g->dims; f++) {
+                    int a = g->axis[f];
+                    if (k[f]) shift[count][a] = k[f] > 0 ? s->in->box_len[a] : -s->in->box_len[a];
+                }
+                count++;
+            }
+        }
+    return count;
+}
+
 typedef struct half_rows {
     row_cursor own, ahead;
     size_t own_end, begin[MAX_ROWS], end[MAX_ROWS];
@@ -114,6 +203,10 @@ typedef struct half_rows {
     int roles_known;
     uint32_t roles_targets, roles_mine;
     sphnb_ranges role;
+    /* periodic box: the cell's ranges across faces and their shifts */
+    int wrap_count;
+    size_t wrap_begin[MAX_WRAPS], wrap_end[MAX_WRAPS];
+    double wrap_shift[MAX_WRAPS][3];
 } half_rows;
 
 static inline void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
@@ -131,6 +224,7 @@ static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
     h->cell = cell;
     h->roles_known = 0;
+    h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_shift) : 0;
 }
 
 /* cpu_groups.c: fills h's view of the rows for queries with target sets
@@ -203,6 +297,54 @@ static inline size_t stencil_reach_end(const cpu_search *s, size_t last)
     return s->cell_start[lower_bound(s->cell_key, s->cells, reach + 1)];
 }
 
+/* The slot after the last one the queries of cells c0 .. c1 - 1 can pair
+ * with: stencil_reach_end of the last, or further with a periodic box (a
+ * cell on the low face pairs with the high face, at the end of the order). */
+static inline size_t walk_reach_end(const cpu_search *s, size_t c0, size_t c1)
+{
+    size_t reach = stencil_reach_end(s, c1 - 1);
+    if (!s->g.wraps) return reach;
+    size_t begin[MAX_WRAPS], end[MAX_WRAPS];
+    double shift[MAX_WRAPS][3];
+    for (size_t c = c0; c < c1; c++) {
+        int count = wrap_rows(s, c, begin, end, shift);
+        for (int w = 0; w < count; w++) reach = end[w] > reach ? end[w] : reach;
+    }
+    return reach;
+}
+
+/* Range w across a face as the query in slot a sees it (0: nothing to
+ * test), and the query moved by the range's image shift. With point sets or
+ * masks the range is tested with per-candidate role tests, unless every
+ * pair of the query is active both ways. */
+static inline int wrap_query(const cpu_search *s, const half_rows *h, int w, size_t a,
+                             const sphnb_query *q, int with_query, sphnb_ranges *ranges,
+                             sphnb_query *shifted)
+{
+    ranges->count = 1;
+    ranges->begin[0] = h->wrap_begin[w];
+    ranges->end[0] = h->wrap_end[w];
+    ranges->filter = 0;
+    if (s->qmask) {
+        uint32_t targets = s->qmask[a], mine = s->cbit[a];
+        if (!targets && !mine) return 0;
+        if (!((mine & s->every_queries_and) && s->every_candidates &&
+              !(s->every_candidate & ~targets)))
+            ranges->filter = 1;
+    }
+    *shifted = *q;
+    shifted->sx = h->wrap_shift[w][0];
+    shifted->sy = h->wrap_shift[w][1];
+    shifted->sz = h->wrap_shift[w][2];
+    if (with_query && s->soa.precision == SPHNB_SOA_FLOAT) {
+        /* fl32(fl32(x - lo) + fl32(k L)): the band covers it (choose_precision) */
+        shifted->fx = q->fx + (float)shifted->sx;
+        shifted->fy = q->fy + (float)shifted->sy;
+        shifted->fz = q->fz + (float)shifted->sz;
+    }
+    return 1;
+}
+
 /* ---- the walk ----
  *
  * DEFINE_WALK(name, at_cell, at_query) defines
@@ -251,6 +393,11 @@ static WALK_INLINE void walk_no_query(void *visitor, const cpu_search *s, const 
                 sphnb_ranges ranges;                                                           \
                 query_ranges(s, &h, a, &ranges);                                               \
                 at_query(visitor, s, &q, &ranges);                                             \
+                for (int w = 0; w < h.wrap_count; w++) { /* across periodic faces */           \
+                    sphnb_query shifted;                                                       \
+                    if (wrap_query(s, &h, w, a, &q, with_query, &ranges, &shifted))            \
+                        at_query(visitor, s, &shifted, &ranges);                               \
+                }                                                                              \
             }                                                                                  \
         }                                                                                      \
     }

@@ -58,6 +58,11 @@ typedef struct sphnb_search_input {
     size_t set_offset[SPHNB_MAX_SETS + 1];
     uint32_t active_row[SPHNB_MAX_SETS];
     int filtered;
+    /* Periodic box (sphnb_set_periodic_box): the periodic axes (bit a for
+     * axis a), and on those the box and its length L = hi - lo; every
+     * position lies in [box_lo, box_hi] and 2r <= L there (validated). */
+    unsigned periodic;
+    double box_lo[3], box_hi[3], box_len[3];
 } sphnb_search_input;
 
 /* The set that particle i belongs to. */
@@ -158,6 +163,8 @@ struct sphnb_context {
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
+    unsigned periodic_axes;            /* sphnb_set_periodic_box() */
+    double periodic_bounds[6];
     sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
     void *pair_sink_user;
 };

@@ -1,11 +1,13 @@
 /*
- * Input validation: every coordinate finite, and the bounding box, in one
- * threaded pass. The first non-finite coordinate (lowest index, then axis) is
- * reported whatever the thread count.
+ * Input validation: every coordinate finite and, on the periodic axes of a
+ * box, within [min, max]; and the bounding box, in one threaded pass. The
+ * first bad coordinate (lowest index, then axis) is reported whatever the
+ * thread count.
  */
 #include "internal.h"
 
 #include <math.h>
+#include <stdio.h>
 
 typedef struct validate_job {
     const sphnb_search_input *in;
@@ -25,7 +27,8 @@ static void validate_range(void *arg, int t, int threads)
     for (size_t i = b; i < e; i++) {
         for (int a = 0; a < 3; a++) {
             double v = sphnb__coord(in, i, a);
-            if (!isfinite(v)) {
+            if (!isfinite(v) || ((in->periodic >> a & 1u) &&
+                                 !(v >= in->box_lo[a] && v <= in->box_hi[a]))) {
                 job->bad_index[t] = i;
                 job->bad_axis[t] = a;
                 return;
@@ -55,8 +58,21 @@ sphnb_status sphnb__validate(sphnb_context *ctx, sphnb_search_input *in)
         if (job.bad_index[t] != SIZE_MAX) {
             size_t i = job.bad_index[t];
             double v = sphnb__coord(in, i, job.bad_axis[t]);
+            int a = job.bad_axis[t];
+            char axis = "xyz"[a];
+            if (isfinite(v)) { /* outside the periodic box */
+                char where[64] = "";
+                if (in->set_count > 1) {
+                    int set = sphnb__set_of(in, i);
+                    snprintf(where, sizeof where, "sets[%d].", set);
+                    i -= in->set_offset[set];
+                }
+                return sphnb__fail(ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                                   "%spositions[%zu].%c = %.17g is outside the periodic box "
+                                   "[%.17g, %.17g]; wrap it into the box first",
+                                   where, i, axis, v, in->box_lo[a], in->box_hi[a]);
+            }
             const char *what = isnan(v) ? "NaN" : (v > 0 ? "+Inf" : "-Inf");
-            char axis = "xyz"[job.bad_axis[t]];
             if (in->set_count > 1) {
                 int set = sphnb__set_of(in, i);
                 return sphnb__fail(ctx, SPHNB_ERR_NONFINITE_POSITION,

@@ -10,6 +10,7 @@
 #   test_reuse      reuse of the previous order between steps (Enright field)
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
+#   test_periodic   periodic boxes against the brute force over every image
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
 
 find_package(Threads REQUIRED)
@@ -22,7 +23,7 @@ target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
 set(_sphnb_c_tests test_search test_threads test_api test_real_data test_sets test_reuse
-  test_sink test_skin)
+  test_sink test_skin test_periodic)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE sphnb_test_common)
@@ -37,7 +38,7 @@ endforeach()
 # with an exact double re-decision band, or double) at run time; these
 # environment switches of the backend force the other paths, so each one is
 # checked against the brute force whatever this machine would pick.
-foreach(t IN ITEMS test_search test_real_data test_sets test_sink test_skin)
+foreach(t IN ITEMS test_search test_real_data test_sets test_sink test_skin test_periodic)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
   set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"

@@ -43,6 +43,13 @@ void ref_free(ref_result *ref);
 int ref_is_neighbour(double xi, double yi, double zi, double xj, double yj, double zj,
                      double r);
 
+/* The periodic brute force (sphnb_set_periodic_box's definition, every
+ * image tried: O(27 N^2)), and its decision for one pair. */
+int ref_search_periodic(const sphnb_positions *pos, double r, const double bounds[6],
+                        unsigned axes, ref_result *out);
+int ref_is_periodic_neighbour(const double *pi, const double *pj, double r,
+                              const double bounds[6], unsigned axes);
+
 /* Compares a search result with the reference for the flags `what`.
  * Prints up to a few mismatches (with `label`) and returns the number of
  * problems found; 0 means identical. */

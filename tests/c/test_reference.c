@@ -187,3 +187,49 @@ void ref_free(ref_result *ref)
     free(ref->indices);
     memset(ref, 0, sizeof *ref);
 }
+
+/* The periodic definition of sphnb_set_periodic_box() taken literally: every
+ * combination of k in {-1, 0, 1} on the periodic axes (0 on the others),
+ * t = (xi - xj) + k * L, neighbour when some image has t.t <= r*r; a pair
+ * once however many images are within r. */
+int ref_is_periodic_neighbour(const double *pi, const double *pj, double r,
+                              const double bounds[6], unsigned axes)
+{
+    int reach[3];
+    double len[3];
+    for (int a = 0; a < 3; a++) {
+        reach[a] = (axes >> a & 1u) ? 1 : 0;
+        len[a] = reach[a] ? bounds[2 * a + 1] - bounds[2 * a] : 0.0; /* open: bounds unused */
+    }
+    for (int kx = -reach[0]; kx <= reach[0]; kx++)
+        for (int ky = -reach[1]; ky <= reach[1]; ky++)
+            for (int kz = -reach[2]; kz <= reach[2]; kz++) {
+                double tx = (pi[0] - pj[0]) + kx * len[0];
+                double ty = (pi[1] - pj[1]) + ky * len[1];
+                double tz = (pi[2] - pj[2]) + kz * len[2];
+                if (tx * tx + ty * ty + tz * tz <= r * r) return 1;
+            }
+    return 0;
+}
+
+int ref_search_periodic(const sphnb_positions *pos, double r, const double bounds[6],
+                        unsigned axes, ref_result *out)
+{
+    double *x, *y, *z;
+    size_t n = pos->count;
+    pair_buffer b = {0};
+    int rc = load(pos, &x, &y, &z);
+    if (rc == 0)
+        for (size_t i = 0; i < n; i++)
+            for (size_t j = i + 1; j < n; j++) {
+                const double pi[3] = {x[i], y[i], z[i]}, pj[3] = {x[j], y[j], z[j]};
+                if (ref_is_periodic_neighbour(pi, pj, r, bounds, axes))
+                    push_pair(&b, (uint32_t)i, (uint32_t)j);
+            }
+    if (rc == 0) rc = finish(n, &b, out);
+    free(x);
+    free(y);
+    free(z);
+    free(b.v);
+    return rc;
+}

@@ -406,6 +406,56 @@ SPHNB_API void sphnb_reset(sphnb_context *ctx);
 SPHNB_API sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink,
                                            void *user);
 
+/** Periodic axes for sphnb_set_periodic_box() (combine with |). */
+enum {
+    SPHNB_PERIODIC_X = 1u << 0,
+    SPHNB_PERIODIC_Y = 1u << 1,
+    SPHNB_PERIODIC_Z = 1u << 2
+};
+
+/** Makes the following searches on `ctx` periodic along `axes` (any of
+ *  SPHNB_PERIODIC_X | _Y | _Z; 0 turns periodicity off, the default) in the
+ *  box `bounds` = {xmin, xmax, ymin, ymax, zmin, zmax} (VTK's bounds order).
+ *
+ *  Neighbour definition with a box: on a periodic axis L = max - min (in
+ *  double). Particles i != j are neighbours when, for some k in {-1, 0, 1}
+ *  on each periodic axis (k = 0 on the others), with
+ *  t = ((double)x[i] - (double)x[j]) + k * L per axis,
+ *  t_x*t_x + t_y*t_y + t_z*t_z <= r*r, in IEEE double, left to right, without
+ *  fused multiply-add. A pair counts once (one entry in pairs, lists and
+ *  counts), whatever number of images fall within r. On axes that are not
+ *  periodic the bounds are ignored (they may be anything, NaN included).
+ *
+ *  Points must lie in [min, max] on every periodic axis, both ends allowed
+ *  (x == max is the same place as x == min): nothing is wrapped, because a
+ *  wrap would change the caller's coordinates and with them the exact
+ *  distances. A point outside fails the search with
+ *  SPHNB_ERR_INVALID_ARGUMENT naming it ("positions[17].x = 1.5 is outside
+ *  the periodic box [0, 1]"); wrap such points yourself first, e.g.
+ *  x -= L * floor((x - min) / L), then clamp to [min, max].
+ *  A search also requires 2r <= L on every periodic axis: a larger radius
+ *  would need several images of one pair, and fails with
+ *  SPHNB_ERR_INVALID_RADIUS.
+ *
+ *  Backends: the CPU backend searches periodic boxes exactly (AUTO picks it
+ *  for them); the GLSL backend refuses them with
+ *  SPHNB_ERR_BACKEND_UNAVAILABLE. With sphnb_config::skin > 0 a periodic
+ *  search does not use the skin: every search is a fresh one
+ *  (result->skin_reused stays 0). The box applies to sphnb_search() and
+ *  sphnb_search_sets(), every output and a pair sink alike.
+ *
+ *  @param bounds  six doubles, read during the call (copied); may be NULL
+ *                 when axes is 0.
+ *  @param axes    bit mask of periodic axes.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT for unknown axis bits, NULL bounds with
+ *          axes != 0, a NaN or infinite bound on a periodic axis, or
+ *          max <= min on a periodic axis (the message says which); the
+ *          previous box is then kept.
+ *  @pointer_lifetime `bounds` is not kept.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_set_periodic_box(sphnb_context *ctx, const double bounds[6],
+                                              unsigned axes);
+
 /** Finds the neighbours of every particle within `radius`.
  *  @param ctx     the context.
  *  @param pos     the positions; read during the call only, never kept.

@@ -68,6 +68,10 @@ static int auto_start_failed;
 static int glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
                             const char **reason)
 {
+    if (in->periodic) { /* periodic boxes: the CPU backend only */
+        *reason = "auto: periodic box, searched by the CPU backend";
+        return 0;
+    }
     int probe = sphnb__gl_probe(); /* once per process, no context created */
     if (probe == 0) {
         *reason = "auto: GLSL unavailable (no EGL device could be found), using CPU";
