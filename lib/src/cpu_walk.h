@@ -42,6 +42,8 @@
 
 #include "cpu_search.h"
 
+#include <string.h>
+
 /* First cell whose key is >= key, starting at `from` (moving pointer). */
 static inline size_t advance_to(const uint64_t *cell_key, size_t cells, size_t from, uint64_t key)
 {
@@ -119,8 +121,8 @@ static inline void make_stencil(grid *g)
 /* The ranges across periodic faces that the queries of `cell` test, and the
  * image shift k * L per axis of each (see "Periodic pairs once" above):
  * none unless the cell lies on a face of a periodic field. */
-static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, size_t *end,
-                            double (*shift)[3])
+static inline int wrap_keys(const cpu_search *s, size_t cell, uint64_t *key_lo,
+                            uint64_t *key_hi, double (*shift)[3])
 {
     const grid *g = &s->g;
     const uint64_t key = s->cell_key[cell];
@@ -173,11 +175,8 @@ static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, siz
                     lo = hi = row | (uint64_t)t0;
                     if (lo < key) continue;
                 }
-                size_t b = s->cell_start[lower_bound(s->cell_key, s->cells, lo)];
-                size_t e = s->cell_start[lower_bound(s->cell_key, s->cells, hi + 1)];
-                if (b >= e) continue;
-                begin[count] = b;
-                end[count] = e;
+                key_lo[count] = lo;
+                key_hi[count] = hi;
                 shift[count][0] = shift[count][1] = shift[count][2] = 0.0;
                 for (int f = 0; f < g->dims; f++) {
                     int a = g->axis[f];
@@ -186,6 +185,24 @@ static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, siz
                 count++;
             }
         }
+    return count;
+}
+
+/* wrap_keys as slot ranges, the empty ones left out. */
+static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, size_t *end,
+                            double (*shift)[3])
+{
+    uint64_t lo[MAX_WRAPS], hi[MAX_WRAPS];
+    double key_shift[MAX_WRAPS][3];
+    int keys = wrap_keys(s, cell, lo, hi, key_shift), count = 0;
+    for (int w = 0; w < keys; w++) {
+        size_t b = s->cell_start[lower_bound(s->cell_key, s->cells, lo[w])];
+        size_t e = s->cell_start[lower_bound(s->cell_key, s->cells, hi[w] + 1)];
+        if (b >= e) continue;
+        begin[count] = b;
+        end[count] = e;
+        memcpy(shift[count++], key_shift[w], sizeof key_shift[w]);
+    }
     return count;
 }
 
@@ -203,11 +220,44 @@ typedef struct half_rows {
     int roles_known;
     uint32_t roles_targets, roles_mine;
     sphnb_ranges role;
-    /* periodic box: the cell's ranges across faces and their shifts */
-    int wrap_count;
+    /* periodic box: the cell's ranges across faces and their shifts, those
+     * of one shift together: group g is wraps wrap_group[g] ..
+     * wrap_group[g + 1] (a query tests a group in one kernel call) */
+    int wrap_count, wrap_groups;
     size_t wrap_begin[MAX_WRAPS], wrap_end[MAX_WRAPS];
     double wrap_shift[MAX_WRAPS][3];
+    int wrap_group[MAX_WRAPS + 1];
 } half_rows;
+
+/* Orders the wraps of h by shift, keeping their order within a shift, and
+ * marks the groups. */
+static inline void group_wraps(half_rows *h)
+{
+    h->wrap_groups = 0;
+    for (int w = 0; w < h->wrap_count; w++) {
+        int same = h->wrap_groups > 0 && !memcmp(h->wrap_shift[w], h->wrap_shift[w - 1],
+                                                 sizeof h->wrap_shift[w]);
+        if (!same) {
+            /* pull later wraps of the same shift up behind w */
+            int at = w + 1;
+            for (int v = w + 1; v < h->wrap_count; v++) {
+                if (memcmp(h->wrap_shift[v], h->wrap_shift[w], sizeof h->wrap_shift[w])) continue;
+                size_t b = h->wrap_begin[v], e = h->wrap_end[v];
+                for (int u = v; u > at; u--) {
+                    h->wrap_begin[u] = h->wrap_begin[u - 1];
+                    h->wrap_end[u] = h->wrap_end[u - 1];
+                    memcpy(h->wrap_shift[u], h->wrap_shift[u - 1], sizeof h->wrap_shift[u]);
+                }
+                h->wrap_begin[at] = b;
+                h->wrap_end[at] = e;
+                memcpy(h->wrap_shift[at], h->wrap_shift[w], sizeof h->wrap_shift[at]);
+                at++;
+            }
+            h->wrap_group[h->wrap_groups++] = w;
+        }
+    }
+    h->wrap_group[h->wrap_groups] = h->wrap_count;
+}
 
 static inline void half_rows_init(const cpu_search *s, size_t cell, half_rows *h)
 {
@@ -225,6 +275,10 @@ static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     h->cell = cell;
     h->roles_known = 0;
     h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_shift) : 0;
+    if (h->wrap_count)
+        group_wraps(h);
+    else
+        h->wrap_groups = 0;
 }
 
 /* cpu_groups.c: fills h's view of the rows for queries with target sets
@@ -304,33 +358,40 @@ static inline size_t walk_reach_end(const cpu_search *s, size_t c0, size_t c1)
 {
     size_t reach = stencil_reach_end(s, c1 - 1);
     if (!s->g.wraps) return reach;
-    size_t begin[MAX_WRAPS], end[MAX_WRAPS];
+    uint64_t lo[MAX_WRAPS], hi[MAX_WRAPS], furthest = 0;
     double shift[MAX_WRAPS][3];
-    for (size_t c = c0; c < c1; c++) {
-        int count = wrap_rows(s, c, begin, end, shift);
-        for (int w = 0; w < count; w++) reach = end[w] > reach ? end[w] : reach;
+    int any = 0;
+    for (size_t c = c0; c < c1; c++) { /* the furthest key, then one look-up */
+        int count = wrap_keys(s, c, lo, hi, shift);
+        for (int w = 0; w < count; w++) furthest = hi[w] > furthest ? hi[w] : furthest;
+        any |= count > 0;
     }
-    return reach;
+    if (!any) return reach;
+    size_t end = s->cell_start[lower_bound(s->cell_key, s->cells, furthest + 1)];
+    return end > reach ? end : reach;
 }
 
-/* Range w across a face as the query in slot a sees it (0: nothing to
- * test), and the query moved by the range's image shift. With point sets or
- * masks the range is tested with per-candidate role tests, unless every
- * pair of the query is active both ways. */
-static inline int wrap_query(const cpu_search *s, const half_rows *h, int w, size_t a,
+/* The ranges across faces of shift group g as the query in slot a sees
+ * them (0: nothing to test), and the query moved by the group's image
+ * shift. With point sets or masks they are tested with per-candidate role
+ * tests, unless every pair of the query is active both ways. */
+static inline int wrap_query(const cpu_search *s, const half_rows *h, int g, size_t a,
                              const sphnb_query *q, int with_query, sphnb_ranges *ranges,
                              sphnb_query *shifted)
 {
-    ranges->count = 1;
-    ranges->begin[0] = h->wrap_begin[w];
-    ranges->end[0] = h->wrap_end[w];
+    const int w = h->wrap_group[g], count = h->wrap_group[g + 1] - w;
+    ranges->count = count;
+    for (int k = 0; k < count; k++) {
+        ranges->begin[k] = h->wrap_begin[w + k];
+        ranges->end[k] = h->wrap_end[w + k];
+    }
     ranges->filter = 0;
     if (s->qmask) {
         uint32_t targets = s->qmask[a], mine = s->cbit[a];
         if (!targets && !mine) return 0;
         if (!((mine & s->every_queries_and) && s->every_candidates &&
               !(s->every_candidate & ~targets)))
-            ranges->filter = 1;
+            ranges->filter = (1u << count) - 1u;
     }
     *shifted = *q;
     shifted->sx = h->wrap_shift[w][0];
@@ -393,7 +454,7 @@ static WALK_INLINE void walk_no_query(void *visitor, const cpu_search *s, const 
                 sphnb_ranges ranges;                                                           \
                 query_ranges(s, &h, a, &ranges);                                               \
                 at_query(visitor, s, &q, &ranges);                                             \
-                for (int w = 0; w < h.wrap_count; w++) { /* across periodic faces */           \
+                for (int w = 0; w < h.wrap_groups; w++) { /* across periodic faces */          \
                     sphnb_query shifted;                                                       \
                     if (wrap_query(s, &h, w, a, &q, with_query, &ranges, &shifted))            \
                         at_query(visitor, s, &shifted, &ranges);                               \

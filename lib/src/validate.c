@@ -24,11 +24,17 @@ static void validate_range(void *arg, int t, int threads)
     sphnb__split(in->n, threads, t, &b, &e);
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     job->bad_index[t] = SIZE_MAX;
+    /* Open axes accept every finite value: their box is (-Inf, +Inf). */
+    double box_lo[3], box_hi[3];
+    for (int a = 0; a < 3; a++) {
+        int periodic = in->periodic >> a & 1u;
+        box_lo[a] = periodic ? in->box_lo[a] : -INFINITY;
+        box_hi[a] = periodic ? in->box_hi[a] : INFINITY;
+    }
     for (size_t i = b; i < e; i++) {
         for (int a = 0; a < 3; a++) {
             double v = sphnb__coord(in, i, a);
-            if (!isfinite(v) || ((in->periodic >> a & 1u) &&
-                                 !(v >= in->box_lo[a] && v <= in->box_hi[a]))) {
+            if (!isfinite(v) || !(v >= box_lo[a] && v <= box_hi[a])) {
                 job->bad_index[t] = i;
                 job->bad_axis[t] = a;
                 return;
