@@ -3,7 +3,12 @@
  *
  *   sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]
  *                [--counts OUT] [--pairs OUT] [--order sorted|any]
- *                [--format f32|f64|text] INPUT
+ *                [--format f32|f64|text]
+ *                [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT
+ *
+ * With --box and --periodic the search is periodic along AXES (any of x, y,
+ * z) in that box (sphnb_set_periodic_box); a bad box, a radius over half
+ * the box or a point outside it is an error, and no output file is left.
  *
  * With --sets / --active / --mask the particles are split into point sets
  * (sphnb_search_sets); counts and pairs stay in INPUT's numbering.
@@ -27,7 +32,8 @@ static const char usage[] =
     "usage: sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]\n"
     "                    [--counts OUT] [--pairs OUT] [--order sorted|any]\n"
     "                    [--format f32|f64|text]\n"
-    "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK] INPUT\n"
+    "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK]\n"
+    "                    [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT\n"
     "\n"
     "Finds, for every particle of INPUT, the others within distance R\n"
     "(|xi - xj| <= R, decided exactly in double precision, self excluded).\n"
@@ -52,6 +58,10 @@ static const char usage[] =
     "  --mask MASK      N bytes, 0 = inactive as query and candidate; counts then\n"
     "                   count, for each particle, its neighbours in the sets it\n"
     "                   is active against (0 for an inactive particle)\n"
+    "  --box B          the periodic box, six numbers xmin,xmax,ymin,ymax,zmin,zmax\n"
+    "  --periodic AXES  periodic along AXES, any of x y z (e.g. xz), in --box: the\n"
+    "                   nearest image counts (exact in double); points must lie\n"
+    "                   in [min, max] on those axes and 2R <= max - min\n"
     "  --version        print the version\n"
     "\n"
     "stdout: one JSON line {\"n\",\"radius\",\"pairs\",\"max_count\",\"mean_count\",\n"
@@ -312,11 +322,39 @@ static int parse_double(const char *s, double *out)
     return end != s && *end == '\0';
 }
 
+/* "XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX": six numbers (NaN and Inf parse, and the
+ * library then refuses them on a periodic axis). */
+static int parse_box(const char *s, double box[6])
+{
+    for (int k = 0; k < 6; k++) {
+        char *end;
+        box[k] = strtod(s, &end);
+        if (end == s || *end != (k < 5 ? ',' : '\0')) return 0;
+        s = end + 1;
+    }
+    return 1;
+}
+
+/* Any of x, y, z, at least one, each once. */
+static int parse_axes(const char *s, unsigned *axes)
+{
+    *axes = 0;
+    for (; *s; s++) {
+        const char *at = strchr("xyz", *s);
+        if (!at) return 0; /* the loop stops before the terminator */
+        unsigned bit = 1u << (at - "xyz");
+        if (*axes & bit) return 0;
+        *axes |= bit;
+    }
+    return *axes != 0;
+}
+
 int main(int argc, char **argv)
 {
     const char *input = NULL, *counts_path = NULL, *pairs_path = NULL;
     const char *radius_text = NULL;
     const char *sets_path = NULL, *active_text = NULL, *mask_path = NULL;
+    const char *box_text = NULL, *axes_text = NULL;
     sphnb_backend backend = SPHNB_BACKEND_AUTO;
     int threads = 0, any_order = 0;
     points_format format = POINTS_AUTO;
@@ -327,7 +365,8 @@ int main(int argc, char **argv)
                           strcmp(a, "--threads") == 0 || strcmp(a, "--counts") == 0 ||
                           strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0 ||
                           strcmp(a, "--sets") == 0 || strcmp(a, "--active") == 0 ||
-                          strcmp(a, "--mask") == 0 || strcmp(a, "--order") == 0;
+                          strcmp(a, "--mask") == 0 || strcmp(a, "--order") == 0 ||
+                          strcmp(a, "--box") == 0 || strcmp(a, "--periodic") == 0;
         if (takes_value && !value) {
             fprintf(stderr, "sphnb-search: %s needs a value (see --help)\n", a);
             return 2;
@@ -377,6 +416,10 @@ int main(int argc, char **argv)
             active_text = value;
         } else if (strcmp(a, "--mask") == 0) {
             mask_path = value;
+        } else if (strcmp(a, "--box") == 0) {
+            box_text = value;
+        } else if (strcmp(a, "--periodic") == 0) {
+            axes_text = value;
         } else if (strcmp(a, "--format") == 0) {
             if (strcmp(value, "f32") == 0)
                 format = POINTS_F32;
@@ -408,6 +451,22 @@ int main(int argc, char **argv)
     double radius;
     if (!parse_double(radius_text, &radius))
         return fail("--radius '%s' is not a number", radius_text);
+    double box[6];
+    unsigned axes = 0;
+    if (!box_text != !axes_text) {
+        fprintf(stderr, "sphnb-search: --box and --periodic go together (see --help)\n");
+        return 2;
+    }
+    if (box_text && !parse_box(box_text, box)) {
+        fprintf(stderr, "sphnb-search: --box '%s' is not six numbers "
+                        "XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX\n", box_text);
+        return 2;
+    }
+    if (axes_text && !parse_axes(axes_text, &axes)) {
+        fprintf(stderr, "sphnb-search: --periodic '%s' is not a set of axes x, y, z "
+                        "(e.g. xz)\n", axes_text);
+        return 2;
+    }
 
     points pts;
     char error[512];
@@ -422,6 +481,39 @@ int main(int argc, char **argv)
         free_points(&pts);
         return fail("%s", sphnb_create_error());
     }
+    /* The box is checked before any output file is opened. */
+    if (axes && sphnb_set_periodic_box(ctx, box, axes) != SPHNB_OK) {
+        fprintf(stderr, "sphnb-search: --box: %s\n", sphnb_last_error(ctx));
+        sphnb_destroy(ctx);
+        free_points(&pts);
+        return 1;
+    }
+    for (int a = 0; a < 3; a++)
+        if ((axes >> a & 1u) && !(2.0 * radius <= box[2 * a + 1] - box[2 * a])) {
+            fprintf(stderr,
+                    "sphnb-search: --radius %.17g is more than half the periodic box length "
+                    "%.17g along %c: a pair would need several images (2R <= L is required)\n",
+                    radius, box[2 * a + 1] - box[2 * a], "xyz"[a]);
+            sphnb_destroy(ctx);
+            free_points(&pts);
+            return 1;
+        }
+    /* Points outside the box fail the search, which may have started writing
+     * --pairs: refuse them here, before any output file is opened. */
+    for (size_t i = 0; axes && i < pts.n; i++)
+        for (int a = 0; a < 3; a++) {
+            if (!(axes >> a & 1u)) continue;
+            double v = pts.format == POINTS_F32 ? (double)((const float *)pts.data)[3 * i + a]
+                                                : ((const double *)pts.data)[3 * i + a];
+            if (v >= box[2 * a] && v <= box[2 * a + 1]) continue;
+            fprintf(stderr,
+                    "sphnb-search: %s: positions[%zu].%c = %.17g is outside the periodic box "
+                    "[%.17g, %.17g]; wrap it into the box first\n",
+                    input, i, "xyz"[a], v, box[2 * a], box[2 * a + 1]);
+            sphnb_destroy(ctx);
+            free_points(&pts);
+            return 1;
+        }
     unsigned what = SPHNB_COUNTS;
     if (pairs_path) what |= SPHNB_PAIRS;
     if (any_order) what |= SPHNB_ANY_ORDER;

@@ -75,7 +75,7 @@ if(TARGET sphnb-search)
     find_program(SPHNB_TEST_PYTHON NAMES python3)
   endif()
   if(SPHNB_TEST_PYTHON)
-    set(_cli_cases text_input raw_input outputs json errors usage_errors order)
+    set(_cli_cases text_input raw_input outputs json errors usage_errors order periodic)
     foreach(c IN LISTS _cli_cases)
       add_test(NAME cli_${c}
         COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py

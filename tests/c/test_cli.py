@@ -3,7 +3,7 @@
 
     test_cli.py --cli PATH/sphnb-search --work DIR CASE
 
-CASE is one of: text_input raw_input outputs json errors usage_errors.
+CASE is one of: text_input raw_input outputs json errors usage_errors order periodic.
 Every output is compared with a brute force in Python floats (IEEE double,
 no fused multiply-add): dx = xi - xj ..., d2 = dx*dx + dy*dy + dz*dz,
 neighbour iff d2 <= r*r, i != j. Exit status 0 = pass, 1 = fail.
@@ -340,7 +340,92 @@ def case_usage_errors():
     check(not problems, "; ".join(problems))
 
 
+def periodic_brute_force(points, r, box, axes):
+    """Counts and sorted pairs of the periodic definition: some image
+    k in {-1, 0, 1} per periodic axis with t = (xi - xj) + k * L, t.t <= r*r."""
+    import itertools
+    lens = [box[2 * a + 1] - box[2 * a] for a in range(3)]
+    ks = [(-1, 0, 1) if a in axes else (0,) for a in range(3)]
+    images = list(itertools.product(*ks))
+    r2 = r * r
+    n = len(points)
+    counts = [0] * n
+    pairs = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in images:
+                t = [(points[i][a] - points[j][a]) + k[a] * lens[a] for a in range(3)]
+                if t[0] * t[0] + t[1] * t[1] + t[2] * t[2] <= r2:
+                    counts[i] += 1
+                    counts[j] += 1
+                    pairs.append((i, j))
+                    break
+    return counts, pairs
+
+
+def case_periodic():
+    rnd = random.Random(15)
+    box = (0.0, 1.0, -0.5, 0.5, 2.0, 2.75)
+    pts = [(to_f32(rnd.uniform(box[0], box[1])), to_f32(rnd.uniform(box[2], box[3])),
+            to_f32(rnd.uniform(box[4], box[5]))) for _ in range(400)]
+    pts += [(0.0, 0.0, 2.0), (1.0, 0.0, 2.75), (0.5, -0.5, 2.375), (0.5, 0.5, 2.375)]  # both faces
+    box_text = ",".join(repr(v) for v in box)
+    for fmt, name in (("f", "box.f32"), ("d", "box.f64")):
+        src = write_raw(name, pts, fmt)
+        for axes_text, axes in (("xyz", (0, 1, 2)), ("x", (0,)), ("zx", (0, 2))):
+            for order in ("sorted", "any"):
+                counts_path = path("counts.u32")
+                pairs_path = path("pairs.u32")
+                rc, out, err = run(["--radius", "0.12", "--box", box_text, "--periodic", axes_text,
+                                    "--order", order, "--counts", counts_path,
+                                    "--pairs", pairs_path, src])
+                label = "%s --periodic %s --order %s" % (name, axes_text, order)
+                check(rc == 0, "%s: exit %d, stderr: %s" % (label, rc, err.strip()))
+                counts, pairs = periodic_brute_force(pts, 0.12, box, axes)
+                check(read_u32(counts_path) == counts, "%s: counts differ" % label)
+                flat = read_u32(pairs_path)
+                got = list(zip(flat[0::2], flat[1::2]))
+                if order == "any":
+                    got.sort()
+                check(got == pairs, "%s: pairs differ (%d vs %d)" % (label, len(got), len(pairs)))
+                check(parse_json(out, label)["pairs"] == len(pairs), "%s: JSON pairs" % label)
+    # Errors: one line on stderr, non-zero exit, no output file left behind.
+    src = path("box.f64")
+    outside = write_raw("outside.f64", pts + [(1.5, 0.0, 2.1)], "d")
+    bad = [(["--box", "0,1,0,1,0,1,0", "--periodic", "x"], "seven numbers"),
+           (["--box", "0,1,0,1,0", "--periodic", "x"], "five numbers"),
+           (["--box", "0,1,a,1,0,1", "--periodic", "x"], "not a number"),
+           (["--box", "0,0,-0.5,0.5,2,2.75", "--periodic", "x"], "max == min"),
+           (["--box", "1,0,-0.5,0.5,2,2.75", "--periodic", "x"], "max < min"),
+           (["--box", "0,1,nan,0.5,2,2.75", "--periodic", "y"], "NaN"),
+           (["--box", "0,1,-0.5,0.5,2,inf", "--periodic", "xz"], "Inf"),
+           (["--box", box_text, "--periodic", "w"], "axis letter w"),
+           (["--box", box_text, "--periodic", "xx"], "axis twice"),
+           (["--box", box_text, "--periodic", ""], "no axis"),
+           (["--box", box_text], "--box without --periodic"),
+           (["--periodic", "x"], "--periodic without --box"),
+           (["--box", "0,0.2,-0.5,0.5,2,2.75", "--periodic", "x"], "2r > L")]
+    for extra, label in bad:
+        for p in (path("err_counts.u32"), path("err_pairs.u32")):
+            if os.path.exists(p):
+                os.remove(p)
+        expect_error(["--radius", "0.12"] + extra + ["--counts", path("err_counts.u32"),
+                                                     "--pairs", path("err_pairs.u32"), src], label)
+        check(not os.path.exists(path("err_counts.u32")) and not os.path.exists(path("err_pairs.u32")),
+              "%s: an output file was written" % label)
+    for p in (path("err_counts.u32"), path("err_pairs.u32")):
+        if os.path.exists(p):
+            os.remove(p)
+    rc, out, err = run(["--radius", "0.12", "--box", box_text, "--periodic", "x",
+                        "--counts", path("err_counts.u32"), "--pairs", path("err_pairs.u32"), outside])
+    check(rc == 1 and "outside the periodic box" in err and "positions[404].x" in err,
+          "point outside the box: exit %d, stderr %s" % (rc, err.strip()))
+    check(not os.path.exists(path("err_counts.u32")) and not os.path.exists(path("err_pairs.u32")),
+          "point outside the box: an output file was written")
+
+
 CASES = {
+    "periodic": case_periodic,
     "text_input": case_text_input,
     "raw_input": case_raw_input,
     "outputs": case_outputs,
