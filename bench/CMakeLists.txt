@@ -9,6 +9,7 @@
 #   bench_skin          candidates kept between steps (skin) against a search every step
 #   treensearch_bench,  the peers TreeNSearch and CompactNSearch (bench_peers.py), only
 #   compactnsearch_bench  with -DSPHNB_PEERS_DIR (see below)
+#   bench_periodic      a fully periodic box against the open one, side by side
 #   bench_modes         one search a mode, for callgrind instruction counts
 #
 # run_benchmarks.py drives them; `run_benchmarks.py --quick` is a ctest smoke
@@ -98,5 +99,9 @@ if(SPHNB_PEERS_DIR)
 endif()
 # One search a mode on a generated block, for callgrind instruction counts
 # before / after a change (BENCHMARKS.md, "Instruction counts by mode").
+# Periodic box against the open one, side by side (issue 15).
+add_executable(bench_periodic bench_periodic.c)
+target_compile_definitions(bench_periodic PRIVATE _POSIX_C_SOURCE=200809L)
+target_link_libraries(bench_periodic PRIVATE sphnb m)
 add_executable(bench_modes bench_modes.c)
 target_link_libraries(bench_modes PRIVATE sphnb m)
