@@ -214,6 +214,37 @@ static void test_lattice_exactly_at_r(void **state)
     ps_free(&ps);
 }
 
+/* A radius tiny against the box: periodic axes capped at PERIODIC_CELLS_MAX
+ * cells (wider cells, still exact), and an open axis so wide that its cells
+ * are rank-compressed beside the periodic ones. */
+static void test_huge_boxes(void **state)
+{
+    point_set ps;
+    ps_init(&ps);
+    rng g = {23};
+    const double box[6] = {0, 1, 0, 1, 0, 1};
+    for (int i = 0; i < 1500; i++) {
+        double x = rng_uniform(&g), y = rng_uniform(&g), z = rng_uniform(&g);
+        ps_add(&ps, x, y, z);
+        ps_add(&ps, x + 3e-7 > 1 ? x - 3e-7 : x + 3e-7, y, z); /* a close partner */
+    }
+    ps_add(&ps, 0.0, 0.5, 0.5);
+    ps_add(&ps, 1.0 - 1e-7, 0.5, 0.5); /* across the x face, 1e-7 apart */
+    check_periodic(*state, &ps, SPHNB_FLOAT64, 4e-7, box, 7, "tiny radius");
+    ps_free(&ps);
+    ps_init(&ps);
+    const double wide[6] = {0, 1, NAN, NAN, 0, 1}; /* y open, 1e15 wide */
+    for (int i = 0; i < 1500; i++) {
+        double x = rng_uniform(&g), y = rng_range(&g, -1e15, 1e15), z = rng_uniform(&g);
+        ps_add(&ps, x, y, z);
+        ps_add(&ps, x < 0.5 ? 1.0 - x * 1e-6 : x, y + 0.5, z); /* partners, some across x */
+    }
+    check_periodic(*state, &ps, SPHNB_FLOAT64, 0.5, wide, SPHNB_PERIODIC_X | SPHNB_PERIODIC_Z,
+                   "wide open y");
+    check_periodic(*state, &ps, SPHNB_FLOAT64, 1e-3, wide, SPHNB_PERIODIC_X, "wide open y, x");
+    ps_free(&ps);
+}
+
 /* Thread counts give the same exact answer (N above the single-thread
  * threshold). */
 static void test_threads(void **state)
@@ -511,6 +542,7 @@ int main(void)
         cmocka_unit_test(test_box_exactly_2r),
         cmocka_unit_test(test_points_on_both_faces),
         cmocka_unit_test(test_lattice_exactly_at_r),
+        cmocka_unit_test(test_huge_boxes),
         cmocka_unit_test(test_threads),
         cmocka_unit_test(test_shift_and_wrap),
         cmocka_unit_test(test_sets_and_masks),
