@@ -196,8 +196,10 @@ static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, siz
     double key_shift[MAX_WRAPS][3];
     int keys = wrap_keys(s, cell, lo, hi, key_shift), count = 0;
     for (int w = 0; w < keys; w++) {
-        size_t b = s->cell_start[lower_bound(s->cell_key, s->cells, lo[w])];
-        size_t e = s->cell_start[lower_bound(s->cell_key, s->cells, hi[w] + 1)];
+        /* a range is at most three cells: its end a few steps after its start */
+        size_t first = lower_bound(s->cell_key, s->cells, lo[w]);
+        size_t b = s->cell_start[first];
+        size_t e = s->cell_start[advance_to(s->cell_key, s->cells, first, hi[w] + 1)];
         if (b >= e) continue;
         begin[count] = b;
         end[count] = e;
