@@ -276,11 +276,9 @@ static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     row_ranges(s, s->g.half_rows, s->g.half_row_count, cell, &h->ahead, h->begin, h->end);
     h->cell = cell;
     h->roles_known = 0;
+    /* grouped by shift only where queries test them (the walk, below) */
     h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_shift) : 0;
-    if (h->wrap_count)
-        group_wraps(h);
-    else
-        h->wrap_groups = 0;
+    h->wrap_groups = 0;
 }
 
 /* cpu_groups.c: fills h's view of the rows for queries with target sets
@@ -447,6 +445,7 @@ static WALK_INLINE void walk_no_query(void *visitor, const cpu_search *s, const 
             half_rows_at(s, c, &h);                                                            \
             at_cell(visitor, s, &h, c);                                                        \
             if (at_query == walk_no_query) continue;                                           \
+            if (h.wrap_count) group_wraps(&h);                                                 \
             for (size_t a = s->cell_start[c]; a < s->cell_start[c + 1]; a++) {                 \
                 sphnb_query q;                                                                 \
                 if (with_query)                                                                \
