@@ -21,7 +21,11 @@
  *            every point moved by 0.25, 0.5, 0.999 or 1.5 (bits 2-3) times
  *            the (R - r) / 2 it may move while the kept candidates serve;
  *            that second result is checked against the brute force too;
- *            environment tweaks are not fuzzed (set them on the driver)
+ *            environment tweaks are not fuzzed (set them on the driver);
+ *            bits 6-7: a periodic box (1: x, 2: x and z, 3: all axes)
+ *            from the points' bounds, each periodic axis stretched to at
+ *            least 2r, checked against the brute force over every image
+ *            (ref_search_periodic) instead
  *   rest     raw: 8 (or 4) bytes a coordinate; lattice: int16 a coordinate,
  *            coordinate = offset + v * unit.
  * At most 2048 points. Outcomes checked:
@@ -133,7 +137,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     sphnb_positions pos = {buf, n, f32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, padded ? 4 * scalar : 0};
     sphnb_context *ctx = context_for(threads);
     const sphnb_result *res = NULL;
-    sphnb_status st = sphnb_search(ctx, &pos, r, what, &res);
 
     size_t bad_i = SIZE_MAX;
     int bad_a = 0;
@@ -144,6 +147,29 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 bad_a = a;
                 break;
             }
+    /* A periodic box around the points (finite inputs and radius only). */
+    static const unsigned box_axes[4] = {0, SPHNB_PERIODIC_X, SPHNB_PERIODIC_X | SPHNB_PERIODIC_Z,
+                                         SPHNB_PERIODIC_X | SPHNB_PERIODIC_Y | SPHNB_PERIODIC_Z};
+    unsigned axes = box_axes[data[11] >> 6];
+    double box[6] = {0, 1, 0, 1, 0, 1};
+    if (axes && n > 0 && bad_i == SIZE_MAX && r > 0.0 && isfinite(r)) {
+        for (int a = 0; a < 3; a++) {
+            double lo = INFINITY, hi = -INFINITY;
+            for (size_t i = 0; i < n; i++) {
+                lo = fmin(lo, xyz[3 * i + a]);
+                hi = fmax(hi, xyz[3 * i + a]);
+            }
+            if (hi - lo < 2.0 * r) hi = lo + 2.0 * r; /* may round: checked below */
+            if (!(hi - lo >= 2.0 * r) || !isfinite(hi - lo) || !(hi > lo)) axes &= ~(1u << a);
+            box[2 * a] = lo;
+            box[2 * a + 1] = hi;
+        }
+    } else {
+        axes = 0;
+    }
+    if (axes && sphnb_set_periodic_box(ctx, box, axes) != SPHNB_OK)
+        FUZZ_FAIL("box refused: %s", sphnb_last_error(ctx));
+    sphnb_status st = sphnb_search(ctx, &pos, r, what, &res);
     if (!(r > 0.0) || !isfinite(r)) {
         if (st != SPHNB_ERR_INVALID_RADIUS)
             FUZZ_FAIL("radius %g: %s, expected SPHNB_ERR_INVALID_RADIUS", r, sphnb_status_string(st));
@@ -159,14 +185,20 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     } else {
         sphnb_positions ref_pos = {xyz, n, SPHNB_FLOAT64, 0};
         ref_result ref;
-        if (ref_search_quadratic(&ref_pos, r, &ref) != 0) abort();
+        int ref_failed = axes ? ref_search_periodic(&ref_pos, r, box, axes, &ref)
+                              : ref_search_quadratic(&ref_pos, r, &ref);
+        if (ref_failed) abort();
         size_t problems = check_result(res, &ref, what, "fuzz");
         ref_free(&ref);
         if (problems)
-            FUZZ_FAIL("n %zu, r %.17g, mode %u, what %u, threads %d: %zu differences from the brute force",
-                      n, r, mode, what, threads, problems);
-        if (data[11] & 2u) check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point);
+            FUZZ_FAIL("n %zu, r %.17g, mode %u, what %u, threads %d, periodic %u: %zu differences "
+                      "from the brute force",
+                      n, r, mode, what, threads, axes, problems);
+        if (axes) sphnb_set_periodic_box(ctx, NULL, 0);
+        if (!axes && (data[11] & 2u))
+            check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point);
     }
+    if (axes) sphnb_set_periodic_box(ctx, NULL, 0);
     free(buf);
     free(xyz);
     return 0;

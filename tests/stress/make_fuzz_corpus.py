@@ -74,4 +74,11 @@ write("skin_raw32_any_order", header(2, raw_r=0.2, flags=0x1b) +
       raw32([(rng.random(), rng.random(), rng.random()) for _ in range(120)]))
 write("empty", header(0, raw_r=1.0))
 write("one_point", header(1, m=0, e=128) + lattice_body([(1, 2, 3)]))
+# byte 11 bits 6-7: a periodic box from the points' bounds (3: all axes, 2: x and z);
+# a lattice of spacing r with points on both faces (the same place, and pairs
+# exactly at r across the faces), in any order (bit 0)
+write("periodic_lattice_faces", header(1, unit_exp=2, m=0, e=128, flags=0xc1) +
+      lattice_body([(4 * i, 4 * j, 4 * k) for i in range(9) for j in range(9) for k in range(5)]))
+write("periodic_raw64_xz", header(0, raw_r=0.15, threads2=True, flags=0x80) +
+      raw64([(rng.random(), rng.random(), rng.random()) for _ in range(150)]))
 print("corpus: %d files in %s" % (len(os.listdir(here)), here))
