@@ -16,7 +16,8 @@
  *   brute force on the coordinates the caller gave: no pair at the radius is
  *   lost to float rounding, whatever the magnitude of the coordinates.
  *   A particle is never its own neighbour; coincident particles (distance 0)
- *   are neighbours of each other.
+ *   are neighbours of each other. In a periodic box the nearest image
+ *   counts (see sphnb_set_periodic_box()).
  *
  * Output order (deterministic, identical for every thread count and backend):
  *   - pairs are unordered pairs written once as (i, j) with i < j, sorted by
