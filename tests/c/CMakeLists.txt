@@ -14,6 +14,7 @@
 #                   under valgrind: they outlive the context, freed once
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
+#   test_periodic   periodic boxes against the brute force over every image
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
 
 find_package(Threads REQUIRED)
@@ -26,7 +27,7 @@ target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
 set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take
-  test_sink test_skin)
+  test_sink test_skin test_periodic)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE sphnb_test_common)
@@ -52,7 +53,7 @@ endif()
 # with an exact double re-decision band, or double) at run time; these
 # environment switches of the backend force the other paths, so each one is
 # checked against the brute force whatever this machine would pick.
-foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin)
+foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin test_periodic)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
   set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"
@@ -97,7 +98,7 @@ if(TARGET sphnb-search)
     find_program(SPHNB_TEST_PYTHON NAMES python3)
   endif()
   if(SPHNB_TEST_PYTHON)
-    set(_cli_cases text_input raw_input outputs json errors usage_errors order)
+    set(_cli_cases text_input raw_input outputs json errors usage_errors order periodic)
     foreach(c IN LISTS _cli_cases)
       add_test(NAME cli_${c}
         COMMAND ${SPHNB_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
