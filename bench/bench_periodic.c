@@ -21,18 +21,7 @@
 #include <string.h>
 #include <time.h>
 
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
+#include "bench_timing.h"
 
 static int discard(const uint32_t *pairs, size_t count, void *user)
 {
@@ -112,8 +101,7 @@ int main(int argc, char **argv)
                 t[p][rep] = now() - t0;
                 pairs[p] = res->pair_count;
             }
-        for (int p = 0; p < 2; p++) qsort(t[p], (size_t)reps, sizeof(double), cmp_double);
-        double open = t[0][reps / 2], periodic = t[1][reps / 2];
+        double open = median(t[0], reps), periodic = median(t[1], reps);
         printf("| %s | %.4f | %.4f | %.3f | %llu | %llu |\n", names[m], open, periodic,
                periodic / open, (unsigned long long)pairs[0], (unsigned long long)pairs[1]);
     }

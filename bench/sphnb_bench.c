@@ -33,6 +33,8 @@
 #include <sys/resource.h>
 #include <time.h>
 
+#include "bench_timing.h"
+
 static int count_pairs(const uint32_t *pairs, size_t count, void *user)
 {
     (void)pairs;
@@ -82,13 +84,6 @@ static long status_kib(const char *field)
         }
     fclose(f);
     return v;
-}
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 /* CPU seconds (user + system, all threads) and minor page faults so far. */

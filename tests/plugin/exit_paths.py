@@ -287,7 +287,7 @@ def run_gui(a, work, how):
         window = paraview_window(d)
         if window is None or gui.poll() is not None:
             rc, out = finish(gui, 5, "paraview")
-            return judge(f"GUI ({how})", rc if rc is not None else None, out + "\nno window",
+            return judge(f"GUI ({how})", rc, out + "\nno window",
                          result)
         # Under load the first request can arrive before the window takes
         # keyboard focus: ask again while the main window is still mapped.
