@@ -22,7 +22,8 @@ set(sphnb_sources
   src/cpu_kernels.c
   src/output.c
   src/writer.c
-  src/skin.c)
+  src/skin.c
+  src/smoothing.c)
 
 if(SPHNB_WITH_GLSL)
   include(${CMAKE_CURRENT_SOURCE_DIR}/src/glsl/glsl.cmake)

@@ -254,3 +254,78 @@ void free_points(points *p)
     p->data = NULL;
     p->n = 0;
 }
+
+int read_values(const char *path, points_format format, size_t n, void **values,
+                points_format *read_format, char *error, size_t cap)
+{
+    *values = NULL;
+    if (format == POINTS_AUTO)
+        format = ends_with(path, ".f32") ? POINTS_F32
+                 : ends_with(path, ".f64") ? POINTS_F64
+                                           : POINTS_TEXT;
+    char *buf;
+    size_t len;
+    if (read_all(path, &buf, &len, error, cap)) return 1;
+    if (format != POINTS_TEXT) {
+        size_t width = format == POINTS_F32 ? 4 : 8;
+        if (len != n * width) {
+            free(buf);
+            snprintf(error, cap, "%s holds %zu bytes: %zu particles need %zu %s values (%zu bytes)",
+                     path, len, n, n, width == 4 ? "float32" : "float64", n * width);
+            return 1;
+        }
+        if (!is_little_endian()) swap_bytes((unsigned char *)buf, n, width);
+        *values = buf;
+        *read_format = format;
+        return 0;
+    }
+    double *v = malloc((n ? n : 1) * sizeof *v);
+    if (!v) {
+        free(buf);
+        snprintf(error, cap, "out of memory for %zu values of %s", n, path);
+        return 1;
+    }
+    size_t count = 0, line = 1;
+    char *p = buf, *end = buf + len;
+    while (p < end) {
+        char *eol = memchr(p, '\n', (size_t)(end - p));
+        if (!eol) eol = end;
+        *eol = '\0';
+        char *q = p;
+        while (*q == ' ' || *q == '\t' || *q == '\r') q++;
+        if (*q) {
+            char *after;
+            errno = 0;
+            double x = strtod(q, &after);
+            while (*after == ' ' || *after == '\t' || *after == '\r' || *after == ',') after++;
+            if (after == q || *after) {
+                if (!(line == 1 && count == 0)) { /* a header is allowed on line 1 */
+                    free(buf);
+                    free(v);
+                    snprintf(error, cap, "%s:%zu: '%.40s' is not one number", path, line, q);
+                    return 1;
+                }
+            } else {
+                if (count == n) {
+                    free(buf);
+                    free(v);
+                    snprintf(error, cap, "%s holds more than the %zu values of the particles",
+                             path, n);
+                    return 1;
+                }
+                v[count++] = x;
+            }
+        }
+        p = eol + 1;
+        line++;
+    }
+    free(buf);
+    if (count != n) {
+        free(v);
+        snprintf(error, cap, "%s holds %zu values, but there are %zu particles", path, count, n);
+        return 1;
+    }
+    *values = v;
+    *read_format = POINTS_F64;
+    return 0;
+}

@@ -21,4 +21,13 @@ int read_points(const char *path, points_format format, points *out, char *error
 
 void free_points(points *p);
 
+/* Reads `n` scalars (one per particle: smoothing lengths) from `path` in
+ * `format` (POINTS_AUTO: from the name, as read_points): raw little-endian
+ * float32 / float64, or text with one number per line (an optional header
+ * line). *values is float[n] for F32, double[n] otherwise, malloc'ed, and
+ * *read_format what was read. Non-zero with a reason on failure, a count
+ * other than n included. */
+int read_values(const char *path, points_format format, size_t n, void **values,
+                points_format *read_format, char *error, size_t cap);
+
 #endif

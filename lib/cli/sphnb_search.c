@@ -5,6 +5,12 @@
  *                [--counts OUT] [--pairs OUT] [--order sorted|any]
  *                [--format f32|f64|text]
  *                [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT
+ *   sphnb-search --smoothing-length H.bin --support K
+ *                --definition gather|scatter|symmetric|mean [--strict] ... INPUT
+ *
+ * With --smoothing-length each particle has its own kernel radius K * h
+ * (sphnb_set_smoothing_lengths); --radius is then not given. --strict makes
+ * every comparison < instead of <= (with --radius too).
  *
  * With --box and --periodic the search is periodic along AXES (any of x, y,
  * z) in that box (sphnb_set_periodic_box); a bad box, a radius over half
@@ -27,6 +33,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 
 static const char usage[] =
@@ -35,6 +42,8 @@ static const char usage[] =
     "                    [--format f32|f64|text]\n"
     "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK]\n"
     "                    [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT\n"
+    "       sphnb-search --smoothing-length H.bin --support K\n"
+    "                    --definition gather|scatter|symmetric|mean [--strict] ... INPUT\n"
     "\n"
     "Finds, for every particle of INPUT, the others within distance R\n"
     "(|xi - xj| <= R, decided exactly in double precision, self excluded).\n"
@@ -65,12 +74,28 @@ static const char usage[] =
     "  --periodic AXES  periodic along AXES, any of x y z (e.g. xz), in --box: the\n"
     "                   nearest image counts (exact in double); points must lie\n"
     "                   in [min, max] on those axes and 2R <= max - min\n"
+    "  --smoothing-length H.bin  one h per particle, in the positions' format\n"
+    "                   (raw f32 / f64, or text: one number a line); each particle's\n"
+    "                   kernel radius is R = K * h, and --radius is not given\n"
+    "  --support K      K, > 0 (Gadget hsml: 1; Phantom cubic spline: 2; SWIFT h:\n"
+    "                   its kernel gamma, 1.825742 for the cubic spline in 3D)\n"
+    "  --definition D   gather (j in i's kernel, d <= R_i), scatter (d <= R_j),\n"
+    "                   symmetric (either), mean (d <= (R_i + R_j) / 2); gather and\n"
+    "                   scatter write ordered pairs (i, j), j a neighbour of i, and\n"
+    "                   \"pairs\" counts them (the sum of the counts)\n"
+    "  --strict         < instead of <= in every comparison (also with --radius)\n"
     "  --version        print the version\n"
     "\n"
     "stdout: one JSON line {\"n\",\"radius\",\"pairs\",\"max_count\",\"mean_count\",\n"
     "\"backend\",\"backend_reason\",\"threads\",\"seconds\",\"write_seconds\",\"phases\"};\n"
     "seconds is the search alone: pairs are written to OUT while it runs, and the\n"
     "time spent writing them (write_seconds) is not counted in it.\n";
+
+static void free_input(points *pts, void *h)
+{
+    free(h);
+    free_points(pts);
+}
 
 static int fail(const char *fmt, const char *arg)
 {
@@ -274,8 +299,9 @@ int main(int argc, char **argv)
     const char *radius_text = NULL;
     const char *sets_path = NULL, *active_text = NULL, *mask_path = NULL;
     const char *box_text = NULL, *axes_text = NULL;
+    const char *h_path = NULL, *support_text = NULL, *definition_text = NULL;
     sphnb_backend backend = SPHNB_BACKEND_AUTO;
-    int threads = 0, any_order = 0;
+    int threads = 0, any_order = 0, strict = 0;
     points_format format = POINTS_AUTO;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -285,7 +311,9 @@ int main(int argc, char **argv)
                           strcmp(a, "--pairs") == 0 || strcmp(a, "--format") == 0 ||
                           strcmp(a, "--sets") == 0 || strcmp(a, "--active") == 0 ||
                           strcmp(a, "--mask") == 0 || strcmp(a, "--order") == 0 ||
-                          strcmp(a, "--box") == 0 || strcmp(a, "--periodic") == 0;
+                          strcmp(a, "--box") == 0 || strcmp(a, "--periodic") == 0 ||
+                          strcmp(a, "--smoothing-length") == 0 ||
+                          strcmp(a, "--support") == 0 || strcmp(a, "--definition") == 0;
         if (takes_value && !value) {
             fprintf(stderr, "sphnb-search: %s needs a value (see --help)\n", a);
             return 2;
@@ -335,6 +363,14 @@ int main(int argc, char **argv)
             active_text = value;
         } else if (strcmp(a, "--mask") == 0) {
             mask_path = value;
+        } else if (strcmp(a, "--smoothing-length") == 0) {
+            h_path = value;
+        } else if (strcmp(a, "--support") == 0) {
+            support_text = value;
+        } else if (strcmp(a, "--definition") == 0) {
+            definition_text = value;
+        } else if (strcmp(a, "--strict") == 0) {
+            strict = 1;
         } else if (strcmp(a, "--box") == 0) {
             box_text = value;
         } else if (strcmp(a, "--periodic") == 0) {
@@ -362,14 +398,40 @@ int main(int argc, char **argv)
         }
         if (takes_value) i++;
     }
-    if (!input || !radius_text) {
+    if (!input || (!radius_text && !h_path)) {
         fprintf(stderr, "sphnb-search: %s is required (see --help)\n",
-                input ? "--radius R" : "INPUT");
+                input ? "--radius R (or --smoothing-length H.bin)" : "INPUT");
         return 2;
     }
-    double radius;
-    if (!parse_double(radius_text, &radius))
+    if (radius_text && h_path) {
+        fprintf(stderr, "sphnb-search: --radius and --smoothing-length exclude each other: "
+                        "the radii are K * h (see --help)\n");
+        return 2;
+    }
+    if (!h_path != (!support_text || !definition_text) || (!h_path && (support_text ||
+                                                                        definition_text))) {
+        fprintf(stderr, "sphnb-search: --smoothing-length, --support and --definition go "
+                        "together (see --help)\n");
+        return 2;
+    }
+    double radius = 0.0, support = 0.0;
+    if (radius_text && !parse_double(radius_text, &radius))
         return fail("--radius '%s' is not a number", radius_text);
+    if (support_text && (!parse_double(support_text, &support) || !(support > 0.0) ||
+                         !isfinite(support)))
+        return fail("--support '%s' is not a finite number > 0", support_text);
+    sphnb_definition definition = SPHNB_DEFINITION_FIXED;
+    if (definition_text) {
+        static const char *const names[] = {"gather", "scatter", "symmetric", "mean"};
+        for (int d = 0; d < 4; d++)
+            if (strcmp(definition_text, names[d]) == 0)
+                definition = (sphnb_definition)(SPHNB_DEFINITION_GATHER + d);
+        if (definition == SPHNB_DEFINITION_FIXED) {
+            fprintf(stderr, "sphnb-search: --definition '%s' is not gather, scatter, symmetric "
+                            "or mean\n", definition_text);
+            return 2;
+        }
+    }
     double box[6];
     unsigned axes = 0;
     if (!box_text != !axes_text) {
@@ -391,20 +453,45 @@ int main(int argc, char **argv)
     char error[512];
     if (read_points(input, format, &pts, error, sizeof error)) return fail("%s", error);
 
+    /* The smoothing lengths, in the positions' format. */
+    void *h = NULL;
+    points_format h_format = POINTS_F64;
+    if (h_path) {
+        points_format wanted = format;
+        if (wanted == POINTS_AUTO)
+            wanted = pts.format == POINTS_F32 ? POINTS_F32
+                     : (strlen(input) > 4 && strcmp(input + strlen(input) - 4, ".f64") == 0)
+                         ? POINTS_F64
+                         : POINTS_TEXT;
+        if (read_values(h_path, wanted, pts.n, &h, &h_format, error, sizeof error)) {
+            free_points(&pts);
+            return fail("--smoothing-length: %s", error);
+        }
+    }
+
     sphnb_config cfg;
     sphnb_config_init(&cfg);
     cfg.backend = backend;
     cfg.threads = threads;
     sphnb_context *ctx;
     if (sphnb_create(&cfg, &ctx) != SPHNB_OK) {
-        free_points(&pts);
+        free_input(&pts, h);
         return fail("%s", sphnb_create_error());
+    }
+    sphnb_set_strict(ctx, strict);
+    if (h && sphnb_set_smoothing_lengths(ctx, h, h_format == POINTS_F32 ? SPHNB_FLOAT32
+                                                                        : SPHNB_FLOAT64,
+                                         0, support, definition) != SPHNB_OK) {
+        fprintf(stderr, "sphnb-search: --smoothing-length: %s\n", sphnb_last_error(ctx));
+        sphnb_destroy(ctx);
+        free_input(&pts, h);
+        return 1;
     }
     /* The box is checked before any output file is opened. */
     if (axes && sphnb_set_periodic_box(ctx, box, axes) != SPHNB_OK) {
         fprintf(stderr, "sphnb-search: --box: %s\n", sphnb_last_error(ctx));
         sphnb_destroy(ctx);
-        free_points(&pts);
+        free_input(&pts, h);
         return 1;
     }
     for (int a = 0; a < 3; a++)
@@ -414,7 +501,7 @@ int main(int argc, char **argv)
                     "%.17g along %c: a pair would need several images (2R <= L is required)\n",
                     radius, box[2 * a + 1] - box[2 * a], "xyz"[a]);
             sphnb_destroy(ctx);
-            free_points(&pts);
+            free_input(&pts, h);
             return 1;
         }
     /* Points outside the box fail the search, which may have started writing
@@ -430,7 +517,7 @@ int main(int argc, char **argv)
                     "[%.17g, %.17g]; wrap it into the box first\n",
                     input, i, "xyz"[a], v, box[2 * a], box[2 * a + 1]);
             sphnb_destroy(ctx);
-            free_points(&pts);
+            free_input(&pts, h);
             return 1;
         }
     unsigned what = SPHNB_COUNTS;
@@ -440,7 +527,7 @@ int main(int argc, char **argv)
     if (make_labels(pts.n, sets_path, active_text, mask_path, &lb, error, sizeof error)) {
         free_labels(&lb); /* whatever it had allocated before failing */
         sphnb_destroy(ctx);
-        free_points(&pts);
+        free_input(&pts, h);
         return fail("%s", error);
     }
     /* Pairs go to the file as the search hands them over, in INPUT's
@@ -451,7 +538,7 @@ int main(int argc, char **argv)
         if (!streamed.f) {
             free_labels(&lb);
             sphnb_destroy(ctx);
-            free_points(&pts);
+            free_input(&pts, h);
             return fail("cannot write %s", pairs_path);
         }
         sphnb_set_pair_sink(ctx, write_pairs, &streamed);
@@ -468,9 +555,13 @@ int main(int argc, char **argv)
             fprintf(stderr, "sphnb-search: cannot write %s\n", pairs_path);
         else
             fprintf(stderr, "sphnb-search: %s: %s\n", input, sphnb_last_error(ctx));
+        /* No partial output left behind: a regular file only (never
+         * /dev/full or a pipe the caller named). */
+        struct stat info;
+        if (pairs_path && stat(pairs_path, &info) == 0 && S_ISREG(info.st_mode)) remove(pairs_path);
         free_labels(&lb);
         sphnb_destroy(ctx);
-        free_points(&pts);
+        free_input(&pts, h);
         return 1;
     }
     int rc = 0;
@@ -486,15 +577,17 @@ int main(int argc, char **argv)
         printf("{\"n\":%zu,\"radius\":%.17g,\"pairs\":%llu,\"max_count\":%u,\"mean_count\":%.6f,"
                "\"backend\":\"%s\",\"backend_reason\":\"%s\",\"threads\":%d,\"dimensions\":%d,"
                "\"seconds\":%.6f,\"write_seconds\":%.6f,\"phases\":{\"validate\":%.6f,"
-               "\"grid\":%.6f,\"sort\":%.6f,\"count\":%.6f,\"emit\":%.6f}}\n",
+               "\"grid\":%.6f,\"sort\":%.6f,\"count\":%.6f,\"emit\":%.6f},"
+               "\"definition\":\"%s\",\"strict\":%d}\n",
                res->n, radius, (unsigned long long)res->pair_count, res->max_count,
                res->mean_count, sphnb_backend_name(res->backend), res->backend_reason,
                res->threads, res->dimensions, seconds, streamed.seconds,
                phase[SPHNB_PHASE_VALIDATE], phase[SPHNB_PHASE_GRID], phase[SPHNB_PHASE_SORT],
-               phase[SPHNB_PHASE_COUNT], phase[SPHNB_PHASE_EMIT]);
+               phase[SPHNB_PHASE_COUNT], phase[SPHNB_PHASE_EMIT],
+               definition_text ? definition_text : "fixed", strict);
     }
     free_labels(&lb);
     sphnb_destroy(ctx);
-    free_points(&pts);
+    free_input(&pts, h);
     return rc;
 }

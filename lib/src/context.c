@@ -158,6 +158,51 @@ sphnb_status sphnb_set_pair_sink(sphnb_context *ctx, sphnb_pair_sink_fn sink, vo
     return SPHNB_OK;
 }
 
+sphnb_status sphnb_set_smoothing_lengths(sphnb_context *ctx, const void *h, sphnb_scalar type,
+                                         size_t stride, double support,
+                                         sphnb_definition definition)
+{
+    assert(ctx && "sphnb_set_smoothing_lengths: ctx is NULL");
+    ctx->error[0] = '\0';
+    if (!h || definition == SPHNB_DEFINITION_FIXED) {
+        ctx->h_data = NULL;
+        ctx->definition = SPHNB_DEFINITION_FIXED;
+        return SPHNB_OK;
+    }
+    RETURN_ERROR_IF(type != SPHNB_FLOAT32 && type != SPHNB_FLOAT64, ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_smoothing_lengths: type is %d, must be SPHNB_FLOAT32 or "
+                    "SPHNB_FLOAT64",
+                    (int)type);
+    const size_t scalar = type == SPHNB_FLOAT32 ? sizeof(float) : sizeof(double);
+    RETURN_ERROR_IF(stride % scalar != 0 || (uintptr_t)h % scalar != 0, ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_smoothing_lengths: stride %zu or the array's address is not a "
+                    "multiple of the scalar size %zu",
+                    stride, scalar);
+    RETURN_ERROR_IF((int)definition < SPHNB_DEFINITION_GATHER ||
+                        (int)definition > SPHNB_DEFINITION_MEAN,
+                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_smoothing_lengths: definition is %d; use "
+                    "SPHNB_DEFINITION_GATHER, _SCATTER, _SYMMETRIC or _MEAN",
+                    (int)definition);
+    RETURN_ERROR_IF(!(support > 0.0) || !isfinite(support), ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_set_smoothing_lengths: support is %g; it must be finite and > 0",
+                    support);
+    ctx->h_data = h;
+    ctx->h_type = type;
+    ctx->h_stride = stride ? stride : scalar;
+    ctx->support = support;
+    ctx->definition = definition;
+    return SPHNB_OK;
+}
+
+void sphnb_set_strict(sphnb_context *ctx, int strict)
+{
+    assert(ctx && "sphnb_set_strict: ctx is NULL");
+    ctx->strict = strict != 0;
+}
+
 sphnb_status sphnb_set_periodic_box(sphnb_context *ctx, const double bounds[6], unsigned axes)
 {
     assert(ctx && "sphnb_set_periodic_box: ctx is NULL");
@@ -275,6 +320,8 @@ void sphnb__release_result(sphnb_context *ctx)
     sphnb__free(ctx, ctx->pairs);
     sphnb__free(ctx, ctx->list_offsets);
     sphnb__free(ctx, ctx->list_indices);
+    sphnb__free(ctx, ctx->pair_flags);
+    ctx->pair_flags = NULL;
     ctx->counts = NULL;
     ctx->pairs = NULL;
     ctx->list_offsets = NULL;
@@ -392,6 +439,14 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         in->box_hi[a] = ctx->periodic_bounds[2 * a + 1];
         in->box_len[a] = in->box_hi[a] - in->box_lo[a];
     }
+    in->strict = ctx->strict;
+    in->r2 = in->radius * in->radius;
+    if (in->strict) in->r2 = nextafter(in->r2, -INFINITY); /* d2 < r*r, exactly */
+    in->h_data = ctx->h_data;
+    in->h_type = ctx->h_type;
+    in->h_stride = ctx->h_stride;
+    in->support = ctx->support;
+    in->definition = ctx->h_data ? ctx->definition : SPHNB_DEFINITION_FIXED;
     /* Only the CPU backend searches periodic boxes. */
     RETURN_ERROR_IF(in->periodic && ctx->backend && ctx->backend->id != SPHNB_BACKEND_CPU, ctx,
                     SPHNB_ERR_BACKEND_UNAVAILABLE,
@@ -423,11 +478,17 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         res->threads = 1; /* the calling thread, which did all there was to do */
         st = sphnb__finish_counts(ctx, res, NULL, what);
         if (st == SPHNB_OK) st = sphnb__writer_open(ctx, &out, what, 0, 0, NULL, 1, NULL);
+        if (st == SPHNB_OK && (what & SPHNB_PAIR_FLAGS))
+            st = SPHNB_ALLOC(ctx, ctx->pair_flags, 0, "pair flags");
     } else {
         int handled = 0;
+        if (in->h_data || (what & SPHNB_PAIR_FLAGS)) {
+            /* levels of R and the exact re-decision, without the skin */
+            st = sphnb__smoothing_search(ctx, in, res, &out, &ops, &reason, &handled);
+        }
         /* The skin's displacement bound is not periodic-aware (a particle
          * crossing a face jumps by L): periodic searches run without it. */
-        if (ctx->config.skin > 0.0 && !ctx->config.glsl_capped && !in->periodic)
+        if (!handled && ctx->config.skin > 0.0 && !ctx->config.glsl_capped && !in->periodic)
             st = sphnb__skin_search(ctx, in, res, &out, &ops, &reason, &handled);
         if (st == SPHNB_OK && !handled) {
             st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
@@ -439,11 +500,19 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK) st = sphnb__writer_finish(ctx, &out, what, res->pair_count);
     if (st != SPHNB_OK) return sphnb__release_failed(ctx, st);
+    /* One h for all, searched as a fixed radius: a directed definition
+     * counts each unordered pair in both directions. */
+    if (ctx->h_data && !in->h_data && (in->definition == SPHNB_DEFINITION_GATHER ||
+                                       in->definition == SPHNB_DEFINITION_SCATTER))
+        res->pair_count *= 2;
     res->n = in->n;
     res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
     res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
     res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
     res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
+    res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
+    res->definition = in->definition;
+    res->strict = in->strict;
     res->backend = ops->id;
     res->backend_reason = reason;
     res->set_count = in->set_count;
@@ -459,11 +528,24 @@ sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned wh
 {
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
     const unsigned outputs = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
-    RETURN_ERROR_IF(!(what & outputs) || (what & ~(outputs | SPHNB_ANY_ORDER)), ctx,
-                    SPHNB_ERR_INVALID_ARGUMENT,
+    RETURN_ERROR_IF(!(what & outputs) ||
+                        (what & ~(outputs | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS)),
+                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
-                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER)",
+                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER, SPHNB_PAIR_FLAGS)",
                     what);
+    RETURN_ERROR_IF((what & SPHNB_PAIR_FLAGS) && !(what & SPHNB_PAIRS), ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: SPHNB_PAIR_FLAGS are flags of the pairs: ask for "
+                    "SPHNB_PAIRS too");
+    if (ctx->h_data) {
+        RETURN_ERROR_IF(radius != 0.0, ctx, SPHNB_ERR_INVALID_RADIUS,
+                        "radius is %g, but the context has smoothing lengths: the radii are "
+                        "support * h; pass radius 0 (or turn them off with "
+                        "sphnb_set_smoothing_lengths(ctx, NULL, ...))",
+                        radius);
+        return SPHNB_OK;
+    }
     RETURN_ERROR_IF(!(radius > 0.0) || radius > 1.7976931348623157e308, ctx,
                     SPHNB_ERR_INVALID_RADIUS,
                     "radius is %g; it must be a finite number greater than 0", radius);

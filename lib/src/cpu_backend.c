@@ -262,7 +262,7 @@ static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input 
     s.out = out;
     s.in = in;
     s.n = in->n;
-    s.r2 = in->radius * in->radius;
+    s.r2 = in->r2;
     s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;
     s.kernels = sphnb__cpu_kernels();
     if (s.n < 4096) s.threads = 1; /* thread start-up would dominate */

@@ -111,19 +111,6 @@ typedef struct sphnb_query {
     double sx, sy, sz;
 } sphnb_query;
 
-/* One axis of the periodic pair test: t = (x_i - x_j) + k L, with the shift
- * of the query's row, or on a free axis the nearest of the three images
- * (the squares and their sum are monotone in |t|, so the nearest image
- * decides whether any image is within r). */
-static inline double sphnb__image_delta(double d, double shift, int free_axis, double len)
-{
-    if (!free_axis) return d + shift;
-    double up = d + len, down = d - len, best = d;
-    if ((up < 0 ? -up : up) < (best < 0 ? -best : best)) best = up;
-    if ((down < 0 ? -down : down) < (best < 0 ? -best : best)) best = down;
-    return best;
-}
-
 /* Ranges one query may have: one a stencil row without point sets; with
  * them, the pieces of its rows that can pair with the query (a cell's
  * particles of one set at the least), several a row. At most 32: one bit

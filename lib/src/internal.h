@@ -52,6 +52,9 @@ typedef struct sphnb_search_input {
     sphnb_scalar type;
     size_t stride;
     double radius;        /* finite, > 0 */
+    /* The decision's bound: a pair is in when d2 <= r2. r*r, or with
+     * sphnb_set_strict() the largest double below it (d2 < r*r exactly). */
+    double r2;
     unsigned what;        /* SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, non-zero */
     double lo[3], hi[3];  /* bounding box of the positions (as doubles) */
     /* Point sets: particle i belongs to set s when set_offset[s] <= i <
@@ -68,6 +71,15 @@ typedef struct sphnb_search_input {
      * position lies in [box_lo, box_hi] and 2r <= L there (validated). */
     unsigned periodic;
     double box_lo[3], box_hi[3], box_len[3];
+    /* Smoothing lengths (sphnb_set_smoothing_lengths), or h_data NULL: h of
+     * particle i (this numbering) at h_data + i * h_stride, R_i = support *
+     * h_i, searched by smoothing.c; `strict` also for the fixed radius (r2). */
+    const char *h_data;
+    sphnb_scalar h_type;
+    size_t h_stride;
+    double support;
+    int definition;
+    int strict;
 } sphnb_search_input;
 
 /* The set that particle i belongs to. */
@@ -99,6 +111,19 @@ static inline double sphnb__coord(const sphnb_search_input *in, size_t i, int ax
     }
     if (type == SPHNB_FLOAT32) return (double)((const float *)p)[axis];
     return ((const double *)p)[axis];
+}
+
+/* One axis of the periodic pair test: t = (x_i - x_j) + k L, with the shift
+ * of the query's row, or on a free axis the nearest of the three images
+ * (the squares and their sum are monotone in |t|, so the nearest image
+ * decides whether any image is within r). */
+static inline double sphnb__image_delta(double d, double shift, int free_axis, double len)
+{
+    if (!free_axis) return d + shift;
+    double up = d + len, down = d - len, best = d;
+    if ((up < 0 ? -up : up) < (best < 0 ? -best : best)) best = up;
+    if ((down < 0 ? -down : down) < (best < 0 ? -best : best)) best = down;
+    return best;
 }
 
 /* The mask flags of particle i (both roles when no mask was given). */
@@ -172,6 +197,13 @@ struct sphnb_context {
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
     unsigned periodic_axes;            /* sphnb_set_periodic_box() */
+    int strict;                        /* sphnb_set_strict() */
+    const char *h_data;                /* sphnb_set_smoothing_lengths(), or NULL */
+    sphnb_scalar h_type;
+    size_t h_stride;
+    double support;
+    int definition;
+    uint8_t *pair_flags;               /* result.pair_flags */
     double periodic_bounds[6];
     sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
     void *pair_sink_user;
@@ -227,6 +259,16 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
                                 const char **reason, int *handled);
 /* Frees the kept rows. */
 void sphnb__skin_release(sphnb_context *ctx);
+
+/* Smoothing lengths or SPHNB_PAIR_FLAGS (smoothing.c): validates `in`, then
+ * finds the candidates of each level of R through the backends and decides
+ * them exactly; fills the result through `out`. *handled 0 (with SPHNB_OK):
+ * every R is the same and the output does not tell directions apart, so
+ * `in` became a plain fixed-radius search for the caller to run. */
+sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
+                                     sphnb_result *res, sphnb_writer *out,
+                                     const sphnb_backend_ops **ops, const char **reason,
+                                     int *handled);
 
 /* Calls the progress callback; returns SPHNB_ERR_ABORTED if it asks to stop. */
 sphnb_status sphnb__progress(sphnb_context *ctx, sphnb_phase phase, double fraction);

@@ -256,6 +256,13 @@ sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *po
         for (int c = 0; c < set_count; c++)
             table[gr.slot[q] * set_count + gr.slot[c]] = active ? active[q * set_count + c] : 1;
 
+    /* Renaming would turn the ordered pairs of gather / scatter and the
+     * direction of the pair flags around. */
+    RETURN_ERROR_IF(!gr.runs && (ctx->h_data || (what & SPHNB_PAIR_FLAGS)), ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search_labelled: with smoothing lengths or pair flags, each set "
+                    "must be one run of consecutive particles (sort the particles by set, "
+                    "or use sphnb_search_sets())");
     sphnb_status st = SPHNB_OK;
     if (!gr.runs) st = group(ctx, pos, set_of, mask, &gr, begin);
     for (int s = 0; st == SPHNB_OK && s < set_count; s++) {

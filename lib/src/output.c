@@ -105,7 +105,7 @@ void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
 
 int sphnb__all_pairs_within(const sphnb_search_input *in)
 {
-    double r2 = in->radius * in->radius;
+    double r2 = in->r2;
     if (isinf(r2)) return 1; /* r*r overflows: every d2, +Inf included, is <= r*r */
     double d2 = 0.0;
     for (int a = 0; a < 3; a++) {

@@ -338,6 +338,7 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
 
     sphnb_search_input wide = *in;
     wide.radius = R;
+    wide.r2 = R * R; /* candidates: inclusive, a superset of a strict search */
     /* Pairs in the backend's own order are cheaper to find; sorted rows
      * serve every later search. */
     k->rows_sorted = needs_sorted_rows(in->what);
@@ -680,7 +681,7 @@ static sphnb_status retest(sphnb_context *ctx, const sphnb_search_input *in, sph
     uint32_t *counts = NULL;
     job->k = k;
     job->xyz = k->xyz ? k->xyz : k->kept_xyz;
-    job->r2 = in->radius * in->radius;
+    job->r2 = in->r2;
     job->want_lists = (what & SPHNB_LISTS) != 0;
     const int want_pairs = (what & SPHNB_PAIRS) != 0;
     /* pairs to a sink without lists: streamed in parts, no pair array */

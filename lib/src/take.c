@@ -7,7 +7,8 @@
 
 #include <assert.h>
 
-static const char *const output_names[] = {"counts", "pairs", "list offsets", "list indices"};
+static const char *const output_names[] = {"counts", "pairs", "list offsets", "list indices",
+                                           "pair flags"};
 
 sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data, void **block)
 {
@@ -15,18 +16,20 @@ sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **da
     RETURN_ERROR_IF(!data || !block, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: data or block is NULL");
     *data = *block = NULL;
-    RETURN_ERROR_IF((unsigned)which > SPHNB_OUTPUT_LIST_INDICES, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+    RETURN_ERROR_IF((unsigned)which > SPHNB_OUTPUT_PAIR_FLAGS, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: unknown output %d", (int)which);
     /* The result shows the array the context owns, or the array is not there. */
     sphnb_result *res = &ctx->result;
     const void *shown = which == SPHNB_OUTPUT_COUNTS         ? (const void *)res->counts
                         : which == SPHNB_OUTPUT_PAIRS        ? (const void *)res->pairs
                         : which == SPHNB_OUTPUT_LIST_OFFSETS ? (const void *)res->list_offsets
-                                                             : (const void *)res->list_indices;
+                        : which == SPHNB_OUTPUT_LIST_INDICES ? (const void *)res->list_indices
+                                                             : (const void *)res->pair_flags;
     void *owned = which == SPHNB_OUTPUT_COUNTS         ? (void *)ctx->counts
                   : which == SPHNB_OUTPUT_PAIRS        ? (void *)ctx->pairs
                   : which == SPHNB_OUTPUT_LIST_OFFSETS ? (void *)ctx->list_offsets
-                                                       : (void *)ctx->list_indices;
+                  : which == SPHNB_OUTPUT_LIST_INDICES ? (void *)ctx->list_indices
+                                                       : (void *)ctx->pair_flags;
     RETURN_ERROR_IF(!shown || shown != owned, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: the last result holds no %s (not asked for, given to "
                     "a pair sink, already taken, or the search failed)",
@@ -36,6 +39,7 @@ sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **da
     case SPHNB_OUTPUT_PAIRS: ctx->pairs = NULL, res->pairs = NULL; break;
     case SPHNB_OUTPUT_LIST_OFFSETS: ctx->list_offsets = NULL, res->list_offsets = NULL; break;
     case SPHNB_OUTPUT_LIST_INDICES: ctx->list_indices = NULL, res->list_indices = NULL; break;
+    case SPHNB_OUTPUT_PAIR_FLAGS: ctx->pair_flags = NULL, res->pair_flags = NULL; break;
     }
     *data = owned;
     *block = sphnb__block_of(owned);

@@ -15,6 +15,8 @@
 #   test_sink       pairs handed to a pair sink equal the pair array
 #   test_skin       candidates kept between steps (sphnb_config::skin) stay exact
 #   test_periodic   periodic boxes against the brute force over every image
+#   test_smoothing  per-particle smoothing lengths (gather, scatter, symmetric,
+#                   mean), strict inequality and pair flags against a brute force
 #   cli_*           sphnb-search driven by test_cli.py (Python stdlib only)
 
 find_package(Threads REQUIRED)
@@ -27,7 +29,7 @@ target_compile_options(sphnb_test_common PRIVATE
   $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 
 set(_sphnb_c_tests test_search test_threads test_api test_config_abi test_real_data test_sets test_labels test_table test_take
-  test_sink test_skin test_periodic)
+  test_sink test_skin test_periodic test_smoothing)
 foreach(t IN LISTS _sphnb_c_tests)
   add_executable(${t} ${t}.c)
   target_link_libraries(${t} PRIVATE sphnb_test_common)
@@ -53,7 +55,8 @@ endif()
 # with an exact double re-decision band, or double) at run time; these
 # environment switches of the backend force the other paths, so each one is
 # checked against the brute force whatever this machine would pick.
-foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin test_periodic)
+foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink test_skin test_periodic
+    test_smoothing)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
   set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"
@@ -119,4 +122,9 @@ if(SPHNB_BUILD_CLI AND SPHNB_SYSTEM_PYTHON)
     COMMAND ${SPHNB_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_sets.py
       --cli $<TARGET_FILE:sphnb-search> --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/sets)
   set_tests_properties(cli_sets PROPERTIES TIMEOUT 120 LABELS "cli")
+  # --smoothing-length / --support / --definition / --strict, the same way.
+  add_test(NAME cli_smoothing
+    COMMAND ${SPHNB_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_smoothing.py
+      --cli $<TARGET_FILE:sphnb-search> --work ${CMAKE_CURRENT_BINARY_DIR}/cli_work/smoothing)
+  set_tests_properties(cli_smoothing PROPERTIES TIMEOUT 120 LABELS "cli")
 endif()

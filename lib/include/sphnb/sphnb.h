@@ -151,7 +151,24 @@ enum {
      *  same for every thread count. Pairs stay (i, j) with i < j and each
      *  list stays at its particle's place. For callers that do not need the
      *  canonical order: VTK lines, SPH sums over neighbours. */
-    SPHNB_ANY_ORDER = 1u << 3
+    SPHNB_ANY_ORDER = 1u << 3,
+    /** With SPHNB_PAIRS: result->pair_flags, one byte per pair saying which
+     *  kernels hold it (SPHNB_PAIR_*), and the pairs are every unordered
+     *  pair (i, j), i < j, that the neighbour definition relates in at least
+     *  one direction, also for the directed definitions (gather, scatter):
+     *  gather counts, scatter counts and the symmetric pairs from one search.
+     *  See sphnb_set_smoothing_lengths(). */
+    SPHNB_PAIR_FLAGS = 1u << 4
+};
+
+/** Bits of result->pair_flags[k] for pair k = (i, j), i < j. With a fixed
+ *  radius (no smoothing lengths) "kernel" means the sphere of radius r. With
+ *  point sets or masks a bit is set only where that direction is active. */
+enum {
+    /** j lies in i's kernel: d2 <= R_i * R_i (j is a gather neighbour of i). */
+    SPHNB_PAIR_J_IN_I = 1u << 0,
+    /** i lies in j's kernel: d2 <= R_j * R_j (i is a gather neighbour of j). */
+    SPHNB_PAIR_I_IN_J = 1u << 1
 };
 
 /** Phases of a search, reported to the progress callback and timed in
@@ -355,6 +372,13 @@ typedef struct sphnb_result {
     int skin_reused;
     uint64_t skin_candidates;
     double skin_displacement;
+    /** [pair_count] with SPHNB_PAIRS | SPHNB_PAIR_FLAGS: which kernels hold
+     *  pair k (SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J), else NULL. */
+    const uint8_t *pair_flags;
+    /** The neighbour definition searched (SPHNB_DEFINITION_FIXED without
+     *  smoothing lengths) and whether it was strict (sphnb_set_strict()). */
+    int definition;
+    int strict;
 } sphnb_result;
 
 /** Creates a context from `cfg` (copied; `cfg` may be freed afterwards).
@@ -442,6 +466,84 @@ enum {
 SPHNB_API sphnb_status sphnb_set_periodic_box(sphnb_context *ctx, const double bounds[6],
                                               unsigned axes);
 
+/** Neighbour definitions with per-particle smoothing lengths
+ *  (sphnb_set_smoothing_lengths()). With R_i = K * h_i in double and d2 the
+ *  squared distance of the definition above (periodic: of the nearest
+ *  image), j is a neighbour of i when: */
+typedef enum sphnb_definition {
+    /** d2 <= r * r with the search's radius r (no smoothing lengths). */
+    SPHNB_DEFINITION_FIXED = 0,
+    /** d2 <= R_i * R_i: the particles inside i's kernel (SPH density,
+     *  SPLASH's neighbour number, Gadget-4's density loop). Directed. */
+    SPHNB_DEFINITION_GATHER = 1,
+    /** d2 <= R_j * R_j: the particles whose kernel holds i. Directed. */
+    SPHNB_DEFINITION_SCATTER = 2,
+    /** d2 <= R_i * R_i or d2 <= R_j * R_j: either kernel (SWIFT, Gadget-2,
+     *  Phantom, pysph force loops). Symmetric. */
+    SPHNB_DEFINITION_SYMMETRIC = 3,
+    /** d2 <= M * M with M = 0.5 * (R_i + R_j) (Monaghan's h_ij). Symmetric. */
+    SPHNB_DEFINITION_MEAN = 4
+} sphnb_definition;
+
+/** Gives the following searches on `ctx` one smoothing length per particle,
+ *  h[k] at `h + k * stride` bytes, and a neighbour definition over the
+ *  kernel radii R_k = support * h[k] (computed in double; a float32 h is
+ *  widened exactly). Each comparison is `<=`, or `<` after
+ *  sphnb_set_strict(ctx, 1); self is never a neighbour, coincident
+ *  particles are. NULL `h` (or SPHNB_DEFINITION_FIXED) turns them off, the
+ *  default; the search's radius argument is then r.
+ *
+ *  With smoothing lengths, a search's `radius` argument must be 0 (the radii
+ *  are the R_k). Every search then reads h for its particles: sphnb_search()
+ *  and sphnb_search_labelled() in the caller's order, sphnb_search_sets() in
+ *  the result's numbering (set after set). Output:
+ *    - counts: per particle, under the definition (gather: the particles in
+ *      its kernel; scatter: the kernels it lies in);
+ *    - symmetric, mean: pairs are unordered (i, j), i < j; lists hold both
+ *      ends;
+ *    - gather, scatter: list i holds the neighbours of i; pairs are the
+ *      ordered (i, j) with j a neighbour of i (i > j happens), sorted by i
+ *      then j, and result->pair_count is their number (the sum of the
+ *      counts); with SPHNB_PAIR_FLAGS, the unordered pairs with their flags
+ *      instead.
+ *  The search costs what the neighbours cost, not what the largest h costs:
+ *  particles are searched by levels of R (each level on a grid of its own
+ *  width, against itself and the levels of smaller R), and the candidates
+ *  are re-decided exactly in double. Point sets, masks (applied per
+ *  direction, as with a fixed radius), periodic boxes (2 max R_k <= L
+ *  required), a pair sink and both backends apply; with sphnb_config::skin
+ *  a search with smoothing lengths runs without the skin.
+ *
+ *  @param h           the smoothing lengths; kept and read at every search,
+ *                     so it must stay valid and unchanged until the next
+ *                     call of this function or sphnb_destroy().
+ *  @param type        SPHNB_FLOAT32 or SPHNB_FLOAT64.
+ *  @param stride      bytes from one value to the next (0: packed).
+ *  @param support     K, finite and > 0 (Gadget's hsml: 1; Phantom's cubic
+ *                     spline: 2; SWIFT's h: its kernel gamma).
+ *  @param definition  SPHNB_DEFINITION_GATHER .. SPHNB_DEFINITION_MEAN.
+ *  @errors SPHNB_ERR_INVALID_ARGUMENT for an unknown type or definition, a
+ *          stride that is not a multiple of the scalar size, h not aligned
+ *          to it, or a support that is not finite and > 0 (the previous
+ *          setting is then kept). A search fails with
+ *          SPHNB_ERR_INVALID_RADIUS naming the particle whose h is <= 0,
+ *          NaN or infinite, or whose R overflows, and for a radius other
+ *          than 0.
+ *  @pointer_lifetime `h` is kept (see above).
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API sphnb_status sphnb_set_smoothing_lengths(sphnb_context *ctx, const void *h,
+                                                   sphnb_scalar type, size_t stride,
+                                                   double support, sphnb_definition definition);
+
+/** Strict inequality for the following searches on `ctx`: neighbours are
+ *  those with d2 < r * r (or < R * R, < M * M with smoothing lengths)
+ *  instead of <=, as SWIFT, Gadget-2, Phantom and pysph test. 0 (the
+ *  default) turns it off. Exact: d2 < b in double is d2 <= the largest
+ *  double below b.
+ *  @errors None.
+ *  @thread_safety Not concurrently with other calls on the same context. */
+SPHNB_API void sphnb_set_strict(sphnb_context *ctx, int strict);
+
 /** Finds the neighbours of every particle within `radius`.
  *  @param ctx     the context.
  *  @param pos     the positions; read during the call only, never kept.
@@ -470,7 +572,8 @@ typedef enum sphnb_output {
     SPHNB_OUTPUT_COUNTS = 0,       /**< result->counts, uint32_t [n] */
     SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
     SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
-    SPHNB_OUTPUT_LIST_INDICES = 3  /**< result->list_indices, uint32_t [list_offsets[n]] */
+    SPHNB_OUTPUT_LIST_INDICES = 3, /**< result->list_indices, uint32_t [list_offsets[n]] */
+    SPHNB_OUTPUT_PAIR_FLAGS = 4    /**< result->pair_flags, uint8_t [pair_count] */
 } sphnb_output;
 
 /** Takes one array of the last result away from the context, so that it

@@ -926,7 +926,7 @@ static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input
     s.in = in;
     s.out = out;
     s.worker = ctx->backend_state[SPHNB_BACKEND_GLSL];
-    s.r2 = in->radius * in->radius;
+    s.r2 = in->r2;
     s.k = (uint32_t)ctx->config.glsl_row_width;
     s.capped = ctx->config.glsl_capped != 0;
     s.threads = ctx->threads > 1024 ? 1024 : ctx->threads;

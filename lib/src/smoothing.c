@@ -1,0 +1,613 @@
+/*
+ * Per-particle smoothing lengths (sphnb_set_smoothing_lengths()) and pair
+ * flags (SPHNB_PAIR_FLAGS): a layer around any backend, like the skin. The
+ * backends search one radius; this layer asks them for the candidates of
+ * each level of R and decides every candidate exactly.
+ *
+ * Phases:
+ *   1. radii  - h checked (the first bad one named), R_i = K * h_i and
+ *               R_i * R_i in double (strict: the double below it); level a
+ *               holds the R in (Rmax 2^-(a+1), Rmax 2^-a], the last level
+ *               everything below;
+ *   2. order  - particles ordered by level (level 0, the largest R, first),
+ *               positions gathered in that order as doubles (exact);
+ *   3. find   - for each level a, from the largest R: one fixed-radius
+ *               search at the level's largest R over the particles of levels
+ *               a, a + 1, ... as two sets, level a and the rest, with the
+ *               rest against itself off; its pairs go to our own sink, which
+ *               re-decides them in blocks, in parallel (both kernels, the
+ *               mean, the caller's roles) and keeps those the definition
+ *               relates in some direction, each with 4 bits: j in i's
+ *               kernel, i in j's (the pair flags) and whether i counts j and
+ *               j counts i under the definition;
+ *   4. write  - counts from the bits; the kept pairs as rows by their lower
+ *               index, each row sorted; pairs (unordered, or ordered for the
+ *               directed definitions), flags and lists from the rows in the
+ *               canonical order, through the writer.
+ *
+ * Why it is exact: a pair (i, j) the definition relates has d <= R_i or
+ * d <= R_j (the mean M = 0.5 (R_i + R_j) is at most the larger R, also in
+ * floating point), so d <= max R. With i in the coarser level a, that max is
+ * at most level a's largest R, the radius of level a's search, which finds
+ * every pair within it exactly (the same d2 in double, and fl(R^2) is
+ * monotone in R). Each pair is found by the search of its coarser end only:
+ * the rest's pairs among themselves are off there.
+ * Why it is fast: a level's search tests the pairs within its own largest R,
+ * at most twice (in 3-D 8 times the volume) the R of its particles, not
+ * the pairs within the largest R of the whole frame; a frame with one h
+ * level costs one search plus the re-decision.
+ */
+#include "writer.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Levels of R, each half the previous one's upper bound. */
+#define MAX_LEVELS 32
+/* Candidate pairs re-decided together (one parallel pass a block). */
+#define BLOCK_PAIRS ((size_t)1 << 20)
+
+/* The bits kept with a pair (i, j), i < j. */
+#define BIT_I_COUNTS_J 4u
+#define BIT_J_COUNTS_I 8u
+
+typedef struct kept_pairs {
+    uint32_t *ij;  /* [2 * count] i < j, result numbering */
+    uint8_t *bits; /* [count] SPHNB_PAIR_* | BIT_*_COUNTS_* */
+    uint64_t count, capacity;
+} kept_pairs;
+
+typedef struct layer {
+    sphnb_context *ctx;
+    const sphnb_search_input *in;
+    size_t n;
+    int definition; /* SPHNB_DEFINITION_*; FIXED for pair flags at radius r */
+    int strict;
+    /* per level slot (phase 2) */
+    uint32_t *index; /* result index */
+    double *xyz;     /* [3n] positions */
+    double *R, *R2;  /* kernel radius and its square (strict: the double below) */
+    uint32_t *qmask, *cbit; /* roles (point sets / masks), or NULL */
+    size_t level_start[MAX_LEVELS + 1];
+    double level_cap[MAX_LEVELS]; /* largest R of each level */
+    unsigned periodic;
+    double box_len[3];
+    int threads;
+    /* phase 3: this level's slot of sub-search particle 0, the candidate
+     * block, and what was kept */
+    size_t base;
+    uint32_t *block;
+    uint8_t *block_bits;
+    size_t block_count;
+    uint64_t thread_kept[1024];
+    kept_pairs kept;
+    sphnb_status status;
+} layer;
+
+/* ---- 1. radii ---- */
+
+static double smoothing_of(const sphnb_search_input *in, size_t i)
+{
+    const char *p = in->h_data + i * in->h_stride;
+    return in->h_type == SPHNB_FLOAT32 ? (double)*(const float *)p : *(const double *)p;
+}
+
+static double strict_bound(double b, int strict) { return strict ? nextafter(b, -INFINITY) : b; }
+
+/* The name of particle i in messages: "h[17]" or "sets[1] particle 17". */
+static void particle_name(const sphnb_search_input *in, size_t i, char *name, size_t size)
+{
+    if (in->set_count > 1) {
+        int s = sphnb__set_of(in, i);
+        snprintf(name, size, "sets[%d] h[%zu]", s, i - in->set_offset[s]);
+    } else {
+        snprintf(name, size, "h[%zu]", i);
+    }
+}
+
+static sphnb_status make_radii(layer *L, double *R, double *Rmax)
+{
+    const sphnb_search_input *in = L->in;
+    double largest = 0.0;
+    for (size_t i = 0; i < L->n; i++) {
+        double r;
+        if (in->h_data) {
+            double h = smoothing_of(in, i);
+            r = in->support * h;
+            if (!(h > 0.0) || !isfinite(h) || !isfinite(r)) {
+                char name[64];
+                particle_name(in, i, name, sizeof name);
+                if (isfinite(h) && h > 0.0)
+                    return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
+                                       "%s = %.17g times the support %.17g overflows a double",
+                                       name, h, in->support);
+                return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
+                                   "%s is %.17g; a smoothing length must be finite and > 0",
+                                   name, h);
+            }
+        } else {
+            r = in->radius;
+        }
+        R[i] = r;
+        largest = r > largest ? r : largest;
+    }
+    *Rmax = largest;
+    return SPHNB_OK;
+}
+
+static int level_of(double r, double Rmax)
+{
+    int a = 0;
+    while (a < MAX_LEVELS - 1 && r <= ldexp(Rmax, -(a + 1))) a++;
+    return a;
+}
+
+/* ---- 2. order ---- */
+
+static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
+{
+    sphnb_context *ctx = L->ctx;
+    const sphnb_search_input *in = L->in;
+    const size_t n = L->n;
+    uint8_t *level;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, level, n, "levels"));
+    size_t count[MAX_LEVELS] = {0};
+    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        int a = level_of(R[i], Rmax);
+        level[i] = (uint8_t)a;
+        count[a]++;
+        if (R[i] > L->level_cap[a]) L->level_cap[a] = R[i];
+    }
+    L->level_start[0] = 0;
+    for (int a = 0; a < MAX_LEVELS; a++) L->level_start[a + 1] = L->level_start[a] + count[a];
+    sphnb_status st = SPHNB_ALLOC(ctx, L->index, n, "level order");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->xyz, 3 * n, "positions by level");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R, n, "kernel radii");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R2, n, "squared kernel radii");
+    if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->qmask, n, "query sets");
+    if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->cbit, n, "candidate sets");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, level);
+        return st;
+    }
+    size_t at[MAX_LEVELS];
+    memcpy(at, L->level_start, sizeof at);
+    for (size_t i = 0; i < n; i++) {
+        size_t k = at[level[i]]++;
+        L->index[k] = (uint32_t)i;
+        for (int a = 0; a < 3; a++) L->xyz[3 * k + a] = sphnb__coord(in, i, a);
+        L->R[k] = R[i];
+        L->R2[k] = strict_bound(R[i] * R[i], L->strict);
+        if (in->filtered) {
+            int s = sphnb__set_of(in, i);
+            unsigned m = sphnb__mask_of(in, i);
+            L->qmask[k] = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
+            L->cbit[k] = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
+        }
+    }
+    sphnb__free(ctx, level);
+    return SPHNB_OK;
+}
+
+/* ---- 3. find: the re-decision of one block of candidates ---- */
+
+/* The bits of the pair of level slots p and q (index[p] < index[q]). */
+static inline unsigned decide(const layer *L, size_t p, size_t q)
+{
+    const double *a = L->xyz + 3 * p, *b = L->xyz + 3 * q;
+    double t[3];
+    for (int k = 0; k < 3; k++)
+        t[k] = sphnb__image_delta(a[k] - b[k], 0.0, L->periodic >> k & 1u, L->box_len[k]);
+    const double d2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
+    const unsigned in_p = d2 <= L->R2[p], in_q = d2 <= L->R2[q];
+    unsigned act_pq = 1u, act_qp = 1u;
+    if (L->qmask) {
+        act_pq = (L->qmask[p] & L->cbit[q]) != 0;
+        act_qp = (L->qmask[q] & L->cbit[p]) != 0;
+    }
+    unsigned p_counts_q, q_counts_p;
+    switch (L->definition) {
+    case SPHNB_DEFINITION_SCATTER:
+        p_counts_q = in_q;
+        q_counts_p = in_p;
+        break;
+    case SPHNB_DEFINITION_SYMMETRIC:
+        p_counts_q = q_counts_p = in_p | in_q;
+        break;
+    case SPHNB_DEFINITION_MEAN: {
+        const double m = 0.5 * (L->R[p] + L->R[q]);
+        p_counts_q = q_counts_p = d2 <= strict_bound(m * m, L->strict);
+        break;
+    }
+    default: /* gather; a fixed radius (R the same for all) */
+        p_counts_q = in_p;
+        q_counts_p = in_q;
+        break;
+    }
+    return (in_p & act_pq) * SPHNB_PAIR_J_IN_I + (in_q & act_qp) * SPHNB_PAIR_I_IN_J +
+           (p_counts_q & act_pq) * BIT_I_COUNTS_J + (q_counts_p & act_qp) * BIT_J_COUNTS_I;
+}
+
+/* Thread t re-decides its share of the block and compacts what it keeps to
+ * the front of that share, as result indices (i < j). */
+static void decide_block(void *arg, int t, int threads)
+{
+    layer *L = arg;
+    size_t b, e;
+    sphnb__split(L->block_count, threads, t, &b, &e);
+    uint32_t *out = L->block + 2 * b;
+    uint8_t *out_bits = L->block_bits + b;
+    for (size_t k = b; k < e; k++) {
+        size_t p = L->base + L->block[2 * k], q = L->base + L->block[2 * k + 1];
+        if (L->index[p] > L->index[q]) {
+            size_t swap = p;
+            p = q;
+            q = swap;
+        }
+        unsigned bits = decide(L, p, q);
+        if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
+        *out++ = L->index[p];
+        *out++ = L->index[q];
+        *out_bits++ = (uint8_t)bits;
+    }
+    L->thread_kept[t] = (uint64_t)(out_bits - (L->block_bits + b));
+}
+
+static sphnb_status keep_more(layer *L, uint64_t more)
+{
+    kept_pairs *k = &L->kept;
+    if (k->count + more <= k->capacity) return SPHNB_OK;
+    uint64_t want = k->capacity + k->capacity / 2 + more + 4096;
+    FORWARD_IF_ERROR(sphnb__check_output_size(L->ctx, want, 2 * sizeof(uint32_t) + 1,
+                                              "the pairs of a search with smoothing lengths"));
+    uint32_t *ij = sphnb__alloc(L->ctx, 2 * (size_t)want, sizeof *ij);
+    uint8_t *bits = sphnb__alloc(L->ctx, (size_t)want, 1);
+    if (!ij || !bits) {
+        sphnb__free(L->ctx, ij);
+        sphnb__free(L->ctx, bits);
+        return sphnb__fail(L->ctx, SPHNB_ERR_OUT_OF_MEMORY,
+                           "out of memory for %llu pairs (smoothing lengths)",
+                           (unsigned long long)want);
+    }
+    if (k->count) {
+        memcpy(ij, k->ij, 2 * k->count * sizeof *ij);
+        memcpy(bits, k->bits, k->count);
+    }
+    sphnb__free(L->ctx, k->ij);
+    sphnb__free(L->ctx, k->bits);
+    k->ij = ij;
+    k->bits = bits;
+    k->capacity = want;
+    return SPHNB_OK;
+}
+
+static sphnb_status flush_block(layer *L)
+{
+    if (!L->block_count) return SPHNB_OK;
+    int threads = L->block_count < 65536 ? 1 : L->threads;
+    sphnb__parallel(&threads, decide_block, L);
+    uint64_t total = 0;
+    for (int t = 0; t < threads; t++) total += L->thread_kept[t];
+    FORWARD_IF_ERROR(keep_more(L, total));
+    for (int t = 0; t < threads; t++) {
+        size_t b, e;
+        sphnb__split(L->block_count, threads, t, &b, &e);
+        uint64_t m = L->thread_kept[t];
+        memcpy(L->kept.ij + 2 * L->kept.count, L->block + 2 * b, 2 * m * sizeof(uint32_t));
+        memcpy(L->kept.bits + L->kept.count, L->block_bits + b, m);
+        L->kept.count += m;
+    }
+    L->block_count = 0;
+    return SPHNB_OK;
+}
+
+/* The sink of a level's search: candidates collected into blocks. */
+static int take_candidates(const uint32_t *pairs, size_t count, void *user)
+{
+    layer *L = user;
+    while (count) {
+        size_t room = BLOCK_PAIRS - L->block_count, m = count < room ? count : room;
+        memcpy(L->block + 2 * L->block_count, pairs, 2 * m * sizeof *pairs);
+        L->block_count += m;
+        pairs += 2 * m;
+        count -= m;
+        if (L->block_count == BLOCK_PAIRS) {
+            L->status = flush_block(L);
+            if (L->status != SPHNB_OK) return 1;
+        }
+    }
+    return 0;
+}
+
+/* The candidates of level a: one fixed-radius search, through any backend. */
+static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_backend_ops **ops,
+                               const char **reason)
+{
+    const sphnb_search_input *in = L->in;
+    const size_t b = L->level_start[a], m = L->level_start[a + 1], e = L->n;
+    sphnb_search_input sub;
+    memset(&sub, 0, sizeof sub);
+    sub.set_count = m < e ? 2 : 1;
+    for (int s = 0; s < sub.set_count; s++) {
+        size_t first = s ? m : b, last = s ? e : m;
+        sub.sets[s].data = (const char *)(L->xyz + 3 * first);
+        sub.sets[s].n = last - first;
+        sub.sets[s].type = SPHNB_FLOAT64;
+        sub.sets[s].stride = 3 * sizeof(double);
+        sub.set_offset[s + 1] = sub.set_offset[s] + (last - first);
+    }
+    /* level a with itself and the rest, the rest not with itself */
+    sub.active_row[0] = sub.set_count == 2 ? 3u : 1u;
+    sub.active_row[1] = 1u;
+    sub.filtered = sub.set_count == 2;
+    sub.data = sub.sets[0].data;
+    sub.n = e - b;
+    sub.type = SPHNB_FLOAT64;
+    sub.stride = 3 * sizeof(double);
+    sub.radius = L->level_cap[a];
+    sub.r2 = sub.radius * sub.radius;
+    sub.what = SPHNB_PAIRS | SPHNB_ANY_ORDER;
+    sub.periodic = in->periodic;
+    memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
+    memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
+    memcpy(sub.box_len, in->box_len, sizeof sub.box_len);
+    FORWARD_IF_ERROR(sphnb__validate(L->ctx, &sub)); /* its bounding box */
+    L->base = b;
+    sphnb_writer candidates = {take_candidates, L, 0};
+    sphnb_status st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
+    if (st == SPHNB_ERR_ABORTED && L->status != SPHNB_OK) st = L->status;
+    /* backends that do not stream leave their pairs in an array */
+    if (st == SPHNB_OK && !candidates.streamed && L->ctx->pairs && take_candidates(
+            L->ctx->pairs, (size_t)res->pair_count, L))
+        st = L->status;
+    if (st == SPHNB_OK) st = flush_block(L);
+    sphnb__free(L->ctx, L->ctx->pairs);
+    sphnb__free(L->ctx, L->ctx->counts);
+    L->ctx->pairs = NULL;
+    L->ctx->counts = NULL;
+    return st;
+}
+
+/* ---- 4. write ---- */
+
+/* Sorts v[0..m) ascending. */
+static int compare_u64(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return (x > y) - (x < y);
+}
+
+static void sort_u64(uint64_t *v, size_t m)
+{
+    if (m > 32) {
+        qsort(v, m, sizeof *v, compare_u64);
+        return;
+    }
+    for (size_t i = 1; i < m; i++) {
+        uint64_t x = v[i];
+        size_t j = i;
+        while (j > 0 && v[j - 1] > x) {
+            v[j] = v[j - 1];
+            j--;
+        }
+        v[j] = x;
+    }
+}
+
+typedef struct rows_job {
+    const uint64_t *offsets;
+    uint64_t *entries; /* per row: j << 8 | bits, sorted */
+    size_t n;
+} rows_job;
+
+static void sort_rows(void *arg, int t, int threads)
+{
+    rows_job *job = arg;
+    size_t b, e;
+    sphnb__split(job->n, threads, t, &b, &e);
+    for (size_t i = b; i < e; i++)
+        sort_u64(job->entries + job->offsets[i], (size_t)(job->offsets[i + 1] - job->offsets[i]));
+}
+
+static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const unsigned what = L->in->what;
+    const size_t n = L->n;
+    const kept_pairs *k = &L->kept;
+    uint32_t *counts = NULL;
+    uint64_t *offsets = NULL, *entries = NULL;
+    uint32_t *lists = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, counts, n, "counts");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, offsets, n + 1, "pair rows");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, entries, k->count, "pair row entries");
+    if (st != SPHNB_OK) goto done;
+    memset(counts, 0, n * sizeof *counts);
+    memset(offsets, 0, (n + 1) * sizeof *offsets);
+    uint64_t directed = 0;
+    for (uint64_t p = 0; p < k->count; p++) {
+        uint32_t i = k->ij[2 * p], j = k->ij[2 * p + 1];
+        unsigned bits = k->bits[p];
+        counts[i] += (bits & BIT_I_COUNTS_J) != 0;
+        counts[j] += (bits & BIT_J_COUNTS_I) != 0;
+        offsets[i]++;
+    }
+    sphnb__prefix_sum_in_place(offsets, n);
+    /* rows by lower index, each sorted by j: the canonical order */
+    {
+        uint64_t *cursor;
+        st = SPHNB_ALLOC(ctx, cursor, n, "row cursors");
+        if (st != SPHNB_OK) goto done;
+        memcpy(cursor, offsets, n * sizeof *cursor);
+        for (uint64_t p = 0; p < k->count; p++)
+            entries[cursor[k->ij[2 * p]]++] = (uint64_t)k->ij[2 * p + 1] << 8 | k->bits[p];
+        sphnb__free(ctx, cursor);
+        rows_job job = {offsets, entries, n};
+        int threads = n < 65536 ? 1 : L->threads;
+        sphnb__parallel(&threads, sort_rows, &job);
+    }
+    for (size_t i = 0; i < n; i++) directed += counts[i];
+    const int unordered = (what & SPHNB_PAIR_FLAGS) ||
+                          L->definition == SPHNB_DEFINITION_SYMMETRIC ||
+                          L->definition == SPHNB_DEFINITION_MEAN ||
+                          L->definition == SPHNB_DEFINITION_FIXED;
+    const uint64_t pair_total = unordered ? k->count : directed;
+    st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
+    if (st != SPHNB_OK) goto done;
+    if ((what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS)) {
+        st = SPHNB_ALLOC(ctx, ctx->pair_flags, pair_total, "pair flags");
+        if (st != SPHNB_OK) goto done;
+    }
+    /* lists (or the ordered pairs, which are the lists flattened): row i's
+     * entries go to list i and list j; rows in ascending i put the i' < i of
+     * a list before its own row's j > i, each part ascending */
+    const int need_lists = (what & SPHNB_LISTS) || ((what & SPHNB_PAIRS) && !unordered);
+    if (need_lists) {
+        uint64_t *list_offsets = ctx->list_offsets, *cursor;
+        lists = ctx->list_indices;
+        if (!lists) {
+            st = SPHNB_ALLOC(ctx, list_offsets, n + 1, "list offsets");
+            if (st == SPHNB_OK) sphnb__prefix_sum(counts, n, list_offsets);
+            if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, lists, directed, "ordered pairs");
+            if (st != SPHNB_OK) {
+                sphnb__free(ctx, list_offsets);
+                goto done;
+            }
+        }
+        st = SPHNB_ALLOC(ctx, cursor, n, "list cursors");
+        if (st == SPHNB_OK) {
+            memcpy(cursor, list_offsets, n * sizeof *cursor);
+            for (size_t i = 0; i < n; i++)
+                for (uint64_t p = offsets[i]; p < offsets[i + 1]; p++) {
+                    uint32_t j = (uint32_t)(entries[p] >> 8);
+                    unsigned bits = (unsigned)(entries[p] & 0xFFu);
+                    if (bits & BIT_I_COUNTS_J) lists[cursor[i]++] = j;
+                    if (bits & BIT_J_COUNTS_I) lists[cursor[j]++] = (uint32_t)i;
+                }
+            sphnb__free(ctx, cursor);
+        }
+        if (st == SPHNB_OK && (what & SPHNB_PAIRS) && !unordered) {
+            uint32_t *dst = ctx->pairs;
+            for (size_t i = 0; i < n; i++)
+                dst = sphnb__put_pair_row(dst, (uint32_t)i, lists + list_offsets[i],
+                                          (size_t)(list_offsets[i + 1] - list_offsets[i]));
+        }
+        if (!ctx->list_indices) {
+            sphnb__free(ctx, list_offsets);
+            sphnb__free(ctx, lists);
+        }
+        lists = NULL;
+        if (st != SPHNB_OK) goto done;
+    }
+    if ((what & SPHNB_PAIRS) && unordered) {
+        uint32_t *dst = ctx->pairs;
+        uint8_t *flags = ctx->pair_flags;
+        for (size_t i = 0; i < n; i++)
+            for (uint64_t p = offsets[i]; p < offsets[i + 1]; p++) {
+                *dst++ = (uint32_t)i;
+                *dst++ = (uint32_t)(entries[p] >> 8);
+                if (flags) *flags++ = (uint8_t)(entries[p] & 3u);
+            }
+    }
+    res->n = n;
+    st = sphnb__finish_counts(ctx, res, counts, what);
+    counts = NULL;
+    res->pair_count = pair_total;
+done:
+    sphnb__free(ctx, counts);
+    sphnb__free(ctx, offsets);
+    sphnb__free(ctx, entries);
+    return st;
+}
+
+/* ---- the layer ---- */
+
+/* One R for all: every definition is the fixed radius R (the mean of two
+ * equal R is R exactly), unless the output tells the directions apart. */
+static int one_radius(const sphnb_search_input *in, const double *R)
+{
+    if ((in->what & SPHNB_PAIR_FLAGS) || !in->h_data) return 0;
+    if ((in->what & SPHNB_PAIRS) && (in->definition == SPHNB_DEFINITION_GATHER ||
+                                     in->definition == SPHNB_DEFINITION_SCATTER))
+        return 0; /* ordered pairs: both directions of each */
+    for (size_t i = 1; i < in->n; i++)
+        if (R[i] != R[0]) return 0;
+    return 1;
+}
+
+sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
+                                     sphnb_result *res, sphnb_writer *out,
+                                     const sphnb_backend_ops **ops, const char **reason,
+                                     int *handled)
+{
+    *handled = 1;
+    layer *L;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, L, 1, "smoothing-length search"));
+    memset(L, 0, sizeof *L);
+    L->ctx = ctx;
+    L->in = in;
+    L->n = in->n;
+    L->definition = in->h_data ? in->definition : SPHNB_DEFINITION_FIXED;
+    L->strict = in->strict;
+    L->periodic = in->periodic;
+    memcpy(L->box_len, in->box_len, sizeof L->box_len);
+    L->threads = ctx->threads > 1024 ? 1024 : ctx->threads;
+    double *R = NULL, Rmax = 0.0;
+    const double start = sphnb__now();
+    sphnb_status st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
+    if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, R, in->n, "kernel radii");
+    if (st == SPHNB_OK) st = make_radii(L, R, &Rmax);
+    for (int a = 0; st == SPHNB_OK && a < 3; a++)
+        if ((in->periodic >> a & 1u) && !(2.0 * Rmax <= in->box_len[a]))
+            st = sphnb__fail(ctx, SPHNB_ERR_INVALID_RADIUS,
+                             "the largest kernel radius %.17g is more than half the periodic "
+                             "box length %.17g along %c: a pair would need several images "
+                             "(2 max R <= L is required)",
+                             Rmax, in->box_len[a], "xyz"[a]);
+    if (st == SPHNB_OK && one_radius(in, R)) {
+        /* the plain search at that radius (and the skin, if set) */
+        in->radius = R[0];
+        in->r2 = strict_bound(R[0] * R[0], in->strict);
+        in->h_data = NULL;
+        *handled = 0;
+        sphnb__free(ctx, R);
+        sphnb__free(ctx, L);
+        return SPHNB_OK;
+    }
+    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
+    sphnb__free(ctx, R);
+    res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");
+    int dimensions = 0;
+    for (int a = 0; st == SPHNB_OK && a < MAX_LEVELS; a++) {
+        if (L->level_start[a] == L->level_start[a + 1]) continue;
+        st = find_level(L, a, res, ops, reason);
+        if (res->dimensions > dimensions) dimensions = res->dimensions;
+    }
+    sphnb__free(ctx, L->block);
+    sphnb__free(ctx, L->block_bits);
+    if (st == SPHNB_OK) {
+        double cell_size = res->cell_size;
+        st = write_output(L, res, out);
+        res->dimensions = dimensions;
+        res->cell_size = cell_size;
+        res->threads = L->threads;
+        *reason = in->h_data ? "smoothing lengths: levels of R, candidates re-decided"
+                             : "pair flags: candidates re-decided";
+    }
+    sphnb__free(ctx, L->kept.ij);
+    sphnb__free(ctx, L->kept.bits);
+    sphnb__free(ctx, L->index);
+    sphnb__free(ctx, L->xyz);
+    sphnb__free(ctx, L->R);
+    sphnb__free(ctx, L->R2);
+    sphnb__free(ctx, L->qmask);
+    sphnb__free(ctx, L->cbit);
+    sphnb__free(ctx, L);
+    return st;
+}
