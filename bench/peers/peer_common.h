@@ -23,6 +23,10 @@ struct options
   int threads = 2;
   int repeat = 5;
   std::string input, counts_out, pairs_out;
+  // per-point radii (float32, one a point) instead of --radius, and whether
+  // a point's list also holds the points whose radius reaches it
+  std::string radii;
+  bool symmetric = false;
 };
 
 inline double now()
@@ -87,18 +91,22 @@ inline options parse(int argc, char** argv, const char* name)
       o.counts_out = argv[++i];
     else if (a == "--pairs-out" && v)
       o.pairs_out = argv[++i];
+    else if (a == "--radii" && v)
+      o.radii = argv[++i];
+    else if (a == "--symmetric")
+      o.symmetric = true;
     else if (a[0] != '-' && o.input.empty())
       o.input = a;
     else
     {
       std::fprintf(stderr,
-        "usage: %s --radius R [--threads T] [--repeat K] [--counts-out F] [--pairs-out F] "
-        "INPUT.f32\n",
+        "usage: %s --radius R | --radii F.f32 [--symmetric] [--threads T] [--repeat K] "
+        "[--counts-out F] [--pairs-out F] INPUT.f32\n",
         name);
       std::exit(2);
     }
   }
-  if (!(o.radius > 0) || o.input.empty() || o.threads < 1 || o.repeat < 1)
+  if (!(o.radius > 0 || !o.radii.empty()) || o.input.empty() || o.threads < 1 || o.repeat < 1)
   {
     std::fprintf(stderr, "%s: a radius > 0, threads >= 1, repeat >= 1 and an input are needed\n",
       name);
@@ -107,8 +115,9 @@ inline options parse(int argc, char** argv, const char* name)
   return o;
 }
 
-// Little-endian float32 x y z triples (data/generate.py).
-inline std::vector<float> read_f32(const std::string& path)
+// Little-endian float32 values, `group` at a time (3: x y z triples of
+// data/generate.py; 1: per-point radii).
+inline std::vector<float> read_f32(const std::string& path, size_t group = 3)
 {
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (!f)
@@ -119,7 +128,7 @@ inline std::vector<float> read_f32(const std::string& path)
   std::fseek(f, 0, SEEK_END);
   long bytes = std::ftell(f);
   std::fseek(f, 0, SEEK_SET);
-  std::vector<float> p(static_cast<size_t>(bytes) / sizeof(float) / 3 * 3);
+  std::vector<float> p(static_cast<size_t>(bytes) / sizeof(float) / group * group);
   if (std::fread(p.data(), sizeof(float), p.size(), f) != p.size())
   {
     std::fprintf(stderr, "short read of %s\n", path.c_str());

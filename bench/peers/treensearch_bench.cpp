@@ -1,9 +1,12 @@
 // TreeNSearch (Fernandez-Fernandez et al., SIGGRAPH Asia 2022: an AVX octree,
 // float distances, radius cast to float) as a peer of sphnb, fixed radius,
-// per-particle lists in both directions (its only output).
+// per-particle lists in both directions (its only output); or with per-point
+// radii (--radii, its variable-radius mode): list i holds the points within
+// i's radius (sphnb's gather), with --symmetric also those whose radius
+// reaches i (sphnb's symmetric definition).
 //
-//   treensearch_bench --radius R [--threads T] [--repeat K]
-//                     [--counts-out F] [--pairs-out F] INPUT.f32
+//   treensearch_bench --radius R | --radii F.f32 [--symmetric] [--threads T]
+//                     [--repeat K] [--counts-out F] [--pairs-out F] INPUT.f32
 //
 // Prints one JSON line: the first run() (a fresh object, what one search of a
 // frame costs), the median of K more run()s on the same points (what a solver
@@ -23,9 +26,25 @@ int main(int argc, char** argv)
 
   double t0 = peer::now();
   tns::TreeNSearch search;
-  search.set_search_radius(static_cast<float>(o.radius));
+  std::vector<float> radii;
+  int set;
+  if (o.radii.empty())
+  {
+    search.set_search_radius(static_cast<float>(o.radius));
+    set = search.add_point_set(points.data(), n);
+  }
+  else
+  {
+    radii = peer::read_f32(o.radii, 1);
+    if (radii.size() != static_cast<size_t>(n))
+    {
+      std::fprintf(stderr, "treensearch_bench: %zu radii for %d points\n", radii.size(), n);
+      return 1;
+    }
+    set = search.add_point_set(points.data(), radii.data(), n);
+    search.set_symmetric_search(o.symmetric);
+  }
   search.set_n_threads(o.threads);
-  const int set = search.add_point_set(points.data(), n);
   search.set_active_search(set, set);
   search.run();
   double first = peer::now() - t0;
@@ -44,6 +63,8 @@ int main(int argc, char** argv)
   double tz = peer::now();
   search.prepare_zsort();
   search.apply_zsort(0, points.data(), 3);
+  if (!radii.empty())
+    search.apply_zsort(0, radii.data(), 1);
   double zsort = peer::now() - tz;
   double zsorted = peer::median_of_runs(o.repeat, [&] { search.run(); });
 

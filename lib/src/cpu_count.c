@@ -190,6 +190,20 @@ static WALK_INLINE void cell_candidates(void *visitor, const cpu_search *s, cons
 
 DEFINE_WALK(walk_candidates, cell_candidates, walk_no_query)
 
+/* With point sets or masks, the candidates of each query's own ranges: a
+ * walk without distance tests, much tighter than the whole rows where most
+ * pairs are off (a few particles of one set among many of another). */
+static WALK_INLINE void query_candidates(void *visitor, const cpu_search *s,
+                                         const sphnb_query *q, const sphnb_ranges *ranges)
+{
+    (void)s, (void)q;
+    uint64_t m = 0;
+    for (int r = 0; r < ranges->count; r++) m += ranges->end[r] - ranges->begin[r];
+    *(uint64_t *)visitor += m;
+}
+
+DEFINE_WALK(walk_filtered_candidates, walk_no_cell, query_candidates)
+
 static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
                                      uint64_t *pair_capacity)
 {
@@ -211,7 +225,10 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
         size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
         *window_capacity = window > *window_capacity ? window : *window_capacity;
         uint64_t candidates = 0;
-        walk_candidates(s, c0, c1, &candidates, 0);
+        if (s->qmask)
+            walk_filtered_candidates(s, c0, c1, &candidates, 0);
+        else
+            walk_candidates(s, c0, c1, &candidates, 0);
         *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
     }
     return SPHNB_OK;

@@ -7,9 +7,11 @@
  * Phases:
  *   1. radii  - h checked (the first bad one named), R_i = K * h_i and
  *               R_i * R_i in double (strict: the double below it); level a
- *               holds the R in (Rmax 2^-(a+1), Rmax 2^-a], the last level
- *               everything below;
+ *               holds the R in (Rmax 1.6^-(a+1), Rmax 1.6^-a], the last
+ *               level everything below;
  *   2. order  - particles ordered by level (level 0, the largest R, first),
+ *               along a Morton curve within a level (so that a level's
+ *               candidates, found cell by cell, touch nearby memory),
  *               positions gathered in that order as doubles (exact);
  *   3. find   - for each level a, from the largest R: one fixed-radius
  *               search at the level's largest R over the particles of levels
@@ -33,7 +35,7 @@
  * monotone in R). Each pair is found by the search of its coarser end only:
  * the rest's pairs among themselves are off there.
  * Why it is fast: a level's search tests the pairs within its own largest R,
- * at most twice (in 3-D 8 times the volume) the R of its particles, not
+ * at most 1.6 times (in 3-D 4.1 times the volume) the R of its particles, not
  * the pairs within the largest R of the whole frame; a frame with one h
  * level costs one search plus the re-decision.
  */
@@ -44,7 +46,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Levels of R, each half the previous one's upper bound. */
+/* Levels of R (see LEVEL_RATIO). */
 #define MAX_LEVELS 32
 /* Candidate pairs re-decided together (one parallel pass a block). */
 #define BLOCK_PAIRS ((size_t)1 << 20)
@@ -72,6 +74,7 @@ typedef struct layer {
     uint32_t *qmask, *cbit; /* roles (point sets / masks), or NULL */
     size_t level_start[MAX_LEVELS + 1];
     double level_cap[MAX_LEVELS]; /* largest R of each level */
+    double reach_lo[MAX_LEVELS][3], reach_hi[MAX_LEVELS][3]; /* box of levels a, a + 1, ... */
     unsigned periodic;
     double box_len[3];
     int threads;
@@ -83,6 +86,11 @@ typedef struct layer {
     size_t block_count;
     uint64_t thread_kept[1024];
     kept_pairs kept;
+    /* counts alone: nothing kept, each thread counts into its own row of
+     * thread_counts ([threads][n]), summed at the end */
+    int counts_only;
+    uint32_t *thread_counts;
+    uint64_t related; /* pairs the definition relates, kept or not */
     sphnb_status status;
 } layer;
 
@@ -137,47 +145,97 @@ static sphnb_status make_radii(layer *L, double *R, double *Rmax)
     return SPHNB_OK;
 }
 
-static int level_of(double r, double Rmax)
+/* Level a holds the R in (bound[a + 1], bound[a]]: any decreasing bounds
+ * keep the search exact (each level's radius is its own largest R); the
+ * ratio trades candidates (up to ratio^3 the neighbours) for searches. On
+ * 200k clustered particles with h from the 32nd neighbour (230x), callgrind
+ * counted 3.57 / 2.99 / 3.11 / 3.73 G instructions for ratios 2 / 1.6 /
+ * 1.41 / 1.26. */
+#define LEVEL_RATIO 1.6
+
+static void level_bounds(double Rmax, double *bound)
+{
+    bound[0] = Rmax;
+    for (int a = 1; a <= MAX_LEVELS; a++) bound[a] = bound[a - 1] / LEVEL_RATIO;
+}
+
+static int level_of(double r, const double *bound)
 {
     int a = 0;
-    while (a < MAX_LEVELS - 1 && r <= ldexp(Rmax, -(a + 1))) a++;
+    while (a < MAX_LEVELS - 1 && r <= bound[a + 1]) a++;
     return a;
 }
 
 /* ---- 2. order ---- */
+
+/* 19 bits of each axis interleaved (x lowest). */
+static uint64_t morton(uint32_t x, uint32_t y, uint32_t z)
+{
+    uint64_t key = 0;
+    for (int b = 0; b < 19; b++)
+        key |= ((uint64_t)(x >> b & 1u) << (3 * b)) | ((uint64_t)(y >> b & 1u) << (3 * b + 1)) |
+               ((uint64_t)(z >> b & 1u) << (3 * b + 2));
+    return key;
+}
+
+#define MORTON_BITS 57
 
 static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
 {
     sphnb_context *ctx = L->ctx;
     const sphnb_search_input *in = L->in;
     const size_t n = L->n;
-    uint8_t *level;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, level, n, "levels"));
+    uint64_t *key = NULL, *key_scratch = NULL;
+    uint32_t *order = NULL, *order_scratch = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, key, n, "level keys");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, key_scratch, n, "level keys");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order, n, "level order");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order_scratch, n, "level order");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, key);
+        sphnb__free(ctx, key_scratch);
+        sphnb__free(ctx, order);
+        return st;
+    }
     size_t count[MAX_LEVELS] = {0};
     for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
+    double scale[3];
+    double bound[MAX_LEVELS + 1];
+    level_bounds(Rmax, bound);
+    for (int a = 0; a < 3; a++) {
+        double extent = in->hi[a] - in->lo[a];
+        scale[a] = extent > 0.0 && isfinite(extent) ? 524287.0 / extent : 0.0;
+    }
     for (size_t i = 0; i < n; i++) {
-        int a = level_of(R[i], Rmax);
-        level[i] = (uint8_t)a;
+        int a = level_of(R[i], bound);
         count[a]++;
         if (R[i] > L->level_cap[a]) L->level_cap[a] = R[i];
+        uint32_t q[3];
+        for (int k = 0; k < 3; k++) {
+            double t = (sphnb__coord(in, i, k) - in->lo[k]) * scale[k];
+            q[k] = t >= 0.0 && t <= 524287.0 ? (uint32_t)t : (t > 0.0 ? 524287u : 0u);
+        }
+        key[i] = (uint64_t)a << MORTON_BITS | morton(q[0], q[1], q[2]);
+        order[i] = (uint32_t)i;
     }
     L->level_start[0] = 0;
     for (int a = 0; a < MAX_LEVELS; a++) L->level_start[a + 1] = L->level_start[a] + count[a];
-    sphnb_status st = SPHNB_ALLOC(ctx, L->index, n, "level order");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->xyz, 3 * n, "positions by level");
+    int levels_bits = 0;
+    while ((1 << levels_bits) < MAX_LEVELS) levels_bits++;
+    sphnb__radix_sort(&key, &order, &key_scratch, &order_scratch, n, MORTON_BITS + levels_bits,
+                      L->threads);
+    sphnb__free(ctx, key);
+    sphnb__free(ctx, key_scratch);
+    sphnb__free(ctx, order_scratch);
+    L->index = order;
+    st = SPHNB_ALLOC(ctx, L->xyz, 3 * n, "positions by level");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R, n, "kernel radii");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R2, n, "squared kernel radii");
     if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->qmask, n, "query sets");
     if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->cbit, n, "candidate sets");
-    if (st != SPHNB_OK) {
-        sphnb__free(ctx, level);
-        return st;
-    }
-    size_t at[MAX_LEVELS];
-    memcpy(at, L->level_start, sizeof at);
-    for (size_t i = 0; i < n; i++) {
-        size_t k = at[level[i]]++;
-        L->index[k] = (uint32_t)i;
+    if (st != SPHNB_OK) return st;
+    for (size_t k = 0; k < n; k++) {
+        const size_t i = L->index[k];
         for (int a = 0; a < 3; a++) L->xyz[3 * k + a] = sphnb__coord(in, i, a);
         L->R[k] = R[i];
         L->R2[k] = strict_bound(R[i] * R[i], L->strict);
@@ -188,72 +246,125 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
             L->cbit[k] = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
         }
     }
-    sphnb__free(ctx, level);
+    /* the bounding box of each level's search: levels a .. last, found from
+     * the last level up */
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int a = MAX_LEVELS - 1; a >= 0; a--) {
+        for (size_t k = L->level_start[a]; k < L->level_start[a + 1]; k++)
+            for (int c = 0; c < 3; c++) {
+                double v = L->xyz[3 * k + c];
+                lo[c] = v < lo[c] ? v : lo[c];
+                hi[c] = v > hi[c] ? v : hi[c];
+            }
+        memcpy(L->reach_lo[a], lo, sizeof lo);
+        memcpy(L->reach_hi[a], hi, sizeof hi);
+    }
     return SPHNB_OK;
 }
 
 /* ---- 3. find: the re-decision of one block of candidates ---- */
 
-/* The bits of the pair of level slots p and q (index[p] < index[q]). */
-static inline unsigned decide(const layer *L, size_t p, size_t q)
+#define DECIDE_INLINE inline __attribute__((always_inline))
+
+/* The bits of the pair of level slots p and q (index[p] < index[q]), with
+ * the definition, the box and the roles as constants of each copy below. */
+static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const int definition,
+                                     const int periodic, const int filtered)
 {
     const double *a = L->xyz + 3 * p, *b = L->xyz + 3 * q;
     double t[3];
-    for (int k = 0; k < 3; k++)
-        t[k] = sphnb__image_delta(a[k] - b[k], 0.0, L->periodic >> k & 1u, L->box_len[k]);
+    for (int k = 0; k < 3; k++) {
+        t[k] = a[k] - b[k];
+        if (periodic) t[k] = sphnb__image_delta(t[k], 0.0, L->periodic >> k & 1u, L->box_len[k]);
+    }
     const double d2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
     const unsigned in_p = d2 <= L->R2[p], in_q = d2 <= L->R2[q];
     unsigned act_pq = 1u, act_qp = 1u;
-    if (L->qmask) {
+    if (filtered) {
         act_pq = (L->qmask[p] & L->cbit[q]) != 0;
         act_qp = (L->qmask[q] & L->cbit[p]) != 0;
     }
     unsigned p_counts_q, q_counts_p;
-    switch (L->definition) {
-    case SPHNB_DEFINITION_SCATTER:
+    if (definition == SPHNB_DEFINITION_SCATTER) {
         p_counts_q = in_q;
         q_counts_p = in_p;
-        break;
-    case SPHNB_DEFINITION_SYMMETRIC:
+    } else if (definition == SPHNB_DEFINITION_SYMMETRIC) {
         p_counts_q = q_counts_p = in_p | in_q;
-        break;
-    case SPHNB_DEFINITION_MEAN: {
+    } else if (definition == SPHNB_DEFINITION_MEAN) {
         const double m = 0.5 * (L->R[p] + L->R[q]);
         p_counts_q = q_counts_p = d2 <= strict_bound(m * m, L->strict);
-        break;
-    }
-    default: /* gather; a fixed radius (R the same for all) */
+    } else { /* gather; a fixed radius (R the same for all) */
         p_counts_q = in_p;
         q_counts_p = in_q;
-        break;
     }
     return (in_p & act_pq) * SPHNB_PAIR_J_IN_I + (in_q & act_qp) * SPHNB_PAIR_I_IN_J +
            (p_counts_q & act_pq) * BIT_I_COUNTS_J + (q_counts_p & act_qp) * BIT_J_COUNTS_I;
 }
 
-/* Thread t re-decides its share of the block and compacts what it keeps to
- * the front of that share, as result indices (i < j). */
+/* Candidates b .. e of the block re-decided; what is kept is compacted to
+ * the front of that share (as result indices, i < j), or only counted into
+ * `counts`. Returns the number kept. */
+static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_t *counts,
+                                           const int definition, const int periodic,
+                                           const int filtered)
+{
+    uint32_t *out = L->block + 2 * b;
+    uint8_t *out_bits = L->block_bits + b;
+    const uint32_t *index = L->index;
+    uint64_t kept = 0;
+    for (size_t k = b; k < e; k++) {
+        size_t p = L->base + L->block[2 * k], q = L->base + L->block[2 * k + 1];
+        uint32_t ip = index[p], iq = index[q];
+        if (ip > iq) {
+            size_t swap = p;
+            p = q;
+            q = swap;
+            uint32_t iswap = ip;
+            ip = iq;
+            iq = iswap;
+        }
+        unsigned bits = decide(L, p, q, definition, periodic, filtered);
+        if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
+        kept++;
+        if (counts) {
+            counts[ip] += (bits & BIT_I_COUNTS_J) != 0;
+            counts[iq] += (bits & BIT_J_COUNTS_I) != 0;
+            continue;
+        }
+        *out++ = ip;
+        *out++ = iq;
+        *out_bits++ = (uint8_t)bits;
+    }
+    return kept;
+}
+
+#define DECIDE_CASE(def)                                                                     \
+    case def:                                                                                \
+        if (periodic && filtered) kept = decide_range(L, b, e, counts, def, 1, 1);           \
+        else if (periodic) kept = decide_range(L, b, e, counts, def, 1, 0);                  \
+        else if (filtered) kept = decide_range(L, b, e, counts, def, 0, 1);                  \
+        else kept = decide_range(L, b, e, counts, def, 0, 0);                                \
+        break;
+
+/* Thread t re-decides its share of the block. */
 static void decide_block(void *arg, int t, int threads)
 {
     layer *L = arg;
     size_t b, e;
     sphnb__split(L->block_count, threads, t, &b, &e);
-    uint32_t *out = L->block + 2 * b;
-    uint8_t *out_bits = L->block_bits + b;
-    for (size_t k = b; k < e; k++) {
-        size_t p = L->base + L->block[2 * k], q = L->base + L->block[2 * k + 1];
-        if (L->index[p] > L->index[q]) {
-            size_t swap = p;
-            p = q;
-            q = swap;
-        }
-        unsigned bits = decide(L, p, q);
-        if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
-        *out++ = L->index[p];
-        *out++ = L->index[q];
-        *out_bits++ = (uint8_t)bits;
+    uint32_t *counts = L->counts_only ? L->thread_counts + (size_t)t * L->n : NULL;
+    const int periodic = L->periodic != 0, filtered = L->qmask != NULL;
+    uint64_t kept = 0;
+    switch (L->definition) {
+        DECIDE_CASE(SPHNB_DEFINITION_GATHER)
+        DECIDE_CASE(SPHNB_DEFINITION_SCATTER)
+        DECIDE_CASE(SPHNB_DEFINITION_SYMMETRIC)
+        DECIDE_CASE(SPHNB_DEFINITION_MEAN)
+    default: /* SPHNB_DEFINITION_FIXED: pair flags at one radius, as gather */
+        kept = decide_range(L, b, e, counts, SPHNB_DEFINITION_GATHER, periodic, filtered);
+        break;
     }
-    L->thread_kept[t] = (uint64_t)(out_bits - (L->block_bits + b));
+    L->thread_kept[t] = kept;
 }
 
 static sphnb_status keep_more(layer *L, uint64_t more)
@@ -287,10 +398,16 @@ static sphnb_status keep_more(layer *L, uint64_t more)
 static sphnb_status flush_block(layer *L)
 {
     if (!L->block_count) return SPHNB_OK;
-    int threads = L->block_count < 65536 ? 1 : L->threads;
+    /* counts alone: always every thread, each into its own row */
+    int threads = L->block_count >= 65536 || L->counts_only ? L->threads : 1;
     sphnb__parallel(&threads, decide_block, L);
     uint64_t total = 0;
     for (int t = 0; t < threads; t++) total += L->thread_kept[t];
+    L->related += total;
+    if (L->counts_only) {
+        L->block_count = 0;
+        return SPHNB_OK;
+    }
     FORWARD_IF_ERROR(keep_more(L, total));
     for (int t = 0; t < threads; t++) {
         size_t b, e;
@@ -354,7 +471,8 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
     memcpy(sub.box_len, in->box_len, sizeof sub.box_len);
-    FORWARD_IF_ERROR(sphnb__validate(L->ctx, &sub)); /* its bounding box */
+    memcpy(sub.lo, L->reach_lo[a], sizeof sub.lo);
+    memcpy(sub.hi, L->reach_hi[a], sizeof sub.hi);
     L->base = b;
     sphnb_writer candidates = {take_candidates, L, 0};
     sphnb_status st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
@@ -412,8 +530,36 @@ static void sort_rows(void *arg, int t, int threads)
         sort_u64(job->entries + job->offsets[i], (size_t)(job->offsets[i + 1] - job->offsets[i]));
 }
 
+/* Counts alone: the threads' rows summed. */
+static sphnb_status write_counts(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const size_t n = L->n;
+    uint32_t *counts;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    memcpy(counts, L->thread_counts, n * sizeof *counts);
+    uint64_t directed = 0;
+    for (size_t i = 0; i < n; i++) {
+        for (int t = 1; t < L->threads; t++) counts[i] += L->thread_counts[(size_t)t * n + i];
+        directed += counts[i];
+    }
+    sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, 0, counts, 1, NULL);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
+    }
+    res->n = n;
+    FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, L->in->what));
+    res->pair_count = L->definition == SPHNB_DEFINITION_GATHER ||
+                              L->definition == SPHNB_DEFINITION_SCATTER
+                          ? directed
+                          : L->related;
+    return SPHNB_OK;
+}
+
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
+    if (L->counts_only) return write_counts(L, res, out);
     sphnb_context *ctx = L->ctx;
     const unsigned what = L->in->what;
     const size_t n = L->n;
@@ -581,6 +727,12 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
     sphnb__free(ctx, R);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
+    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS));
+    if (st == SPHNB_OK && L->counts_only) {
+        st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
+        if (st == SPHNB_OK)
+            memset(L->thread_counts, 0, (size_t)L->threads * in->n * sizeof *L->thread_counts);
+    }
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");
     int dimensions = 0;
@@ -600,6 +752,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         *reason = in->h_data ? "smoothing lengths: levels of R, candidates re-decided"
                              : "pair flags: candidates re-decided";
     }
+    sphnb__free(ctx, L->thread_counts);
     sphnb__free(ctx, L->kept.ij);
     sphnb__free(ctx, L->kept.bits);
     sphnb__free(ctx, L->index);

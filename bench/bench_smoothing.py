@@ -1,0 +1,200 @@
+#!/usr/bin/env python3
+"""Per-particle smoothing lengths (issue 14), side by side in one run.
+
+    python3 bench/bench_smoothing.py [--build build] [--n 1000000] [--repeat 3]
+                                     [--threads 2] [--write BENCHMARKS.md]
+
+The set: data/generate.py blobs (Gaussian clusters over a uniform background),
+h_i = the distance to its 32nd nearest neighbour (scipy cKDTree), as float32,
+support K = 1: each particle's 32nd neighbour lies exactly at R_i (or one
+float32 step beyond), the hard case for exactness. In fresh processes,
+interleaved REPEAT times so that machine load hits all alike:
+  sphnb gather / symmetric   sphnb-search --smoothing-length (counts; and
+                             symmetric with --pairs), the search's own time;
+  sphnb fixed r              --radius r with r chosen (bisection) so that the
+                             mean count equals gather's / symmetric's: the
+                             fixed-radius search at the same mean neighbours;
+  sphnb constant h           every h the median h: --smoothing-length against
+                             --radius K h (the cost of the layer when h is
+                             constant);
+  TreeNSearch                its variable-radius mode (treensearch_bench
+                             --radii, its first run(): a fresh search, lists),
+                             gather and --symmetric, and at the fixed r;
+  cKDTree                    query_ball_point(r=R, return_length=True), once
+                             (build + query), exact gather counts of its own.
+Counts are compared with sphnb's (the library is checked against a brute force
+in tests/c/test_smoothing.c). --write replaces the smoothing section of
+BENCHMARKS.md.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BEGIN, END = "<!-- smoothing-benchmark:begin -->", "<!-- smoothing-benchmark:end -->"
+
+
+def run(cmd):
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        sys.exit("failed: %s\n%s" % (" ".join(cmd), p.stderr[-2000:]))
+    return json.loads(p.stdout.strip().splitlines()[-1]), wall
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--n", type=int, default=1000000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--write")
+    a = ap.parse_args()
+    b = os.path.abspath(a.build)
+    cli = os.path.join(b, "lib", "sphnb-search")
+    tns = os.path.join(b, "bench", "treensearch_bench")
+    have_tns = os.path.exists(tns)
+    t = str(a.threads)
+    from scipy.spatial import cKDTree
+
+    work = tempfile.mkdtemp(prefix="sphnb_smoothing_")
+    w = lambda name: os.path.join(work, name)
+    subprocess.run([sys.executable, os.path.join(ROOT, "data", "generate.py"), "blobs", str(a.n),
+                    w("p.f32")], check=True, capture_output=True)
+    p = np.fromfile(w("p.f32"), "<f4").reshape(-1, 3).astype(np.float64)
+    dist, _ = cKDTree(p).query(p, k=33, workers=a.threads)
+    h = dist[:, 32].astype("<f4")
+    h.tofile(w("h.f32"))
+    hc = np.full(a.n, np.median(h), "<f4")
+    hc.tofile(w("hc.f32"))
+    R = h.astype(np.float64)
+
+    def sphnb(extra, out="c.u32"):
+        js, wall = run([cli, "--threads", t, "--counts", w(out)] + extra + [w("p.f32")])
+        return js, wall
+
+    def smoothing(definition, hfile="h.f32", extra=()):
+        return sphnb(["--smoothing-length", w(hfile), "--support", "1", "--definition", definition]
+                     + list(extra), out="c_%s.u32" % definition)
+
+    # fixed radii with the same mean count as gather / symmetric
+    means = {d: smoothing(d)[0]["mean_count"] for d in ("gather", "symmetric")}
+    fixed_r = {}
+    for d, target in means.items():
+        lo, hi = float(np.min(R)), float(np.max(R))
+        for _ in range(18):
+            mid = (lo * hi) ** 0.5
+            m = sphnb(["--radius", repr(mid)])[0]["mean_count"]
+            lo, hi = (mid, hi) if m < target else (lo, mid)
+        fixed_r[d] = (lo * hi) ** 0.5
+    rc = float(hc[0])
+
+    rows = {}
+    def add(name, seconds, wall=None):
+        rows.setdefault(name, {"s": [], "wall": []})["s"].append(seconds)
+        if wall is not None:
+            rows[name]["wall"].append(wall)
+
+    exact = {}
+    for k in range(a.repeat):
+        for d in ("gather", "symmetric"):
+            js, wall = smoothing(d)
+            add("sphnb %s (counts)" % d, js["seconds"], wall)
+            exact[d] = np.fromfile(w("c_%s.u32" % d), "<u4")
+            js, wall = sphnb(["--radius", repr(fixed_r[d])])
+            add("sphnb fixed r, %s's mean count" % d, js["seconds"], wall)
+        js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32")])
+        add("sphnb symmetric (counts + sorted pairs)", js["seconds"], wall)
+        pairs_sym = js["pairs"]
+        js, wall = smoothing("symmetric", hfile="hc.f32")
+        add("sphnb constant h (symmetric)", js["seconds"], wall)
+        js, wall = sphnb(["--radius", repr(rc)])
+        add("sphnb --radius K h (same)", js["seconds"], wall)
+        if have_tns:
+            for d, flag in (("gather", []), ("symmetric", ["--symmetric"])):
+                js, wall = run([tns, "--radii", w("h.f32"), "--threads", t, "--repeat", "1",
+                                "--counts-out", w("tns_%s.u32" % d)] + flag + [w("p.f32")])
+                add("TreeNSearch per-point radii, %s" % d, js["first_seconds"], wall)
+            js, wall = run([tns, "--radius", repr(fixed_r["symmetric"]), "--threads", t,
+                            "--repeat", "1", w("p.f32")])
+            add("TreeNSearch fixed r (symmetric's mean count)", js["first_seconds"], wall)
+
+    t0 = time.perf_counter()
+    tree = cKDTree(p)
+    t1 = time.perf_counter()
+    kd_counts = tree.query_ball_point(p, r=R, return_length=True, workers=a.threads) - 1
+    t2 = time.perf_counter()
+    add("cKDTree query_ball_point, gather (build + query)", t2 - t0)
+
+    med = {name: statistics.median(v["s"]) for name, v in rows.items()}
+    wall = {name: statistics.median(v["wall"]) for name, v in rows.items() if v["wall"]}
+    errors = {}
+    if have_tns:
+        for d in ("gather", "symmetric"):
+            c = np.fromfile(w("tns_%s.u32" % d), "<u4")
+            errors["TreeNSearch per-point radii, %s" % d] = (
+                int((c != exact[d]).sum()), int(np.abs(c.astype(np.int64) - exact[d]).sum()))
+    errors["cKDTree query_ball_point, gather (build + query)"] = (
+        int((kd_counts != exact["gather"]).sum()),
+        int(np.abs(kd_counts.astype(np.int64) - exact["gather"]).sum()))
+
+    def ratio(x, y):
+        return med[x] / med[y] if x in med and y in med and med[y] > 0 else float("nan")
+
+    lines = [BEGIN, "",
+             "### Per-particle smoothing lengths (issue 14)", "",
+             "`python3 bench/bench_smoothing.py --n %d --repeat %d --threads %s` (this machine, %s "
+             "cores, shared). Set: blobs, h = distance to the 32nd nearest neighbour as float32 "
+             "(%.4g .. %.4g, %.0fx), K = 1; gather mean %.2f, symmetric mean %.2f neighbours, %d "
+             "symmetric pairs. Fixed radii with the same mean count: %.6g (gather), %.6g "
+             "(symmetric). Medians of %d interleaved fresh processes; sphnb's time is the search "
+             "its JSON reports, TreeNSearch's its first `run()` (a fresh search, as sphnb's)."
+             % (a.n, a.repeat, t, os.cpu_count(), float(R.min()), float(R.max()),
+                float(R.max() / R.min()), means["gather"], means["symmetric"], pairs_sym,
+                fixed_r["gather"], fixed_r["symmetric"], a.repeat),
+             "",
+             "| search | seconds | process wall | particles with a wrong count | count error (sum) |",
+             "|---|---:|---:|---:|---:|"]
+    for name in rows:
+        e = errors.get(name)
+        lines.append("| %s | %.3f | %s | %s | %s |" % (
+            name, med[name], "%.3f" % wall[name] if name in wall else "",
+            e[0] if e else ("0 (exact)" if name.startswith("sphnb") else ""),
+            e[1] if e else ""))
+    lines += ["",
+              "Ratios (the issue's goals):",
+              "- TreeNSearch per-point radii / sphnb: gather %.2fx, symmetric %.2fx (goal >= 5x)"
+              % (ratio("TreeNSearch per-point radii, gather", "sphnb gather (counts)"),
+                 ratio("TreeNSearch per-point radii, symmetric", "sphnb symmetric (counts)")),
+              "- sphnb with h / sphnb fixed r at the same mean count: gather %.2fx, symmetric %.2fx "
+              "(goal <= 1.5x)"
+              % (ratio("sphnb gather (counts)", "sphnb fixed r, gather's mean count"),
+                 ratio("sphnb symmetric (counts)", "sphnb fixed r, symmetric's mean count")),
+              "- sphnb constant h / sphnb --radius K h: %.2fx (goal: no slower)"
+              % ratio("sphnb constant h (symmetric)", "sphnb --radius K h (same)"),
+              "- cKDTree gather / sphnb gather: %.2fx"
+              % ratio("cKDTree query_ball_point, gather (build + query)", "sphnb gather (counts)"),
+              "", END]
+    text = "\n".join(lines)
+    print(text)
+    if a.write:
+        doc = open(a.write).read() if os.path.exists(a.write) else ""
+        if BEGIN in doc and END in doc:
+            doc = doc[:doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
+        else:
+            doc = doc.rstrip("\n") + "\n\n" + text + "\n"
+        open(a.write, "w").write(doc)
+
+
+if __name__ == "__main__":
+    main()
