@@ -33,6 +33,7 @@ typedef struct grouping {
     uint32_t *order;                   /* grouped g -> caller's index (not runs) */
     void *xyz;                         /* grouped positions, packed (not runs) */
     uint8_t *mask;                     /* grouped mask (not runs, mask given) */
+    double *h;                         /* grouped smoothing lengths (not runs, h set) */
 } grouping;
 
 static sphnb_status scan(sphnb_context *ctx, const sphnb_positions *pos, const uint8_t *set_of,
@@ -94,6 +95,8 @@ static sphnb_status group(sphnb_context *ctx, const sphnb_positions *pos, const 
     FORWARD_IF_ERROR(sphnb__alloc_or_fail(ctx, &gr->xyz, n, 3 * scalar,
                                           "the positions grouped by set"));
     if (mask) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, gr->mask, n, "the mask grouped by set"));
+    if (ctx->h_data)
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, gr->h, n, "the smoothing lengths grouped by set"));
     size_t at[SPHNB_MAX_SETS];
     for (int s = 0; s < gr->set_count; s++) at[s] = start[gr->slot[s]];
     for (size_t i = 0; i < n; i++) {
@@ -101,6 +104,11 @@ static sphnb_status group(sphnb_context *ctx, const sphnb_positions *pos, const 
         gr->order[g] = (uint32_t)i;
         memcpy((char *)gr->xyz + g * 3 * scalar, (const char *)pos->data + i * stride, 3 * scalar);
         if (mask) gr->mask[g] = mask[i];
+        if (gr->h) {
+            const char *h = ctx->h_data + i * ctx->h_stride;
+            gr->h[g] = ctx->h_type == SPHNB_FLOAT32 ? (double)*(const float *)h
+                                                   : *(const double *)h;
+        }
     }
     return SPHNB_OK;
 }
@@ -116,44 +124,46 @@ static sphnb_status map_counts(sphnb_context *ctx, size_t n, const uint32_t *ord
     return SPHNB_OK;
 }
 
-/* Pairs renamed through `order` to (i, j), i < j; `sorted`: then by i, j. */
-static sphnb_status map_pairs(sphnb_context *ctx, uint32_t *pairs, uint64_t count, size_t n,
-                              const uint32_t *order, int sorted)
+/* Pairs renamed through `order`: to (i, j), i < j, with their pair flags
+ * (NULL: none) turned with them, or, `ordered` (gather / scatter pairs),
+ * both ends renamed in place; `sorted`: then by i, then j. */
+static sphnb_status map_pairs(sphnb_context *ctx, uint32_t *pairs, uint8_t *flags,
+                              uint64_t count, size_t n, const uint32_t *order, int ordered,
+                              int sorted)
 {
     for (uint64_t k = 0; k < count; k++) {
         const uint32_t a = order[pairs[2 * k]], b = order[pairs[2 * k + 1]];
-        pairs[2 * k] = a < b ? a : b;
-        pairs[2 * k + 1] = a < b ? b : a;
+        const int turn = !ordered && a > b;
+        pairs[2 * k] = turn ? b : a;
+        pairs[2 * k + 1] = turn ? a : b;
+        if (flags && turn) /* j in i's kernel <-> i in j's */
+            flags[k] = (uint8_t)((flags[k] & SPHNB_PAIR_J_IN_I) << 1 |
+                                 (flags[k] & SPHNB_PAIR_I_IN_J) >> 1);
     }
     if (!sorted || count == 0) return SPHNB_OK;
-    /* Bucket the js by i (counting sort), sort each bucket, write back. */
-    uint64_t *end = NULL;
-    uint32_t *js = NULL, *scratch = NULL;
+    /* Bucket (j, flags) by i (counting sort), sort each bucket, write back. */
+    uint64_t *end = NULL, *js = NULL;
     sphnb_status st = SPHNB_ALLOC(ctx, end, n + 1, "the pairs' buckets");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, js, count, "the pairs being sorted");
     if (st == SPHNB_OK) {
         memset(end, 0, (n + 1) * sizeof *end);
         for (uint64_t k = 0; k < count; k++) end[pairs[2 * k] + 1]++;
-        uint64_t widest = 0;
-        for (size_t i = 0; i < n; i++) {
-            widest = end[i + 1] > widest ? end[i + 1] : widest;
-            end[i + 1] += end[i];
-        }
+        for (size_t i = 0; i < n; i++) end[i + 1] += end[i];
         /* end[i] is where bucket i starts; after the scatter, where it ends */
-        for (uint64_t k = 0; k < count; k++) js[end[pairs[2 * k]]++] = pairs[2 * k + 1];
-        st = SPHNB_ALLOC(ctx, scratch, widest, "the pairs being sorted");
+        for (uint64_t k = 0; k < count; k++)
+            js[end[pairs[2 * k]]++] = (uint64_t)pairs[2 * k + 1] << 8 | (flags ? flags[k] : 0u);
         uint64_t b = 0;
-        for (size_t i = 0; st == SPHNB_OK && i < n; i++) {
+        for (size_t i = 0; i < n; i++) {
             const uint64_t e = end[i];
-            sphnb__sort_u32(js + b, (size_t)(e - b), scratch);
+            sphnb__sort_u64(js + b, (size_t)(e - b));
             for (uint64_t k = b; k < e; k++) {
                 pairs[2 * k] = (uint32_t)i;
-                pairs[2 * k + 1] = js[k];
+                pairs[2 * k + 1] = (uint32_t)(js[k] >> 8);
+                if (flags) flags[k] = (uint8_t)(js[k] & 0xFFu);
             }
             b = e;
         }
     }
-    sphnb__free(ctx, scratch);
     sphnb__free(ctx, js);
     sphnb__free(ctx, end);
     return st;
@@ -209,7 +219,11 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
     if (what & SPHNB_COUNTS) FORWARD_IF_ERROR(map_counts(ctx, n, gr->order));
     if (what & SPHNB_LISTS) FORWARD_IF_ERROR(map_lists(ctx, n, gr->order, sorted));
     if (what & SPHNB_PAIRS) {
-        FORWARD_IF_ERROR(map_pairs(ctx, ctx->pairs, res->pair_count, n, gr->order, sorted));
+        const int ordered = !(what & SPHNB_PAIR_FLAGS) &&
+                            (res->definition == SPHNB_DEFINITION_GATHER ||
+                             res->definition == SPHNB_DEFINITION_SCATTER);
+        FORWARD_IF_ERROR(map_pairs(ctx, ctx->pairs, ctx->pair_flags, res->pair_count, n,
+                                   gr->order, ordered, sorted));
         if (sink) { /* the renamed pairs to the caller's sink, as the front end would */
             sphnb_writer out = {sink, ctx->pair_sink_user, 0};
             FORWARD_IF_ERROR(sphnb__writer_finish(ctx, &out, what, res->pair_count));
@@ -219,6 +233,7 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
     res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
     res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
     res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
+    res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
     return SPHNB_OK;
 }
 
@@ -256,13 +271,18 @@ sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *po
         for (int c = 0; c < set_count; c++)
             table[gr.slot[q] * set_count + gr.slot[c]] = active ? active[q * set_count + c] : 1;
 
-    /* Renaming would turn the ordered pairs of gather / scatter and the
-     * direction of the pair flags around. */
-    RETURN_ERROR_IF(!gr.runs && (ctx->h_data || (what & SPHNB_PAIR_FLAGS)), ctx,
-                    SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search_labelled: with smoothing lengths or pair flags, each set "
-                    "must be one run of consecutive particles (sort the particles by set, "
-                    "or use sphnb_search_sets())");
+    /* Smoothing lengths checked here, so that a bad one is named by the
+     * caller's index, not the grouped one. */
+    for (size_t i = 0; ctx->h_data && i < pos->count; i++) {
+        const char *p = ctx->h_data + i * ctx->h_stride;
+        const double h = ctx->h_type == SPHNB_FLOAT32 ? (double)*(const float *)p
+                                                      : *(const double *)p;
+        RETURN_ERROR_IF(!(h > 0.0) || !isfinite(h) || !isfinite(ctx->support * h), ctx,
+                        SPHNB_ERR_INVALID_RADIUS,
+                        "h[%zu] is %.17g; a smoothing length must be finite and > 0, and "
+                        "times the support %.17g a finite radius",
+                        i, h, ctx->support);
+    }
     sphnb_status st = SPHNB_OK;
     if (!gr.runs) st = group(ctx, pos, set_of, mask, &gr, begin);
     for (int s = 0; st == SPHNB_OK && s < set_count; s++) {
@@ -287,16 +307,29 @@ sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *po
     const sphnb_pair_sink_fn sink = ctx->pair_sink;
     void *const sink_user = ctx->pair_sink_user;
     const sphnb_result *res = NULL;
+    /* ... and the smoothing lengths are read in the grouped order */
+    const char *const h_data = ctx->h_data;
+    const sphnb_scalar h_type = ctx->h_type;
+    const size_t h_stride = ctx->h_stride;
     if (st == SPHNB_OK) {
         if (!gr.runs) ctx->pair_sink = NULL;
+        if (gr.h) {
+            ctx->h_data = (const char *)gr.h;
+            ctx->h_type = SPHNB_FLOAT64;
+            ctx->h_stride = sizeof(double);
+        }
         st = sphnb_search_sets(ctx, sets, set_count, table, radius, what, &res);
         ctx->pair_sink = sink;
         ctx->pair_sink_user = sink_user;
+        ctx->h_data = h_data;
+        ctx->h_type = h_type;
+        ctx->h_stride = h_stride;
     }
     if (st == SPHNB_OK && !gr.runs) st = map_back(ctx, &gr, what, sink, &ctx->result);
     sphnb__free(ctx, gr.order);
     sphnb__free(ctx, gr.xyz);
     sphnb__free(ctx, gr.mask);
+    sphnb__free(ctx, gr.h);
     if (st != SPHNB_OK) return sphnb__release_failed(ctx, st);
     ctx->result.set_offsets = NULL; /* particles keep the caller's order */
     ctx->result.seconds = sphnb__now() - start;

@@ -491,14 +491,13 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
 
 /* ---- 4. write ---- */
 
-/* Sorts v[0..m) ascending. */
 static int compare_u64(const void *a, const void *b)
 {
     uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
     return (x > y) - (x < y);
 }
 
-static void sort_u64(uint64_t *v, size_t m)
+void sphnb__sort_u64(uint64_t *v, size_t m)
 {
     if (m > 32) {
         qsort(v, m, sizeof *v, compare_u64);
@@ -527,7 +526,8 @@ static void sort_rows(void *arg, int t, int threads)
     size_t b, e;
     sphnb__split(job->n, threads, t, &b, &e);
     for (size_t i = b; i < e; i++)
-        sort_u64(job->entries + job->offsets[i], (size_t)(job->offsets[i + 1] - job->offsets[i]));
+        sphnb__sort_u64(job->entries + job->offsets[i],
+                        (size_t)(job->offsets[i + 1] - job->offsets[i]));
 }
 
 /* Counts alone: the threads' rows summed. */

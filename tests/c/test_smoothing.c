@@ -227,7 +227,8 @@ static size_t check_h(const sphnb_result *res, const h_ref *ref, const h_case *c
                                     res->pairs[2 * p + 1], i, ref->lists[k]);
         }
     } else {
-        uint64_t expect = directed(c->definition) ? sum : ref->unordered;
+        uint64_t expect =
+            directed(c->definition) && !(what & SPHNB_PAIR_FLAGS) ? sum : ref->unordered;
         if (c->h && res->pair_count != expect && bad++ < 5)
             print_error("%s: pair_count %llu, expected %llu\n", label,
                         (unsigned long long)res->pair_count, (unsigned long long)expect);
@@ -531,6 +532,67 @@ static void test_sets_and_masks(void **state)
     h_data_free(&d);
 }
 
+/* Particles labelled by set in interleaved order (sphnb_search_labelled
+ * groups them and maps back): ordered pairs, flags and lists in the
+ * caller's numbering. */
+static void test_labelled(void **state)
+{
+    sphnb_context *ctx = *state;
+    h_data d;
+    h_data_init(&d, 700);
+    rng g = {47};
+    int *set_of = malloc(d.n * sizeof *set_of);
+    uint8_t *labels = malloc(d.n), *mask = malloc(d.n);
+    for (size_t i = 0; i < d.n; i++) {
+        for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
+        d.h[i] = 0.03 * pow(6.0, rng_uniform(&g));
+        set_of[i] = (int)(rng_next(&g) % 3);
+        labels[i] = (uint8_t)set_of[i];
+        mask[i] = (uint8_t)(i % 13 == 0 ? SPHNB_MASK_CANDIDATE : 3);
+    }
+    const uint8_t table[9] = {1, 1, 0, 1, 0, 1, 1, 1, 1};
+    const unsigned modes[] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
+                              SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
+                              SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_LISTS | SPHNB_ANY_ORDER};
+    for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+        h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, 0, 0, {0, 0, 0}, set_of, 3, table, mask};
+        h_ref ref;
+        h_ref_make(&c, &ref);
+        assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0, def),
+                         SPHNB_OK);
+        sphnb_positions pos = {d.xyz, d.n, SPHNB_FLOAT64, 0};
+        for (int m = 0; m < 3; m++) {
+            const sphnb_result *res;
+            sphnb_status st = sphnb_search_labelled(ctx, &pos, labels, 3, table, mask, 0.0,
+                                                    modes[m], &res);
+            if (st != SPHNB_OK) print_error("%s\n", sphnb_last_error(ctx));
+            assert_int_equal(st, SPHNB_OK);
+            /* any order: pairs compared as sorted only without ANY_ORDER */
+            unsigned what = modes[m] & SPHNB_ANY_ORDER
+                                ? SPHNB_LISTS | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS
+                                : modes[m];
+            assert_int_equal(check_h(res, &ref, &c, what, "labelled"), 0);
+        }
+        h_ref_free(&ref);
+    }
+    /* a bad h is named by the caller's index */
+    d.h[401] = NAN;
+    assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0,
+                                                 SPHNB_DEFINITION_GATHER),
+                     SPHNB_OK);
+    sphnb_positions pos = {d.xyz, d.n, SPHNB_FLOAT64, 0};
+    const sphnb_result *res;
+    assert_int_equal(sphnb_search_labelled(ctx, &pos, labels, 3, table, mask, 0.0, SPHNB_COUNTS,
+                                           &res),
+                     SPHNB_ERR_INVALID_RADIUS);
+    assert_non_null(strstr(sphnb_last_error(ctx), "h[401]"));
+    assert_int_equal(sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, 0), SPHNB_OK);
+    free(set_of);
+    free(labels);
+    free(mask);
+    h_data_free(&d);
+}
+
 /* A fully periodic box and a channel periodic in x, with h. */
 static void test_periodic(void **state)
 {
@@ -727,6 +789,7 @@ int main(void)
         cmocka_unit_test(test_constant_h_is_fixed_radius),
         cmocka_unit_test(test_strict_fixed_radius_and_flags),
         cmocka_unit_test(test_sets_and_masks),
+        cmocka_unit_test(test_labelled),
         cmocka_unit_test(test_periodic),
         cmocka_unit_test(test_sink_and_threads),
         cmocka_unit_test(test_bad_h),
