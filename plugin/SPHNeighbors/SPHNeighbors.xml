@@ -207,6 +207,42 @@
         </Documentation>
       </DoubleVectorProperty>
 
+      <IntVectorProperty name="NeighborDefinition"
+                         command="SetNeighborDefinition"
+                         number_of_elements="1"
+                         default_values="0">
+        <EnumerationDomain name="enum">
+          <Entry value="0" text="Fixed radius"/>
+          <Entry value="1" text="Gather"/>
+          <Entry value="2" text="Scatter"/>
+          <Entry value="3" text="Symmetric"/>
+          <Entry value="4" text="Mean"/>
+        </EnumerationDomain>
+        <Documentation>
+          Which particles are neighbours. Fixed radius (the default): within
+          Radius of each other. With per-particle smoothing lengths h (the
+          Smoothing Length Array) and kernel radii R = Support Factor x h:
+          Gather, j within R_i (the particles in i's kernel: SPH density);
+          Scatter, i within R_j; Symmetric, either (SWIFT, Gadget-2, Phantom
+          force loops); Mean, within (R_i + R_j) / 2 (Monaghan). Decided
+          exactly in double. Lines are the pairs related in either direction,
+          with the cell array NeighborDirection (1: j in i's kernel, 2: i in
+          j's, 3: both).
+        </Documentation>
+      </IntVectorProperty>
+
+      <IntVectorProperty name="StrictInequality"
+                         command="SetStrictInequality"
+                         number_of_elements="1"
+                         default_values="0"
+                         panel_visibility="advanced">
+        <BooleanDomain name="bool"/>
+        <Documentation>
+          Neighbours strictly closer than the radius (d &lt; r, d &lt; R),
+          as SWIFT, Gadget-2, Phantom and pysph test, instead of d &lt;= r.
+        </Documentation>
+      </IntVectorProperty>
+
       <IntVectorProperty name="GenerateVertices"
                          command="SetGenerateVertices"
                          number_of_elements="1"
@@ -246,6 +282,8 @@
         <Property name="Radius"/>
         <Property name="SmoothingLengthArray"/>
         <Property name="SupportFactor"/>
+        <Property name="NeighborDefinition"/>
+        <Property name="StrictInequality"/>
         <Property name="SpacingSampleSize"/>
         <Property name="Backend"/>
         <Property name="NumberOfThreads"/>

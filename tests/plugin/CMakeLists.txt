@@ -72,6 +72,8 @@ endforeach()
 sphnb_pv_test(timeseries ${here}/sph_timeseries.py --plugin ${plugin_so} --work ${work})
 sphnb_pv_test(point_sets ${here}/sph_point_sets.py --plugin ${plugin_so}
   --shared-data ${SPHNB_SHARED_DATA})
+sphnb_pv_test(smoothing ${here}/sph_smoothing.py --plugin ${plugin_so}
+  --shared-data ${SPHNB_SHARED_DATA} --work ${work}/smoothing)
 
 # Auto-load through PV_PLUGIN_PATH: no LoadPlugin in the script.
 add_test(NAME plugin_pv_plugin_path COMMAND ${SPHNB_PVBATCH} ${here}/sph_plugin_path.py)

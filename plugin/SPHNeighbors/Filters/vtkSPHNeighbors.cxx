@@ -32,6 +32,7 @@
 
 #include "vtkAOSDataArrayTemplate.h"
 #include "vtkCellArray.h"
+#include "vtkCellData.h"
 #include "vtkCompositeDataIterator.h"
 #include "vtkCompositeDataSet.h"
 #include "vtkDataSetAttributes.h"
@@ -56,6 +57,7 @@
 #include "vtkStringArray.h"
 #include "vtkTypeInt32Array.h"
 #include "vtkTypeInt64Array.h"
+#include "vtkUnsignedCharArray.h"
 
 #include "sphnb/sphnb.h"
 
@@ -1094,6 +1096,8 @@ vtkSPHNeighbors::vtkSPHNeighbors()
   : Radius(0.0)
   , SmoothingLengthArray(nullptr)
   , SupportFactor(2.0)
+  , NeighborDefinition(DEFINITION_FIXED_RADIUS)
+  , StrictInequality(0)
   , Backend(BACKEND_AUTO)
   , NumberOfThreads(0)
   , GenerateLines(1)
@@ -1131,10 +1135,8 @@ int vtkSPHNeighbors::FillInputPortInformation(int, vtkInformation* info)
 }
 
 //------------------------------------------------------------------------------
-bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
-  double& radius, std::string& source)
+vtkDataArray* vtkSPHNeighbors::FindSmoothingLength(vtkDataSetAttributes* pointData)
 {
-  // 1. A smoothing-length array: the named one, else the usual names.
   vtkDataArray* h = nullptr;
   if (!IsAutoName(this->SmoothingLengthArray))
   {
@@ -1184,6 +1186,15 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
       }
     }
   }
+  return h;
+}
+
+//------------------------------------------------------------------------------
+bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
+  double& radius, std::string& source)
+{
+  // 1. A smoothing-length array: the named one, else the usual names.
+  vtkDataArray* h = this->FindSmoothingLength(pointData);
   if (h)
   {
     double range[2] = { 0.0, 0.0 };
@@ -1382,7 +1393,34 @@ int vtkSPHNeighbors::RequestData(
   // 3. The radius.
   double radius = this->Radius;
   std::string source = "Radius property";
-  if (!(radius > 0.0))
+  // 3b. Per-particle kernel radii instead of one radius.
+  const bool perParticle = this->NeighborDefinition != DEFINITION_FIXED_RADIUS;
+  std::vector<double> smoothing;
+  if (perParticle && n > 0)
+  {
+    vtkDataArray* h = this->FindSmoothingLength(pointData);
+    if (!h || h->GetNumberOfTuples() != n)
+    {
+      vtkErrorMacro(<< "NeighborDefinition " << this->NeighborDefinition
+                    << " needs a smoothing-length point array (SmoothingLengthArray, or one "
+                       "named h, hsml, SmoothingLength, ...); none was found");
+      output->Initialize();
+      return 0;
+    }
+    smoothing.resize(static_cast<size_t>(n));
+    double largest = 0.0;
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      smoothing[static_cast<size_t>(i)] = h->GetComponent(i, 0);
+      largest = std::max(largest, smoothing[static_cast<size_t>(i)]);
+    }
+    radius = this->SupportFactor * largest;
+    std::ostringstream s;
+    s << "per particle: SupportFactor " << this->SupportFactor << " x " << h->GetName()
+      << " (largest " << radius << ")";
+    source = s.str();
+  }
+  else if (!(radius > 0.0) || perParticle)
   {
     if (n == 0)
     {
@@ -1449,15 +1487,29 @@ int vtkSPHNeighbors::RequestData(
     in.ContextBackend = this->Backend;
     in.ContextThreads = this->NumberOfThreads;
   }
-  // Lines need no particular order: the search skips sorting them.
+  // Lines need no particular order: the search skips sorting them. With
+  // per-particle radii they come with the directions each pair holds.
   const unsigned what = static_cast<unsigned>(SPHNB_COUNTS) |
-    (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS | SPHNB_ANY_ORDER) : 0u);
+    (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS | SPHNB_ANY_ORDER) : 0u) |
+    (this->GenerateLines && perParticle ? static_cast<unsigned>(SPHNB_PAIR_FLAGS) : 0u);
+  sphnb_set_strict(in.Context, this->StrictInequality ? 1 : 0);
+  const double searchRadius = perParticle && !smoothing.empty() ? 0.0 : radius;
+  if (perParticle && !smoothing.empty() &&
+    sphnb_set_smoothing_lengths(in.Context, smoothing.data(), SPHNB_FLOAT64, 0,
+      this->SupportFactor, static_cast<sphnb_definition>(this->NeighborDefinition)) != SPHNB_OK)
+  {
+    vtkErrorMacro(<< sphnb_last_error(in.Context));
+    output->Initialize();
+    return 0;
+  }
   const sphnb_result* res = nullptr;
   const sphnb_status st = plain
-    ? sphnb_search(in.Context, &pos, radius, what, &res)
+    ? sphnb_search(in.Context, &pos, searchRadius, what, &res)
     : sphnb_search_labelled(in.Context, &pos, setOf.empty() ? nullptr : setOf.data(),
         static_cast<int>(S), plan.Active.data(), plan.Mask.empty() ? nullptr : plan.Mask.data(),
-        radius, what, &res);
+        searchRadius, what, &res);
+  // `smoothing` is this call's: the context forgets it
+  sphnb_set_smoothing_lengths(in.Context, nullptr, SPHNB_FLOAT64, 0, 1.0, SPHNB_DEFINITION_FIXED);
   if (st == SPHNB_ERR_ABORTED)
   {
     sphnb_reset(in.Context);
@@ -1582,6 +1634,18 @@ int vtkSPHNeighbors::RequestData(
       output->Initialize();
       return 1;
     }
+  }
+  // Which kernels hold each line's pair, as cell data (vertex cells first).
+  if (lines && res->pair_flags)
+  {
+    vtkNew<vtkUnsignedCharArray> direction;
+    direction->SetName("NeighborDirection");
+    const vtkIdType verts = this->GenerateVertices ? n : 0;
+    direction->SetNumberOfTuples(verts + npairs);
+    unsigned char* d = direction->GetPointer(0);
+    std::fill(d, d + verts, static_cast<unsigned char>(0));
+    std::copy(res->pair_flags, res->pair_flags + npairs, d + verts);
+    output->GetCellData()->AddArray(direction);
   }
   const Clock::time_point tLines = Clock::now();
   this->UsedRadius = radius;
@@ -1708,6 +1772,10 @@ void vtkSPHNeighbors::PrintSelf(ostream& os, vtkIndent indent)
   os << indent << "SmoothingLengthArray: "
      << (this->SmoothingLengthArray ? this->SmoothingLengthArray : "(none)") << "\n";
   os << indent << "SupportFactor: " << this->SupportFactor << "\n";
+  static const char* const definitions[] = { "Fixed radius", "Gather", "Scatter", "Symmetric",
+    "Mean" };
+  os << indent << "NeighborDefinition: " << definitions[this->NeighborDefinition] << "\n";
+  os << indent << "StrictInequality: " << (this->StrictInequality ? "On" : "Off") << "\n";
   os << indent << "Backend: "
      << sphnb_backend_name(static_cast<sphnb_backend>(this->Backend)) << "\n";
   os << indent << "NumberOfThreads: " << this->NumberOfThreads << "\n";

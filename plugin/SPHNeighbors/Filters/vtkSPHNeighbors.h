@@ -57,7 +57,18 @@
  * neighbour distance of a sample of the points. The choice is reported
  * through vtkWarningMacro (the Output window in ParaView) and field data.
  * Where h varies the largest h is used: the neighbour definition stays one
- * fixed radius.
+ * fixed radius, unless NeighborDefinition says otherwise.
+ *
+ * Per-particle smoothing lengths (NeighborDefinition other than
+ * DEFINITION_FIXED_RADIUS): each particle has its own kernel radius
+ * R_i = SupportFactor * h_i from the smoothing-length array (found as for
+ * Radius 0), and j is a neighbour of i when d <= R_i (Gather), d <= R_j
+ * (Scatter), either (Symmetric) or d <= (R_i + R_j) / 2 (Mean), exactly in
+ * double; Radius is not used. NeighborCount counts under the definition;
+ * the lines are the unordered pairs related in at least one direction, each
+ * once, with the cell array "NeighborDirection" (1: j in i's kernel, 2: i in
+ * j's, 3: both; 0 on vertex cells). StrictInequality makes every comparison
+ * strict (<), with a fixed radius too.
  *
  * Errors (non-finite positions, an invalid radius, output too large,
  * backend unavailable) are reported through vtkErrorMacro with the library's
@@ -75,6 +86,7 @@
 #include <string> // for std::string
 #include <vector> // for std::vector
 
+class vtkDataArray;
 class vtkPoints;
 struct sphnb_positions;
 
@@ -119,6 +131,36 @@ public:
    */
   vtkSetClampMacro(SupportFactor, double, 1e-6, 1e6);
   vtkGetMacro(SupportFactor, double);
+  ///@}
+
+  enum NeighborDefinitionType
+  {
+    DEFINITION_FIXED_RADIUS = 0,
+    DEFINITION_GATHER = 1,
+    DEFINITION_SCATTER = 2,
+    DEFINITION_SYMMETRIC = 3,
+    DEFINITION_MEAN = 4
+  };
+
+  ///@{
+  /**
+   * Which particles are neighbours: DEFINITION_FIXED_RADIUS (the default, one
+   * radius for all), or with per-particle kernel radii R = SupportFactor * h:
+   * DEFINITION_GATHER, _SCATTER, _SYMMETRIC or _MEAN (see the class
+   * description).
+   */
+  vtkSetClampMacro(NeighborDefinition, int, DEFINITION_FIXED_RADIUS, DEFINITION_MEAN);
+  vtkGetMacro(NeighborDefinition, int);
+  ///@}
+
+  ///@{
+  /**
+   * Strict inequality: neighbours at a distance < r (or < R) instead of <=
+   * (SWIFT, Gadget-2, Phantom and pysph test strictly). Default off.
+   */
+  vtkSetMacro(StrictInequality, vtkTypeBool);
+  vtkGetMacro(StrictInequality, vtkTypeBool);
+  vtkBooleanMacro(StrictInequality, vtkTypeBool);
   ///@}
 
   ///@{
@@ -251,6 +293,8 @@ protected:
   double Radius;
   char* SmoothingLengthArray;
   double SupportFactor;
+  int NeighborDefinition;
+  vtkTypeBool StrictInequality;
   int Backend;
   int NumberOfThreads;
   vtkTypeBool GenerateLines;
@@ -279,6 +323,8 @@ private:
 
   bool ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData, double& radius,
     std::string& source);
+  // The smoothing-length array: SmoothingLengthArray, else the usual names.
+  vtkDataArray* FindSmoothingLength(vtkDataSetAttributes* pointData);
 };
 
 #endif
