@@ -1494,6 +1494,9 @@ int vtkSPHNeighbors::RequestData(
     (this->GenerateLines && perParticle ? static_cast<unsigned>(SPHNB_PAIR_FLAGS) : 0u);
   sphnb_set_strict(in.Context, this->StrictInequality ? 1 : 0);
   const double searchRadius = perParticle && !smoothing.empty() ? 0.0 : radius;
+  // The context reads `smoothing` during this search only: every search sets
+  // it or turns it off first (so a later one never reads a freed vector).
+  sphnb_set_smoothing_lengths(in.Context, nullptr, SPHNB_FLOAT64, 0, 1.0, SPHNB_DEFINITION_FIXED);
   if (perParticle && !smoothing.empty() &&
     sphnb_set_smoothing_lengths(in.Context, smoothing.data(), SPHNB_FLOAT64, 0,
       this->SupportFactor, static_cast<sphnb_definition>(this->NeighborDefinition)) != SPHNB_OK)
@@ -1508,8 +1511,6 @@ int vtkSPHNeighbors::RequestData(
     : sphnb_search_labelled(in.Context, &pos, setOf.empty() ? nullptr : setOf.data(),
         static_cast<int>(S), plan.Active.data(), plan.Mask.empty() ? nullptr : plan.Mask.data(),
         searchRadius, what, &res);
-  // `smoothing` is this call's: the context forgets it
-  sphnb_set_smoothing_lengths(in.Context, nullptr, SPHNB_FLOAT64, 0, 1.0, SPHNB_DEFINITION_FIXED);
   if (st == SPHNB_ERR_ABORTED)
   {
     sphnb_reset(in.Context);
