@@ -1,5 +1,8 @@
 vtk_module_add_module(SPHNB::SPHNeighborsFilters
-  CLASSES vtkSPHNeighbors)
+  CLASSES vtkSPHNeighbors
+  # The parallel halo step; a private helper, not installed.
+  SOURCES vtkSPHNeighborsHalo.cxx
+  PRIVATE_HEADERS vtkSPHNeighborsHalo.h)
 # The in-tree C library; PRIVATE: consumers of the filter never see sphnb.h.
 vtk_module_link(SPHNB::SPHNeighborsFilters PRIVATE sphnb)
 vtk_module_compile_options(SPHNB::SPHNeighborsFilters PRIVATE

@@ -41,6 +41,8 @@
 #include "vtkInformation.h"
 #include "vtkInformationVector.h"
 #include "vtkIntArray.h"
+#include "vtkLogger.h"
+#include "vtkMultiProcessController.h"
 #include "vtkNew.h"
 #include "vtkMultiBlockDataSet.h"
 #include "vtkObjectFactory.h"
@@ -51,11 +53,13 @@
 #include "vtkPointSet.h"
 #include "vtkPoints.h"
 #include "vtkPolyData.h"
+#include "vtkSPHNeighborsHalo.h"
 #include "vtkSmartPointer.h"
 #include "vtkStreamingDemandDrivenPipeline.h"
 #include "vtkStringArray.h"
 #include "vtkTypeInt32Array.h"
 #include "vtkTypeInt64Array.h"
+#include "vtkUnsignedCharArray.h"
 
 #include "sphnb/sphnb.h"
 
@@ -67,6 +71,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <sstream>
 #include <system_error>
@@ -75,6 +80,7 @@
 #include <vector>
 
 vtkStandardNewMacro(vtkSPHNeighbors);
+vtkCxxSetObjectMacro(vtkSPHNeighbors, Controller, vtkMultiProcessController);
 
 // The sphnb context, kept between executions. It allocates with malloc / free
 // (the default), so a pair block taken from it (sphnb_take_output) is freed
@@ -775,6 +781,7 @@ bool NameSaysBoundary(const std::string& name)
 struct SetPlan
 {
   std::vector<int> Ids;                // set id of each set
+  std::vector<long long> Keys;         // block index / set-id value (agreed across ranks)
   std::vector<std::string> Names;      // what the set is
   std::vector<std::string> Boundary;   // why it is boundary; "" if not
   std::vector<vtkIdType> Sizes;        // particles in each set
@@ -807,6 +814,72 @@ const char* DualSPHysicsTypeName(int v)
 // Names a one-component integer point array can have as a set id (Auto).
 const char* const SetIdNames[] = { "type", "particletype", "particle_type", "mk", "pointset" };
 
+// The activation table of plan's sets from ActivePairs, in the library's
+// grammar (sphnb_parse_table); false with `error` for unreadable text.
+bool PlanTable(const char* activeText, SetPlan& plan, std::ostringstream& notes, std::string& error)
+{
+  const size_t S = plan.Ids.size();
+  plan.AutoOff = false;
+  std::vector<int64_t> ids(plan.Ids.begin(), plan.Ids.end());
+  const int64_t none = 0;
+  std::vector<uint8_t> table(S ? S * S : 1, 1);
+  sphnb_table_kind kind = SPHNB_TABLE_DEFAULT;
+  int unmatched = 0;
+  char message[512];
+  // No particles, no sets: the text is still checked.
+  if (sphnb_parse_table(activeText, S ? ids.data() : &none, S ? static_cast<int>(S) : 1,
+        table.data(), &kind, &unmatched, message, sizeof message) != SPHNB_OK)
+  {
+    error = std::string("ActivePairs '") + activeText + "': " + message;
+    return false;
+  }
+  plan.Active.assign(S * S, 1);
+  if (kind == SPHNB_TABLE_DEFAULT)
+  {
+    bool anyBoundary = false, anyOther = false;
+    for (const std::string& why : plan.Boundary)
+    {
+      (why.empty() ? anyOther : anyBoundary) = true;
+    }
+    if (anyBoundary && anyOther)
+    {
+      for (size_t q = 0; q < S; ++q)
+      {
+        for (size_t c = 0; c < S; ++c)
+        {
+          if (!plan.Boundary[q].empty() && !plan.Boundary[c].empty())
+          {
+            plan.Active[q * S + c] = 0;
+          }
+        }
+      }
+      plan.AutoOff = true;
+      plan.ActiveSource = "Auto: every combination except boundary -> boundary";
+    }
+    else
+    {
+      plan.ActiveSource = "Auto: every combination (no boundary set told apart from others)";
+    }
+  }
+  else if (kind == SPHNB_TABLE_ALL)
+  {
+    plan.ActiveSource = "All: every combination";
+  }
+  else
+  {
+    if (S)
+    {
+      plan.Active.assign(table.begin(), table.end());
+    }
+    if (unmatched)
+    {
+      notes << "ActivePairs: " << message << " in the data; ";
+    }
+    plan.ActiveSource = std::string("ActivePairs '") + activeText + "'";
+  }
+  return true;
+}
+
 // Fills `plan` from the properties; false with `error` for a property that
 // cannot be applied.
 bool PlanSets(int mode, const char* setIdName, const char* activeText, const char* maskName,
@@ -838,6 +911,7 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
           return false;
         }
         blockSet.push_back(leaf.Block);
+        plan.Keys.push_back(leaf.Block);
         plan.Ids.push_back(s);
         plan.Names.push_back(leaf.Name.empty() ? "block " + std::to_string(s) : leaf.Name);
         plan.Sizes.push_back(0);
@@ -932,6 +1006,7 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
           }
           lastSet = static_cast<int>(plan.Ids.size());
           plan.Ids.push_back(static_cast<int>(value));
+          plan.Keys.push_back(value);
           plan.Sizes.push_back(0);
         }
         lastValue = value;
@@ -963,71 +1038,14 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
   else if (n > 0)
   {
     plan.Ids.push_back(0);
+    plan.Keys.push_back(0);
     plan.Names.push_back("all points");
     plan.Sizes.push_back(n);
     plan.Boundary.push_back(std::string());
   }
-  const size_t S = plan.Ids.size();
-
-  // The activation table, in the library's grammar (sphnb_parse_table).
+  if (!PlanTable(activeText, plan, notes, error))
   {
-    std::vector<int64_t> ids(plan.Ids.begin(), plan.Ids.end());
-    const int64_t none = 0;
-    std::vector<uint8_t> table(S ? S * S : 1, 1);
-    sphnb_table_kind kind = SPHNB_TABLE_DEFAULT;
-    int unmatched = 0;
-    char message[512];
-    // No particles, no sets: the text is still checked.
-    if (sphnb_parse_table(activeText, S ? ids.data() : &none, S ? static_cast<int>(S) : 1,
-          table.data(), &kind, &unmatched, message, sizeof message) != SPHNB_OK)
-    {
-      error = std::string("ActivePairs '") + activeText + "': " + message;
-      return false;
-    }
-    plan.Active.assign(S * S, 1);
-    if (kind == SPHNB_TABLE_DEFAULT)
-    {
-      bool anyBoundary = false, anyOther = false;
-      for (const std::string& why : plan.Boundary)
-      {
-        (why.empty() ? anyOther : anyBoundary) = true;
-      }
-      if (anyBoundary && anyOther)
-      {
-        for (size_t q = 0; q < S; ++q)
-        {
-          for (size_t c = 0; c < S; ++c)
-          {
-            if (!plan.Boundary[q].empty() && !plan.Boundary[c].empty())
-            {
-              plan.Active[q * S + c] = 0;
-            }
-          }
-        }
-        plan.AutoOff = true;
-        plan.ActiveSource = "Auto: every combination except boundary -> boundary";
-      }
-      else
-      {
-        plan.ActiveSource = "Auto: every combination (no boundary set told apart from others)";
-      }
-    }
-    else if (kind == SPHNB_TABLE_ALL)
-    {
-      plan.ActiveSource = "All: every combination";
-    }
-    else
-    {
-      if (S)
-      {
-        plan.Active.assign(table.begin(), table.end());
-      }
-      if (unmatched)
-      {
-        notes << "ActivePairs: " << message << " in the data; ";
-      }
-      plan.ActiveSource = std::string("ActivePairs '") + activeText + "'";
-    }
+    return false;
   }
 
   // The mask.
@@ -1051,6 +1069,137 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
   }
   plan.Notes = notes.str();
   return true;
+}
+
+// Parallel: the sets of every rank as one list, the same on all ranks
+// (collective). A rank's sets are keyed by block index (One set per block) or
+// set-id value; the list is their union, blocks in input order (numbered 0, 1,
+// ... among the blocks that hold particles on some rank, as in serial),
+// values in order of first appearance rank after rank. A set is boundary when
+// its block name says so, or when every rank holding it says Type 0/1. Each
+// particle's set is renumbered and the table rebuilt from the whole list.
+bool AgreeOnSets(vtkSPHNeighborsHalo& halo, int mode, const char* activeText, SetPlan& plan,
+  std::string& error)
+{
+  std::ostringstream mine;
+  for (size_t s = 0; s < plan.Ids.size(); ++s)
+  {
+    std::string name = plan.Names[s];
+    std::replace(name.begin(), name.end(), '\t', ' ');
+    std::replace(name.begin(), name.end(), '\n', ' ');
+    mine << plan.Keys[s] << '\t' << plan.Sizes[s] << '\t' << plan.Boundary[s] << '\t' << name
+         << '\n';
+  }
+  SetPlan all;
+  std::vector<size_t> local; // global index of each of this rank's sets
+  const std::vector<std::string> ranks = halo.GatherText(mine.str());
+  for (size_t r = 0; r < ranks.size(); ++r)
+  {
+    std::istringstream in(ranks[r]);
+    std::string line;
+    while (std::getline(in, line))
+    {
+      std::istringstream fields(line);
+      std::string key, size, boundary, name;
+      std::getline(fields, key, '\t');
+      std::getline(fields, size, '\t');
+      std::getline(fields, boundary, '\t');
+      std::getline(fields, name);
+      const long long k = std::stoll(key);
+      const size_t g = static_cast<size_t>(
+        std::find(all.Keys.begin(), all.Keys.end(), k) - all.Keys.begin());
+      if (g == all.Keys.size())
+      {
+        all.Keys.push_back(k);
+        all.Sizes.push_back(0);
+        all.Names.push_back(name);
+        all.Boundary.push_back(boundary);
+      }
+      all.Sizes[g] += static_cast<vtkIdType>(std::stoll(size));
+      std::string& why = all.Boundary[g];
+      if (boundary == "block name" || (why != "block name" && why != boundary))
+      {
+        why = boundary == "block name" ? boundary : std::string();
+      }
+      if (static_cast<int>(r) == halo.Rank())
+      {
+        local.push_back(g);
+      }
+    }
+  }
+  if (all.Keys.size() > SPHNB_MAX_SETS)
+  {
+    error = "the ranks hold " + std::to_string(all.Keys.size()) +
+      " point sets together; sphnb searches at most " + std::to_string(SPHNB_MAX_SETS);
+    return false;
+  }
+  // Blocks in input order; values as they came.
+  std::vector<size_t> order(all.Keys.size());
+  for (size_t g = 0; g < order.size(); ++g)
+  {
+    order[g] = g;
+  }
+  if (mode == vtkSPHNeighbors::POINT_SETS_BLOCKS)
+  {
+    std::sort(order.begin(), order.end(),
+      [&](size_t a, size_t b) { return all.Keys[a] < all.Keys[b]; });
+  }
+  std::vector<int> rankOf(order.size()); // position of each set in `order`
+  SetPlan merged = plan;
+  merged.Ids.clear();
+  merged.Keys.clear();
+  merged.Names.clear();
+  merged.Boundary.clear();
+  merged.Sizes.clear();
+  for (size_t k = 0; k < order.size(); ++k)
+  {
+    const size_t g = order[k];
+    rankOf[g] = static_cast<int>(k);
+    const bool blocks = mode == vtkSPHNeighbors::POINT_SETS_BLOCKS;
+    merged.Ids.push_back(static_cast<int>(blocks ? static_cast<long long>(k) : all.Keys[g]));
+    merged.Keys.push_back(all.Keys[g]);
+    merged.Names.push_back(all.Names[g]);
+    merged.Boundary.push_back(all.Boundary[g]);
+    merged.Sizes.push_back(all.Sizes[g]);
+  }
+  for (int& set : merged.Of)
+  {
+    set = rankOf[local[static_cast<size_t>(set)]];
+  }
+  std::ostringstream notes;
+  if (!PlanTable(activeText, merged, notes, error))
+  {
+    return false;
+  }
+  merged.Notes = notes.str();
+  plan = merged;
+  return true;
+}
+
+// The median of the ranks' spacing estimates, each weighted by its samples.
+double WeightedMedian(const std::vector<double>& values, const std::vector<double>& weights)
+{
+  std::vector<size_t> order;
+  double total = 0.0;
+  for (size_t r = 0; r < values.size(); ++r)
+  {
+    if (weights[r] > 0.0)
+    {
+      order.push_back(r);
+      total += weights[r];
+    }
+  }
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return values[a] < values[b]; });
+  double sum = 0.0;
+  for (size_t r : order)
+  {
+    sum += weights[r];
+    if (2.0 * sum >= total)
+    {
+      return values[r];
+    }
+  }
+  return 0.0;
 }
 
 // "set 0 'fluid' (592 particles), set 1 'bound' (2193 particles, boundary:
@@ -1103,12 +1252,14 @@ vtkSPHNeighbors::vtkSPHNeighbors()
   , SetIdArray(nullptr)
   , ActivePairs(nullptr)
   , MaskArray(nullptr)
+  , Controller(nullptr)
   , UsedRadius(0.0)
   , SearchSeconds(0.0)
   , FilterSeconds(0.0)
   , PairCount(0)
   , Internal(new Internals)
 {
+  this->SetController(vtkMultiProcessController::GetGlobalController());
 }
 
 //------------------------------------------------------------------------------
@@ -1118,6 +1269,7 @@ vtkSPHNeighbors::~vtkSPHNeighbors()
   this->SetSetIdArray(nullptr);
   this->SetActivePairs(nullptr);
   this->SetMaskArray(nullptr);
+  this->SetController(nullptr);
   delete this->Internal;
 }
 
@@ -1132,8 +1284,15 @@ int vtkSPHNeighbors::FillInputPortInformation(int, vtkInformation* info)
 
 //------------------------------------------------------------------------------
 bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
-  double& radius, std::string& source)
+  vtkSPHNeighborsHalo* halo, double& radius, std::string& source)
 {
+  // In parallel every rank takes part in the same reductions, with or
+  // without points, and reaches the same radius; rank 0 reports it.
+  const bool report = !halo || halo->Rank() == 0;
+  if (halo && pos.count == 0)
+  {
+    pointData = nullptr; // no h and no spacing to contribute
+  }
   // 1. A smoothing-length array: the named one, else the usual names.
   vtkDataArray* h = nullptr;
   if (!IsAutoName(this->SmoothingLengthArray))
@@ -1184,33 +1343,73 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
       }
     }
   }
+  double range[2] = { 0.0, 0.0 };
+  bool haveH = h != nullptr;
   if (h)
   {
-    double range[2] = { 0.0, 0.0 };
     h->GetFiniteRange(range, 0);
+  }
+  if (halo)
+  {
+    // The range over all ranks: the serial one.
+    range[0] = halo->Min(h ? range[0] : VTK_DOUBLE_MAX);
+    range[1] = halo->Max(h ? range[1] : -VTK_DOUBLE_MAX);
+    haveH = halo->Max(h ? 1.0 : 0.0) > 0.0;
+  }
+  if (haveH)
+  {
+    const char* hName = h ? h->GetName() : "h";
     if (std::isfinite(range[1]) && range[1] > 0.0)
     {
       radius = this->SupportFactor * range[1];
       std::ostringstream s;
-      s << "SupportFactor " << this->SupportFactor << " x max(" << h->GetName()
+      s << "SupportFactor " << this->SupportFactor << " x max(" << hName
         << ") = " << this->SupportFactor << " x " << range[1];
       if (range[0] < range[1])
       {
         s << " (h varies from " << range[0] << "; the largest is used)";
       }
       source = s.str();
-      vtkWarningMacro(<< "Radius 0: chose radius " << radius << " = " << source);
+      if (report)
+      {
+        vtkWarningMacro(<< "Radius 0: chose radius " << radius << " = " << source);
+      }
       return true;
     }
-    vtkWarningMacro(<< "smoothing-length array '" << h->GetName()
-                    << "' has no positive finite value; estimating the particle spacing");
+    if (report)
+    {
+      vtkWarningMacro(<< "smoothing-length array '" << hName
+                      << "' has no positive finite value; estimating the particle spacing");
+    }
   }
 
   // 2. Twice the typical particle spacing.
   const vtkIdType n = static_cast<vtkIdType>(pos.count);
-  const bool finite = pos.type == SPHNB_FLOAT32
+  bool finite = pos.type == SPHNB_FLOAT32
     ? AllFinite(static_cast<const float*>(pos.data), n)
     : AllFinite(static_cast<const double*>(pos.data), n);
+  vtkIdType samples = std::min<vtkIdType>(n, this->SpacingSampleSize);
+  double spacing = 0.0;
+  if (finite && n >= 2)
+  {
+    spacing = pos.type == SPHNB_FLOAT32
+      ? MedianSpacing(static_cast<const float*>(pos.data), n, samples)
+      : MedianSpacing(static_cast<const double*>(pos.data), n, samples);
+  }
+  vtkIdType total = n;
+  if (halo)
+  {
+    // Not the serial estimate (that samples the whole data): the ranks'
+    // estimates, weighted by their samples; the serial value when one rank
+    // holds every point.
+    finite = halo->Agree(finite);
+    total = static_cast<vtkIdType>(halo->Sum(n));
+    const std::vector<double> values = halo->AllGather(spacing);
+    const std::vector<double> weights =
+      halo->AllGather(n >= 2 ? static_cast<double>(samples) : 0.0);
+    spacing = WeightedMedian(values, weights);
+    samples = static_cast<vtkIdType>(halo->Sum(n >= 2 ? samples : 0));
+  }
   if (!finite)
   {
     // The library's validation reports the first such position.
@@ -1218,17 +1417,17 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
     source = "none (positions not finite)";
     return true;
   }
-  if (n < 2)
+  if (total < 2 || samples == 0)
   {
     radius = 1.0;
     source = "1 (fewer than 2 points: no spacing to measure)";
-    vtkWarningMacro(<< "Radius 0: chose radius 1 (fewer than 2 points)");
+    if (report)
+    {
+      vtkWarningMacro(<< "Radius 0: chose radius 1 (fewer than 2 points"
+                      << (halo ? " on every rank" : "") << ")");
+    }
     return true;
   }
-  const vtkIdType samples = std::min<vtkIdType>(n, this->SpacingSampleSize);
-  const double spacing = pos.type == SPHNB_FLOAT32
-    ? MedianSpacing(static_cast<const float*>(pos.data), n, samples)
-    : MedianSpacing(static_cast<const double*>(pos.data), n, samples);
   if (!(spacing > 0.0) || !std::isfinite(spacing))
   {
     vtkErrorMacro(<< "Radius 0 and every sampled particle coincides with another: "
@@ -1238,9 +1437,17 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
   radius = 2.0 * spacing;
   std::ostringstream s;
   s << "2 x median nearest-neighbour distance " << spacing << " (" << samples
-    << " sampled particles; no smoothing-length array)";
+    << " sampled particles";
+  if (halo)
+  {
+    s << " on " << halo->Size() << " ranks: the median of the ranks' own estimates";
+  }
+  s << "; no smoothing-length array)";
   source = s.str();
-  vtkWarningMacro(<< "Radius 0: chose radius " << radius << " = " << source);
+  if (report)
+  {
+    vtkWarningMacro(<< "Radius 0: chose radius " << radius << " = " << source);
+  }
   return true;
 }
 
@@ -1268,6 +1475,36 @@ int vtkSPHNeighbors::RequestData(
   }
   output->Initialize();
   this->UpdateProgress(0.0);
+
+  // In parallel (more than one piece requested from a controller with more
+  // than one process) the ranks exchange halo particles: vtkSPHNeighborsHalo.
+  // Every failure until the search is done votes no (fail), every rank
+  // checks the vote (agreed), so that all ranks stop together.
+  vtkInformation* outInfo = outputVector->GetInformationObject(0);
+  const int pieces =
+    outInfo && outInfo->Has(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
+    ? outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
+    : 1;
+  std::unique_ptr<vtkSPHNeighborsHalo> halo(
+    pieces > 1 ? vtkSPHNeighborsHalo::For(this->Controller) : nullptr);
+  bool voting = halo != nullptr;
+  auto fail = [&](int rc) {
+    if (voting)
+    {
+      halo->Agree(false);
+    }
+    output->Initialize();
+    return rc;
+  };
+  auto agreed = [&]() {
+    if (!voting || halo->Agree(true))
+    {
+      return true;
+    }
+    vtkErrorMacro(<< "SPH Neighbors failed on another rank (see its message): no output");
+    output->Initialize();
+    return false;
+  };
 
   // 1. Gather the points of every input connection.
   vtkSmartPointer<vtkPoints> points;
@@ -1302,7 +1539,7 @@ int vtkSPHNeighbors::RequestData(
       if (!CollectLeaves(obj, nInputs > 1 ? name : std::string(), -1, nextBlock, leaves, error))
       {
         vtkErrorMacro(<< error);
-        return 0;
+        return fail(0);
       }
     }
     else
@@ -1310,7 +1547,7 @@ int vtkSPHNeighbors::RequestData(
       vtkErrorMacro(<< "the input is a " << obj->GetClassName()
                     << ", not a point set: SPH Neighbors needs particles (vtkPolyData, "
                     << "vtkUnstructuredGrid, ...); convert tables with Table To Points");
-      return 0;
+      return fail(0);
     }
   }
   if (!(nInputs == 1 && vtkPointSet::SafeDownCast(input)))
@@ -1322,15 +1559,14 @@ int vtkSPHNeighbors::RequestData(
     output->GetFieldData()->PassData(input->GetFieldData());
   }
   const vtkIdType n = points ? points->GetNumberOfPoints() : 0;
-  vtkInformation* outInfo = outputVector->GetInformationObject(0);
-  if (n > 0 && outInfo && outInfo->Has(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) &&
-    outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES()) > 1)
+  if (n > 0 && pieces > 1 && !halo)
   {
     vtkWarningMacro(<< "piece "
                     << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_PIECE_NUMBER())
                     << " of "
                     << outInfo->Get(vtkStreamingDemandDrivenPipeline::UPDATE_NUMBER_OF_PIECES())
-                    << " holds " << n << " particles and is searched on its own: if other pieces "
+                    << " holds " << n << " particles and is searched on its own (no "
+                    << "multi-process controller to exchange halos through): if other pieces "
                     << "hold particles too, pairs across pieces are missed");
   }
   if (!points)
@@ -1345,54 +1581,76 @@ int vtkSPHNeighbors::RequestData(
   if (static_cast<size_t>(n) > SPHNB_MAX_POINTS || n > std::numeric_limits<vtkIdType>::max() / 2)
   {
     vtkErrorMacro(<< n << " points: more than sphnb can index (" << SPHNB_MAX_POINTS << ")");
-    output->Initialize();
+    return fail(0);
+  }
+  if (!agreed())
+  {
     return 0;
+  }
+  // In parallel: the own point data with GlobalIds (the input's or made).
+  vtkNew<vtkPointData> ownData;
+  if (halo)
+  {
+    if (pointData)
+    {
+      ownData->ShallowCopy(pointData);
+    }
+    bool generated = false;
+    vtkSmartPointer<vtkDataArray> ids = halo->GlobalIds(pointData, n, generated);
+    if (generated)
+    {
+      ownData->SetGlobalIds(ids);
+    }
+    pointData = ownData.GetPointer();
   }
 
   const Clock::time_point tGathered = Clock::now();
   // 2. Positions in place when float or double (vtkPoints are packed xyz).
-  sphnb_positions pos;
-  pos.count = static_cast<size_t>(n);
-  pos.stride = 0;
   vtkSmartPointer<vtkDoubleArray> converted;
-  vtkDataArray* coords = points->GetData();
-  if (auto* f = vtkAOSDataArrayTemplate<float>::FastDownCast(coords))
-  {
-    pos.data = f->GetPointer(0);
-    pos.type = SPHNB_FLOAT32;
-  }
-  else if (auto* d = vtkAOSDataArrayTemplate<double>::FastDownCast(coords))
-  {
-    pos.data = d->GetPointer(0);
-    pos.type = SPHNB_FLOAT64;
-  }
-  else
-  {
-    converted = vtkSmartPointer<vtkDoubleArray>::New();
-    converted->SetNumberOfComponents(3);
-    converted->SetNumberOfTuples(n);
-    for (vtkIdType i = 0; i < n; ++i)
+  auto positionsOf = [&converted](vtkPoints* pts) {
+    sphnb_positions p;
+    p.count = static_cast<size_t>(pts->GetNumberOfPoints());
+    p.stride = 0;
+    vtkDataArray* coords = pts->GetData();
+    if (auto* f = vtkAOSDataArrayTemplate<float>::FastDownCast(coords))
     {
-      converted->SetTuple(i, coords->GetTuple3(i));
+      p.data = f->GetPointer(0);
+      p.type = SPHNB_FLOAT32;
     }
-    pos.data = converted->GetPointer(0);
-    pos.type = SPHNB_FLOAT64;
-  }
+    else if (auto* d = vtkAOSDataArrayTemplate<double>::FastDownCast(coords))
+    {
+      p.data = d->GetPointer(0);
+      p.type = SPHNB_FLOAT64;
+    }
+    else
+    {
+      converted = vtkSmartPointer<vtkDoubleArray>::New();
+      converted->SetNumberOfComponents(3);
+      converted->SetNumberOfTuples(pts->GetNumberOfPoints());
+      for (vtkIdType i = 0; i < pts->GetNumberOfPoints(); ++i)
+      {
+        converted->SetTuple(i, coords->GetTuple3(i));
+      }
+      p.data = converted->GetPointer(0);
+      p.type = SPHNB_FLOAT64;
+    }
+    return p;
+  };
+  sphnb_positions pos = positionsOf(points);
 
   // 3. The radius.
   double radius = this->Radius;
   std::string source = "Radius property";
   if (!(radius > 0.0))
   {
-    if (n == 0)
+    if ((halo ? halo->Sum(n) : n) == 0)
     {
       radius = 1.0;
       source = "1 (no points)";
     }
-    else if (!this->ChooseRadius(pos, pointData, radius, source))
+    else if (!this->ChooseRadius(pos, pointData, halo.get(), radius, source))
     {
-      output->Initialize();
-      return 0;
+      return fail(0);
     }
   }
 
@@ -1404,8 +1662,50 @@ int vtkSPHNeighbors::RequestData(
           this->MaskArray, leaves, pointData, n, plan, error))
     {
       vtkErrorMacro(<< error);
-      output->Initialize();
+      return fail(0);
+    }
+    if (!agreed())
+    {
       return 0;
+    }
+    if (halo && !AgreeOnSets(*halo, this->PointSets, this->ActivePairs ? this->ActivePairs : "",
+                  plan, error))
+    {
+      vtkErrorMacro(<< error); // the same on every rank
+      return fail(0);
+    }
+  }
+  // In parallel: the halo, with each particle's set and mask as bytes.
+  if (halo)
+  {
+    vtkNew<vtkUnsignedCharArray> setBytes, maskBytes;
+    setBytes->SetName("vtkSPHNeighborsSet");
+    maskBytes->SetName("vtkSPHNeighborsMask");
+    setBytes->SetNumberOfValues(n);
+    maskBytes->SetNumberOfValues(n);
+    const unsigned char active = SPHNB_MASK_QUERY | SPHNB_MASK_CANDIDATE;
+    for (vtkIdType i = 0; i < n; ++i)
+    {
+      const size_t k = static_cast<size_t>(i);
+      setBytes->SetValue(i, plan.Of.empty() ? 0 : static_cast<unsigned char>(plan.Of[k]));
+      maskBytes->SetValue(i, plan.Mask.empty() ? active : plan.Mask[k]);
+    }
+    ownData->AddArray(setBytes);
+    ownData->AddArray(maskBytes);
+    halo->Exchange(points, ownData, radius);
+    pos = positionsOf(halo->Points());
+    const vtkIdType all = halo->Points()->GetNumberOfPoints();
+    vtkUnsignedCharArray* sets =
+      vtkUnsignedCharArray::SafeDownCast(halo->PointData()->GetArray("vtkSPHNeighborsSet"));
+    vtkUnsignedCharArray* masks =
+      vtkUnsignedCharArray::SafeDownCast(halo->PointData()->GetArray("vtkSPHNeighborsMask"));
+    if (!plan.Of.empty())
+    {
+      plan.Of.assign(sets->GetPointer(0), sets->GetPointer(0) + all);
+    }
+    if (!plan.Mask.empty())
+    {
+      plan.Mask.assign(masks->GetPointer(0), masks->GetPointer(0) + all);
     }
   }
   const size_t S = plan.Ids.size();
@@ -1443,8 +1743,7 @@ int vtkSPHNeighbors::RequestData(
                     << sphnb_status_string(st) << "): " << sphnb_create_error()
                     << "; choose Backend CPU or Auto");
       in.Context = nullptr;
-      output->Initialize();
-      return 0;
+      return fail(0);
     }
     in.ContextBackend = this->Backend;
     in.ContextThreads = this->NumberOfThreads;
@@ -1461,8 +1760,7 @@ int vtkSPHNeighbors::RequestData(
   if (st == SPHNB_ERR_ABORTED)
   {
     sphnb_reset(in.Context);
-    output->Initialize();
-    return 1;
+    return fail(1);
   }
   if (st != SPHNB_OK)
   {
@@ -1488,9 +1786,14 @@ int vtkSPHNeighbors::RequestData(
                          " from " + source + "]")
                   << hint.str());
     sphnb_reset(in.Context);
-    output->Initialize();
+    return fail(0);
+  }
+  if (!agreed())
+  {
+    sphnb_reset(in.Context);
     return 0;
   }
+  voting = false;
   this->UpdateProgress(SearchEnd);
 
   const uint32_t* countsPtr = res->counts;
@@ -1498,89 +1801,110 @@ int vtkSPHNeighbors::RequestData(
 
   const Clock::time_point tSearched = Clock::now();
   // 5. The output.
-  vtkSmartPointer<vtkDataArray> counts;
-  if (res->max_count <= static_cast<uint32_t>(VTK_INT_MAX))
-  {
-    counts = MakeCounts<vtkIntArray>(countsPtr, n, this->NumberOfThreads);
-  }
-  else
-  {
-    counts = MakeCounts<vtkIdTypeArray>(countsPtr, n, this->NumberOfThreads);
-  }
-  output->GetPointData()->AddArray(counts);
-  output->GetPointData()->SetActiveScalars("NeighborCount");
-
-  // 32-bit cell arrays when every offset fits: half the memory and time.
   const vtkIdType npairs = static_cast<vtkIdType>(res->pair_count);
-  const bool small = n < VTK_TYPE_INT32_MAX && 2 * npairs < VTK_TYPE_INT32_MAX;
-  const Clock::time_point tCounts = Clock::now();
-  if (this->GenerateVertices)
-  {
-    vtkNew<vtkCellArray> verts;
-    if (small)
-    {
-      FillVertices<vtkTypeInt32Array>(n, verts, this->NumberOfThreads);
-    }
-    else
-    {
-      FillVertices<vtkTypeInt64Array>(n, verts, this->NumberOfThreads);
-    }
-    output->SetVerts(verts);
-  }
-  const Clock::time_point tVertices = Clock::now();
-  // Zero copy: with 32-bit storage the pair list (i, j), i < j, is the line
-  // connectivity bit for bit. The filter takes the pair block from the
-  // context (sphnb_take_output) and the connectivity array adopts it, freeing
-  // it with free(); otherwise the pairs are copied.
+  vtkIdType drawn = npairs; // lines not flagged ghost
   vtkSmartPointer<vtkCellArray> lines;
-  vtkSmartPointer<vtkDataArray> lineOffsets;
-  if (this->GenerateLines)
+  Clock::time_point tCounts, tVertices;
+  if (halo)
   {
-    lines = vtkSmartPointer<vtkCellArray>::New();
-    if (small)
-    {
-      vtkSmartPointer<vtkTypeInt32Array> offsets =
-        LineOffsets<vtkTypeInt32Array>(this, npairs, this->NumberOfThreads);
-      lineOffsets = offsets;
-      void* data = nullptr;
-      void* block = nullptr;
-      if (offsets && npairs > 0 &&
-        sphnb_take_output(in.Context, SPHNB_OUTPUT_PAIRS, &data, &block) == SPHNB_OK)
-      {
-        lines->SetData(offsets, AdoptPairs(data, block, npairs));
-      }
-      else if (offsets)
-      {
-        vtkSmartPointer<vtkTypeInt32Array> conn =
-          LineConnectivity<vtkTypeInt32Array>(this, pairsPtr, npairs, this->NumberOfThreads);
-        if (conn)
-        {
-          lines->SetData(offsets, conn);
-        }
-        else
-        {
-          lineOffsets = nullptr;
-        }
-      }
-    }
-    else
-    {
-      vtkSmartPointer<vtkTypeInt64Array> offsets =
-        LineOffsets<vtkTypeInt64Array>(this, npairs, this->NumberOfThreads);
-      vtkSmartPointer<vtkTypeInt64Array> conn = offsets
-        ? LineConnectivity<vtkTypeInt64Array>(this, pairsPtr, npairs, this->NumberOfThreads)
-        : nullptr;
-      if (conn)
-      {
-        lineOffsets = offsets;
-        lines->SetData(offsets, conn);
-      }
-    }
-    if (!lineOffsets)
+    // Own points, then the halo points the lines use; ghost flags
+    // (vtkSPHNeighborsHalo.h). Cells and arrays are its own.
+    halo->ExchangeCounts(countsPtr);
+    tCounts = tVertices = Clock::now();
+    if (!halo->BuildOutput(output, countsPtr, pairsPtr, npairs, this->GenerateVertices != 0,
+          this->GenerateLines != 0, plan.Of, drawn, this))
     {
       sphnb_reset(in.Context); // aborted
       output->Initialize();
       return 1;
+    }
+    output->GetPointData()->RemoveArray("vtkSPHNeighborsSet");
+    output->GetPointData()->RemoveArray("vtkSPHNeighborsMask");
+  }
+  else
+  {
+    vtkSmartPointer<vtkDataArray> counts;
+    if (res->max_count <= static_cast<uint32_t>(VTK_INT_MAX))
+    {
+      counts = MakeCounts<vtkIntArray>(countsPtr, n, this->NumberOfThreads);
+    }
+    else
+    {
+      counts = MakeCounts<vtkIdTypeArray>(countsPtr, n, this->NumberOfThreads);
+    }
+    output->GetPointData()->AddArray(counts);
+    output->GetPointData()->SetActiveScalars("NeighborCount");
+
+    // 32-bit cell arrays when every offset fits: half the memory and time.
+    const bool small = n < VTK_TYPE_INT32_MAX && 2 * npairs < VTK_TYPE_INT32_MAX;
+    tCounts = Clock::now();
+    if (this->GenerateVertices)
+    {
+      vtkNew<vtkCellArray> verts;
+      if (small)
+      {
+        FillVertices<vtkTypeInt32Array>(n, verts, this->NumberOfThreads);
+      }
+      else
+      {
+        FillVertices<vtkTypeInt64Array>(n, verts, this->NumberOfThreads);
+      }
+      output->SetVerts(verts);
+    }
+    tVertices = Clock::now();
+    // Zero copy: with 32-bit storage the pair list (i, j), i < j, is the line
+    // connectivity bit for bit. The filter takes the pair block from the
+    // context (sphnb_take_output) and the connectivity array adopts it, freeing
+    // it with free(); otherwise the pairs are copied.
+    vtkSmartPointer<vtkDataArray> lineOffsets;
+    if (this->GenerateLines)
+    {
+      lines = vtkSmartPointer<vtkCellArray>::New();
+      if (small)
+      {
+        vtkSmartPointer<vtkTypeInt32Array> offsets =
+          LineOffsets<vtkTypeInt32Array>(this, npairs, this->NumberOfThreads);
+        lineOffsets = offsets;
+        void* data = nullptr;
+        void* block = nullptr;
+        if (offsets && npairs > 0 &&
+          sphnb_take_output(in.Context, SPHNB_OUTPUT_PAIRS, &data, &block) == SPHNB_OK)
+        {
+          lines->SetData(offsets, AdoptPairs(data, block, npairs));
+        }
+        else if (offsets)
+        {
+          vtkSmartPointer<vtkTypeInt32Array> conn =
+            LineConnectivity<vtkTypeInt32Array>(this, pairsPtr, npairs, this->NumberOfThreads);
+          if (conn)
+          {
+            lines->SetData(offsets, conn);
+          }
+          else
+          {
+            lineOffsets = nullptr;
+          }
+        }
+      }
+      else
+      {
+        vtkSmartPointer<vtkTypeInt64Array> offsets =
+          LineOffsets<vtkTypeInt64Array>(this, npairs, this->NumberOfThreads);
+        vtkSmartPointer<vtkTypeInt64Array> conn = offsets
+          ? LineConnectivity<vtkTypeInt64Array>(this, pairsPtr, npairs, this->NumberOfThreads)
+          : nullptr;
+        if (conn)
+        {
+          lineOffsets = offsets;
+          lines->SetData(offsets, conn);
+        }
+      }
+      if (!lineOffsets)
+      {
+        sphnb_reset(in.Context); // aborted
+        output->Initialize();
+        return 1;
+      }
     }
   }
   const Clock::time_point tLines = Clock::now();
@@ -1588,7 +1912,7 @@ int vtkSPHNeighbors::RequestData(
   this->UsedRadiusSource = source;
   this->UsedBackend = sphnb_backend_name(res->backend);
   this->SearchSeconds = res->seconds;
-  this->PairCount = npairs;
+  this->PairCount = drawn;
   const std::string reason = res->backend_reason ? res->backend_reason : "";
   sphnb_reset(in.Context);
   res = nullptr;
@@ -1624,8 +1948,33 @@ int vtkSPHNeighbors::RequestData(
   vtkNew<vtkIdTypeArray> pc;
   pc->SetName("SPHNeighborsPairCount");
   pc->SetNumberOfTuples(1);
-  pc->SetValue(0, npairs);
+  pc->SetValue(0, drawn);
   fd->AddArray(pc);
+  if (halo)
+  {
+    // This rank's share of the parallel search.
+    const vtkIdType figures[] = { halo->Rank(), halo->Size(), halo->PartnerCount(),
+      halo->SentCount(), halo->HaloCount(), halo->GhostPointsUsed(), halo->GhostLines() };
+    const char* const figureNames[] = { "rank", "ranks", "partners", "sent", "received",
+      "ghost points", "ghost lines" };
+    vtkNew<vtkIdTypeArray> share;
+    share->SetName("SPHNeighborsHalo");
+    share->SetNumberOfComponents(7);
+    share->SetNumberOfTuples(1);
+    for (int c = 0; c < 7; ++c)
+    {
+      share->SetComponentName(c, figureNames[c]);
+      share->SetTypedComponent(0, c, figures[c]);
+    }
+    fd->AddArray(share);
+    vtkLogF(INFO,
+      "SPH Neighbors rank %d of %d: %lld own particles, %lld sent to %d partners, %lld "
+      "received, %lld ghost points and %lld ghost lines in the output, %lld lines drawn",
+      halo->Rank(), halo->Size(), static_cast<long long>(n),
+      static_cast<long long>(halo->SentCount()), halo->PartnerCount(),
+      static_cast<long long>(halo->HaloCount()), static_cast<long long>(halo->GhostPointsUsed()),
+      static_cast<long long>(halo->GhostLines()), static_cast<long long>(drawn));
+  }
 
   // The point sets: PointSet, field data and a summary in the output window.
   this->UsedSetIds = plan.Ids;
@@ -1647,8 +1996,9 @@ int vtkSPHNeighbors::RequestData(
     {
       vtkNew<vtkIntArray> setArray;
       setArray->SetName("PointSet");
-      setArray->SetNumberOfValues(n);
-      for (vtkIdType i = 0; i < n; ++i)
+      const vtkIdType nOut = output->GetNumberOfPoints(); // in parallel, ghosts too
+      setArray->SetNumberOfValues(nOut);
+      for (vtkIdType i = 0; i < nOut; ++i)
       {
         setArray->SetValue(i, plan.Ids[static_cast<size_t>(plan.Of[static_cast<size_t>(i)])]);
       }
@@ -1683,7 +2033,9 @@ int vtkSPHNeighbors::RequestData(
     const std::string summary = DescribePlan(plan, this->MaskArray);
     AddString(fd, "SPHNeighborsActivePairsSource", plan.ActiveSource);
     AddString(fd, "SPHNeighborsPointSetsSummary", summary);
-    if (plan.AutoOff || !plan.Notes.empty())
+    // In parallel every rank has the same list: rank 0 reports it.
+    const bool report = !halo || halo->Rank() == 0;
+    if (report && (plan.AutoOff || !plan.Notes.empty()))
     {
       // A choice made for the user, or ids that match nothing: a warning, as
       // for the automatic radius ("All" searches every combination).
@@ -1691,7 +2043,7 @@ int vtkSPHNeighbors::RequestData(
                       << (plan.AutoOff ? "; set ActivePairs to All to search every combination"
                                        : ""));
     }
-    else
+    else if (report)
     {
       vtkOutputWindowDisplayText((summary + "\n").c_str());
     }
@@ -1719,6 +2071,12 @@ void vtkSPHNeighbors::PrintSelf(ostream& os, vtkIndent indent)
   os << indent << "SetIdArray: " << (this->SetIdArray ? this->SetIdArray : "(auto)") << "\n";
   os << indent << "ActivePairs: " << (this->ActivePairs ? this->ActivePairs : "(auto)") << "\n";
   os << indent << "MaskArray: " << (this->MaskArray ? this->MaskArray : "(none)") << "\n";
+  os << indent << "Controller: " << static_cast<void*>(this->Controller);
+  if (this->Controller)
+  {
+    os << " (" << this->Controller->GetNumberOfProcesses() << " processes)";
+  }
+  os << "\n";
   os << indent << "UsedRadius: " << this->UsedRadius << "\n";
   os << indent << "UsedRadiusSource: " << this->UsedRadiusSource << "\n";
   os << indent << "UsedBackend: " << this->UsedBackend << "\n";

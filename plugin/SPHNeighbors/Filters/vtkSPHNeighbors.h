@@ -59,6 +59,21 @@
  * Where h varies the largest h is used: the neighbour definition stays one
  * fixed radius.
  *
+ * In parallel (a Controller with more than one process, by default the
+ * global controller, and a request for more than one piece: pvbatch or
+ * pvserver under mpirun), each rank also
+ * searches the particles of the other ranks within the radius of its own
+ * (the halo), so that NeighborCount of every owned point is the serial
+ * count. The output of a rank is its own points in their order, then the
+ * halo points its lines use, flagged DUPLICATEPOINT in the point array
+ * vtkGhostType; every pair is one line not flagged DUPLICATECELL (the cell
+ * vtkGhostType) on exactly one rank, so that statistics and gathered
+ * results count it once; the point GlobalIds are kept, or generated
+ * (GlobalPointIds) when absent. Radius 0 takes the largest h of all ranks;
+ * without h, the spacing estimate is the median of the ranks' own estimates
+ * weighted by their samples (the serial value when one rank holds all
+ * points). Point sets are agreed over all ranks.
+ *
  * Errors (non-finite positions, an invalid radius, output too large,
  * backend unavailable) are reported through vtkErrorMacro with the library's
  * message; the output is then empty. Progress is reported per search phase
@@ -75,7 +90,9 @@
 #include <string> // for std::string
 #include <vector> // for std::vector
 
+class vtkMultiProcessController;
 class vtkPoints;
+class vtkSPHNeighborsHalo;
 struct sphnb_positions;
 
 class SPHNEIGHBORSFILTERS_EXPORT vtkSPHNeighbors : public vtkPolyDataAlgorithm
@@ -220,6 +237,16 @@ public:
 
   ///@{
   /**
+   * The controller of the parallel search (default: the global controller).
+   * With more than one process the ranks exchange halo particles (see the
+   * class description); nullptr or one process searches this piece alone.
+   */
+  virtual void SetController(vtkMultiProcessController*);
+  vtkGetObjectMacro(Controller, vtkMultiProcessController);
+  ///@}
+
+  ///@{
+  /**
    * What the last execution used: the radius, where it came from, the
    * backend that ran, the library's search time and the whole RequestData
    * time in seconds, and the number of unordered pairs.
@@ -260,6 +287,7 @@ protected:
   char* SetIdArray;
   char* ActivePairs;
   char* MaskArray;
+  vtkMultiProcessController* Controller;
 
   double UsedRadius;
   std::string UsedRadiusSource;
@@ -277,8 +305,8 @@ private:
   struct Internals;
   Internals* Internal;
 
-  bool ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData, double& radius,
-    std::string& source);
+  bool ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
+    vtkSPHNeighborsHalo* halo, double& radius, std::string& source);
 };
 
 #endif
