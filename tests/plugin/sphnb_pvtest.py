@@ -23,6 +23,10 @@ def skip(msg):
     sys.exit(SKIP)
 
 
+def failures():
+    return list(_failures)
+
+
 def finish(name):
     if _failures:
         print("%s: %d check(s) failed" % (name, len(_failures)), flush=True)
