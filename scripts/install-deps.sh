@@ -8,6 +8,7 @@ packages=(
   libcmocka-dev
   libglew-dev libegl-dev libgles-dev libgl1-mesa-dri libegl-mesa0
   paraview paraview-dev python3-paraview
+  # mpi-default-bin brings openmpi-bin: mpirun for the plugin_mpi_* tests
   mpi-default-dev mpi-default-bin libdouble-conversion-dev liblz4-dev libutfcpp-dev
   xvfb xauth
   python3-numpy python3-scipy python3-matplotlib python3-h5py python3-xlib

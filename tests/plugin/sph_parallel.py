@@ -24,6 +24,8 @@ GROUP bundled (data/dam_break_10k.csv, r = 0.02):
              Radius 0 from the spacing estimate
   error      the same input with a missing MaskArray: rank 0 fails, the
              empty ranks would not; all stop, nobody hangs, output empty
+  ghost-input  SPH Neighbors of a spatial SPH Neighbors output: its ghost
+             points make a clear error under MPI (works serially)
 GROUP frames (../shared/data, skip when absent):
   dualsphysics-type   fluid + boundary merged, spatial partition, set-id
                       array Type: boundary -> boundary off (Auto)
@@ -129,6 +131,9 @@ def write_pvtp(folder, cuts):
     return path
 
 
+FAILS, FAILS_ON_RANKS = "(fails)", "(fails on several ranks)"
+
+
 def cases():
     """(name, filter proxy, identity array) of the group, inputs written in
     the serial run."""
@@ -152,7 +157,11 @@ def cases():
         yield "one-rank", SPHNeighbors(Input=GenerateIds(Input=src)), "PointIds"
         # Rank 0 fails (no such mask array), the empty ranks have nothing to
         # check: all must stop, nobody hang, the output is empty.
-        yield "error", SPHNeighbors(Input=src, Radius=0.02, MaskArray="no such array"), None
+        yield "error", SPHNeighbors(Input=src, Radius=0.02, MaskArray="no such array"), FAILS
+        # An input with ghost points (a first search's output) cannot be
+        # searched on several ranks: a clear error on each, no hang.
+        first = SPHNeighbors(Input=spatial, Radius=0.02)
+        yield "ghost-input", SPHNeighbors(Input=first, Radius=0.02), FAILS_ON_RANKS
     else:
         fluid = LegacyVTKReader(registrationName="PartFluid_0060.vtk",
                                 FileNames=[shared("dualsphysics/PartFluid_0060.vtk")])
@@ -236,11 +245,13 @@ def answer(name, f, identity):
 
 reference = {} if serial else dict(np.load(a.reference, allow_pickle=False))
 for name, f, identity in cases():
-    if identity is None:
+    if identity in (FAILS, FAILS_ON_RANKS):
         out = t.fetch(f)
-        t.check(out.GetNumberOfPoints() == 0, "%s: %d points, expected an empty output"
-                % (name, out.GetNumberOfPoints()))
-        print("%s on %d rank(s): the filter failed everywhere, as it should" % (name, ranks))
+        fails = identity == FAILS or not serial
+        t.check((out.GetNumberOfPoints() == 0) == fails, "%s: %d points, expected %s"
+                % (name, out.GetNumberOfPoints(), "none" if fails else "some"))
+        print("%s on %d rank(s): %s" % (name, ranks, "failed everywhere, as it should"
+                                        if fails else "works serially"), flush=True)
         continue
     got = answer(name, f, identity)
     if got is None:

@@ -1583,6 +1583,13 @@ int vtkSPHNeighbors::RequestData(
     vtkErrorMacro(<< n << " points: more than sphnb can index (" << SPHNB_MAX_POINTS << ")");
     return fail(0);
   }
+  if (halo && vtkSPHNeighborsHalo::HasGhostPoints(pointData))
+  {
+    vtkErrorMacro(<< "the input has ghost points (vtkGhostType DUPLICATEPOINT, e.g. the output "
+                  << "of SPH Neighbors): another rank owns them and they would be searched "
+                  << "twice; remove them first (Remove Ghost Information)");
+    return fail(0);
+  }
   if (!agreed())
   {
     return 0;

@@ -110,6 +110,20 @@ std::vector<std::string> vtkSPHNeighborsHalo::GatherText(const std::string& text
 }
 
 //------------------------------------------------------------------------------
+bool vtkSPHNeighborsHalo::HasGhostPoints(vtkDataSetAttributes* pd)
+{
+  vtkDataArray* ghosts = pd ? pd->GetArray(vtkDataSetAttributes::GhostArrayName()) : nullptr;
+  for (vtkIdType i = 0; ghosts && i < ghosts->GetNumberOfTuples(); ++i)
+  {
+    if (static_cast<int>(ghosts->GetComponent(i, 0)) & vtkDataSetAttributes::DUPLICATEPOINT)
+    {
+      return true;
+    }
+  }
+  return false;
+}
+
+//------------------------------------------------------------------------------
 // 3. GlobalIds.
 vtkSmartPointer<vtkDataArray> vtkSPHNeighborsHalo::GlobalIds(
   vtkDataSetAttributes* pd, vtkIdType n, bool& generated)

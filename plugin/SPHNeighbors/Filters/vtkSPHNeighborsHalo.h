@@ -74,6 +74,12 @@ public:
   ///@}
 
   /**
+   * Whether `pd` flags points DUPLICATEPOINT in vtkGhostType: another rank
+   * owns them, so they would be searched twice (not collective).
+   */
+  static bool HasGhostPoints(vtkDataSetAttributes* pd);
+
+  /**
    * 3. The GlobalIds of the `n` own points (attribute GlobalIds of `pd`, or
    * generated and named GlobalPointIds); `generated` says which.
    */
