@@ -20,6 +20,9 @@ GROUP bundled (data/dam_break_10k.csv, r = 0.02):
              Radius 0 from its h array (2 x max h), GlobalIds absent
   pvtp       a 3-piece .pvtp written here (index partition, the middle piece
              empty: an empty rank at -np 3), GlobalIds present in the file
+  pvtp-auto  the same with Radius 0 and no h: the spacing estimate samples
+             the serial particles (GlobalIds in serial order): exact
+  spatial-auto  Radius 0 after Distribute Points: only the radius, within 2 %
   one-rank   no redistribution: rank 0 holds everything, the others nothing;
              Radius 0 from the spacing estimate
   error      the same input with a missing MaskArray: rank 0 fails, the
@@ -132,6 +135,8 @@ def write_pvtp(folder, cuts):
 
 
 FAILS, FAILS_ON_RANKS = "(fails)", "(fails on several ranks)"
+# Cases whose radius may differ a little from serial: only that is compared.
+RADIUS_CLOSE = {"spatial-auto": 0.02}
 
 
 def cases():
@@ -154,6 +159,11 @@ def cases():
             write_pvtp(a.work, (4000, 4000))
         pvtp = OpenDataFile(os.path.join(a.work, "dam_pieces.pvtp"))
         yield "pvtp", SPHNeighbors(Input=pvtp, Radius=0.02), "Ids"
+        # Radius 0, no h: with GlobalIds in the serial order the spacing
+        # estimate samples the serial particles (exact); after Distribute
+        # Points (GlobalIds generated rank after rank) it samples others.
+        yield "pvtp-auto", SPHNeighbors(Input=pvtp), "Ids"
+        yield "spatial-auto", SPHNeighbors(Input=spatial), "PointIds"
         yield "one-rank", SPHNeighbors(Input=GenerateIds(Input=src)), "PointIds"
         # Rank 0 fails (no such mask array), the empty ranks have nothing to
         # check: all must stop, nobody hang, the output is empty.
@@ -265,6 +275,13 @@ for name, f, identity in cases():
               % (name, len(got["ids"]), len(got["keys"]), got["radius"]), flush=True)
         continue
     ref = {k: reference["%s/%s" % (name, k)] for k in ("ids", "counts", "keys", "radius")}
+    if name in RADIUS_CLOSE:
+        off = abs(got["radius"] / float(ref["radius"]) - 1.0)
+        t.check(off <= RADIUS_CLOSE[name], "%s: radius %r, serial %r: %.1f %% apart"
+                % (name, got["radius"], float(ref["radius"]), 100 * off))
+        print("%s on %d ranks: radius %.9g, serial %.9g (%.2f %% apart)"
+              % (name, ranks, got["radius"], float(ref["radius"]), 100 * off), flush=True)
+        continue
     t.check(np.array_equal(got["ids"], ref["ids"]),
             "%s: %d owned points, serial %d (or identities differ, or a point is owned twice)"
             % (name, len(got["ids"]), len(ref["ids"])))

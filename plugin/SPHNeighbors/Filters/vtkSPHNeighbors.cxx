@@ -402,17 +402,10 @@ struct CellKeyHash
   }
 };
 
-// Median distance from `samples` particles (evenly spread over the index
-// range) to their nearest other particle, ignoring coincident ones; 0 when
-// every sampled particle coincides with another. One pass over all points
-// per attempt: only the cells around the samples are binned, with a cell
-// size c from the bounding box; a nearest neighbour found within c is exact,
-// the others are "farther than c", and c doubles until more than half of the
-// samples are resolved, so the median is exact. Positions must be finite.
+// The bounding box of n packed xyz points.
 template <typename T>
-double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
+void PointBounds(const T* x, vtkIdType n, double lo[3], double hi[3])
 {
-  double lo[3], hi[3];
   for (int a = 0; a < 3; ++a)
   {
     lo[a] = hi[a] = static_cast<double>(x[a]);
@@ -426,7 +419,14 @@ double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
       hi[a] = std::max(hi[a], v);
     }
   }
-  double volume = 1.0, largest = 0.0;
+}
+
+// The first cell size of the spacing estimate for n points in the box, and
+// the box's largest extent; 0 when the box is a point.
+double FirstCell(const double lo[3], const double hi[3], double n, double& largest)
+{
+  double volume = 1.0;
+  largest = 0.0;
   int dims = 0;
   for (int a = 0; a < 3; ++a)
   {
@@ -443,100 +443,139 @@ double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
     return 0.0;
   }
   // Uniform density would give a spacing of (volume / n)^(1/dims).
-  double c = 1.5 * std::pow(volume / static_cast<double>(n), 1.0 / dims);
-  c = std::max(c, largest * 1e-12); // cell indices stay far inside long long
+  const double c = 1.5 * std::pow(volume / n, 1.0 / dims);
+  return std::max(c, largest * 1e-12); // cell indices stay far inside long long
+}
+
+// `samples` indices spread evenly over [0, n).
+std::vector<vtkIdType> EvenSamples(vtkIdType n, vtkIdType samples)
+{
   std::vector<vtkIdType> ids(static_cast<size_t>(samples));
   for (vtkIdType k = 0; k < samples; ++k)
   {
     ids[static_cast<size_t>(k)] = (k * n) / samples;
   }
-  for (int attempt = 0; attempt < 64; ++attempt, c *= 2.0)
+  return ids;
+}
+
+// One attempt of the spacing estimate: `nn` gets the distance from each
+// particle of `ids` to its nearest other one among the n of x, ignoring
+// coincident ones, when it is at most c (exact), else infinity. Only the
+// cells (size c, origin lo) around the samples are binned, in one pass over
+// the points. Returns how many are resolved.
+template <typename T>
+size_t NearestWithin(const T* x, vtkIdType n, const std::vector<vtkIdType>& ids,
+  const double lo[3], double c, std::vector<double>& nn)
+{
+  auto cellOf = [&](const T* p) {
+    CellKey key;
+    for (int a = 0; a < 3; ++a)
+    {
+      key.v[a] = static_cast<long long>(std::floor((static_cast<double>(p[a]) - lo[a]) / c));
+    }
+    return key;
+  };
+  std::unordered_map<CellKey, size_t, CellKeyHash> cells;
+  for (vtkIdType s : ids)
   {
-    auto cellOf = [&](const T* p) {
-      CellKey key;
-      for (int a = 0; a < 3; ++a)
-      {
-        key.v[a] = static_cast<long long>(std::floor((static_cast<double>(p[a]) - lo[a]) / c));
-      }
-      return key;
-    };
-    std::unordered_map<CellKey, size_t, CellKeyHash> cells;
-    for (vtkIdType s : ids)
+    const CellKey k = cellOf(x + 3 * s);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+        {
+          const CellKey m = { { k.v[0] + dx, k.v[1] + dy, k.v[2] + dz } };
+          cells.emplace(m, cells.size());
+        }
+  }
+  // A bitmap of the cells' hashes rejects most points without a map look-up.
+  const CellKeyHash hash;
+  std::vector<uint64_t> bits(size_t(1) << 14); // 2^20 bits
+  const size_t mask = (bits.size() * 64) - 1;
+  for (const auto& cell : cells)
+  {
+    const size_t hb = hash(cell.first) & mask;
+    bits[hb >> 6] |= uint64_t(1) << (hb & 63);
+  }
+  std::vector<std::vector<vtkIdType>> members(cells.size());
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    const CellKey key = cellOf(x + 3 * i);
+    const size_t hb = hash(key) & mask;
+    if (!(bits[hb >> 6] >> (hb & 63) & 1u))
     {
-      const CellKey k = cellOf(x + 3 * s);
-      for (int dz = -1; dz <= 1; ++dz)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx)
+      continue;
+    }
+    auto it = cells.find(key);
+    if (it != cells.end())
+    {
+      members[it->second].push_back(i);
+    }
+  }
+  nn.clear();
+  nn.reserve(ids.size());
+  size_t resolved = 0;
+  for (vtkIdType s : ids)
+  {
+    const T* p = x + 3 * s;
+    const CellKey k = cellOf(p);
+    double best = std::numeric_limits<double>::infinity();
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+        {
+          const CellKey m = { { k.v[0] + dx, k.v[1] + dy, k.v[2] + dz } };
+          for (vtkIdType j : members[cells.find(m)->second])
           {
-            const CellKey m = { { k.v[0] + dx, k.v[1] + dy, k.v[2] + dz } };
-            cells.emplace(m, cells.size());
-          }
-    }
-    // A bitmap of the cells' hashes rejects most points without a map look-up.
-    const CellKeyHash hash;
-    std::vector<uint64_t> bits(size_t(1) << 14); // 2^20 bits
-    const size_t mask = (bits.size() * 64) - 1;
-    for (const auto& cell : cells)
-    {
-      const size_t hb = hash(cell.first) & mask;
-      bits[hb >> 6] |= uint64_t(1) << (hb & 63);
-    }
-    std::vector<std::vector<vtkIdType>> members(cells.size());
-    for (vtkIdType i = 0; i < n; ++i)
-    {
-      const CellKey key = cellOf(x + 3 * i);
-      const size_t hb = hash(key) & mask;
-      if (!(bits[hb >> 6] >> (hb & 63) & 1u))
-      {
-        continue;
-      }
-      auto it = cells.find(key);
-      if (it != cells.end())
-      {
-        members[it->second].push_back(i);
-      }
-    }
-    std::vector<double> nn;
-    nn.reserve(ids.size());
-    size_t resolved = 0;
-    for (vtkIdType s : ids)
-    {
-      const T* p = x + 3 * s;
-      const CellKey k = cellOf(p);
-      double best = std::numeric_limits<double>::infinity();
-      for (int dz = -1; dz <= 1; ++dz)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx)
-          {
-            const CellKey m = { { k.v[0] + dx, k.v[1] + dy, k.v[2] + dz } };
-            for (vtkIdType j : members[cells.find(m)->second])
+            if (j == s)
             {
-              if (j == s)
-              {
-                continue;
-              }
-              const T* q = x + 3 * j;
-              const double ddx = static_cast<double>(p[0]) - static_cast<double>(q[0]);
-              const double ddy = static_cast<double>(p[1]) - static_cast<double>(q[1]);
-              const double ddz = static_cast<double>(p[2]) - static_cast<double>(q[2]);
-              const double d2 = ddx * ddx + ddy * ddy + ddz * ddz;
-              if (d2 > 0.0)
-              {
-                best = std::min(best, d2);
-              }
+              continue;
+            }
+            const T* q = x + 3 * j;
+            const double ddx = static_cast<double>(p[0]) - static_cast<double>(q[0]);
+            const double ddy = static_cast<double>(p[1]) - static_cast<double>(q[1]);
+            const double ddz = static_cast<double>(p[2]) - static_cast<double>(q[2]);
+            const double d2 = ddx * ddx + ddy * ddy + ddz * ddz;
+            if (d2 > 0.0)
+            {
+              best = std::min(best, d2);
             }
           }
-      const double d = std::sqrt(best);
-      if (d <= c)
-      {
-        ++resolved;
-        nn.push_back(d);
-      }
-      else
-      {
-        nn.push_back(std::numeric_limits<double>::infinity());
-      }
+        }
+    const double d = std::sqrt(best);
+    if (d <= c)
+    {
+      ++resolved;
+      nn.push_back(d);
     }
+    else
+    {
+      nn.push_back(std::numeric_limits<double>::infinity());
+    }
+  }
+  return resolved;
+}
+
+// Median distance from `samples` particles (evenly spread over the index
+// range) to their nearest other particle, ignoring coincident ones; 0 when
+// every sampled particle coincides with another. c starts from the bounding
+// box; a nearest neighbour found within c is exact, the others are "farther
+// than c", and c doubles until more than half of the samples are resolved,
+// so the median is exact. Positions must be finite.
+template <typename T>
+double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
+{
+  double lo[3], hi[3], largest = 0.0;
+  PointBounds(x, n, lo, hi);
+  double c = FirstCell(lo, hi, static_cast<double>(n), largest);
+  if (c == 0.0)
+  {
+    return 0.0;
+  }
+  const std::vector<vtkIdType> ids = EvenSamples(n, samples);
+  std::vector<double> nn;
+  for (int attempt = 0; attempt < 64; ++attempt, c *= 2.0)
+  {
+    const size_t resolved = NearestWithin(x, n, ids, lo, c, nn);
     // Coincident particles were skipped (d2 > 0): a sample whose only
     // neighbours coincide with it stays unresolved, so when none is resolved
     // after c covers the whole box, every sample coincides with others.
@@ -553,6 +592,121 @@ double MedianSpacing(const T* x, vtkIdType n, vtkIdType samples)
   }
   return 0.0;
 }
+
+// The own points sampled by the parallel spacing estimate. When the
+// GlobalIds number all N points 0 .. N-1: those whose id is one of the
+// serial estimate's samples, floor(k N / S), S = min(N, samples), so that
+// with GlobalIds in the serial order (an index partition, ids generated or
+// read) the samples are the serial ones. Otherwise each rank's share of the
+// samples, evenly over its index range.
+std::vector<vtkIdType> ParallelSamples(
+  vtkSPHNeighborsHalo& halo, vtkDataArray* gids, vtkIdType n, vtkIdType total, vtkIdType samples)
+{
+  double range[2] = { VTK_DOUBLE_MAX, -VTK_DOUBLE_MAX };
+  if (gids && n > 0)
+  {
+    gids->GetRange(range, 0);
+  }
+  const bool numbered =
+    halo.Min(range[0]) == 0.0 && halo.Max(range[1]) == static_cast<double>(total - 1);
+  if (!numbered)
+  {
+    const double share = static_cast<double>(samples) * static_cast<double>(n) / total;
+    return EvenSamples(
+      n, n == 0 ? 0 : std::max<vtkIdType>(1, std::min<vtkIdType>(n, static_cast<vtkIdType>(share))));
+  }
+  const unsigned long long N = static_cast<unsigned long long>(total);
+  const unsigned long long S = static_cast<unsigned long long>(std::min(total, samples));
+  std::vector<vtkIdType> ids;
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    const unsigned long long g = static_cast<unsigned long long>(gids->GetComponent(i, 0));
+    const unsigned long long k = (g * S + N - 1) / N; // the first k with k N / S >= g
+    if (k < S && k * N / S == g)
+    {
+      ids.push_back(i);
+    }
+  }
+  return ids;
+}
+
+// Parallel (collective): MedianSpacing over the points of all ranks, with
+// the samples of ParallelSamples; each attempt uses the same c on every rank
+// (from the box and count of all) and a halo of reach c, so every distance
+// found is exact; the median of all samples' distances once more than half
+// of them are resolved. `used` = the samples of all ranks. The serial
+// estimate when the samples are the serial ones.
+double ParallelMedianSpacing(vtkSPHNeighborsHalo& halo, vtkPoints* own, vtkDataArray* gids,
+  vtkIdType samples, vtkIdType& used)
+{
+  const vtkIdType n = own ? own->GetNumberOfPoints() : 0;
+  double lo[3] = { VTK_DOUBLE_MAX, VTK_DOUBLE_MAX, VTK_DOUBLE_MAX };
+  double hi[3] = { -VTK_DOUBLE_MAX, -VTK_DOUBLE_MAX, -VTK_DOUBLE_MAX };
+  if (n > 0)
+  {
+    double b[6];
+    own->GetBounds(b);
+    for (int a = 0; a < 3; ++a)
+    {
+      lo[a] = b[2 * a];
+      hi[a] = b[2 * a + 1];
+    }
+  }
+  for (int a = 0; a < 3; ++a)
+  {
+    lo[a] = halo.Min(lo[a]);
+    hi[a] = halo.Max(hi[a]);
+  }
+  const vtkIdType total = static_cast<vtkIdType>(halo.Sum(n));
+  double largest = 0.0;
+  double c = FirstCell(lo, hi, static_cast<double>(total), largest);
+  const std::vector<vtkIdType> ids = ParallelSamples(halo, gids, n, total, samples);
+  used = static_cast<vtkIdType>(halo.Sum(static_cast<long long>(ids.size())));
+  if (c == 0.0)
+  {
+    return 0.0;
+  }
+  vtkNew<vtkPointData> positionsOnly;
+  std::vector<double> nn;
+  for (int attempt = 0; attempt < 64; ++attempt, c *= 2.0)
+  {
+    halo.Exchange(own, positionsOnly, c);
+    vtkDataArray* xyz = halo.Points()->GetData();
+    const vtkIdType all = halo.Points()->GetNumberOfPoints();
+    size_t resolved = 0;
+    nn.clear();
+    if (auto* f = vtkAOSDataArrayTemplate<float>::FastDownCast(xyz))
+    {
+      resolved = all > 0 ? NearestWithin(f->GetPointer(0), all, ids, lo, c, nn) : 0;
+    }
+    else if (all > 0)
+    {
+      vtkSmartPointer<vtkAOSDataArrayTemplate<double>> d =
+        vtkAOSDataArrayTemplate<double>::FastDownCast(xyz);
+      if (!d)
+      {
+        d = vtkSmartPointer<vtkDoubleArray>::New();
+        d->DeepCopy(xyz);
+      }
+      resolved = NearestWithin(d->GetPointer(0), all, ids, lo, c, nn);
+    }
+    const long long found = halo.Sum(static_cast<long long>(resolved));
+    if (2 * found > used)
+    {
+      std::vector<double> every = halo.GatherValues(nn);
+      const size_t mid = every.size() / 2;
+      std::nth_element(
+        every.begin(), every.begin() + static_cast<std::ptrdiff_t>(mid), every.end());
+      return every[mid];
+    }
+    if (c > 2.0 * largest && found == 0)
+    {
+      return 0.0;
+    }
+  }
+  return 0.0;
+}
+
 // A non-empty point-set leaf of the input and the block it belongs to (a
 // leaf of a multiblock, a partitioned data set with all its partitions, or
 // one input connection): the unit of PointSets = One set per block.
@@ -1176,32 +1330,6 @@ bool AgreeOnSets(vtkSPHNeighborsHalo& halo, int mode, const char* activeText, Se
   return true;
 }
 
-// The median of the ranks' spacing estimates, each weighted by its samples.
-double WeightedMedian(const std::vector<double>& values, const std::vector<double>& weights)
-{
-  std::vector<size_t> order;
-  double total = 0.0;
-  for (size_t r = 0; r < values.size(); ++r)
-  {
-    if (weights[r] > 0.0)
-    {
-      order.push_back(r);
-      total += weights[r];
-    }
-  }
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return values[a] < values[b]; });
-  double sum = 0.0;
-  for (size_t r : order)
-  {
-    sum += weights[r];
-    if (2.0 * sum >= total)
-    {
-      return values[r];
-    }
-  }
-  return 0.0;
-}
-
 // "set 0 'fluid' (592 particles), set 1 'bound' (2193 particles, boundary:
 // block name); searched 0->0, 0->1, 1->0; not searched 1->1 [source]; mask".
 std::string DescribePlan(const SetPlan& plan, const char* maskName)
@@ -1283,8 +1411,8 @@ int vtkSPHNeighbors::FillInputPortInformation(int, vtkInformation* info)
 }
 
 //------------------------------------------------------------------------------
-bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
-  vtkSPHNeighborsHalo* halo, double& radius, std::string& source)
+bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkPoints* points,
+  vtkDataSetAttributes* pointData, vtkSPHNeighborsHalo* halo, double& radius, std::string& source)
 {
   // In parallel every rank takes part in the same reductions, with or
   // without points, and reaches the same radius; rank 0 reports it.
@@ -1390,25 +1518,24 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
     : AllFinite(static_cast<const double*>(pos.data), n);
   vtkIdType samples = std::min<vtkIdType>(n, this->SpacingSampleSize);
   double spacing = 0.0;
-  if (finite && n >= 2)
+  vtkIdType total = n;
+  if (halo)
+  {
+    // Each rank samples its own points, their nearest neighbours are found
+    // among everybody's (ParallelMedianSpacing).
+    finite = halo->Agree(finite);
+    total = static_cast<vtkIdType>(halo->Sum(n));
+    if (finite && total >= 2)
+    {
+      spacing = ParallelMedianSpacing(*halo, points, pointData ? pointData->GetGlobalIds() : nullptr,
+        this->SpacingSampleSize, samples);
+    }
+  }
+  else if (finite && n >= 2)
   {
     spacing = pos.type == SPHNB_FLOAT32
       ? MedianSpacing(static_cast<const float*>(pos.data), n, samples)
       : MedianSpacing(static_cast<const double*>(pos.data), n, samples);
-  }
-  vtkIdType total = n;
-  if (halo)
-  {
-    // Not the serial estimate (that samples the whole data): the ranks'
-    // estimates, weighted by their samples; the serial value when one rank
-    // holds every point.
-    finite = halo->Agree(finite);
-    total = static_cast<vtkIdType>(halo->Sum(n));
-    const std::vector<double> values = halo->AllGather(spacing);
-    const std::vector<double> weights =
-      halo->AllGather(n >= 2 ? static_cast<double>(samples) : 0.0);
-    spacing = WeightedMedian(values, weights);
-    samples = static_cast<vtkIdType>(halo->Sum(n >= 2 ? samples : 0));
   }
   if (!finite)
   {
@@ -1440,7 +1567,7 @@ bool vtkSPHNeighbors::ChooseRadius(const sphnb_positions& pos, vtkDataSetAttribu
     << " sampled particles";
   if (halo)
   {
-    s << " on " << halo->Size() << " ranks: the median of the ranks' own estimates";
+    s << " from " << halo->Size() << " ranks";
   }
   s << "; no smoothing-length array)";
   source = s.str();
@@ -1655,7 +1782,7 @@ int vtkSPHNeighbors::RequestData(
       radius = 1.0;
       source = "1 (no points)";
     }
-    else if (!this->ChooseRadius(pos, pointData, halo.get(), radius, source))
+    else if (!this->ChooseRadius(pos, points, pointData, halo.get(), radius, source))
     {
       return fail(0);
     }

@@ -70,9 +70,11 @@
  * vtkGhostType) on exactly one rank, so that statistics and gathered
  * results count it once; the point GlobalIds are kept, or generated
  * (GlobalPointIds) when absent. Radius 0 takes the largest h of all ranks;
- * without h, the spacing estimate is the median of the ranks' own estimates
- * weighted by their samples (the serial value when one rank holds all
- * points). Point sets are agreed over all ranks.
+ * without h, the spacing estimate samples the points whose GlobalId is one
+ * of the serial samples' indices and finds their nearest neighbours among
+ * all ranks' points: the serial value when the GlobalIds follow the serial
+ * order (an index partition, one rank holding all points), the same estimate
+ * over other samples otherwise. Point sets are agreed over all ranks.
  *
  * Errors (non-finite positions, an invalid radius, output too large,
  * backend unavailable) are reported through vtkErrorMacro with the library's
@@ -305,7 +307,7 @@ private:
   struct Internals;
   Internals* Internal;
 
-  bool ChooseRadius(const sphnb_positions& pos, vtkDataSetAttributes* pointData,
+  bool ChooseRadius(const sphnb_positions& pos, vtkPoints* points, vtkDataSetAttributes* pointData,
     vtkSPHNeighborsHalo* halo, double& radius, std::string& source);
 };
 

@@ -79,34 +79,47 @@ long long vtkSPHNeighborsHalo::Sum(long long v)
   return r;
 }
 
-std::vector<double> vtkSPHNeighborsHalo::AllGather(double v)
+namespace
 {
-  std::vector<double> all(static_cast<size_t>(this->Ranks));
-  this->Controller->AllGather(&v, all.data(), 1);
+// Every rank's `n` values, in rank order; `offsets` gets where each begins.
+template <typename T>
+std::vector<T> GatherV(vtkMultiProcessController* controller, const T* data, vtkIdType n,
+  std::vector<vtkIdType>& offsets)
+{
+  const long long mine = static_cast<long long>(n);
+  std::vector<long long> sizes(static_cast<size_t>(controller->GetNumberOfProcesses()));
+  controller->AllGather(&mine, sizes.data(), 1);
+  std::vector<vtkIdType> lengths(sizes.begin(), sizes.end());
+  offsets.assign(sizes.size() + 1, 0);
+  for (size_t r = 0; r < sizes.size(); ++r)
+  {
+    offsets[r + 1] = offsets[r] + lengths[r];
+  }
+  std::vector<T> all(static_cast<size_t>(offsets.back()) + 1); // + 1: never empty
+  const T none = T();
+  controller->AllGatherV(n > 0 ? data : &none, all.data(), n, lengths.data(), offsets.data());
+  all.pop_back();
   return all;
+}
 }
 
 std::vector<std::string> vtkSPHNeighborsHalo::GatherText(const std::string& text)
 {
-  const long long mine = static_cast<long long>(text.size());
-  std::vector<long long> sizes(static_cast<size_t>(this->Ranks));
-  this->Controller->AllGather(&mine, sizes.data(), 1);
-  std::vector<vtkIdType> lengths(sizes.begin(), sizes.end()), offsets(sizes.size(), 0);
-  for (size_t r = 1; r < sizes.size(); ++r)
-  {
-    offsets[r] = offsets[r - 1] + lengths[r - 1];
-  }
-  std::vector<char> all(static_cast<size_t>(offsets.back() + lengths.back()) + 1);
-  std::vector<char> send(text.begin(), text.end());
-  send.push_back('\0'); // a valid pointer even for empty text
-  this->Controller->AllGatherV(
-    send.data(), all.data(), static_cast<vtkIdType>(text.size()), lengths.data(), offsets.data());
+  std::vector<vtkIdType> offsets;
+  const std::vector<char> all = GatherV(
+    this->Controller, text.data(), static_cast<vtkIdType>(text.size()), offsets);
   std::vector<std::string> out;
-  for (size_t r = 0; r < sizes.size(); ++r)
+  for (size_t r = 0; r + 1 < offsets.size(); ++r)
   {
-    out.emplace_back(all.data() + offsets[r], static_cast<size_t>(lengths[r]));
+    out.emplace_back(all.data() + offsets[r], static_cast<size_t>(offsets[r + 1] - offsets[r]));
   }
   return out;
+}
+
+std::vector<double> vtkSPHNeighborsHalo::GatherValues(const std::vector<double>& values)
+{
+  std::vector<vtkIdType> offsets;
+  return GatherV(this->Controller, values.data(), static_cast<vtkIdType>(values.size()), offsets);
 }
 
 //------------------------------------------------------------------------------

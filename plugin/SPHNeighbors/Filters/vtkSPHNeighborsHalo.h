@@ -13,8 +13,9 @@
  *   1. vote      Agree(ok): before each collective phase, an AllReduce of an
  *                error flag; a rank that failed votes false and every rank
  *                stops (nobody hangs in the next collective)
- *   2. reduce    Max / Min / Sum / AllGather / GatherText: the radius (largest
- *                h), the point counts, the point-set list
+ *   2. reduce    Max / Min / Sum / GatherText / GatherValues: the radius
+ *                (largest h, the spacing samples), the point counts, the
+ *                point-set list
  *   3. ids       GlobalIds: the input's point GlobalIds when every rank with
  *                points has them, else generated: the rank's offset (an
  *                exclusive scan of the point counts) + the local index
@@ -26,7 +27,9 @@
  *                mask bytes included) as one vtkPolyData message; exchanges
  *                run pairwise in ascending partner order, the lower rank
  *                sending first, so blocking sends cannot deadlock. Result:
- *                own particles, then the halo, partner after partner
+ *                own particles, then the halo, partner after partner. (The
+ *                spacing estimate of Radius 0 also exchanges positions alone,
+ *                once per cell size it tries.)
  *   6. search    (the filter) over own + halo particles
  *   7. counts    back to each partner the NeighborCount of the particles it
  *                sent, so the ghost copies carry their owner's (serial) count
@@ -69,8 +72,8 @@ public:
   double Max(double v);
   double Min(double v);
   long long Sum(long long v);
-  std::vector<double> AllGather(double v);
   std::vector<std::string> GatherText(const std::string& text);
+  std::vector<double> GatherValues(const std::vector<double>& values); // all ranks', in rank order
   ///@}
 
   /**
