@@ -16,6 +16,8 @@ ghosts included) it compares, by a particle identity array:
 GROUP bundled (data/dam_break_10k.csv, r = 0.02):
   spatial    GenerateIds + DistributePoints (a spatial partition)
   spatial-counts  the same with GenerateLines off (NeighborCount only)
+  spatial-glsl    the same on the GLSL backend, each rank its own context
+                  (skipped when the serial run finds no GLSL backend)
   h5part     an H5Part file written here (index partition by the reader),
              Radius 0 from its h array (2 x max h), GlobalIds absent
   pvtp       a 3-piece .pvtp written here (index partition, the middle piece
@@ -148,6 +150,7 @@ def cases():
         yield "spatial", SPHNeighbors(Input=spatial, Radius=0.02), "PointIds"
         yield ("spatial-counts", SPHNeighbors(Input=spatial, Radius=0.02, GenerateLines=0),
                "PointIds")
+        yield "spatial-glsl", SPHNeighbors(Input=spatial, Radius=0.02, Backend="GLSL"), "PointIds"
         h5 = os.path.join(a.work, "dam_break.h5part")
         if serial:
             try:
@@ -262,6 +265,12 @@ for name, f, identity in cases():
                 % (name, out.GetNumberOfPoints(), "none" if fails else "some"))
         print("%s on %d rank(s): %s" % (name, ranks, "failed everywhere, as it should"
                                         if fails else "works serially"), flush=True)
+        continue
+    if name.endswith("-glsl") and (reference.get(name + "/skipped") if not serial
+                                   else t.fetch(f).GetNumberOfPoints() == 0):
+        # No EGL here: the filter said so (an error); nothing to compare.
+        reference[name + "/skipped"] = np.array(True)
+        print("SKIP %s: the GLSL backend is not available" % name, flush=True)
         continue
     got = answer(name, f, identity)
     if got is None:
