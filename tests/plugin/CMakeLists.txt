@@ -11,8 +11,9 @@
 #                            activation tables and a mask, vs a rule-applying
 #                            numpy brute force
 #   plugin_mpi_<group>       sph_mpi.py + sph_parallel.py: under mpirun -np 2 and
-#                            -np 3, the serial answer (counts per particle, pairs
-#                            once, ghosts) on the bundled data and the frames
+#                            -np 3 and a 2-rank pvserver, the serial answer (counts
+#                            per particle, pairs once, ghosts) on the bundled data
+#                            and the frames
 #   plugin_pv_plugin_path    auto-load through PV_PLUGIN_PATH
 #   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
 #   plugin_exit_<case>       exit_paths.py: ParaView processes that searched with
@@ -76,19 +77,6 @@ sphnb_pv_test(timeseries ${here}/sph_timeseries.py --plugin ${plugin_so} --work 
 sphnb_pv_test(point_sets ${here}/sph_point_sets.py --plugin ${plugin_so}
   --shared-data ${SPHNB_SHARED_DATA})
 
-# MPI (issue 16): sph_mpi.py runs sph_parallel.py serially (the reference),
-# then under mpirun -np 2 and -np 3, each against it; it kills a hung pvbatch
-# with SIGKILL and skips (77) without mpirun or, for frames, without the data.
-find_program(SPHNB_MPIRUN mpirun)
-foreach(group bundled frames)
-  add_test(NAME plugin_mpi_${group} COMMAND ${SPHNB_SYSTEM_PYTHON} ${here}/sph_mpi.py
-    --group ${group} --pvbatch ${SPHNB_PVBATCH} --mpirun "${SPHNB_MPIRUN}" --work ${work}/mpi
-    -- --plugin ${plugin_so} --project-data ${PROJECT_SOURCE_DIR}/data
-    --shared-data ${SPHNB_SHARED_DATA})
-  set_tests_properties(plugin_mpi_${group} PROPERTIES
-    TIMEOUT 240 LABELS "plugin;mpi" SKIP_RETURN_CODE 77)
-endforeach()
-
 # Auto-load through PV_PLUGIN_PATH: no LoadPlugin in the script.
 add_test(NAME plugin_pv_plugin_path COMMAND ${SPHNB_PVBATCH} ${here}/sph_plugin_path.py)
 set_tests_properties(plugin_pv_plugin_path PROPERTIES
@@ -133,4 +121,19 @@ foreach(case IN LISTS exit_cases)
     --paraview ${SPHNB_PARAVIEW})
   set_tests_properties(plugin_exit_${case} PROPERTIES TIMEOUT 300 LABELS plugin
     SKIP_RETURN_CODE 77)
+endforeach()
+
+# MPI (issue 16): sph_mpi.py runs sph_parallel.py serially (the reference),
+# then under mpirun -np 2 and -np 3, and from pvpython connected to
+# mpirun -np 2 pvserver, each against it; it kills a hung ParaView with
+# SIGKILL and skips (77) without mpirun or, for frames, without the data.
+find_program(SPHNB_MPIRUN mpirun)
+foreach(group bundled frames)
+  add_test(NAME plugin_mpi_${group} COMMAND ${SPHNB_SYSTEM_PYTHON} ${here}/sph_mpi.py
+    --group ${group} --pvbatch ${SPHNB_PVBATCH} --mpirun "${SPHNB_MPIRUN}"
+    --pvserver "${SPHNB_PVSERVER}" --pvpython "${SPHNB_PVPYTHON}" --work ${work}/mpi
+    -- --plugin ${plugin_so} --project-data ${PROJECT_SOURCE_DIR}/data
+    --shared-data ${SPHNB_SHARED_DATA})
+  set_tests_properties(plugin_mpi_${group} PROPERTIES
+    TIMEOUT 300 LABELS "plugin;mpi" SKIP_RETURN_CODE 77)
 endforeach()

@@ -1,12 +1,14 @@
 """pvbatch test: SPH Neighbors on N MPI ranks gives the serial answer (issue 16).
 
   pvbatch sph_parallel.py --plugin SPHNeighbors.so --group GROUP --work DIR \\
-          --reference FILE.npz [--project-data DIR] [--shared-data DIR]
+          --reference FILE.npz [--verdict FILE] [--connect HOST:PORT]
+          [--project-data DIR] [--shared-data DIR]
 
 Run once serially, it writes the reference FILE.npz (and the input files the
-group needs) and exits 0 / 1 / 77; run under `mpirun -np N pvbatch`, it
-compares against it and writes "pass ..." or "fail ..." to FILE.npz.N.verdict
-(its exit status says nothing). Run by sph_mpi.py, which does both. Each case
+group needs) and exits 0 / 1 / 77; run under `mpirun -np N pvbatch`, or by
+pvpython connected (--connect) to `mpirun -np N pvserver`, it compares
+against it and writes "pass ..." or "fail ..." to the --verdict file (its
+exit status says nothing). Run by sph_mpi.py, which does all. Each case
 builds the same pipeline in both runs; from the gathered output (servermanager.Fetch appends every rank's polydata,
 ghosts included) it compares, by a particle identity array:
   - NeighborCount of the non-ghost points, every particle owned exactly once;
@@ -57,14 +59,24 @@ ap.add_argument("--plugin", required=True)
 ap.add_argument("--group", required=True, choices=("bundled", "frames"))
 ap.add_argument("--work", required=True)
 ap.add_argument("--reference", required=True)
+ap.add_argument("--verdict", default="")
+ap.add_argument("--connect", default="", help="HOST:PORT of a pvserver")
 ap.add_argument("--project-data", default="")
 ap.add_argument("--shared-data", default="")
 a = ap.parse_args()
 
-ranks = servermanager.vtkProcessModule.GetProcessModule().GetNumberOfLocalPartitions()
+if a.connect:
+    host, port = a.connect.rsplit(":", 1)
+    Connect(host, int(port))
+    ranks = servermanager.ActiveConnection.GetNumberOfDataPartitions()
+else:
+    ranks = servermanager.vtkProcessModule.GetProcessModule().GetNumberOfLocalPartitions()
 serial = ranks == 1
 os.makedirs(a.work, exist_ok=True)
-t.load_plugin(a.plugin, globals())
+if a.connect:
+    LoadPlugin(a.plugin, remote=True, ns=globals())
+else:
+    t.load_plugin(a.plugin, globals())
 
 
 def shared(rel):
@@ -315,7 +327,10 @@ if serial:
     t.finish("sph_parallel %s serially" % a.group)
 # Under MPI the verdict goes to a file: sys.exit() from pvbatch's script would
 # skip MPI_Finalize and leave the other ranks in MPI_Barrier.
-verdict = "%s %s on %d ranks" % ("fail" if t.failures() else "pass", a.group, ranks)
-with open(a.reference + ".%d.verdict" % ranks, "w") as v:
+verdict = "%s %s on %d ranks%s" % ("fail" if t.failures() else "pass", a.group, ranks,
+                                   " of a pvserver" if a.connect else "")
+with open(a.verdict, "w") as v:
     v.write(verdict + "\n")
 print("sph_parallel:", verdict, flush=True)
+if a.connect:
+    Disconnect()  # the pvserver ends with its client
