@@ -24,7 +24,11 @@
         distance; the choice is written to the Output window and to the field
         data (SPHNeighborsRadius, SPHNeighborsRadiusSource), together with the
         backend that ran and the search time. The Points representation shows
-        the particles; Surface or Wireframe shows the pair lines too.
+        the particles; Surface or Wireframe shows the pair lines too. On
+        several ranks (pvserver or pvbatch under MPI) each rank also searches
+        the particles of the other ranks within the radius, so the counts and
+        pairs are the serial ones; the halo points a rank's lines use and the
+        second copy of a pair found on two ranks are flagged in vtkGhostType.
       </Documentation>
 
       <InputProperty name="Input"

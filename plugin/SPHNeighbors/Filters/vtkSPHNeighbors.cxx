@@ -1810,6 +1810,7 @@ int vtkSPHNeighbors::RequestData(
     }
   }
   // In parallel: the halo, with each particle's set and mask as bytes.
+  double haloSeconds = 0.0;
   if (halo)
   {
     vtkNew<vtkUnsignedCharArray> setBytes, maskBytes;
@@ -1826,7 +1827,9 @@ int vtkSPHNeighbors::RequestData(
     }
     ownData->AddArray(setBytes);
     ownData->AddArray(maskBytes);
+    const Clock::time_point tHalo = Clock::now();
     halo->Exchange(points, ownData, radius);
+    haloSeconds = std::chrono::duration<double>(Clock::now() - tHalo).count();
     pos = positionsOf(halo->Points());
     const vtkIdType all = halo->Points()->GetNumberOfPoints();
     vtkUnsignedCharArray* sets =
@@ -2101,6 +2104,7 @@ int vtkSPHNeighbors::RequestData(
       share->SetTypedComponent(0, c, figures[c]);
     }
     fd->AddArray(share);
+    AddDouble(fd, "SPHNeighborsHaloSeconds", haloSeconds); // the exchange of step 5
     vtkLogF(INFO,
       "SPH Neighbors rank %d of %d: %lld own particles, %lld sent to %d partners, %lld "
       "received, %lld ghost points and %lld ghost lines in the output, %lld lines drawn",
