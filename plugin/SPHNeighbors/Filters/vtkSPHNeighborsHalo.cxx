@@ -205,11 +205,15 @@ void vtkSPHNeighborsHalo::Exchange(vtkPoints* own, vtkPointData* ownData, double
   this->Controller->AllGather(box, boxes.data(), 7);
 
   // The reach, widened by a few ulps of the coordinates: a pair the library
-  // accepts at distance r (rounded) lies inside the widened box.
+  // accepts at distance r (rounded) lies inside the widened box. From all
+  // boxes, so that every rank widens alike and partners stay symmetric.
   double scale = 0.0;
-  for (int a = 1; a < 7; ++a)
+  for (int q = 0; q < this->Ranks; ++q)
   {
-    scale = std::max(scale, std::fabs(box[a]));
+    for (int a = 1; a < 7 && boxes[7 * q] != 0.0; ++a)
+    {
+      scale = std::max(scale, std::fabs(boxes[7 * q + a]));
+    }
   }
   const double m = reach * (1.0 + 1e-9) + 1e-12 * scale;
   auto inside = [&](const double* p, const double* b) {
@@ -229,7 +233,10 @@ void vtkSPHNeighborsHalo::Exchange(vtkPoints* own, vtkPointData* ownData, double
     bool meets = q != this->Me && b[0] != 0.0;
     for (int a = 0; a < 3 && meets; ++a)
     {
-      meets = b[1 + 2 * a] - m <= box[2 + 2 * a] && box[1 + 2 * a] <= b[2 + 2 * a] + m;
+      // The gap between the two boxes: the same two differences on both
+      // ranks, so both decide alike.
+      const double gap = std::max(b[1 + 2 * a] - box[2 + 2 * a], box[1 + 2 * a] - b[2 + 2 * a]);
+      meets = gap <= m;
     }
     if (meets)
     {
