@@ -15,6 +15,11 @@
  *               boundary (block name, DualSPHysics Type 0/1); the
  *               activation table from ActivePairs (the library's grammar,
  *               sphnb_parse_table); the mask from MaskArray
+ *   2c. halo    on N > 1 ranks only (vtkSPHNeighborsHalo.h): GlobalIds, the
+ *               radius and the sets agreed over all ranks, then the
+ *               particles of other ranks within the radius appended after
+ *               the own ones; every failure until the search is done is
+ *               voted on, so that all ranks stop together
  *   3. search   sphnb_search (COUNTS, plus PAIRS when GenerateLines), or
  *               sphnb_search_labelled when a combination is off or a mask
  *               is set (the library groups the sets and gives the results
@@ -23,8 +28,9 @@
  *               request back                                   [0.02 - 0.8]
  *   4. output   NeighborCount, vertex cells, line cells: the offset and
  *               connectivity arrays are filled directly in chunks (abort is
- *               checked between chunks) and handed to vtkCellArray::SetData
- *                                                              [0.8 - 1]
+ *               checked between chunks) and handed to vtkCellArray::SetData;
+ *               in parallel the halo's: own points, the halo points the
+ *               lines use, ghost flags                         [0.8 - 1]
  * The sphnb context is kept between executions (so a GLSL context is set
  * up once) and its result memory is released after every execution.
  */

@@ -5,9 +5,9 @@
  * On N > 1 ranks each rank holds a piece of the particles. So that every
  * owned particle gets all its neighbours (the serial answer), each rank also
  * searches the particles of other ranks within the search reach of its own
- * (the halo). Every call below is collective: every rank makes the same calls
- * in the same order, with or without particles, so nobody waits alone in a
- * collective.
+ * (the halo). Phases 1 to 5 and 7 are collective: every rank makes the same
+ * calls in the same order, with or without particles, so nobody waits alone
+ * in a collective; 8 (and HasGhostPoints) are local.
  *
  * Phases, in the order the filter calls them:
  *   1. vote      Agree(ok): before each collective phase, an AllReduce of an
