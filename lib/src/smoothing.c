@@ -81,6 +81,7 @@ typedef struct layer {
     /* phase 3: this level's slot of sub-search particle 0, the candidate
      * block, and what was kept */
     size_t base;
+    const uint32_t *sub_slot; /* or, when the finer particles were pruned, its map */
     uint32_t *block;
     uint8_t *block_bits;
     size_t block_count;
@@ -312,8 +313,16 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
     uint8_t *out_bits = L->block_bits + b;
     const uint32_t *index = L->index;
     uint64_t kept = 0;
+    const uint32_t *sub_slot = L->sub_slot;
     for (size_t k = b; k < e; k++) {
-        size_t p = L->base + L->block[2 * k], q = L->base + L->block[2 * k + 1];
+        size_t p = L->block[2 * k], q = L->block[2 * k + 1];
+        if (sub_slot) {
+            p = sub_slot[p];
+            q = sub_slot[q];
+        } else {
+            p += L->base;
+            q += L->base;
+        }
         uint32_t ip = index[p], iq = index[q];
         if (ip > iq) {
             size_t swap = p;
@@ -439,29 +448,145 @@ static int take_candidates(const uint32_t *pairs, size_t count, void *user)
     return 0;
 }
 
+/* ---- 3b. the finer particles a level can reach ----
+ *
+ * A finer particle more than the level's radius from every particle of the
+ * level has no pair in its search. The level's particles mark the cells
+ * (of a little more than that radius) around their own in a hash set; a
+ * finer particle whose cell is not marked is left out. Worth it where the
+ * levels lie apart (h follows density: the coarse levels in the sparse
+ * regions, the fine ones in the clusters). */
+
+typedef struct cell_set {
+    uint64_t *slot; /* 0: empty, else key + 1 */
+    size_t mask;
+} cell_set;
+
+static inline uint64_t cell_hash(uint64_t key)
+{
+    key ^= key >> 31;
+    key *= 0x7fb5d329728ea185ull;
+    key ^= key >> 27;
+    return key;
+}
+
+static inline void cell_insert(cell_set *c, uint64_t key)
+{
+    size_t at = (size_t)cell_hash(key) & c->mask;
+    while (c->slot[at] && c->slot[at] != key + 1) at = (at + 1) & c->mask;
+    c->slot[at] = key + 1;
+}
+
+static inline int cell_member(const cell_set *c, uint64_t key)
+{
+    size_t at = (size_t)cell_hash(key) & c->mask;
+    while (c->slot[at]) {
+        if (c->slot[at] == key + 1) return 1;
+        at = (at + 1) & c->mask;
+    }
+    return 0;
+}
+
+#define PRUNE_CELL_BITS 20
+
+/* The cell of slot k (coordinates of PRUNE_CELL_BITS bits, packed). */
+static inline uint64_t prune_key(const layer *L, size_t k, const double *lo, double inv_w, int d[3])
+{
+    uint64_t key = 0;
+    for (int c = 0; c < 3; c++) {
+        int64_t v = (int64_t)((L->xyz[3 * k + c] - lo[c]) * inv_w) + 1 + d[c];
+        key |= (uint64_t)v << (PRUNE_CELL_BITS * c);
+    }
+    return key;
+}
+
+/* The finer slots m .. e that level a (slots b .. m) can reach, into *kept
+ * (allocated here); 0 in *count when pruning is not possible or not worth
+ * it (then the whole suffix is searched). */
+static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
+{
+    sphnb_context *ctx = L->ctx;
+    const size_t b = L->level_start[a], m = L->level_start[a + 1], e = L->n;
+    *kept = NULL;
+    *count = 0;
+    const double cap = L->level_cap[a], w = cap * (1.0 + 0x1p-20);
+    const double *lo = L->reach_lo[a], *hi = L->reach_hi[a];
+    if (L->periodic || !(w > 0.0) || !isfinite(w) || 27 * (m - b) > 2 * (e - m)) return SPHNB_OK;
+    for (int c = 0; c < 3; c++)
+        if (!((hi[c] - lo[c]) / w < (double)((1 << PRUNE_CELL_BITS) - 4))) return SPHNB_OK;
+    const double inv_w = 1.0 / w;
+    size_t size = 64;
+    while (size < 2 * 27 * (m - b)) size *= 2;
+    cell_set cells = {NULL, size - 1};
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, cells.slot, size, "cells of a level"));
+    memset(cells.slot, 0, size * sizeof *cells.slot);
+    int d[3];
+    for (size_t k = b; k < m; k++)
+        for (d[2] = -1; d[2] <= 1; d[2]++)
+            for (d[1] = -1; d[1] <= 1; d[1]++)
+                for (d[0] = -1; d[0] <= 1; d[0]++) cell_insert(&cells, prune_key(L, k, lo, inv_w, d));
+    uint32_t *list;
+    sphnb_status st = SPHNB_ALLOC(ctx, list, e - m, "finer particles in reach");
+    size_t n = 0;
+    const int none[3] = {0, 0, 0};
+    for (size_t k = m; st == SPHNB_OK && k < e; k++)
+        if (cell_member(&cells, prune_key(L, k, lo, inv_w, (int *)none))) list[n++] = (uint32_t)k;
+    sphnb__free(ctx, cells.slot);
+    if (st != SPHNB_OK) return st;
+    if (n > (e - m) / 4 * 3) { /* most are in reach: the suffix as it is */
+        sphnb__free(ctx, list);
+        return SPHNB_OK;
+    }
+    *kept = list;
+    *count = n;
+    return SPHNB_OK;
+}
+
 /* The candidates of level a: one fixed-radius search, through any backend. */
 static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_backend_ops **ops,
                                const char **reason)
 {
     const sphnb_search_input *in = L->in;
     const size_t b = L->level_start[a], m = L->level_start[a + 1], e = L->n;
+    uint32_t *kept = NULL, *slot_of = NULL;
+    double *kept_xyz = NULL;
+    size_t kept_count = 0;
+    FORWARD_IF_ERROR(prune_finer(L, a, &kept, &kept_count));
+    if (kept) { /* the level, then the finer particles in reach, gathered */
+        sphnb_status st = SPHNB_ALLOC(L->ctx, slot_of, (m - b) + kept_count, "level slots");
+        if (st == SPHNB_OK) st = SPHNB_ALLOC(L->ctx, kept_xyz, 3 * kept_count + 3, "positions");
+        if (st != SPHNB_OK) {
+            sphnb__free(L->ctx, kept);
+            sphnb__free(L->ctx, slot_of);
+            return st;
+        }
+        for (size_t k = b; k < m; k++) slot_of[k - b] = (uint32_t)k;
+        for (size_t k = 0; k < kept_count; k++) {
+            slot_of[(m - b) + k] = kept[k];
+            memcpy(kept_xyz + 3 * k, L->xyz + 3 * (size_t)kept[k], 3 * sizeof(double));
+        }
+        sphnb__free(L->ctx, kept);
+    }
+    const size_t finer = slot_of ? kept_count : e - m;
     sphnb_search_input sub;
     memset(&sub, 0, sizeof sub);
-    sub.set_count = m < e ? 2 : 1;
+    sub.set_count = finer ? 2 : 1;
     for (int s = 0; s < sub.set_count; s++) {
-        size_t first = s ? m : b, last = s ? e : m;
-        sub.sets[s].data = (const char *)(L->xyz + 3 * first);
-        sub.sets[s].n = last - first;
+        size_t count = s ? finer : m - b;
+        sub.sets[s].data = s == 0 ? (const char *)(L->xyz + 3 * b)
+                           : slot_of ? (const char *)kept_xyz
+                                     : (const char *)(L->xyz + 3 * m);
+        sub.sets[s].n = count;
         sub.sets[s].type = SPHNB_FLOAT64;
         sub.sets[s].stride = 3 * sizeof(double);
-        sub.set_offset[s + 1] = sub.set_offset[s] + (last - first);
+        sub.set_offset[s + 1] = sub.set_offset[s] + count;
     }
     /* level a with itself and the rest, the rest not with itself */
     sub.active_row[0] = sub.set_count == 2 ? 3u : 1u;
     sub.active_row[1] = 1u;
     sub.filtered = sub.set_count == 2;
     sub.data = sub.sets[0].data;
-    sub.n = e - b;
+    sub.n = (m - b) + finer;
     sub.type = SPHNB_FLOAT64;
     sub.stride = 3 * sizeof(double);
     sub.radius = L->level_cap[a];
@@ -474,6 +599,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     memcpy(sub.lo, L->reach_lo[a], sizeof sub.lo);
     memcpy(sub.hi, L->reach_hi[a], sizeof sub.hi);
     L->base = b;
+    L->sub_slot = slot_of;
     sphnb_writer candidates = {take_candidates, L, 0};
     sphnb_status st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
     if (st == SPHNB_ERR_ABORTED && L->status != SPHNB_OK) st = L->status;
@@ -482,6 +608,9 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
             L->ctx->pairs, (size_t)res->pair_count, L))
         st = L->status;
     if (st == SPHNB_OK) st = flush_block(L);
+    L->sub_slot = NULL;
+    sphnb__free(L->ctx, slot_of);
+    sphnb__free(L->ctx, kept_xyz);
     sphnb__free(L->ctx, L->ctx->pairs);
     sphnb__free(L->ctx, L->ctx->counts);
     L->ctx->pairs = NULL;
