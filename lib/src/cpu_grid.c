@@ -49,6 +49,15 @@ static void choose_cell_size(const sphnb_search_input *in, double *h, int *use_l
     /* Cell coordinates must fit int64 whatever extent / r is: u <= 2^58. */
     *h = fmax(*h, extent * 0x1p-58);
     if (!isfinite(*h)) *h = DBL_MAX;
+    /* r*r overflowing admits every pair whose d2 overflows too, whatever the
+     * distance: cells of the largest width (in long double, so that x - lo
+     * cannot overflow) put every particle within three cells a side, all in
+     * the stencil. (Unfiltered searches never get here: the box shortcut
+     * answers them; point sets and masks do.) */
+    if (isinf(r2)) {
+        *h = DBL_MAX;
+        *use_long_double = 1;
+    }
 }
 
 static inline int64_t cell_coord_d(double x, double lo, double inv_h)

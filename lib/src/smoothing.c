@@ -41,6 +41,7 @@
  */
 #include "writer.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -511,7 +512,11 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
     *count = 0;
     const double cap = L->level_cap[a], w = cap * (1.0 + 0x1p-20);
     const double *lo = L->reach_lo[a], *hi = L->reach_hi[a];
-    if (L->periodic || !(w > 0.0) || !isfinite(w) || 27 * (m - b) > 2 * (e - m)) return SPHNB_OK;
+    /* cap^2 overflowing admits every pair whose d2 overflows too, and a
+     * subnormal one pairs farther than cap: no geometric reach then */
+    if (L->periodic || !(cap * cap >= DBL_MIN && cap * cap <= DBL_MAX) ||
+        27 * (m - b) > 2 * (e - m))
+        return SPHNB_OK;
     for (int c = 0; c < 3; c++)
         if (!((hi[c] - lo[c]) / w < (double)((1 << PRUNE_CELL_BITS) - 4))) return SPHNB_OK;
     const double inv_w = 1.0 / w;

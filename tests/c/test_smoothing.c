@@ -779,6 +779,31 @@ static void test_glsl_backend(void **state)
     h_data_free(&d);
 }
 
+/* R * R (or r * r) overflowing: every pair whose d2 overflows too is a
+ * neighbour, however far apart (found by the fuzz target: the level search,
+ * two sets, missed them; so did any point-set search at such a radius). */
+static void test_overflowing_radii(void **state)
+{
+    sphnb_context *ctx = *state;
+    double p[3 * 6] = {0, 0, 0, 1e302, 0, 0, -1e302, 5e301, 0, 3e299, -1e300, 2e299,
+                       1, 1, 1, -7e301, 0, 0};
+    sphnb_point_set sets[2] = {{{p, 3, SPHNB_FLOAT64, 0}, NULL},
+                               {{p + 9, 3, SPHNB_FLOAT64, 0}, NULL}};
+    const uint8_t table[4] = {1, 1, 1, 0};
+    const sphnb_result *res;
+    assert_int_equal(sphnb_search_sets(ctx, sets, 2, table, 1e300, SPHNB_COUNTS, &res), SPHNB_OK);
+    assert_int_equal(res->pair_count, 15 - 3); /* all but set 1 with itself */
+    double h[6] = {1e299, 2e300, 5e298, 1e300, 3e299, 8e300};
+    for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+        assert_int_equal(sphnb_set_smoothing_lengths(ctx, h, SPHNB_FLOAT64, 0, 1.0, def),
+                         SPHNB_OK);
+        sphnb_positions pos = {p, 6, SPHNB_FLOAT64, 0};
+        assert_int_equal(sphnb_search(ctx, &pos, 0.0, SPHNB_COUNTS, &res), SPHNB_OK);
+        for (int i = 0; i < 6; i++) assert_int_equal(res->counts[i], 5);
+    }
+    assert_int_equal(sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, 0), SPHNB_OK);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -793,6 +818,7 @@ int main(void)
         cmocka_unit_test(test_periodic),
         cmocka_unit_test(test_sink_and_threads),
         cmocka_unit_test(test_bad_h),
+        cmocka_unit_test(test_overflowing_radii),
         cmocka_unit_test(test_glsl_backend),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);

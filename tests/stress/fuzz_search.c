@@ -13,7 +13,13 @@
  *            (one padding scalar per point); bit 7 raw radius.
  *   bytes 1-8  raw radius (bit 7) or: byte 1 mantissa m, byte 2 exponent e:
  *            r = (1 + m / 16) * 2^(e - 128) -- lattice-friendly radii.
- *   byte 9   lattice offset index (0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1, 3e15)
+ *   byte 9   bits 0-2: lattice offset index (0, 1e3, 1e6, 1e9, -1e12, 1e15, 0.1,
+ *            3e15); bits 3-5: per-particle smoothing lengths with the
+ *            definition 1 gather, 2 scatter, 3 symmetric, 4 mean (else
+ *            none), h_i = r * 2^((first byte of point i's data % 8) - 4)
+ *            (128x, with ties), K = 1, float32 h with bit 7; bit 6 strict;
+ *            checked against the brute force of the definition (not with a
+ *            box or a skin; directed definitions: counts and lists)
  *   byte 10  lattice exponent: unit 2^-(byte % 48)
  *   byte 11  bit 0: SPHNB_ANY_ORDER (the output is compared once sorted);
  *            bit 1: then a context with a skin (sphnb_config::skin
@@ -74,6 +80,9 @@ static sphnb_context *context_for(int threads)
 
 static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positions *pos,
                        double r, unsigned what, int threads, size_t per_point);
+static void check_smoothing(uint8_t flags, const uint8_t *point_bytes, size_t in_width,
+                            const double *xyz, const sphnb_positions *pos, double r,
+                            unsigned what, int threads);
 
 #define FUZZ_FAIL(...)                                                                   \
     do {                                                                                 \
@@ -197,6 +206,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if (axes) sphnb_set_periodic_box(ctx, NULL, 0);
         if (!axes && (data[11] & 2u))
             check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point);
+        else if (!axes && n > 0)
+            check_smoothing(data[9], p, 3 * in_width, xyz, &pos, r, what, threads);
     }
     if (axes) sphnb_set_periodic_box(ctx, NULL, 0);
     free(buf);
@@ -247,4 +258,102 @@ static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positi
         FUZZ_FAIL("skin %g, moved %g (re-tested %d): n %zu, r %.17g: %zu differences from the brute force",
                   skin, step, res->skin_reused, pos->count, r, problems);
     sphnb_destroy(ctx);
+}
+
+/* Byte 9 bits 3-7: the same points with per-particle smoothing lengths,
+ * against a brute force of the definition (sphnb.h), in double, no FMA. */
+static void check_smoothing(uint8_t flags, const uint8_t *point_bytes, size_t in_width,
+                            const double *xyz, const sphnb_positions *pos, double r,
+                            unsigned what, int threads)
+{
+    const int definition = (flags >> 3) & 7u, strict = (flags >> 6) & 1u, h32 = flags >> 7;
+    if (definition < SPHNB_DEFINITION_GATHER || definition > SPHNB_DEFINITION_MEAN) return;
+    const size_t n = pos->count;
+    double *h = malloc((n + 1) * sizeof *h);
+    float *hf = malloc((n + 1) * sizeof *hf);
+    double *R = malloc((n + 1) * sizeof *R);
+    uint32_t *counts = calloc(n + 1, sizeof *counts);
+    uint64_t *offsets = calloc(n + 2, sizeof *offsets);
+    if (!h || !hf || !R || !counts || !offsets) abort();
+    for (size_t i = 0; i < n; i++) {
+        h[i] = ldexp(r, (int)(point_bytes[i * in_width] % 8u) - 4);
+        hf[i] = (float)h[i];
+        if (h32) h[i] = hf[i];
+        R[i] = 1.0 * h[i];
+    }
+    int h_usable = 1; /* h itself out of range (0 or Inf once scaled or rounded): not fuzzed */
+    for (size_t i = 0; i < n; i++) h_usable &= h[i] > 0.0 && isfinite(h[i]);
+    if (!h_usable) {
+        free(h), free(hf), free(R), free(counts), free(offsets);
+        return;
+    }
+    /* i counts j (the definition), lists ascending */
+    for (int pass = 0; pass < 2; pass++) {
+        uint32_t *indices = pass ? malloc((offsets[n] + 1) * sizeof *indices) : NULL;
+        if (pass && !indices) abort();
+        for (size_t i = 0; i < n; i++) {
+            uint64_t at = pass ? offsets[i] : 0;
+            for (size_t j = 0; j < n; j++) {
+                if (j == i) continue;
+                double dx = xyz[3 * i] - xyz[3 * j], dy = xyz[3 * i + 1] - xyz[3 * j + 1],
+                       dz = xyz[3 * i + 2] - xyz[3 * j + 2];
+                double d2 = dx * dx + dy * dy + dz * dz, b;
+                int in_i = strict ? d2 < R[i] * R[i] : d2 <= R[i] * R[i];
+                int in_j = strict ? d2 < R[j] * R[j] : d2 <= R[j] * R[j];
+                int rel;
+                switch (definition) {
+                case SPHNB_DEFINITION_GATHER: rel = in_i; break;
+                case SPHNB_DEFINITION_SCATTER: rel = in_j; break;
+                case SPHNB_DEFINITION_SYMMETRIC: rel = in_i || in_j; break;
+                default:
+                    b = 0.5 * (R[i] + R[j]);
+                    rel = strict ? d2 < b * b : d2 <= b * b;
+                    break;
+                }
+                if (!rel) continue;
+                if (pass)
+                    indices[at++] = (uint32_t)j;
+                else
+                    counts[i]++;
+            }
+        }
+        if (!pass) {
+            for (size_t i = 0; i < n; i++) offsets[i + 1] = offsets[i] + counts[i];
+            continue;
+        }
+        ref_result ref = {n, 0, 0, 0.0, counts, offsets, indices};
+        uint32_t max = 0;
+        for (size_t i = 0; i < n; i++) max = counts[i] > max ? counts[i] : max;
+        ref.max_count = max;
+        ref.pair_count = offsets[n] / 2;
+        ref.mean_count = n ? (double)offsets[n] / (double)n : 0.0;
+        unsigned asked = what;
+        if (definition == SPHNB_DEFINITION_GATHER || definition == SPHNB_DEFINITION_SCATTER) {
+            asked &= ~(unsigned)SPHNB_PAIRS; /* ordered pairs: counts and lists */
+            if (!(asked & (SPHNB_COUNTS | SPHNB_LISTS))) asked |= SPHNB_COUNTS;
+        }
+        sphnb_context *ctx = context_for(threads);
+        if (sphnb_set_smoothing_lengths(ctx, h32 ? (const void *)hf : (const void *)h,
+                                        h32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, 0, 1.0,
+                                        (sphnb_definition)definition) != SPHNB_OK)
+            FUZZ_FAIL("smoothing lengths refused: %s", sphnb_last_error(ctx));
+        sphnb_set_strict(ctx, strict);
+        const sphnb_result *res = NULL;
+        sphnb_status st = sphnb_search(ctx, pos, 0.0, asked, &res);
+        if (st != SPHNB_OK)
+            FUZZ_FAIL("smoothing n %zu, r %.17g, definition %d: %s: %s", n, r, definition,
+                      sphnb_status_string(st), sphnb_last_error(ctx));
+        /* the result's pair_count counts ordered pairs for gather / scatter */
+        if (definition == SPHNB_DEFINITION_GATHER || definition == SPHNB_DEFINITION_SCATTER)
+            ref.pair_count = offsets[n];
+        size_t problems = check_result(res, &ref, asked, "fuzz h");
+        sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, SPHNB_DEFINITION_FIXED);
+        sphnb_set_strict(ctx, 0);
+        free(indices);
+        if (problems)
+            FUZZ_FAIL("smoothing n %zu, r %.17g, definition %d, strict %d, h32 %d, what %u: %zu "
+                      "differences from the brute force",
+                      n, r, definition, strict, h32, asked, problems);
+    }
+    free(h), free(hf), free(R), free(counts), free(offsets);
 }
