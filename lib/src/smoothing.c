@@ -62,17 +62,24 @@ typedef struct kept_pairs {
     uint64_t count, capacity;
 } kept_pairs;
 
+typedef struct slot_data {
+    double x, y, z;       /* the caller's position, exact */
+    double R, R2;         /* kernel radius, its square (strict: the double below) */
+    uint32_t index;       /* result index */
+    uint32_t qmask, cbit; /* roles (point sets / masks) */
+    uint32_t pad;
+} slot_data;
+
 typedef struct layer {
     sphnb_context *ctx;
     const sphnb_search_input *in;
     size_t n;
     int definition; /* SPHNB_DEFINITION_*; FIXED for pair flags at radius r */
     int strict;
-    /* per level slot (phase 2) */
-    uint32_t *index; /* result index */
-    double *xyz;     /* [3n] positions */
-    double *R, *R2;  /* kernel radius and its square (strict: the double below) */
-    uint32_t *qmask, *cbit; /* roles (point sets / masks), or NULL */
+    /* per level slot (phase 2), what the re-decision reads of a particle in
+     * one place: a candidate pair costs two cache lines, not eight */
+    slot_data *slot;
+    int filtered;
     size_t level_start[MAX_LEVELS + 1];
     double level_cap[MAX_LEVELS]; /* largest R of each level */
     double reach_lo[MAX_LEVELS][3], reach_hi[MAX_LEVELS][3]; /* box of levels a, a + 1, ... */
@@ -229,32 +236,37 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     sphnb__free(ctx, key);
     sphnb__free(ctx, key_scratch);
     sphnb__free(ctx, order_scratch);
-    L->index = order;
-    st = SPHNB_ALLOC(ctx, L->xyz, 3 * n, "positions by level");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R, n, "kernel radii");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->R2, n, "squared kernel radii");
-    if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->qmask, n, "query sets");
-    if (st == SPHNB_OK && in->filtered) st = SPHNB_ALLOC(ctx, L->cbit, n, "candidate sets");
-    if (st != SPHNB_OK) return st;
+    L->filtered = in->filtered;
+    st = SPHNB_ALLOC(ctx, L->slot, n + 1, "particles by level");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, order);
+        return st;
+    }
     for (size_t k = 0; k < n; k++) {
-        const size_t i = L->index[k];
-        for (int a = 0; a < 3; a++) L->xyz[3 * k + a] = sphnb__coord(in, i, a);
-        L->R[k] = R[i];
-        L->R2[k] = strict_bound(R[i] * R[i], L->strict);
+        const size_t i = order[k];
+        slot_data *d = &L->slot[k];
+        d->x = sphnb__coord(in, i, 0);
+        d->y = sphnb__coord(in, i, 1);
+        d->z = sphnb__coord(in, i, 2);
+        d->R = R[i];
+        d->R2 = strict_bound(R[i] * R[i], L->strict);
+        d->index = (uint32_t)i;
+        d->qmask = d->cbit = d->pad = 0;
         if (in->filtered) {
             int s = sphnb__set_of(in, i);
             unsigned m = sphnb__mask_of(in, i);
-            L->qmask[k] = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
-            L->cbit[k] = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
+            d->qmask = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
+            d->cbit = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
         }
     }
+    sphnb__free(ctx, order);
     /* the bounding box of each level's search: levels a .. last, found from
      * the last level up */
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int a = MAX_LEVELS - 1; a >= 0; a--) {
         for (size_t k = L->level_start[a]; k < L->level_start[a + 1]; k++)
             for (int c = 0; c < 3; c++) {
-                double v = L->xyz[3 * k + c];
+                double v = (&L->slot[k].x)[c];
                 lo[c] = v < lo[c] ? v : lo[c];
                 hi[c] = v > hi[c] ? v : hi[c];
             }
@@ -273,18 +285,19 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
 static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const int definition,
                                      const int periodic, const int filtered)
 {
-    const double *a = L->xyz + 3 * p, *b = L->xyz + 3 * q;
+    const slot_data *sp = &L->slot[p], *sq = &L->slot[q];
+    const double *a = &sp->x, *b = &sq->x;
     double t[3];
     for (int k = 0; k < 3; k++) {
         t[k] = a[k] - b[k];
         if (periodic) t[k] = sphnb__image_delta(t[k], 0.0, L->periodic >> k & 1u, L->box_len[k]);
     }
     const double d2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
-    const unsigned in_p = d2 <= L->R2[p], in_q = d2 <= L->R2[q];
+    const unsigned in_p = d2 <= sp->R2, in_q = d2 <= sq->R2;
     unsigned act_pq = 1u, act_qp = 1u;
     if (filtered) {
-        act_pq = (L->qmask[p] & L->cbit[q]) != 0;
-        act_qp = (L->qmask[q] & L->cbit[p]) != 0;
+        act_pq = (sp->qmask & sq->cbit) != 0;
+        act_qp = (sq->qmask & sp->cbit) != 0;
     }
     unsigned p_counts_q, q_counts_p;
     if (definition == SPHNB_DEFINITION_SCATTER) {
@@ -293,7 +306,7 @@ static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const i
     } else if (definition == SPHNB_DEFINITION_SYMMETRIC) {
         p_counts_q = q_counts_p = in_p | in_q;
     } else if (definition == SPHNB_DEFINITION_MEAN) {
-        const double m = 0.5 * (L->R[p] + L->R[q]);
+        const double m = 0.5 * (sp->R + sq->R);
         p_counts_q = q_counts_p = d2 <= strict_bound(m * m, L->strict);
     } else { /* gather; a fixed radius (R the same for all) */
         p_counts_q = in_p;
@@ -312,7 +325,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
 {
     uint32_t *out = L->block + 2 * b;
     uint8_t *out_bits = L->block_bits + b;
-    const uint32_t *index = L->index;
+    const slot_data *slot = L->slot;
     uint64_t kept = 0;
     const uint32_t *sub_slot = L->sub_slot;
     for (size_t k = b; k < e; k++) {
@@ -324,7 +337,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
             p += L->base;
             q += L->base;
         }
-        uint32_t ip = index[p], iq = index[q];
+        uint32_t ip = slot[p].index, iq = slot[q].index;
         if (ip > iq) {
             size_t swap = p;
             p = q;
@@ -363,7 +376,7 @@ static void decide_block(void *arg, int t, int threads)
     size_t b, e;
     sphnb__split(L->block_count, threads, t, &b, &e);
     uint32_t *counts = L->counts_only ? L->thread_counts + (size_t)t * L->n : NULL;
-    const int periodic = L->periodic != 0, filtered = L->qmask != NULL;
+    const int periodic = L->periodic != 0, filtered = L->filtered;
     uint64_t kept = 0;
     switch (L->definition) {
         DECIDE_CASE(SPHNB_DEFINITION_GATHER)
@@ -495,7 +508,7 @@ static inline uint64_t prune_key(const layer *L, size_t k, const double *lo, dou
 {
     uint64_t key = 0;
     for (int c = 0; c < 3; c++) {
-        int64_t v = (int64_t)((L->xyz[3 * k + c] - lo[c]) * inv_w) + 1 + d[c];
+        int64_t v = (int64_t)(((&L->slot[k].x)[c] - lo[c]) * inv_w) + 1 + d[c];
         key |= (uint64_t)v << (PRUNE_CELL_BITS * c);
     }
     return key;
@@ -568,7 +581,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         for (size_t k = b; k < m; k++) slot_of[k - b] = (uint32_t)k;
         for (size_t k = 0; k < kept_count; k++) {
             slot_of[(m - b) + k] = kept[k];
-            memcpy(kept_xyz + 3 * k, L->xyz + 3 * (size_t)kept[k], 3 * sizeof(double));
+            memcpy(kept_xyz + 3 * k, &L->slot[kept[k]].x, 3 * sizeof(double));
         }
         sphnb__free(L->ctx, kept);
     }
@@ -578,12 +591,13 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.set_count = finer ? 2 : 1;
     for (int s = 0; s < sub.set_count; s++) {
         size_t count = s ? finer : m - b;
-        sub.sets[s].data = s == 0 ? (const char *)(L->xyz + 3 * b)
-                           : slot_of ? (const char *)kept_xyz
-                                     : (const char *)(L->xyz + 3 * m);
+        /* positions read in place from the slots, or the gathered ones */
+        const int gathered = s == 1 && slot_of;
+        sub.sets[s].data = gathered ? (const char *)kept_xyz
+                                    : (const char *)&L->slot[s == 0 ? b : m].x;
         sub.sets[s].n = count;
         sub.sets[s].type = SPHNB_FLOAT64;
-        sub.sets[s].stride = 3 * sizeof(double);
+        sub.sets[s].stride = gathered ? 3 * sizeof(double) : sizeof(slot_data);
         sub.set_offset[s + 1] = sub.set_offset[s] + count;
     }
     /* level a with itself and the rest, the rest not with itself */
@@ -593,7 +607,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.data = sub.sets[0].data;
     sub.n = (m - b) + finer;
     sub.type = SPHNB_FLOAT64;
-    sub.stride = 3 * sizeof(double);
+    sub.stride = sub.sets[0].stride;
     sub.radius = L->level_cap[a];
     sub.r2 = sub.radius * sub.radius;
     sub.what = SPHNB_PAIRS | SPHNB_ANY_ORDER;
@@ -889,12 +903,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     sphnb__free(ctx, L->thread_counts);
     sphnb__free(ctx, L->kept.ij);
     sphnb__free(ctx, L->kept.bits);
-    sphnb__free(ctx, L->index);
-    sphnb__free(ctx, L->xyz);
-    sphnb__free(ctx, L->R);
-    sphnb__free(ctx, L->R2);
-    sphnb__free(ctx, L->qmask);
-    sphnb__free(ctx, L->cbit);
+    sphnb__free(ctx, L->slot);
     sphnb__free(ctx, L);
     return st;
 }
