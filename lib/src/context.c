@@ -321,7 +321,9 @@ void sphnb__release_result(sphnb_context *ctx)
     sphnb__free(ctx, ctx->list_offsets);
     sphnb__free(ctx, ctx->list_indices);
     sphnb__free(ctx, ctx->pair_flags);
+    sphnb__free(ctx, ctx->pair_images);
     ctx->pair_flags = NULL;
+    ctx->pair_images = NULL;
     ctx->counts = NULL;
     ctx->pairs = NULL;
     ctx->list_offsets = NULL;
@@ -480,9 +482,11 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
         if (st == SPHNB_OK) st = sphnb__writer_open(ctx, &out, what, 0, 0, NULL, 1, NULL);
         if (st == SPHNB_OK && (what & SPHNB_PAIR_FLAGS))
             st = SPHNB_ALLOC(ctx, ctx->pair_flags, 0, "pair flags");
+        if (st == SPHNB_OK && (what & SPHNB_PAIR_IMAGES))
+            st = SPHNB_ALLOC(ctx, ctx->pair_images, 0, "pair images");
     } else {
         int handled = 0;
-        if (in->h_data || (what & SPHNB_PAIR_FLAGS)) {
+        if (in->h_data || (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES))) {
             /* levels of R and the exact re-decision, without the skin */
             st = sphnb__smoothing_search(ctx, in, res, &out, &ops, &reason, &handled);
         }
@@ -511,6 +515,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
     res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
     res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
+    res->pair_images = (what & SPHNB_PAIR_IMAGES) ? ctx->pair_images : NULL;
     res->definition = in->definition;
     res->strict = in->strict;
     res->backend = ops->id;
@@ -529,15 +534,17 @@ sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned wh
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
     const unsigned outputs = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
     RETURN_ERROR_IF(!(what & outputs) ||
-                        (what & ~(outputs | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS)),
+                        (what & ~(outputs | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS |
+                                  SPHNB_PAIR_IMAGES)),
                     ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
-                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER, SPHNB_PAIR_FLAGS)",
+                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER, SPHNB_PAIR_FLAGS, "
+                    "SPHNB_PAIR_IMAGES)",
                     what);
-    RETURN_ERROR_IF((what & SPHNB_PAIR_FLAGS) && !(what & SPHNB_PAIRS), ctx,
-                    SPHNB_ERR_INVALID_ARGUMENT,
-                    "sphnb_search: SPHNB_PAIR_FLAGS are flags of the pairs: ask for "
-                    "SPHNB_PAIRS too");
+    RETURN_ERROR_IF((what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) && !(what & SPHNB_PAIRS),
+                    ctx, SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: SPHNB_PAIR_FLAGS and SPHNB_PAIR_IMAGES describe the pairs: "
+                    "ask for SPHNB_PAIRS too");
     if (ctx->h_data) {
         RETURN_ERROR_IF(radius != 0.0, ctx, SPHNB_ERR_INVALID_RADIUS,
                         "radius is %g, but the context has smoothing lengths: the radii are "

@@ -204,6 +204,7 @@ struct sphnb_context {
     double support;
     int definition;
     uint8_t *pair_flags;               /* result.pair_flags */
+    uint8_t *pair_images;              /* result.pair_images */
     double periodic_bounds[6];
     sphnb_pair_sink_fn pair_sink;      /* sphnb_set_pair_sink(), or NULL */
     void *pair_sink_user;
@@ -260,7 +261,7 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
 /* Frees the kept rows. */
 void sphnb__skin_release(sphnb_context *ctx);
 
-/* Smoothing lengths or SPHNB_PAIR_FLAGS (smoothing.c): validates `in`, then
+/* Smoothing lengths, SPHNB_PAIR_FLAGS or SPHNB_PAIR_IMAGES (smoothing.c): validates `in`, then
  * finds the candidates of each level of R through the backends and decides
  * them exactly; fills the result through `out`. *handled 0 (with SPHNB_OK):
  * every R is the same and the output does not tell directions apart, so

@@ -128,8 +128,8 @@ static sphnb_status map_counts(sphnb_context *ctx, size_t n, const uint32_t *ord
  * (NULL: none) turned with them, or, `ordered` (gather / scatter pairs),
  * both ends renamed in place; `sorted`: then by i, then j. */
 static sphnb_status map_pairs(sphnb_context *ctx, uint32_t *pairs, uint8_t *flags,
-                              uint64_t count, size_t n, const uint32_t *order, int ordered,
-                              int sorted)
+                              uint8_t *images, uint64_t count, size_t n, const uint32_t *order,
+                              int ordered, int sorted)
 {
     for (uint64_t k = 0; k < count; k++) {
         const uint32_t a = order[pairs[2 * k]], b = order[pairs[2 * k + 1]];
@@ -139,6 +139,8 @@ static sphnb_status map_pairs(sphnb_context *ctx, uint32_t *pairs, uint8_t *flag
         if (flags && turn) /* j in i's kernel <-> i in j's */
             flags[k] = (uint8_t)((flags[k] & SPHNB_PAIR_J_IN_I) << 1 |
                                  (flags[k] & SPHNB_PAIR_I_IN_J) >> 1);
+        if (images && turn) /* k -> -k on every axis: k + 1 -> 2 - (k + 1) */
+            images[k] = (uint8_t)(0x2Au - images[k]);
     }
     if (!sorted || count == 0) return SPHNB_OK;
     /* Bucket (j, flags) by i (counting sort), sort each bucket, write back. */
@@ -151,15 +153,18 @@ static sphnb_status map_pairs(sphnb_context *ctx, uint32_t *pairs, uint8_t *flag
         for (size_t i = 0; i < n; i++) end[i + 1] += end[i];
         /* end[i] is where bucket i starts; after the scatter, where it ends */
         for (uint64_t k = 0; k < count; k++)
-            js[end[pairs[2 * k]]++] = (uint64_t)pairs[2 * k + 1] << 8 | (flags ? flags[k] : 0u);
+            js[end[pairs[2 * k]]++] = (uint64_t)pairs[2 * k + 1] << 16 |
+                                      (uint64_t)(images ? images[k] : 0u) << 8 |
+                                      (flags ? flags[k] : 0u);
         uint64_t b = 0;
         for (size_t i = 0; i < n; i++) {
             const uint64_t e = end[i];
             sphnb__sort_u64(js + b, (size_t)(e - b));
             for (uint64_t k = b; k < e; k++) {
                 pairs[2 * k] = (uint32_t)i;
-                pairs[2 * k + 1] = (uint32_t)(js[k] >> 8);
+                pairs[2 * k + 1] = (uint32_t)(js[k] >> 16);
                 if (flags) flags[k] = (uint8_t)(js[k] & 0xFFu);
+                if (images) images[k] = (uint8_t)(js[k] >> 8 & 0xFFu);
             }
             b = e;
         }
@@ -219,11 +224,11 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
     if (what & SPHNB_COUNTS) FORWARD_IF_ERROR(map_counts(ctx, n, gr->order));
     if (what & SPHNB_LISTS) FORWARD_IF_ERROR(map_lists(ctx, n, gr->order, sorted));
     if (what & SPHNB_PAIRS) {
-        const int ordered = !(what & SPHNB_PAIR_FLAGS) &&
+        const int ordered = !(what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
                             (res->definition == SPHNB_DEFINITION_GATHER ||
                              res->definition == SPHNB_DEFINITION_SCATTER);
-        FORWARD_IF_ERROR(map_pairs(ctx, ctx->pairs, ctx->pair_flags, res->pair_count, n,
-                                   gr->order, ordered, sorted));
+        FORWARD_IF_ERROR(map_pairs(ctx, ctx->pairs, ctx->pair_flags, ctx->pair_images,
+                                   res->pair_count, n, gr->order, ordered, sorted));
         if (sink) { /* the renamed pairs to the caller's sink, as the front end would */
             sphnb_writer out = {sink, ctx->pair_sink_user, 0};
             FORWARD_IF_ERROR(sphnb__writer_finish(ctx, &out, what, res->pair_count));
@@ -234,6 +239,7 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
     res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
     res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
     res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
+    res->pair_images = (what & SPHNB_PAIR_IMAGES) ? ctx->pair_images : NULL;
     return SPHNB_OK;
 }
 

@@ -52,13 +52,17 @@
 /* Candidate pairs re-decided together (one parallel pass a block). */
 #define BLOCK_PAIRS ((size_t)1 << 20)
 
+/* The image of a pair with k = 0 on every axis (k + 1 in two bits an axis:
+ * the byte of result->pair_images). */
+#define IMAGE_NONE 0x15u
+
 /* The bits kept with a pair (i, j), i < j. */
 #define BIT_I_COUNTS_J 4u
 #define BIT_J_COUNTS_I 8u
 
 typedef struct kept_pairs {
     uint32_t *ij;  /* [2 * count] i < j, result numbering */
-    uint8_t *bits; /* [count] SPHNB_PAIR_* | BIT_*_COUNTS_* */
+    uint16_t *bits; /* [count] SPHNB_PAIR_* | BIT_*_COUNTS_*, the image << 8 */
     uint64_t count, capacity;
 } kept_pairs;
 
@@ -91,7 +95,7 @@ typedef struct layer {
     size_t base;
     const uint32_t *sub_slot; /* or, when the finer particles were pruned, its map */
     uint32_t *block;
-    uint8_t *block_bits;
+    uint16_t *block_bits;
     size_t block_count;
     uint64_t thread_kept[1024];
     kept_pairs kept;
@@ -288,9 +292,14 @@ static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const i
     const slot_data *sp = &L->slot[p], *sq = &L->slot[q];
     const double *a = &sp->x, *b = &sq->x;
     double t[3];
+    unsigned image = IMAGE_NONE; /* k + 1 per axis, two bits each */
     for (int k = 0; k < 3; k++) {
         t[k] = a[k] - b[k];
-        if (periodic) t[k] = sphnb__image_delta(t[k], 0.0, L->periodic >> k & 1u, L->box_len[k]);
+        if (periodic && (L->periodic >> k & 1u)) {
+            const double d = t[k];
+            t[k] = sphnb__image_delta(d, 0.0, 1u, L->box_len[k]);
+            image += (t[k] == d ? 0u : t[k] == d + L->box_len[k] ? 1u : 0u - 1u) << (2 * k);
+        }
     }
     const double d2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
     const unsigned in_p = d2 <= sp->R2, in_q = d2 <= sq->R2;
@@ -313,7 +322,8 @@ static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const i
         q_counts_p = in_q;
     }
     return (in_p & act_pq) * SPHNB_PAIR_J_IN_I + (in_q & act_qp) * SPHNB_PAIR_I_IN_J +
-           (p_counts_q & act_pq) * BIT_I_COUNTS_J + (q_counts_p & act_qp) * BIT_J_COUNTS_I;
+           (p_counts_q & act_pq) * BIT_I_COUNTS_J + (q_counts_p & act_qp) * BIT_J_COUNTS_I +
+           (image << 8);
 }
 
 /* Candidates b .. e of the block re-decided; what is kept is compacted to
@@ -324,7 +334,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
                                            const int filtered)
 {
     uint32_t *out = L->block + 2 * b;
-    uint8_t *out_bits = L->block_bits + b;
+    uint16_t *out_bits = L->block_bits + b;
     const slot_data *slot = L->slot;
     uint64_t kept = 0;
     const uint32_t *sub_slot = L->sub_slot;
@@ -356,7 +366,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         }
         *out++ = ip;
         *out++ = iq;
-        *out_bits++ = (uint8_t)bits;
+        *out_bits++ = (uint16_t)bits;
     }
     return kept;
 }
@@ -398,7 +408,7 @@ static sphnb_status keep_more(layer *L, uint64_t more)
     FORWARD_IF_ERROR(sphnb__check_output_size(L->ctx, want, 2 * sizeof(uint32_t) + 1,
                                               "the pairs of a search with smoothing lengths"));
     uint32_t *ij = sphnb__alloc(L->ctx, 2 * (size_t)want, sizeof *ij);
-    uint8_t *bits = sphnb__alloc(L->ctx, (size_t)want, 1);
+    uint16_t *bits = sphnb__alloc(L->ctx, (size_t)want, sizeof *bits);
     if (!ij || !bits) {
         sphnb__free(L->ctx, ij);
         sphnb__free(L->ctx, bits);
@@ -408,7 +418,7 @@ static sphnb_status keep_more(layer *L, uint64_t more)
     }
     if (k->count) {
         memcpy(ij, k->ij, 2 * k->count * sizeof *ij);
-        memcpy(bits, k->bits, k->count);
+        memcpy(bits, k->bits, k->count * sizeof *bits);
     }
     sphnb__free(L->ctx, k->ij);
     sphnb__free(L->ctx, k->bits);
@@ -437,7 +447,7 @@ static sphnb_status flush_block(layer *L)
         sphnb__split(L->block_count, threads, t, &b, &e);
         uint64_t m = L->thread_kept[t];
         memcpy(L->kept.ij + 2 * L->kept.count, L->block + 2 * b, 2 * m * sizeof(uint32_t));
-        memcpy(L->kept.bits + L->kept.count, L->block_bits + b, m);
+        memcpy(L->kept.bits + L->kept.count, L->block_bits + b, m * sizeof *L->block_bits);
         L->kept.count += m;
     }
     L->block_count = 0;
@@ -737,14 +747,14 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
         if (st != SPHNB_OK) goto done;
         memcpy(cursor, offsets, n * sizeof *cursor);
         for (uint64_t p = 0; p < k->count; p++)
-            entries[cursor[k->ij[2 * p]]++] = (uint64_t)k->ij[2 * p + 1] << 8 | k->bits[p];
+            entries[cursor[k->ij[2 * p]]++] = (uint64_t)k->ij[2 * p + 1] << 16 | k->bits[p];
         sphnb__free(ctx, cursor);
         rows_job job = {offsets, entries, n};
         int threads = n < 65536 ? 1 : L->threads;
         sphnb__parallel(&threads, sort_rows, &job);
     }
     for (size_t i = 0; i < n; i++) directed += counts[i];
-    const int unordered = (what & SPHNB_PAIR_FLAGS) ||
+    const int unordered = (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
                           L->definition == SPHNB_DEFINITION_SYMMETRIC ||
                           L->definition == SPHNB_DEFINITION_MEAN ||
                           L->definition == SPHNB_DEFINITION_FIXED;
@@ -753,6 +763,10 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
     if (st != SPHNB_OK) goto done;
     if ((what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS)) {
         st = SPHNB_ALLOC(ctx, ctx->pair_flags, pair_total, "pair flags");
+        if (st != SPHNB_OK) goto done;
+    }
+    if ((what & SPHNB_PAIRS) && (what & SPHNB_PAIR_IMAGES)) {
+        st = SPHNB_ALLOC(ctx, ctx->pair_images, pair_total, "pair images");
         if (st != SPHNB_OK) goto done;
     }
     /* lists (or the ordered pairs, which are the lists flattened): row i's
@@ -776,7 +790,7 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
             memcpy(cursor, list_offsets, n * sizeof *cursor);
             for (size_t i = 0; i < n; i++)
                 for (uint64_t p = offsets[i]; p < offsets[i + 1]; p++) {
-                    uint32_t j = (uint32_t)(entries[p] >> 8);
+                    uint32_t j = (uint32_t)(entries[p] >> 16);
                     unsigned bits = (unsigned)(entries[p] & 0xFFu);
                     if (bits & BIT_I_COUNTS_J) lists[cursor[i]++] = j;
                     if (bits & BIT_J_COUNTS_I) lists[cursor[j]++] = (uint32_t)i;
@@ -798,12 +812,13 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
     }
     if ((what & SPHNB_PAIRS) && unordered) {
         uint32_t *dst = ctx->pairs;
-        uint8_t *flags = ctx->pair_flags;
+        uint8_t *flags = ctx->pair_flags, *images = ctx->pair_images;
         for (size_t i = 0; i < n; i++)
             for (uint64_t p = offsets[i]; p < offsets[i + 1]; p++) {
                 *dst++ = (uint32_t)i;
-                *dst++ = (uint32_t)(entries[p] >> 8);
+                *dst++ = (uint32_t)(entries[p] >> 16);
                 if (flags) *flags++ = (uint8_t)(entries[p] & 3u);
+                if (images) *images++ = (uint8_t)(entries[p] >> 8 & 0xFFu);
             }
     }
     res->n = n;
@@ -823,7 +838,7 @@ done:
  * equal R is R exactly), unless the output tells the directions apart. */
 static int one_radius(const sphnb_search_input *in, const double *R)
 {
-    if ((in->what & SPHNB_PAIR_FLAGS) || !in->h_data) return 0;
+    if ((in->what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) || !in->h_data) return 0;
     if ((in->what & SPHNB_PAIRS) && (in->definition == SPHNB_DEFINITION_GATHER ||
                                      in->definition == SPHNB_DEFINITION_SCATTER))
         return 0; /* ordered pairs: both directions of each */

@@ -8,7 +8,7 @@
 #include <assert.h>
 
 static const char *const output_names[] = {"counts", "pairs", "list offsets", "list indices",
-                                           "pair flags"};
+                                           "pair flags", "pair images"};
 
 sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **data, void **block)
 {
@@ -16,7 +16,7 @@ sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **da
     RETURN_ERROR_IF(!data || !block, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: data or block is NULL");
     *data = *block = NULL;
-    RETURN_ERROR_IF((unsigned)which > SPHNB_OUTPUT_PAIR_FLAGS, ctx, SPHNB_ERR_INVALID_ARGUMENT,
+    RETURN_ERROR_IF((unsigned)which > SPHNB_OUTPUT_PAIR_IMAGES, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: unknown output %d", (int)which);
     /* The result shows the array the context owns, or the array is not there. */
     sphnb_result *res = &ctx->result;
@@ -24,12 +24,14 @@ sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **da
                         : which == SPHNB_OUTPUT_PAIRS        ? (const void *)res->pairs
                         : which == SPHNB_OUTPUT_LIST_OFFSETS ? (const void *)res->list_offsets
                         : which == SPHNB_OUTPUT_LIST_INDICES ? (const void *)res->list_indices
-                                                             : (const void *)res->pair_flags;
+                        : which == SPHNB_OUTPUT_PAIR_FLAGS   ? (const void *)res->pair_flags
+                                                             : (const void *)res->pair_images;
     void *owned = which == SPHNB_OUTPUT_COUNTS         ? (void *)ctx->counts
                   : which == SPHNB_OUTPUT_PAIRS        ? (void *)ctx->pairs
                   : which == SPHNB_OUTPUT_LIST_OFFSETS ? (void *)ctx->list_offsets
                   : which == SPHNB_OUTPUT_LIST_INDICES ? (void *)ctx->list_indices
-                                                       : (void *)ctx->pair_flags;
+                  : which == SPHNB_OUTPUT_PAIR_FLAGS   ? (void *)ctx->pair_flags
+                                                       : (void *)ctx->pair_images;
     RETURN_ERROR_IF(!shown || shown != owned, ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_take_output: the last result holds no %s (not asked for, given to "
                     "a pair sink, already taken, or the search failed)",
@@ -40,6 +42,7 @@ sphnb_status sphnb_take_output(sphnb_context *ctx, sphnb_output which, void **da
     case SPHNB_OUTPUT_LIST_OFFSETS: ctx->list_offsets = NULL, res->list_offsets = NULL; break;
     case SPHNB_OUTPUT_LIST_INDICES: ctx->list_indices = NULL, res->list_indices = NULL; break;
     case SPHNB_OUTPUT_PAIR_FLAGS: ctx->pair_flags = NULL, res->pair_flags = NULL; break;
+    case SPHNB_OUTPUT_PAIR_IMAGES: ctx->pair_images = NULL, res->pair_images = NULL; break;
     }
     *data = owned;
     *block = sphnb__block_of(owned);

@@ -625,6 +625,50 @@ static void test_periodic(void **state)
             assert_int_equal(check_h(res, &ref, &c, what, "periodic"), 0);
             h_ref_free(&ref);
         }
+    /* the image of every pair: the nearest one, k = 0 on open axes, and
+     * the same pairs as without images */
+    for (int ac = 0; ac < 2; ac++) {
+        const unsigned axes = axes_cases[ac];
+        assert_int_equal(sphnb_set_periodic_box(ctx, box, axes), SPHNB_OK);
+        assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0,
+                                                     SPHNB_DEFINITION_SYMMETRIC),
+                         SPHNB_OK);
+        sphnb_positions pos = {d.xyz, d.n, SPHNB_FLOAT64, 0};
+        const sphnb_result *res;
+        assert_int_equal(sphnb_search(ctx, &pos, 0.0, SPHNB_PAIRS | SPHNB_PAIR_IMAGES, &res),
+                         SPHNB_OK);
+        assert_non_null(res->pair_images);
+        size_t across = 0;
+        for (uint64_t k = 0; k < res->pair_count; k++) {
+            const uint32_t i = res->pairs[2 * k], j = res->pairs[2 * k + 1];
+            double d2 = 0.0;
+            for (int a = 0; a < 3; a++) {
+                const int kk = SPHNB_PAIR_IMAGE_K(res->pair_images[k], a);
+                const double t = (d.xyz[3 * i + a] - d.xyz[3 * j + a]) + kk * 1.0;
+                if (!(axes >> a & 1u)) assert_int_equal(kk, 0);
+                assert_true(fabs(t) <= 0.5); /* the nearest image (L = 1) */
+                d2 += t * t;
+                across += kk != 0;
+            }
+            const double Ri = d.h[i], Rj = d.h[j];
+            assert_true(d2 <= Ri * Ri || d2 <= Rj * Rj);
+        }
+        assert_true(across > 0);
+        /* fixed radius too */
+        assert_int_equal(sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, 0),
+                         SPHNB_OK);
+        assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_PAIRS | SPHNB_PAIR_IMAGES, &res),
+                         SPHNB_OK);
+        const uint64_t with_images = res->pair_count;
+        for (uint64_t k = 0; k < res->pair_count; k++)
+            for (int a = 0; a < 3; a++) {
+                const int kk = SPHNB_PAIR_IMAGE_K(res->pair_images[k], a);
+                const uint32_t i = res->pairs[2 * k], j = res->pairs[2 * k + 1];
+                assert_true(fabs((d.xyz[3 * i + a] - d.xyz[3 * j + a]) + kk * 1.0) <= 0.05);
+            }
+        assert_int_equal(sphnb_search(ctx, &pos, 0.05, SPHNB_PAIRS, &res), SPHNB_OK);
+        assert_int_equal(res->pair_count, with_images);
+    }
     /* 2 max R > L is refused */
     d.h[5] = 0.6;
     assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0,

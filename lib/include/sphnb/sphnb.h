@@ -158,8 +158,19 @@ enum {
      *  one direction, also for the directed definitions (gather, scatter):
      *  gather counts, scatter counts and the symmetric pairs from one search.
      *  See sphnb_set_smoothing_lengths(). */
-    SPHNB_PAIR_FLAGS = 1u << 4
+    SPHNB_PAIR_FLAGS = 1u << 4,
+    /** With SPHNB_PAIRS: result->pair_images, one byte per pair (i, j),
+     *  i < j, giving the periodic image through which j is i's neighbour:
+     *  k per axis (SPHNB_PAIR_IMAGE_K) with t = (x_i - x_j) + k L the
+     *  nearest image (k = 0 when two are equally near, a box exactly 2r
+     *  long; always 0 on open axes). The pairs are unordered as with
+     *  SPHNB_PAIR_FLAGS. See sphnb_set_periodic_box(). */
+    SPHNB_PAIR_IMAGES = 1u << 5
 };
+
+/** k (-1, 0 or 1) along `axis` (0 x, 1 y, 2 z) of a result->pair_images
+ *  byte: bits 2 axis .. 2 axis + 1 hold k + 1. */
+#define SPHNB_PAIR_IMAGE_K(image, axis) ((int)(((unsigned)(image) >> (2 * (axis))) & 3u) - 1)
 
 /** Bits of result->pair_flags[k] for pair k = (i, j), i < j. With a fixed
  *  radius (no smoothing lengths) "kernel" means the sphere of radius r. With
@@ -375,6 +386,9 @@ typedef struct sphnb_result {
     /** [pair_count] with SPHNB_PAIRS | SPHNB_PAIR_FLAGS: which kernels hold
      *  pair k (SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J), else NULL. */
     const uint8_t *pair_flags;
+    /** [pair_count] with SPHNB_PAIRS | SPHNB_PAIR_IMAGES: the periodic image
+     *  of pair k (SPHNB_PAIR_IMAGE_K), else NULL. */
+    const uint8_t *pair_images;
     /** The neighbour definition searched (SPHNB_DEFINITION_FIXED without
      *  smoothing lengths) and whether it was strict (sphnb_set_strict()). */
     int definition;
@@ -445,6 +459,11 @@ enum {
  *  A search also requires 2r <= L on every periodic axis: a larger radius
  *  would need several images of one pair, and fails with
  *  SPHNB_ERR_INVALID_RADIUS.
+ *
+ *  The image of each pair: ask for SPHNB_PAIRS | SPHNB_PAIR_IMAGES
+ *  (result->pair_images, SPHNB_PAIR_IMAGE_K), e.g. to draw a pair across a
+ *  face to the image of j, or to take the minimum-image vector in a force
+ *  loop.
  *
  *  Backends: the CPU backend searches periodic boxes exactly (AUTO picks it
  *  for them); the GLSL backend refuses them with
@@ -573,7 +592,8 @@ typedef enum sphnb_output {
     SPHNB_OUTPUT_PAIRS = 1,        /**< result->pairs, uint32_t [2 * pair_count] */
     SPHNB_OUTPUT_LIST_OFFSETS = 2, /**< result->list_offsets, uint64_t [n + 1] */
     SPHNB_OUTPUT_LIST_INDICES = 3, /**< result->list_indices, uint32_t [list_offsets[n]] */
-    SPHNB_OUTPUT_PAIR_FLAGS = 4    /**< result->pair_flags, uint8_t [pair_count] */
+    SPHNB_OUTPUT_PAIR_FLAGS = 4,   /**< result->pair_flags, uint8_t [pair_count] */
+    SPHNB_OUTPUT_PAIR_IMAGES = 5   /**< result->pair_images, uint8_t [pair_count] */
 } sphnb_output;
 
 /** Takes one array of the last result away from the context, so that it
