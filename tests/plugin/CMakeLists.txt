@@ -124,6 +124,15 @@ foreach(case IN LISTS exit_cases)
   set_tests_properties(plugin_exit_${case} PROPERTIES TIMEOUT 300 LABELS plugin
     SKIP_RETURN_CODE 77)
 endforeach()
+# The GUI with NeighborDefinition: the new properties shown, the particles
+# coloured by the new counts (gui_smoothing.py, its own Xvfb).
+if(SPHNB_PARAVIEW AND SPHNB_XVFB)
+  add_test(NAME plugin_gui_smoothing COMMAND ${SPHNB_SYSTEM_PYTHON} ${here}/gui_smoothing.py
+    --plugin ${plugin_so} --csv ${PROJECT_SOURCE_DIR}/data/dam_break_10k.csv
+    --work ${work}/gui_smoothing --paraview ${SPHNB_PARAVIEW})
+  set_tests_properties(plugin_gui_smoothing PROPERTIES TIMEOUT 300 LABELS plugin
+    SKIP_RETURN_CODE 77)
+endif()
 
 # MPI (issue 16): sph_mpi.py runs sph_parallel.py serially (the reference),
 # then under mpirun -np 2 and -np 3, and from pvpython connected to
