@@ -867,7 +867,6 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     double *R = NULL, Rmax = 0.0;
     const double start = sphnb__now();
     sphnb_status st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
-    if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, R, in->n, "kernel radii");
     if (st == SPHNB_OK) st = make_radii(L, R, &Rmax);
     for (int a = 0; st == SPHNB_OK && a < 3; a++)
@@ -878,7 +877,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
                              "(2 max R <= L is required)",
                              Rmax, in->box_len[a], "xyz"[a]);
     if (st == SPHNB_OK && one_radius(in, R)) {
-        /* the plain search at that radius (and the skin, if set) */
+        /* the plain search at that radius (and the skin, if set), which
+         * validates the positions itself */
         in->radius = R[0];
         in->r2 = strict_bound(R[0] * R[0], in->strict);
         in->h_data = NULL;
@@ -887,6 +887,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         sphnb__free(ctx, L);
         return SPHNB_OK;
     }
+    if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
     sphnb__free(ctx, R);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
