@@ -446,6 +446,7 @@ static sphnb_status flush_block(layer *L)
         size_t b, e;
         sphnb__split(L->block_count, threads, t, &b, &e);
         uint64_t m = L->thread_kept[t];
+        if (!m) continue; /* nothing kept may mean no array yet */
         memcpy(L->kept.ij + 2 * L->kept.count, L->block + 2 * b, 2 * m * sizeof(uint32_t));
         memcpy(L->kept.bits + L->kept.count, L->block_bits + b, m * sizeof *L->block_bits);
         L->kept.count += m;
