@@ -21,7 +21,8 @@
         radius from the data: Support Factor times the largest smoothing
         length when the input has a smoothing-length array (h, hsml, FLUID_h,
         SmoothingLength, ...), else twice the median nearest-neighbour
-        distance; the choice is written to the Output window and to the field
+        distance; the choice is written to the log (Tools, Log Viewer; the
+        terminal for pvbatch) and to the field
         data (SPHNeighborsRadius, SPHNeighborsRadiusSource), together with the
         backend that ran and the search time. The Points representation shows
         the particles; Surface or Wireframe shows the pair lines too. On
@@ -153,8 +154,8 @@
           set is not; All searches every combination; otherwise a list of
           set ids such as "0:0, 0:1, 1:0" (fluid-fluid, fluid-boundary,
           boundary-fluid), * standing for every set. The sets and the
-          combinations searched are written to the Output window and the
-          field data (SPHNeighborsActivePairs). NeighborCount counts the
+          combinations searched are written to the log (a warning only for
+          ids that match no set) and the field data (SPHNeighborsActivePairs). NeighborCount counts the
           neighbours in the sets a particle is active against; the lines are
           the pairs active in at least one direction.
         </Documentation>

@@ -30,7 +30,8 @@
  * each particle's set id) and field data "SPHNeighborsSetIds",
  * "SPHNeighborsSetNames", "SPHNeighborsSetBoundary",
  * "SPHNeighborsActivePairs" (the (query, candidate) combinations searched)
- * and "SPHNeighborsActivePairsSource"; a summary goes to the output window.
+ * and "SPHNeighborsActivePairsSource"; a summary goes to the log (vtkLog
+ * INFO; a warning when ActivePairs names ids that match no set).
  *
  * Output: a vtkPolyData with the input points in their order (the input's
  * vtkPoints are shared, not copied, for a single point set), every input
@@ -55,7 +56,8 @@
  * HSML, FLUID_h, SmoothingLength, smoothing_length, smoothingLength,
  * SmoothingLengths, smoothing_lengths), else twice the median nearest-
  * neighbour distance of a sample of the points. The choice is reported
- * through vtkWarningMacro (the Output window in ParaView) and field data.
+ * through vtkLog (INFO: the terminal and ParaView's Log Viewer, not the
+ * Output window's warnings) and field data.
  * Where h varies the largest h is used: the neighbour definition stays one
  * fixed radius, unless NeighborDefinition says otherwise.
  *
@@ -100,14 +102,9 @@
 #include "SPHNeighborsFiltersModule.h" // for export macro
 #include "vtkPolyDataAlgorithm.h"
 
-#include <string> // for std::string
-#include <vector> // for std::vector
+#include <cstddef> // for size_t
 
-class vtkDataArray;
 class vtkMultiProcessController;
-class vtkPoints;
-class vtkSPHNeighborsHalo;
-struct sphnb_positions;
 
 class SPHNEIGHBORSFILTERS_EXPORT vtkSPHNeighbors : public vtkPolyDataAlgorithm
 {
@@ -296,20 +293,72 @@ public:
    * time in seconds, and the number of unordered pairs.
    */
   vtkGetMacro(UsedRadius, double);
-  const char* GetUsedRadiusSource() const { return this->UsedRadiusSource.c_str(); }
-  const char* GetUsedBackend() const { return this->UsedBackend.c_str(); }
+  const char* GetUsedRadiusSource() const;
+  const char* GetUsedBackend() const;
   vtkGetMacro(SearchSeconds, double);
   vtkGetMacro(FilterSeconds, double);
   vtkGetMacro(PairCount, vtkIdType);
   ///@}
+
+  /**
+   * Read-only view of integers the filter keeps (valid until its next
+   * execution or its destruction): begin() / end() / size() / operator[],
+   * compares equal to any container of the same values and converts to one
+   * (e.g. std::vector<int>).
+   */
+  class IntValues
+  {
+  public:
+    IntValues(const int* values, size_t count)
+      : Values(values)
+      , Count(count)
+    {
+    }
+    const int* begin() const { return this->Values; }
+    const int* end() const { return this->Values + this->Count; }
+    size_t size() const { return this->Count; }
+    bool empty() const { return this->Count == 0; }
+    int operator[](size_t k) const { return this->Values[k]; }
+    template <typename Container>
+    bool operator==(const Container& other) const
+    {
+      if (static_cast<size_t>(other.size()) != this->Count)
+      {
+        return false;
+      }
+      size_t k = 0;
+      for (const auto& v : other)
+      {
+        if (!(v == this->Values[k++]))
+        {
+          return false;
+        }
+      }
+      return true;
+    }
+    template <typename Container>
+    bool operator!=(const Container& other) const
+    {
+      return !(*this == other);
+    }
+    template <typename Container>
+    operator Container() const
+    {
+      return Container(this->begin(), this->end());
+    }
+
+  private:
+    const int* Values;
+    size_t Count;
+  };
 
   ///@{
   /**
    * The point sets of the last execution (their ids) and the combinations
    * searched, two ids (query, candidate) per combination.
    */
-  const std::vector<int>& GetUsedSetIds() const { return this->UsedSetIds; }
-  const std::vector<int>& GetUsedActivePairs() const { return this->UsedActivePairs; }
+  IntValues GetUsedSetIds() const;
+  IntValues GetUsedActivePairs() const;
   ///@}
 
 protected:
@@ -336,25 +385,18 @@ protected:
   vtkMultiProcessController* Controller;
 
   double UsedRadius;
-  std::string UsedRadiusSource;
-  std::string UsedBackend;
   double SearchSeconds;
   double FilterSeconds;
   vtkIdType PairCount;
-  std::vector<int> UsedSetIds;
-  std::vector<int> UsedActivePairs;
 
 private:
   vtkSPHNeighbors(const vtkSPHNeighbors&) = delete;
   void operator=(const vtkSPHNeighbors&) = delete;
 
+  // The sphnb context and what the last execution used (radius source,
+  // backend, set ids, active pairs): vtkSPHNeighbors.cxx.
   struct Internals;
   Internals* Internal;
-
-  bool ChooseRadius(const sphnb_positions& pos, vtkPoints* points, vtkDataSetAttributes* pointData,
-    vtkSPHNeighborsHalo* halo, double& radius, std::string& source);
-  // The smoothing-length array: SmoothingLengthArray, else the usual names.
-  vtkDataArray* FindSmoothingLength(vtkDataSetAttributes* pointData);
 };
 
 #endif
