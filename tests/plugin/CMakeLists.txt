@@ -18,6 +18,8 @@
 #   plugin_pv_screenshot     PNG under xvfb-run: not blank, several colours
 #   plugin_exit_<case>       exit_paths.py: ParaView processes that searched with
 #                            GLSL end cleanly (pvbatch, pvserver, the GUI)
+#   plugin_mpi_picture       scripts/parallel-picture.sh: the README's picture of
+#                            a 2-rank search renders, both ranks' colours in it
 #
 # Frames in SPHNB_SHARED_DATA are optional: those tests exit 77 (skipped).
 
@@ -139,3 +141,13 @@ foreach(group bundled frames)
   set_tests_properties(plugin_mpi_${group} PROPERTIES
     TIMEOUT 300 LABELS "plugin;mpi" SKIP_RETURN_CODE 77)
 endforeach()
+
+# The README's picture of the parallel output (issue 16): scripts/parallel-picture.sh,
+# xvfb-run + mpirun -np 2 pvbatch, written into the build folder (not docs/); the
+# script checks that the PNG is drawn and shows both ranks' colours.
+if(SPHNB_XVFB_RUN AND SPHNB_MPIRUN)
+  add_test(NAME plugin_mpi_picture
+    COMMAND sh ${PROJECT_SOURCE_DIR}/scripts/parallel-picture.sh 2 ${work}/parallel.png)
+  set_tests_properties(plugin_mpi_picture PROPERTIES
+    TIMEOUT 400 LABELS "plugin;mpi" ENVIRONMENT "BUILD_DIR=${CMAKE_BINARY_DIR}")
+endif()
