@@ -119,7 +119,8 @@ bool CollectLeaves(vtkDataObject* obj, const std::string& name, int block, int& 
 
 // Appends the points and the common point arrays of the leaves (one leaf is
 // used in place).
-void AppendLeaves(const std::vector<vtkSPHNeighborsLeaf>& leaves, vtkSmartPointer<vtkPoints>& points,
+void AppendLeaves(const std::vector<vtkSPHNeighborsLeaf>& leaves,
+  vtkSmartPointer<vtkPoints>& points,
   vtkSmartPointer<vtkDataSetAttributes>& pointData)
 {
   if (leaves.empty())

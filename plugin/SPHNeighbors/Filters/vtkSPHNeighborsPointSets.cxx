@@ -34,7 +34,8 @@ vtkDataArray* DualSPHysicsType(vtkDataSetAttributes* pd)
   for (int i = 0; i < pd->GetNumberOfArrays(); ++i)
   {
     vtkDataArray* a = pd->GetArray(i);
-    if (a && a->GetName() && vtkSPHNeighborsInput::Lower(a->GetName()) == "type" && a->GetNumberOfComponents() == 1 &&
+    if (a && a->GetName() && vtkSPHNeighborsInput::Lower(a->GetName()) == "type" &&
+      a->GetNumberOfComponents() == 1 &&
       vtkSPHNeighborsInput::IsIntegerArray(a) && a->GetNumberOfTuples() > 0)
     {
       double range[2];
@@ -92,7 +93,8 @@ const char* const SetIdNames[] = { "type", "particletype", "particle_type", "mk"
 
 // The activation table of plan's sets from ActivePairs, in the library's
 // grammar (sphnb_parse_table); false with `error` for unreadable text.
-bool PlanTable(const char* activeText, vtkSPHNeighborsSetPlan& plan, std::ostringstream& notes, std::string& error)
+bool PlanTable(const char* activeText, vtkSPHNeighborsSetPlan& plan, std::ostringstream& notes,
+  std::string& error)
 {
   const size_t S = plan.Ids.size();
   plan.AutoOff = false;
@@ -159,7 +161,8 @@ bool PlanTable(const char* activeText, vtkSPHNeighborsSetPlan& plan, std::ostrin
 // Fills `plan` from the properties; false with `error` for a property that
 // cannot be applied.
 bool PlanSets(int mode, const char* setIdName, const char* activeText, const char* maskName,
-  const std::vector<vtkSPHNeighborsLeaf>& leaves, vtkDataSetAttributes* pd, vtkIdType n, vtkSPHNeighborsSetPlan& plan,
+  const std::vector<vtkSPHNeighborsLeaf>& leaves, vtkDataSetAttributes* pd, vtkIdType n,
+  vtkSPHNeighborsSetPlan& plan,
   std::string& error)
 {
   plan = vtkSPHNeighborsSetPlan();
@@ -227,7 +230,8 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
         for (int i = 0; pd && i < pd->GetNumberOfArrays() && !ids; ++i)
         {
           vtkDataArray* a = pd->GetArray(i);
-          if (a && a->GetName() && vtkSPHNeighborsInput::Lower(a->GetName()) == want && a->GetNumberOfComponents() == 1 &&
+          if (a && a->GetName() && vtkSPHNeighborsInput::Lower(a->GetName()) == want &&
+            a->GetNumberOfComponents() == 1 &&
             vtkSPHNeighborsInput::IsIntegerArray(a))
           {
             ids = a;
@@ -354,7 +358,8 @@ bool PlanSets(int mode, const char* setIdName, const char* activeText, const cha
 // values in order of first appearance rank after rank. A set is boundary when
 // its block name says so, or when every rank holding it says Type 0/1. Each
 // particle's set is renumbered and the table rebuilt from the whole list.
-bool AgreeOnSets(vtkSPHNeighborsHalo& halo, int mode, const char* activeText, vtkSPHNeighborsSetPlan& plan,
+bool AgreeOnSets(vtkSPHNeighborsHalo& halo, int mode, const char* activeText,
+  vtkSPHNeighborsSetPlan& plan,
   std::string& error)
 {
   std::ostringstream mine;

@@ -85,7 +85,10 @@ public:
   static void Report(vtkSPHNeighbors* self, const vtkSPHNeighborsSetPlan& plan,
     vtkPolyData* output, bool report);
 
-  /** "set 0 'fluid' (592 particles), ...; searched 0->0, 0->1, 1->0; not searched 1->1 [source]". */
+  /**
+   * The summary: "set 0 'fluid' (592 particles), ...; searched 0->0, 0->1,
+   * 1->0; not searched 1->1 [source]".
+   */
   static std::string Describe(const vtkSPHNeighborsSetPlan& plan, const char* maskName);
 };
 

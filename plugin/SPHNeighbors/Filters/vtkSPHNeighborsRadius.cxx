@@ -378,13 +378,15 @@ vtkDataArray* vtkSPHNeighborsRadius::FindSmoothingLength(
     h = pointData ? pointData->GetArray(self->GetSmoothingLengthArray()) : nullptr;
     if (!h)
     {
-      vtkWarningWithObjectMacro(self, << "SmoothingLengthArray '" << self->GetSmoothingLengthArray()
-                      << "' is not a point array of the input; looking for h, hsml, ...");
+      vtkWarningWithObjectMacro(self,
+        << "SmoothingLengthArray '" << self->GetSmoothingLengthArray()
+        << "' is not a point array of the input; looking for h, hsml, ...");
     }
     else if (h->GetNumberOfComponents() != 1)
     {
-      vtkWarningWithObjectMacro(self, << "SmoothingLengthArray '" << self->GetSmoothingLengthArray() << "' has "
-                      << h->GetNumberOfComponents() << " components, not 1: ignored");
+      vtkWarningWithObjectMacro(self,
+        << "SmoothingLengthArray '" << self->GetSmoothingLengthArray() << "' has "
+        << h->GetNumberOfComponents() << " components, not 1: ignored");
       h = nullptr;
     }
   }
@@ -473,8 +475,9 @@ bool vtkSPHNeighborsRadius::Choose(vtkSPHNeighbors* self, const sphnb_positions&
     }
     if (report)
     {
-      vtkWarningWithObjectMacro(self, << "smoothing-length array '" << hName
-                      << "' has no positive finite value; estimating the particle spacing");
+      vtkWarningWithObjectMacro(self,
+        << "smoothing-length array '" << hName
+        << "' has no positive finite value; estimating the particle spacing");
     }
   }
 
@@ -525,8 +528,9 @@ bool vtkSPHNeighborsRadius::Choose(vtkSPHNeighbors* self, const sphnb_positions&
   }
   if (!(spacing > 0.0) || !std::isfinite(spacing))
   {
-    vtkErrorWithObjectMacro(self, << "Radius 0 and every sampled particle coincides with another: "
-                  << "no spacing to choose a radius from; set Radius > 0");
+    vtkErrorWithObjectMacro(self,
+      << "Radius 0 and every sampled particle coincides with another: "
+      << "no spacing to choose a radius from; set Radius > 0");
     return false;
   }
   radius = 2.0 * spacing;
