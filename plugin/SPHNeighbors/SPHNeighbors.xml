@@ -248,6 +248,33 @@
         </Documentation>
       </IntVectorProperty>
 
+      <IntVectorProperty name="PeriodicAxes"
+                         command="SetPeriodicAxes"
+                         number_of_elements="3"
+                         default_values="0 0 0">
+        <IntRangeDomain name="range" min="0 0 0" max="1 1 1"/>
+        <Documentation>
+          Periodic axes x y z (1 = periodic): pairs across the faces of the
+          Periodic Box count (the nearest image, exact), and such a pair is
+          drawn to an image point of its second particle appended after the
+          input's points (vtkGhostType DUPLICATEPOINT, ImageOf naming the
+          particle), so that no line crosses the box. Requires 2 r &lt;= the
+          box length on those axes. One rank only.
+        </Documentation>
+      </IntVectorProperty>
+
+      <DoubleVectorProperty name="PeriodicBox"
+                            command="SetPeriodicBox"
+                            number_of_elements="6"
+                            default_values="0 0 0 0 0 0">
+        <Documentation>
+          The periodic box: xmin xmax ymin ymax zmin zmax (only the periodic
+          axes' values are used). All 0, the default, takes the input's
+          bounds; a run's box is rarely its particles' bounds, so type it.
+          Particles must lie inside it on the periodic axes.
+        </Documentation>
+      </DoubleVectorProperty>
+
       <IntVectorProperty name="GenerateVertices"
                          command="SetGenerateVertices"
                          number_of_elements="1"
@@ -298,6 +325,10 @@
         <Property name="SetIdArray"/>
         <Property name="ActivePairs"/>
         <Property name="MaskArray"/>
+      </PropertyGroup>
+      <PropertyGroup label="Periodic box">
+        <Property name="PeriodicAxes"/>
+        <Property name="PeriodicBox"/>
       </PropertyGroup>
       <PropertyGroup label="Output">
         <Property name="GenerateLines"/>

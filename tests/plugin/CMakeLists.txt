@@ -80,6 +80,7 @@ sphnb_pv_test(point_sets ${here}/sph_point_sets.py --plugin ${plugin_so}
   --shared-data ${SPHNB_SHARED_DATA})
 sphnb_pv_test(smoothing ${here}/sph_smoothing.py --plugin ${plugin_so}
   --shared-data ${SPHNB_SHARED_DATA} --work ${work}/smoothing)
+sphnb_pv_test(periodic ${here}/sph_periodic.py --plugin ${plugin_so} --work ${work}/periodic)
 
 # Auto-load through PV_PLUGIN_PATH: no LoadPlugin in the script.
 add_test(NAME plugin_pv_plugin_path COMMAND ${SPHNB_PVBATCH} ${here}/sph_plugin_path.py)

@@ -107,6 +107,8 @@ vtkSPHNeighbors::vtkSPHNeighbors()
   , SupportFactor(2.0)
   , NeighborDefinition(DEFINITION_FIXED_RADIUS)
   , StrictInequality(0)
+  , PeriodicAxes{ 0, 0, 0 }
+  , PeriodicBox{ 0, 0, 0, 0, 0, 0 }
   , Backend(BACKEND_AUTO)
   , NumberOfThreads(0)
   , GenerateLines(1)
@@ -421,11 +423,33 @@ int vtkSPHNeighbors::RequestData(
     in.ContextBackend = this->Backend;
     in.ContextThreads = this->NumberOfThreads;
   }
+  // A periodic box: the filter's, or the input's bounds; on one rank only.
+  const unsigned axes = n == 0 ? 0u : (this->PeriodicAxes[0] ? SPHNB_PERIODIC_X : 0u) |
+    (this->PeriodicAxes[1] ? SPHNB_PERIODIC_Y : 0u) | (this->PeriodicAxes[2] ? SPHNB_PERIODIC_Z : 0u);
+  double box[6];
+  std::copy(this->PeriodicBox, this->PeriodicBox + 6, box);
+  if (std::all_of(box, box + 6, [](double v) { return v == 0.0; }) && points)
+  {
+    points->GetBounds(box);
+  }
+  if (axes && halo)
+  {
+    vtkErrorMacro(<< "PeriodicAxes: periodic boxes are searched on one rank only (this run has "
+                  << halo->Size() << "); run serially, or turn PeriodicAxes off");
+    return fail(0);
+  }
+  if (sphnb_set_periodic_box(in.Context, axes ? box : nullptr, axes) != SPHNB_OK)
+  {
+    vtkErrorMacro(<< "PeriodicBox: " << sphnb_last_error(in.Context));
+    return fail(0);
+  }
   // Lines need no particular order: the search skips sorting them. With
-  // per-particle radii they come with the directions each pair holds.
+  // per-particle radii they come with the directions each pair holds, in a
+  // periodic box with the image of each pair.
   const unsigned what = static_cast<unsigned>(SPHNB_COUNTS) |
     (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS | SPHNB_ANY_ORDER) : 0u) |
-    (this->GenerateLines && perParticle ? static_cast<unsigned>(SPHNB_PAIR_FLAGS) : 0u);
+    (this->GenerateLines && perParticle ? static_cast<unsigned>(SPHNB_PAIR_FLAGS) : 0u) |
+    (this->GenerateLines && axes ? static_cast<unsigned>(SPHNB_PAIR_IMAGES) : 0u);
   sphnb_set_strict(in.Context, this->StrictInequality ? 1 : 0);
   std::vector<double> smoothing;
   if (perParticle)
@@ -505,6 +529,10 @@ int vtkSPHNeighbors::RequestData(
     output->Initialize();
     return 1;
   }
+  if (res->pair_images)
+  {
+    vtkSPHNeighborsOutput::AddImages(output, res->pair_images, n, box, axes);
+  }
   const Clock::time_point tLines = Clock::now();
 
   // 7. What was used, as members and field data.
@@ -553,6 +581,16 @@ void vtkSPHNeighbors::PrintSelf(ostream& os, vtkIndent indent)
     "Mean" };
   os << indent << "NeighborDefinition: " << definitions[this->NeighborDefinition] << "\n";
   os << indent << "StrictInequality: " << (this->StrictInequality ? "On" : "Off") << "\n";
+  os << indent << "PeriodicAxes: " << this->PeriodicAxes[0] << " " << this->PeriodicAxes[1] << " "
+     << this->PeriodicAxes[2] << "\n";
+  os << indent << "PeriodicBox:";
+  for (double v : this->PeriodicBox)
+  {
+    os << " " << v;
+  }
+  os << (std::all_of(this->PeriodicBox, this->PeriodicBox + 6, [](double v) { return v == 0.0; })
+            ? " (the input's bounds)\n"
+            : "\n");
   os << indent << "Backend: "
      << sphnb_backend_name(static_cast<sphnb_backend>(this->Backend)) << "\n";
   os << indent << "NumberOfThreads: " << this->NumberOfThreads << "\n";

@@ -181,6 +181,22 @@ public:
 
   ///@{
   /**
+   * Periodic box: which axes are periodic (x y z, each 0 or 1; default none)
+   * and the box (xmin xmax ymin ymax zmin zmax; all 0, the default, takes the
+   * input's bounds). Pairs across a face count (the nearest image, exact);
+   * such a pair is drawn to an image point of its second particle, appended
+   * after the input's points, flagged DUPLICATEPOINT in vtkGhostType, with
+   * "ImageOf" naming the particle it images, so that no line crosses the
+   * box. Serial only (an error on several ranks).
+   */
+  vtkSetVector3Macro(PeriodicAxes, int);
+  vtkGetVector3Macro(PeriodicAxes, int);
+  vtkSetVector6Macro(PeriodicBox, double);
+  vtkGetVector6Macro(PeriodicBox, double);
+  ///@}
+
+  ///@{
+  /**
    * Backend: BACKEND_AUTO (default; the library picks the fastest available),
    * BACKEND_CPU or BACKEND_GLSL.
    */
@@ -373,6 +389,8 @@ protected:
   double SupportFactor;
   int NeighborDefinition;
   vtkTypeBool StrictInequality;
+  int PeriodicAxes[3];
+  double PeriodicBox[6];
   int Backend;
   int NumberOfThreads;
   vtkTypeBool GenerateLines;

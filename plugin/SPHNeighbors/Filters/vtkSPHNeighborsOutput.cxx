@@ -11,6 +11,7 @@
 #include "vtkLogger.h"
 #include "vtkNew.h"
 #include "vtkPointData.h"
+#include "vtkPoints.h"
 #include "vtkPolyData.h"
 #include "vtkSMPTools.h"
 #include "vtkSPHNeighborsHalo.h"
@@ -24,6 +25,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <mutex>
 #include <thread>
 #include <unordered_map>
@@ -258,6 +260,99 @@ void AddString(vtkFieldData* fd, const char* name, const std::string& value)
 
 //------------------------------------------------------------------------------
 // 1-4 on one rank.
+void vtkSPHNeighborsOutput::AddImages(vtkPolyData* output, const uint8_t* images, vtkIdType n,
+  const double box[6], unsigned axes)
+{
+  vtkCellArray* lines = output->GetLines();
+  if (!lines || lines->GetNumberOfCells() == 0)
+  {
+    return;
+  }
+  vtkDataArray* conn = lines->GetConnectivityArray();
+  const vtkIdType nlines = lines->GetNumberOfCells();
+  const unsigned none = 0x15u; // k = 0 on every axis
+  // One image point per (particle, shift), in the order lines first need it.
+  std::map<std::pair<vtkIdType, unsigned>, vtkIdType> made;
+  std::vector<vtkIdType> source;
+  std::vector<unsigned> shift;
+  for (vtkIdType k = 0; k < nlines; ++k)
+  {
+    if (images[k] == none)
+    {
+      continue;
+    }
+    const vtkIdType j = static_cast<vtkIdType>(conn->GetComponent(2 * k + 1, 0));
+    auto key = std::make_pair(j, static_cast<unsigned>(images[k]));
+    auto found = made.find(key);
+    vtkIdType at;
+    if (found == made.end())
+    {
+      at = n + static_cast<vtkIdType>(source.size());
+      made.emplace(key, at);
+      source.push_back(j);
+      shift.push_back(images[k]);
+    }
+    else
+    {
+      at = found->second;
+    }
+    conn->SetComponent(2 * k + 1, 0, static_cast<double>(at));
+  }
+  const vtkIdType m = static_cast<vtkIdType>(source.size());
+  // Points: a copy (the input's may be shared), then the images.
+  vtkNew<vtkPoints> points;
+  points->SetDataType(output->GetPoints()->GetDataType());
+  points->SetNumberOfPoints(n + m);
+  if (n > 0)
+  {
+    points->GetData()->InsertTuples(0, n, 0, output->GetPoints()->GetData());
+  }
+  for (vtkIdType q = 0; q < m; ++q)
+  {
+    double p[3];
+    output->GetPoints()->GetPoint(source[static_cast<size_t>(q)], p);
+    for (int a = 0; a < 3; ++a)
+    {
+      const int k = SPHNB_PAIR_IMAGE_K(shift[static_cast<size_t>(q)], a);
+      if ((axes >> a & 1u) && k != 0)
+      {
+        p[a] -= k * (box[2 * a + 1] - box[2 * a]); // x_j - k L: next to i
+      }
+    }
+    points->SetPoint(n + q, p);
+  }
+  // Point data: every array extended by the images' originals.
+  vtkPointData* pd = output->GetPointData();
+  vtkNew<vtkPointData> extended;
+  extended->CopyAllOn();
+  extended->CopyAllocate(pd, n + m);
+  for (vtkIdType i = 0; i < n; ++i)
+  {
+    extended->CopyData(pd, i, i);
+  }
+  for (vtkIdType q = 0; q < m; ++q)
+  {
+    extended->CopyData(pd, source[static_cast<size_t>(q)], n + q);
+  }
+  vtkNew<vtkUnsignedCharArray> ghost;
+  ghost->SetName(vtkDataSetAttributes::GhostArrayName());
+  ghost->SetNumberOfTuples(n + m);
+  vtkNew<vtkIdTypeArray> imageOf;
+  imageOf->SetName("ImageOf");
+  imageOf->SetNumberOfTuples(n + m);
+  for (vtkIdType i = 0; i < n + m; ++i)
+  {
+    ghost->SetValue(i, i < n ? 0 : static_cast<unsigned char>(vtkDataSetAttributes::DUPLICATEPOINT));
+    imageOf->SetValue(i, i < n ? i : source[static_cast<size_t>(i - n)]);
+  }
+  extended->AddArray(ghost);
+  extended->AddArray(imageOf);
+  extended->SetActiveScalars("NeighborCount");
+  output->SetPoints(points);
+  pd->ShallowCopy(extended);
+}
+
+//------------------------------------------------------------------------------
 bool vtkSPHNeighborsOutput::Build(vtkAlgorithm* self, sphnb_context* ctx,
   const sphnb_result* res, vtkIdType n, bool generateVertices, bool generateLines, int threads,
   vtkPolyData* output, Stamps& stamps)

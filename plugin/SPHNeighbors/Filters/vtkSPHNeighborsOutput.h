@@ -16,6 +16,10 @@
  *                 pointer to its block); otherwise the pairs are copied
  *   4. direction  NeighborDirection (per-particle definitions): which kernels
  *                 hold each line's pair, 0 on vertex cells
+ *   4b. images    periodic boxes (AddImages): a line whose pair lies across a
+ *                 face ends at an image of its second point, appended after
+ *                 the points (one per particle and shift), DUPLICATEPOINT in
+ *                 vtkGhostType, "ImageOf" the particle it images
  *   5. figures    field data: radius, backend, timings and their split, pairs;
  *                 in parallel the rank's halo figures, also in the log
  * In parallel 1-3 are the halo's (vtkSPHNeighborsHalo::BuildOutput: own
@@ -67,6 +71,14 @@ public:
   static bool BuildParallel(vtkAlgorithm* self, vtkSPHNeighborsHalo& halo,
     const sphnb_result* res, vtkIdType n, bool vertices, bool lines, std::vector<int>& setOf,
     vtkPolyData* output, vtkIdType& drawn, Stamps& stamps);
+
+  /**
+   * 4b. `images` (result->pair_images, one per line of `output`): the lines
+   * across a face redrawn to image points of their second end, at
+   * x_j - k L, appended after the `n` points with their point data.
+   */
+  static void AddImages(vtkPolyData* output, const uint8_t* images, vtkIdType n,
+    const double box[6], unsigned axes);
 
   /** 5. The execution's figures; `stamps` are the 8 phase boundaries (7 phases). */
   struct Figures
