@@ -100,7 +100,7 @@ typedef struct layer {
     uint64_t thread_kept[1024];
     kept_pairs kept;
     /* counts alone: nothing kept, each thread counts into its own row of
-     * thread_counts ([threads][n]), summed at the end */
+     * thread_counts ([threads][n], by level slot), summed at the end */
     int counts_only;
     uint32_t *thread_counts;
     uint64_t related; /* pairs the definition relates, kept or not */
@@ -360,8 +360,8 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
         kept++;
         if (counts) {
-            counts[ip] += (bits & BIT_I_COUNTS_J) != 0;
-            counts[iq] += (bits & BIT_J_COUNTS_I) != 0;
+            counts[p] += (bits & BIT_I_COUNTS_J) != 0; /* by slot: nearby in memory */
+            counts[q] += (bits & BIT_J_COUNTS_I) != 0;
             continue;
         }
         *out++ = ip;
@@ -689,18 +689,20 @@ static void sort_rows(void *arg, int t, int threads)
                         (size_t)(job->offsets[i + 1] - job->offsets[i]));
 }
 
-/* Counts alone: the threads' rows summed. */
+/* Counts alone: the threads' rows summed, from level slots to the result's
+ * numbering. */
 static sphnb_status write_counts(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
     const size_t n = L->n;
     uint32_t *counts;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
-    memcpy(counts, L->thread_counts, n * sizeof *counts);
     uint64_t directed = 0;
-    for (size_t i = 0; i < n; i++) {
-        for (int t = 1; t < L->threads; t++) counts[i] += L->thread_counts[(size_t)t * n + i];
-        directed += counts[i];
+    for (size_t k = 0; k < n; k++) {
+        uint32_t c = L->thread_counts[k];
+        for (int t = 1; t < L->threads; t++) c += L->thread_counts[(size_t)t * n + k];
+        counts[L->slot[k].index] = c;
+        directed += c;
     }
     sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, 0, counts, 1, NULL);
     if (st != SPHNB_OK) {
