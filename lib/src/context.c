@@ -490,9 +490,9 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
             /* levels of R and the exact re-decision, without the skin */
             st = sphnb__smoothing_search(ctx, in, res, &out, &ops, &reason, &handled);
         }
-        /* The skin's displacement bound is not periodic-aware (a particle
-         * crossing a face jumps by L): periodic searches run without it. */
-        if (!handled && ctx->config.skin > 0.0 && !ctx->config.glsl_capped && !in->periodic)
+        /* The skin measures displacements by the nearest image, so a
+         * particle that crossed a face of a periodic box moved a little. */
+        if (!handled && ctx->config.skin > 0.0 && !ctx->config.glsl_capped)
             st = sphnb__skin_search(ctx, in, res, &out, &ops, &reason, &handled);
         if (st == SPHNB_OK && !handled) {
             st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);

@@ -75,6 +75,9 @@ struct sphnb_skin {
     uint32_t *query_sets, *candidate_bit;
     const sphnb_backend_ops *backend; /* that searched the rows */
     int dimensions;
+    /* the periodic box the rows were found in (axes 0: open) */
+    unsigned periodic;
+    double box_lo[3], box_len[3];
     double cell_size;
 };
 
@@ -103,6 +106,7 @@ void sphnb__skin_release(sphnb_context *ctx)
 
 typedef struct pack_job {
     const sphnb_search_input *in;
+    unsigned periodic; /* a particle that crossed a face moved its nearest image's way */
     double *xyz;
     const double *kept; /* NULL: nothing to compare with */
     double d2max[1024];
@@ -138,6 +142,11 @@ static void pack_positions(void *arg, int t, int threads)
             if (job->kept) {
                 double dx = x - job->kept[3 * i], dy = y - job->kept[3 * i + 1],
                        dz = z - job->kept[3 * i + 2];
+                if (job->periodic) {
+                    dx = sphnb__image_delta(dx, 0.0, job->periodic & 1u, in->box_len[0]);
+                    dy = sphnb__image_delta(dy, 0.0, job->periodic >> 1 & 1u, in->box_len[1]);
+                    dz = sphnb__image_delta(dz, 0.0, job->periodic >> 2 & 1u, in->box_len[2]);
+                }
                 double d2 = dx * dx + dy * dy + dz * dz;
                 d2max = d2 > d2max ? d2 : d2max;
             }
@@ -158,6 +167,11 @@ static inline uint8_t role_of(const sphnb_search_input *in, int s, size_t i)
 static int same_filters(const sphnb_skin *k, const sphnb_search_input *in)
 {
     if (k->n != in->n || k->set_count != in->set_count || k->filtered != in->filtered) return 0;
+    if (k->periodic != in->periodic) return 0;
+    for (int a = 0; a < 3; a++)
+        if ((in->periodic >> a & 1u) &&
+            (k->box_lo[a] != in->box_lo[a] || k->box_len[a] != in->box_len[a]))
+            return 0;
     for (int s = 0; s < in->set_count; s++)
         if (k->set_offset[s + 1] != in->set_offset[s + 1] || k->active_row[s] != in->active_row[s])
             return 0;
@@ -389,6 +403,9 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
     memcpy(k->active_row, in->active_row, sizeof(uint32_t) * (size_t)in->set_count);
     k->backend = *ops;
     k->dimensions = res->dimensions;
+    k->periodic = in->periodic;
+    memcpy(k->box_lo, in->box_lo, sizeof k->box_lo);
+    memcpy(k->box_len, in->box_len, sizeof k->box_len);
     k->cell_size = res->cell_size;
     split_rows(ctx, k);
     return SPHNB_OK;
@@ -461,20 +478,33 @@ static inline uint32_t within(const double *xyz, uint32_t j, double xi, double y
     return dx * dx + dy * dy + dz * dz <= r2;
 }
 
+/* The same in a periodic box: the nearest image on the periodic axes. */
+static inline uint32_t within_periodic(const double *xyz, uint32_t j, double xi, double yi,
+                                       double zi, double r2, unsigned axes, const double *len)
+{
+    const double dx = sphnb__image_delta(xi - xyz[3 * (size_t)j], 0.0, axes & 1u, len[0]);
+    const double dy = sphnb__image_delta(yi - xyz[3 * (size_t)j + 1], 0.0, axes >> 1 & 1u, len[1]);
+    const double dz = sphnb__image_delta(zi - xyz[3 * (size_t)j + 2], 0.0, axes >> 2 & 1u, len[2]);
+    return dx * dx + dy * dy + dz * dz <= r2;
+}
+
 /* One row of a plain search (the constant arguments specialise the inlined
  * copies): returns its hits, adds each to its candidate's window slot. The
  * hit writer is copied to a local, which stays in registers (stores through
  * h->bits could alias *h). */
 static inline __attribute__((always_inline)) uint32_t
 row_plain(const double *restrict xyz, const uint32_t *restrict rows, uint64_t c0, uint64_t c1,
-          uint32_t i, double r2, hit_writer *h, uint32_t *restrict win)
+          uint32_t i, double r2, hit_writer *h, uint32_t *restrict win, unsigned axes,
+          const double *len)
 {
     const double xi = xyz[3 * (size_t)i], yi = xyz[3 * (size_t)i + 1], zi = xyz[3 * (size_t)i + 2];
     uint32_t found = 0;
     hit_writer w;
     if (h) w = *h;
     for (uint64_t c = c0; c < c1; c++) {
-        const uint32_t j = rows[c], hit = within(xyz, j, xi, yi, zi, r2);
+        const uint32_t j = rows[c],
+                       hit = axes ? within_periodic(xyz, j, xi, yi, zi, r2, axes, len)
+                                  : within(xyz, j, xi, yi, zi, r2);
         found += hit;
         win[j] += hit;
         if (h) put_hit(&w, c, hit);
@@ -490,8 +520,17 @@ static uint64_t rows_plain(const retest_job *job, size_t b, size_t e, hit_writer
     uint64_t pairs = 0;
     for (size_t i = b; i < e; i++) {
         const uint64_t c0 = k->row_offsets[i], c1 = k->row_offsets[i + 1];
-        uint32_t found = h ? row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, h, win)
-                           : row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, NULL, win);
+        /* the constant arguments give each case its own inlined loop */
+        const unsigned axes = k->periodic;
+        uint32_t found =
+            axes ? (h ? row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, h, win, axes,
+                                  k->box_len)
+                      : row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, NULL, win,
+                                  axes, k->box_len))
+                 : (h ? row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, h, win, 0u,
+                                  NULL)
+                      : row_plain(job->xyz, k->rows, c0, c1, (uint32_t)i, job->r2, NULL, win, 0u,
+                                  NULL));
         job->upper[i] = found;
         if (job->owned) job->owned[i] = found;
         pairs += found;
@@ -512,7 +551,10 @@ static uint64_t rows_filtered(const retest_job *job, size_t b, size_t e, hit_wri
         const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2];
         uint32_t found = 0, owned = 0;
         for (uint64_t c = k->row_offsets[i]; c < k->row_offsets[i + 1]; c++) {
-            const uint32_t j = k->rows[c], hit = within(xyz, j, xi, yi, zi, job->r2);
+            const uint32_t j = k->rows[c],
+                           hit = k->periodic ? within_periodic(xyz, j, xi, yi, zi, job->r2,
+                                                               k->periodic, k->box_len)
+                                             : within(xyz, j, xi, yi, zi, job->r2);
             const uint32_t forward = (uint32_t)looks_at(k, (uint32_t)i, j),
                            backward = (uint32_t)looks_at(k, j, (uint32_t)i);
             found += hit & forward;
@@ -763,6 +805,9 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     const double r = in->radius, R = r * (1.0 + ctx->config.skin);
     *handled = 0;
     if (!(r * r >= SKIN_R2_MIN) || !(R * R <= SKIN_R2_MAX)) return SPHNB_OK;
+    /* a periodic box must hold the wider radius too (2R <= L) */
+    for (int a = 0; a < 3; a++)
+        if ((in->periodic >> a & 1u) && !(2.0 * R <= in->box_len[a])) return SPHNB_OK;
     if (!ctx->skin) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->skin, 1, "skin state"));
         memset(ctx->skin, 0, sizeof *ctx->skin);
@@ -779,6 +824,7 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     job->in = in;
     job->xyz = k->xyz;
     job->kept = usable ? k->kept_xyz : NULL;
+    job->periodic = in->periodic;
     int threads = in->n < 65536 ? 1 : ctx->threads;
     sphnb__parallel(&threads, pack_positions, job);
     double d2max = 0.0;

@@ -410,7 +410,8 @@ static void test_pair_sink(void **state)
 }
 
 /* A context with a skin and a plain one kept across steps search periodic
- * boxes exactly (the skin is not used with a box). */
+ * boxes exactly; the skin serves across steps in which particles cross the
+ * faces (wrapped back into the box: a small move by the nearest image). */
 static void test_skin_and_reuse(void **state)
 {
     (void)state;
@@ -430,13 +431,23 @@ static void test_skin_and_reuse(void **state)
                 *x += 0.004;
                 if (*x > 1.0) *x -= 1.0;
             }
-            check_periodic(ctx, &ps, SPHNB_FLOAT64, 0.1, box, 7, mode ? "kept context" : "skin");
             assert_int_equal(sphnb_set_periodic_box(ctx, box, 7), SPHNB_OK);
             sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
             const sphnb_result *res;
-            assert_int_equal(sphnb_search(ctx, &pos, 0.1, SPHNB_PAIRS, &res), SPHNB_OK);
-            assert_int_equal(res->skin_reused, 0);
+            /* the skin measures by the nearest image: the particles that
+             * crossed the x faces moved 0.004 too, and the kept rows serve */
+            assert_int_equal(sphnb_search(ctx, &pos, 0.1, SPHNB_PAIRS | SPHNB_ANY_ORDER, &res),
+                             SPHNB_OK);
+            if (!mode && step > 0) {
+                assert_int_equal(res->skin_reused, 1);
+                /* at least this step's move, at most the moves since the rows were kept */
+                if (!(res->skin_displacement > 0.0039 && res->skin_displacement < 0.0041 * step))
+                    fail_msg("displacement %.17g", res->skin_displacement);
+            }
+            if (mode) assert_int_equal(res->skin_reused, 0);
             assert_int_equal(sphnb_set_periodic_box(ctx, NULL, 0), SPHNB_OK);
+            /* every mode against the brute force, the skin's retests included */
+            check_periodic(ctx, &ps, SPHNB_FLOAT64, 0.1, box, 7, mode ? "kept context" : "skin");
         }
         sphnb_destroy(ctx);
     }

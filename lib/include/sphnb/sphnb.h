@@ -467,9 +467,12 @@ enum {
  *
  *  Backends: the CPU backend searches periodic boxes exactly (AUTO picks it
  *  for them); the GLSL backend refuses them with
- *  SPHNB_ERR_BACKEND_UNAVAILABLE. With sphnb_config::skin > 0 a periodic
- *  search does not use the skin: every search is a fresh one
- *  (result->skin_reused stays 0). The box applies to sphnb_search(),
+ *  SPHNB_ERR_BACKEND_UNAVAILABLE. With sphnb_config::skin > 0 the kept
+ *  candidates serve periodic searches in the same box too: displacements
+ *  are measured by the nearest image, so a particle that crossed a face
+ *  (and was wrapped back) moved a little; the wider radius must also fit
+ *  (2 r (1 + skin) <= L, else the search runs without the skin). With
+ *  smoothing lengths the skin is not used. The box applies to sphnb_search(),
  *  sphnb_search_sets() and sphnb_search_labelled(), every output and a pair
  *  sink alike.
  *
