@@ -424,8 +424,10 @@ int vtkSPHNeighbors::RequestData(
     in.ContextThreads = this->NumberOfThreads;
   }
   // A periodic box: the filter's, or the input's bounds; on one rank only.
-  const unsigned axes = n == 0 ? 0u : (this->PeriodicAxes[0] ? SPHNB_PERIODIC_X : 0u) |
-    (this->PeriodicAxes[1] ? SPHNB_PERIODIC_Y : 0u) | (this->PeriodicAxes[2] ? SPHNB_PERIODIC_Z : 0u);
+  const unsigned axes = n == 0 ? 0u
+                                : (this->PeriodicAxes[0] ? static_cast<unsigned>(SPHNB_PERIODIC_X) : 0u) |
+      (this->PeriodicAxes[1] ? static_cast<unsigned>(SPHNB_PERIODIC_Y) : 0u) |
+      (this->PeriodicAxes[2] ? static_cast<unsigned>(SPHNB_PERIODIC_Z) : 0u);
   double box[6];
   std::copy(this->PeriodicBox, this->PeriodicBox + 6, box);
   if (std::all_of(box, box + 6, [](double v) { return v == 0.0; }) && points)
