@@ -805,9 +805,18 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
     const double r = in->radius, R = r * (1.0 + ctx->config.skin);
     *handled = 0;
     if (!(r * r >= SKIN_R2_MIN) || !(R * R <= SKIN_R2_MAX)) return SPHNB_OK;
-    /* a periodic box must hold the wider radius too (2R <= L) */
-    for (int a = 0; a < 3; a++)
-        if ((in->periodic >> a & 1u) && !(2.0 * R <= in->box_len[a])) return SPHNB_OK;
+    /* A periodic box must hold the wider radius too (2R <= L), and its
+     * image shifts must round far inside the cover's margin: t = (x_i - x_j)
+     * + k L is off by a few ulps of the box's coordinates, which a box far
+     * larger than r (or far from the origin) makes larger than r itself
+     * (found by the fuzz target: a box 10^182 long). Such searches run
+     * without the skin. */
+    for (int a = 0; a < 3; a++) {
+        if (!(in->periodic >> a & 1u)) continue;
+        const double scale = fabs(in->box_lo[a]) + fabs(in->box_hi[a]) + in->box_len[a];
+        if (!(2.0 * R <= in->box_len[a]) || !(scale * 0x1p-45 <= COVER_MARGIN * r))
+            return SPHNB_OK;
+    }
     if (!ctx->skin) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, ctx->skin, 1, "skin state"));
         memset(ctx->skin, 0, sizeof *ctx->skin);

@@ -22,7 +22,8 @@
  *            box or a skin; directed definitions: counts and lists)
  *   byte 10  lattice exponent: unit 2^-(byte % 48)
  *   byte 11  bit 0: SPHNB_ANY_ORDER (the output is compared once sorted);
- *            bit 1: then a context with a skin (sphnb_config::skin
+ *            bit 1: then a context with a skin (sphnb_config::skin, in the
+ *            periodic box of bits 6-7 if any, moved points wrapped back)
  *            0.1 * (1 + bits 4-5)) searches the points, and again after
  *            every point moved by 0.25, 0.5, 0.999 or 1.5 (bits 2-3) times
  *            the (R - r) / 2 it may move while the kept candidates serve;
@@ -79,7 +80,8 @@ static sphnb_context *context_for(int threads)
 }
 
 static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positions *pos,
-                       double r, unsigned what, int threads, size_t per_point);
+                       double r, unsigned what, int threads, size_t per_point,
+                       const double *box, unsigned axes);
 static void check_smoothing(uint8_t flags, const uint8_t *point_bytes, size_t in_width,
                             const double *xyz, const sphnb_positions *pos, double r,
                             unsigned what, int threads);
@@ -204,8 +206,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                       "from the brute force",
                       n, r, mode, what, threads, axes, problems);
         if (axes) sphnb_set_periodic_box(ctx, NULL, 0);
-        if (!axes && (data[11] & 2u))
-            check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point);
+        if (data[11] & 2u)
+            check_skin(data[11], buf, xyz, &pos, r, what, threads, per_point, box, axes);
         else if (!axes && n > 0)
             check_smoothing(data[9], p, 3 * in_width, xyz, &pos, r, what, threads);
     }
@@ -218,7 +220,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 /* Byte 11 bit 1: the same points through a context with a skin, then moved
  * (each along one axis, alternately up and down) and searched again. */
 static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positions *pos,
-                       double r, unsigned what, int threads, size_t per_point)
+                       double r, unsigned what, int threads, size_t per_point,
+                       const double *box, unsigned axes)
 {
     static const double moves[4] = {0.25, 0.5, 0.999, 1.5};
     const double skin = 0.1 * (1 + ((flags >> 4) & 3u));
@@ -230,6 +233,7 @@ static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positi
     cfg.skin = skin;
     sphnb_context *ctx;
     if (sphnb_create(&cfg, &ctx) != SPHNB_OK) abort();
+    if (axes && sphnb_set_periodic_box(ctx, box, axes) != SPHNB_OK) abort();
     const sphnb_result *res;
     sphnb_status st = sphnb_search(ctx, pos, r, what, &res);
     if (st != SPHNB_OK) FUZZ_FAIL("skin %g, first search: %s: %s", skin, sphnb_status_string(st), sphnb_last_error(ctx));
@@ -237,6 +241,13 @@ static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positi
         const size_t a = i % 3;
         double v = xyz[3 * i + a] + ((i / 3) % 2 ? -step : step);
         if (!isfinite(v)) continue;
+        if (axes >> a & 1u) { /* out through a face: wrapped back, as a solver does */
+            const double lo = box[2 * a], hi = box[2 * a + 1], L = hi - lo;
+            if (v > hi) v -= L;
+            if (v < lo) v += L;
+            v = v < lo ? lo : (v > hi ? hi : v);
+            if (pos->type == SPHNB_FLOAT32 && !((float)v >= lo && (float)v <= hi)) continue;
+        }
         if (pos->type == SPHNB_FLOAT32) {
             float f = (float)v;
             if (!isfinite(f)) continue;
@@ -251,7 +262,9 @@ static void check_skin(uint8_t flags, void *buf, double *xyz, const sphnb_positi
     if (st != SPHNB_OK) FUZZ_FAIL("skin %g, moved: %s: %s", skin, sphnb_status_string(st), sphnb_last_error(ctx));
     sphnb_positions ref_pos = {xyz, pos->count, SPHNB_FLOAT64, 0};
     ref_result ref;
-    if (ref_search_quadratic(&ref_pos, r, &ref) != 0) abort();
+    if ((axes ? ref_search_periodic(&ref_pos, r, box, axes, &ref)
+              : ref_search_quadratic(&ref_pos, r, &ref)) != 0)
+        abort();
     size_t problems = check_result(res, &ref, what, "fuzz, skin");
     ref_free(&ref);
     if (problems)

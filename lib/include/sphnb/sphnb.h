@@ -471,7 +471,9 @@ enum {
  *  candidates serve periodic searches in the same box too: displacements
  *  are measured by the nearest image, so a particle that crossed a face
  *  (and was wrapped back) moved a little; the wider radius must also fit
- *  (2 r (1 + skin) <= L, else the search runs without the skin). With
+ *  (2 r (1 + skin) <= L) and the box be within ~10^4 r of the origin and in
+ *  length (so that its image shifts round far below r), else the search
+ *  runs without the skin. With
  *  smoothing lengths the skin is not used. The box applies to sphnb_search(),
  *  sphnb_search_sets() and sphnb_search_labelled(), every output and a pair
  *  sink alike.
