@@ -27,7 +27,6 @@ in tests/c/test_smoothing.c). --write replaces the smoothing section of
 BENCHMARKS.md.
 """
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -37,18 +36,12 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_peers import run  # noqa: E402  (one process, its JSON line and wall time)
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 BEGIN, END = "<!-- smoothing-benchmark:begin -->", "<!-- smoothing-benchmark:end -->"
-
-
-def run(cmd):
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        sys.exit("failed: %s\n%s" % (" ".join(cmd), p.stderr[-2000:]))
-    return json.loads(p.stdout.strip().splitlines()[-1]), wall
 
 
 def main():

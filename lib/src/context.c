@@ -510,12 +510,7 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
                                        in->definition == SPHNB_DEFINITION_SCATTER))
         res->pair_count *= 2;
     res->n = in->n;
-    res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
-    res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
-    res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
-    res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
-    res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
-    res->pair_images = (what & SPHNB_PAIR_IMAGES) ? ctx->pair_images : NULL;
+    sphnb__show_outputs(ctx, res, what);
     res->definition = in->definition;
     res->strict = in->strict;
     res->backend = ops->id;

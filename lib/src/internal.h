@@ -126,6 +126,14 @@ static inline double sphnb__image_delta(double d, double shift, int free_axis, d
     return best;
 }
 
+/* Smoothing length k of an array of `type` values `stride` bytes apart, as a
+ * double (exact for both types). */
+static inline double sphnb__h_value(const char *data, sphnb_scalar type, size_t stride, size_t k)
+{
+    const char *p = data + k * stride;
+    return type == SPHNB_FLOAT32 ? (double)*(const float *)p : *(const double *)p;
+}
+
 /* The mask flags of particle i (both roles when no mask was given). */
 static inline unsigned sphnb__mask_of(const sphnb_search_input *in, size_t i)
 {
@@ -343,5 +351,17 @@ uint64_t sphnb__prefix_sum_in_place(uint64_t *v, size_t n);
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch);
 /* Sorts v[0..m) ascending (smoothing.c; short rows by insertion). */
 void sphnb__sort_u64(uint64_t *v, size_t m);
+
+/* The result's array pointers for the outputs `what` asked for, from the
+ * context's arrays (NULL for the others). */
+static inline void sphnb__show_outputs(sphnb_context *ctx, sphnb_result *res, unsigned what)
+{
+    res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
+    res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
+    res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
+    res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
+    res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
+    res->pair_images = (what & SPHNB_PAIR_IMAGES) ? ctx->pair_images : NULL;
+}
 
 #endif /* SPHNB_INTERNAL_H */

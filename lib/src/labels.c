@@ -105,9 +105,7 @@ static sphnb_status group(sphnb_context *ctx, const sphnb_positions *pos, const 
         memcpy((char *)gr->xyz + g * 3 * scalar, (const char *)pos->data + i * stride, 3 * scalar);
         if (mask) gr->mask[g] = mask[i];
         if (gr->h) {
-            const char *h = ctx->h_data + i * ctx->h_stride;
-            gr->h[g] = ctx->h_type == SPHNB_FLOAT32 ? (double)*(const float *)h
-                                                   : *(const double *)h;
+            gr->h[g] = sphnb__h_value(ctx->h_data, ctx->h_type, ctx->h_stride, i);
         }
     }
     return SPHNB_OK;
@@ -234,12 +232,7 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
             FORWARD_IF_ERROR(sphnb__writer_finish(ctx, &out, what, res->pair_count));
         }
     }
-    res->counts = (what & SPHNB_COUNTS) ? ctx->counts : NULL;
-    res->pairs = (what & SPHNB_PAIRS) ? ctx->pairs : NULL;
-    res->list_offsets = (what & SPHNB_LISTS) ? ctx->list_offsets : NULL;
-    res->list_indices = (what & SPHNB_LISTS) ? ctx->list_indices : NULL;
-    res->pair_flags = (what & SPHNB_PAIR_FLAGS) ? ctx->pair_flags : NULL;
-    res->pair_images = (what & SPHNB_PAIR_IMAGES) ? ctx->pair_images : NULL;
+    sphnb__show_outputs(ctx, res, what);
     return SPHNB_OK;
 }
 
@@ -280,9 +273,7 @@ sphnb_status sphnb_search_labelled(sphnb_context *ctx, const sphnb_positions *po
     /* Smoothing lengths checked here, so that a bad one is named by the
      * caller's index, not the grouped one. */
     for (size_t i = 0; ctx->h_data && i < pos->count; i++) {
-        const char *p = ctx->h_data + i * ctx->h_stride;
-        const double h = ctx->h_type == SPHNB_FLOAT32 ? (double)*(const float *)p
-                                                      : *(const double *)p;
+        const double h = sphnb__h_value(ctx->h_data, ctx->h_type, ctx->h_stride, i);
         RETURN_ERROR_IF(!(h > 0.0) || !isfinite(h) || !isfinite(ctx->support * h), ctx,
                         SPHNB_ERR_INVALID_RADIUS,
                         "h[%zu] is %.17g; a smoothing length must be finite and > 0, and "

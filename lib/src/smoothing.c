@@ -109,12 +109,6 @@ typedef struct layer {
 
 /* ---- 1. radii ---- */
 
-static double smoothing_of(const sphnb_search_input *in, size_t i)
-{
-    const char *p = in->h_data + i * in->h_stride;
-    return in->h_type == SPHNB_FLOAT32 ? (double)*(const float *)p : *(const double *)p;
-}
-
 static double strict_bound(double b, int strict) { return strict ? nextafter(b, -INFINITY) : b; }
 
 /* The name of particle i in messages: "h[17]" or "sets[1] particle 17". */
@@ -135,7 +129,7 @@ static sphnb_status make_radii(layer *L, double *R, double *Rmax)
     for (size_t i = 0; i < L->n; i++) {
         double r;
         if (in->h_data) {
-            double h = smoothing_of(in, i);
+            double h = sphnb__h_value(in->h_data, in->h_type, in->h_stride, i);
             r = in->support * h;
             if (!(h > 0.0) || !isfinite(h) || !isfinite(r)) {
                 char name[64];
