@@ -169,6 +169,14 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
  * thread then adds the windows into the counts and hands the buffers to the
  * sink, in part order. No hit masks, no pair array. */
 
+/* A part's pair buffer is sized by the candidates it tests: a part takes
+ * cells while they add up to at most PART_CANDIDATES; a cell alone with more
+ * than FUSED_MAX_PAIRS (a dense cluster: a cell of m particles tests
+ * m^2 / 2) sends the search to the two-pass path, whose hit masks take a
+ * bit a candidate. */
+#define PART_CANDIDATES ((uint64_t)1 << 20)
+#define FUSED_MAX_PAIRS ((uint64_t)1 << 22)
+
 typedef struct fused_round {
     cpu_search *s;
     uint64_t pair_capacity;
@@ -204,32 +212,91 @@ static WALK_INLINE void query_candidates(void *visitor, const cpu_search *s,
 
 DEFINE_WALK(walk_filtered_candidates, walk_no_cell, query_candidates)
 
+/* A part's candidate bound, in cells and queries: at_cell records the
+ * cell's bound from its rows (or, with point sets or masks, starts it at 0
+ * for the queries' own ranges to fill). */
+typedef struct cell_bounds {
+    uint64_t *per_cell;
+    size_t cell;
+} cell_bounds;
+
+static WALK_INLINE void bound_of_cell(void *visitor, const cpu_search *s, const half_rows *h,
+                                      size_t c)
+{
+    cell_bounds *v = visitor;
+    uint64_t bound = 0;
+    if (!s->qmask) cell_candidates(&bound, s, h, c);
+    v->per_cell[c] = bound;
+    v->cell = c;
+}
+
+static WALK_INLINE void bound_of_query(void *visitor, const cpu_search *s, const sphnb_query *q,
+                                       const sphnb_ranges *ranges)
+{
+    cell_bounds *v = visitor;
+    query_candidates(v->per_cell + v->cell, s, q, ranges);
+}
+
+DEFINE_WALK(walk_cell_bounds, bound_of_cell, walk_no_query)
+DEFINE_WALK(walk_filtered_cell_bounds, bound_of_cell, bound_of_query)
+
+/* Parts: runs of cells of at most PART_SLOTS particles and PART_CANDIDATES
+ * candidates (dense clusters: a cell of m particles tests m^2 / 2), the
+ * same for every thread count. Returns SPHNB_OK with no parts made when one
+ * cell alone tests more than FUSED_MAX_PAIRS candidates. */
 static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
                                      uint64_t *pair_capacity)
 {
-    size_t most = s->n / PART_SLOTS + 2, parts = 0;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->part_cell, most + 1, "grid-order parts"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, s->fused_window_end, most, "grid-order parts"));
-    for (size_t c = 0; c < s->cells; c++)
-        if (c == 0 || s->cell_start[c] - s->cell_start[s->part_cell[parts - 1]] >= PART_SLOTS)
-            s->part_cell[parts++] = c;
-    s->part_cell[parts] = s->cells;
-    s->part_count = parts;
+    uint64_t *bound;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, bound, s->cells, "candidate bounds"));
+    cell_bounds v = {bound, 0};
+    if (s->qmask)
+        walk_filtered_cell_bounds(s, 0, s->cells, &v, 0);
+    else
+        walk_cell_bounds(s, 0, s->cells, &v, 0);
     /* Room a part needs: its window, and a pair for every candidate it tests
      * (a bound; the pages a buffer does not fill are never touched). */
     *window_capacity = 0;
     *pair_capacity = 0;
+    size_t parts = 0;
+    for (int fill = 0; fill < 2; fill++) { /* count the parts, then make them */
+        uint64_t candidates = 0;
+        size_t start = 0;
+        parts = 0;
+        for (size_t c = 0; c < s->cells; c++) {
+            if (bound[c] > FUSED_MAX_PAIRS) {
+                sphnb__free(s->ctx, bound);
+                *pair_capacity = bound[c];
+                return SPHNB_OK;
+            }
+            if (c == 0 || s->cell_start[c] - s->cell_start[start] >= PART_SLOTS ||
+                candidates + bound[c] > PART_CANDIDATES) {
+                if (fill) s->part_cell[parts] = c;
+                parts++;
+                start = c;
+                candidates = 0;
+            }
+            candidates += bound[c];
+            *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
+        }
+        if (!fill) {
+            sphnb_status st = SPHNB_ALLOC(s->ctx, s->part_cell, parts + 1, "grid-order parts");
+            if (st == SPHNB_OK)
+                st = SPHNB_ALLOC(s->ctx, s->fused_window_end, parts + 1, "grid-order parts");
+            if (st != SPHNB_OK) {
+                sphnb__free(s->ctx, bound);
+                return st;
+            }
+        }
+    }
+    sphnb__free(s->ctx, bound);
+    s->part_cell[parts] = s->cells;
+    s->part_count = parts;
     for (size_t k = 0; k < parts; k++) {
         size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1];
         s->fused_window_end[k] = walk_reach_end(s, c0, c1);
         size_t window = s->fused_window_end[k] - s->cell_start[c0] + 8;
         *window_capacity = window > *window_capacity ? window : *window_capacity;
-        uint64_t candidates = 0;
-        if (s->qmask)
-            walk_filtered_candidates(s, c0, c1, &candidates, 0);
-        else
-            walk_candidates(s, c0, c1, &candidates, 0);
-        *pair_capacity = candidates > *pair_capacity ? candidates : *pair_capacity;
     }
     return SPHNB_OK;
 }
@@ -285,10 +352,6 @@ static void fused_counts(void *arg, int t, int threads)
     for (size_t k = b; k < e; k++) s->counts[s->perm[k]] = s->count_sorted_all[k];
 }
 
-/* A part's pair buffer is sized by the candidates it tests; past this many
- * (dense clusters: a cell of m particles tests m^2 / 2) the two-pass path,
- * whose hit masks take a bit a candidate, is used instead. */
-#define FUSED_MAX_PAIRS ((uint64_t)1 << 22)
 
 /* Returns SPHNB_OK with *done = 0, having changed nothing the other path
  * uses, when a part would need more than FUSED_MAX_PAIRS of buffer. */
@@ -300,7 +363,7 @@ sphnb_status sphnb__cpu_count_and_stream(cpu_search *s, int *done)
     round.s = s;
     *done = 0;
     FORWARD_IF_ERROR(make_fused_parts(s, &round.window_capacity, &round.pair_capacity));
-    if (round.pair_capacity > FUSED_MAX_PAIRS) {
+    if (!s->part_count) {
         sphnb__free(ctx, s->part_cell);
         sphnb__free(ctx, s->fused_window_end);
         s->part_cell = NULL;
