@@ -9,7 +9,7 @@ block, spacing 0.01, r = 0.02) it runs, interleaved so that machine load
 hits all alike, REPEAT times each:
   - sphnb-search --threads 2, counts only;
   - sphnb-search --threads 2 and --threads 1, all pairs (--pairs /dev/null),
-    sorted (the default) and --order any;
+    --order sorted and --order any (the default grid order);
   - bench/sphnb_bench --warmup: the same searches repeated on a warm context
     (what a solver searching every step sees; search time only), sorted, in
     any order, and in any order to a pair sink (the one-pass path);
@@ -83,15 +83,15 @@ def main():
                 runs = {
                     "sphnb counts, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2", path],
                     "sphnb pairs, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2",
-                                               "--pairs", "/dev/null", path],
+                                               "--order", "sorted", "--pairs", "/dev/null", path],
                     "sphnb pairs, 1 thread": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "1",
-                                              "--pairs", "/dev/null", path],
+                                              "--order", "sorted", "--pairs", "/dev/null", path],
                     "sphnb pairs --order any, 2 threads": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "2",
                                                            "--order", "any", "--pairs", "/dev/null", path],
                     "sphnb pairs --order any, 1 thread": [search, "--backend", "cpu", "--radius", repr(a.radius), "--threads", "1",
                                                           "--order", "any", "--pairs", "/dev/null", path],
                     "sphnb pairs, 2 threads, warm context": [bench, "--radius", repr(a.radius), "--threads", "2",
-                                                             "--warmup", path],
+                                                             "--warmup", "--sorted", path],
                     "sphnb pairs any order, 2 threads, warm context": [
                         bench, "--radius", repr(a.radius), "--threads", "2", "--warmup", "--any-order", path],
                     "sphnb pairs any order to a sink, 2 threads, warm context": [

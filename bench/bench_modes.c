@@ -71,14 +71,14 @@ int main(int argc, char **argv)
     }
     unsigned what = SPHNB_COUNTS;
     int sink = 0, sets = 0, skin = 0;
-    if (strcmp(mode, "pairs") == 0) what |= SPHNB_PAIRS;
-    else if (strcmp(mode, "pairs-any") == 0) what |= SPHNB_PAIRS | SPHNB_ANY_ORDER;
-    else if (strcmp(mode, "lists") == 0) what |= SPHNB_LISTS;
-    else if (strcmp(mode, "lists-any") == 0) what |= SPHNB_LISTS | SPHNB_ANY_ORDER;
-    else if (strcmp(mode, "sink") == 0) what |= SPHNB_PAIRS, sink = 1;
-    else if (strcmp(mode, "sink-any") == 0) what |= SPHNB_PAIRS | SPHNB_ANY_ORDER, sink = 1;
-    else if (strcmp(mode, "sets") == 0) what |= SPHNB_PAIRS, sets = 1;
-    else if (strcmp(mode, "skin") == 0) what |= SPHNB_PAIRS, skin = 1;
+    if (strcmp(mode, "pairs") == 0) what |= SPHNB_PAIRS | SPHNB_SORTED;
+    else if (strcmp(mode, "pairs-any") == 0) what |= SPHNB_PAIRS;
+    else if (strcmp(mode, "lists") == 0) what |= SPHNB_LISTS | SPHNB_SORTED;
+    else if (strcmp(mode, "lists-any") == 0) what |= SPHNB_LISTS;
+    else if (strcmp(mode, "sink") == 0) what |= SPHNB_PAIRS | SPHNB_SORTED, sink = 1;
+    else if (strcmp(mode, "sink-any") == 0) what |= SPHNB_PAIRS, sink = 1;
+    else if (strcmp(mode, "sets") == 0) what |= SPHNB_PAIRS | SPHNB_SORTED, sets = 1;
+    else if (strcmp(mode, "skin") == 0) what |= SPHNB_PAIRS | SPHNB_SORTED, skin = 1;
     else if (strcmp(mode, "counts") != 0) {
         fprintf(stderr, "bench_modes: unknown mode %s\n", mode);
         return 2;

@@ -81,9 +81,9 @@ int main(int argc, char **argv)
            reps);
     printf("| output | open s | periodic s | periodic / open | pairs open | pairs periodic |\n");
     printf("|---|---|---|---|---|---|\n");
-    const char *names[3] = {"counts", "pairs (sorted)", "pairs, any order, sink"};
-    const unsigned whats[3] = {SPHNB_COUNTS, SPHNB_COUNTS | SPHNB_PAIRS,
-                               SPHNB_PAIRS | SPHNB_ANY_ORDER};
+    const char *names[3] = {"counts", "pairs (sorted)", "pairs, grid order, sink"};
+    const unsigned whats[3] = {SPHNB_COUNTS, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED,
+                               SPHNB_PAIRS};
     for (int m = 0; m < 3; m++) {
         double t[2][99];
         uint64_t pairs[2] = {0, 0};

@@ -3,7 +3,7 @@
  * bench/run_benchmarks.py (the CLI has no flag for every setting measured).
  *
  *   sphnb_bench --radius R [--backend cpu|glsl] [--threads T] [--row-width K]
- *               [--capped] [--what counts|pairs|lists] [--any-order] [--sink] [--warmup]
+ *               [--capped] [--what counts|pairs|lists] [--sorted] [--sink] [--warmup]
  *               [--counts-out F] [--pairs-out F] INPUT.f32|INPUT.f64
  *
  * Loads INPUT (little-endian x y z triples), then runs one search from the
@@ -21,7 +21,8 @@
  * the counts (N uint32) and pairs (uint32 i, j, sorted by i then j; sorted
  * here if the backend's order was different) written, when asked for.
  * --capped sets sphnb_config::glsl_capped (Zhao's fixed-width rows);
- * --any-order adds SPHNB_ANY_ORDER to the search; --sink hands the pairs to a
+ * --sorted adds SPHNB_SORTED to the search (--any-order: the default order,
+ * kept for old scripts); --sink hands the pairs to a
  * pair sink that only counts them (no pair array; --pairs-out then writes
  * nothing).
  */
@@ -137,7 +138,7 @@ static int write_pairs(const char *path, const uint32_t *pairs, size_t count)
 static int usage(void)
 {
     fprintf(stderr, "usage: sphnb_bench --radius R [--backend cpu|glsl] [--threads T] "
-                    "[--row-width K] [--capped] [--what counts|pairs|lists] [--any-order] [--sink] [--warmup] "
+                    "[--row-width K] [--capped] [--what counts|pairs|lists] [--sorted] [--sink] [--warmup] "
                     "[--counts-out F] "
                     "[--pairs-out F] INPUT.f32|INPUT.f64\n");
     return 2;
@@ -151,15 +152,18 @@ int main(int argc, char **argv)
     sphnb_config_init(&cfg);
     cfg.backend = SPHNB_BACKEND_CPU;
     unsigned what = SPHNB_COUNTS | SPHNB_PAIRS;
-    int warmup = 0, any_order = 0, use_sink = 0;
+    int warmup = 0, sorted = 0, use_sink = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(a, "--warmup") == 0 || strcmp(a, "--capped") == 0 ||
-            strcmp(a, "--any-order") == 0 || strcmp(a, "--sink") == 0) {
+            strcmp(a, "--any-order") == 0 || strcmp(a, "--sink") == 0 ||
+            strcmp(a, "--sorted") == 0) {
             if (a[2] == 'w')
                 warmup = 1;
             else if (a[2] == 'a')
-                any_order = 1;
+                continue; /* the default order */
+            else if (strcmp(a, "--sorted") == 0)
+                sorted = 1;
             else if (a[2] == 's')
                 use_sink = 1;
             else
@@ -228,7 +232,7 @@ int main(int argc, char **argv)
     t_create = now() - t_create;
     sphnb_positions pos = {xyz, n, f64 ? SPHNB_FLOAT64 : SPHNB_FLOAT32, 0};
     const sphnb_result *res;
-    if (any_order) what |= SPHNB_ANY_ORDER;
+    if (sorted) what |= SPHNB_SORTED;
     uint64_t sunk = 0;
     if (use_sink) sphnb_set_pair_sink(ctx, count_pairs, &sunk);
     /* Two untimed searches: the second lets the context's block cache settle

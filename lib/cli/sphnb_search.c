@@ -2,7 +2,7 @@
  * sphnb-search: fixed-radius neighbour search from the command line.
  *
  *   sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]
- *                [--counts OUT] [--pairs OUT] [--order sorted|any]
+ *                [--counts OUT] [--pairs OUT] [--order grid|sorted]
  *                [--format f32|f64|text]
  *                [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT
  *   sphnb-search --smoothing-length H.bin --support K
@@ -21,8 +21,8 @@
  * counts and pairs stay in INPUT's numbering.
  *
  * Prints one JSON line with the statistics of the search; writes counts
- * (N little-endian uint32) and pairs (uint32 i, j with i < j, sorted by i
- * then j, or with --order any in the backend's order) when asked. Exit status 0 on success, 1 on bad input or a failed
+ * (N little-endian uint32) and pairs (uint32 i, j with i < j, in the
+ * backend's order, or with --order sorted by i then j) when asked. Exit status 0 on success, 1 on bad input or a failed
  * search (one line on stderr says why), 2 on bad usage.
  */
 #include "read_points.h"
@@ -38,7 +38,7 @@
 
 static const char usage[] =
     "usage: sphnb-search --radius R [--backend auto|cpu|glsl] [--threads T]\n"
-    "                    [--counts OUT] [--pairs OUT] [--order sorted|any]\n"
+    "                    [--counts OUT] [--pairs OUT] [--order grid|sorted]\n"
     "                    [--format f32|f64|text]\n"
     "                    [--sets IDS] [--active Q:C[,Q:C...]] [--mask MASK]\n"
     "                    [--box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX --periodic AXES] INPUT\n"
@@ -55,11 +55,12 @@ static const char usage[] =
     "  --backend B      auto (default), cpu or glsl\n"
     "  --threads T      worker threads, 0 = all processors (default)\n"
     "  --counts OUT     write N little-endian uint32 neighbour counts\n"
-    "  --pairs OUT      write pairs as little-endian uint32 i, j (i < j), sorted\n"
-    "                   by i then j; with only --counts no pair list is built\n"
-    "  --order O        sorted (default): pairs by i then j; any: in the order the\n"
-    "                   backend finds them (the CPU's grid order, faster), the\n"
-    "                   same for every thread count\n"
+    "  --pairs OUT      write pairs as little-endian uint32 i, j (i < j); with\n"
+    "                   only --counts no pair list is built\n"
+    "  --order O        grid (default): in the order the backend finds them (the\n"
+    "                   CPU's grid order, cell by cell), the same for every\n"
+    "                   thread count; sorted: by i then j (1.5-3x slower); any\n"
+    "                   is another name for grid\n"
     "  --format F       f32, f64 or text (default: from the file name)\n"
     "  --sets IDS       N little-endian uint32 set ids (0..31), one per particle\n"
     "  --active LIST    only these (query set:candidate set) combinations are\n"
@@ -301,7 +302,7 @@ int main(int argc, char **argv)
     const char *box_text = NULL, *axes_text = NULL;
     const char *h_path = NULL, *support_text = NULL, *definition_text = NULL;
     sphnb_backend backend = SPHNB_BACKEND_AUTO;
-    int threads = 0, any_order = 0, strict = 0;
+    int threads = 0, sorted = 0, strict = 0;
     points_format format = POINTS_AUTO;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -351,10 +352,11 @@ int main(int argc, char **argv)
         } else if (strcmp(a, "--pairs") == 0) {
             pairs_path = value;
         } else if (strcmp(a, "--order") == 0) {
-            if (strcmp(value, "sorted") == 0 || strcmp(value, "any") == 0) {
-                any_order = strcmp(value, "any") == 0;
+            if (strcmp(value, "sorted") == 0 || strcmp(value, "grid") == 0 ||
+                strcmp(value, "any") == 0) {
+                sorted = strcmp(value, "sorted") == 0;
             } else {
-                fprintf(stderr, "sphnb-search: unknown order '%s' (sorted, any)\n", value);
+                fprintf(stderr, "sphnb-search: unknown order '%s' (grid, sorted)\n", value);
                 return 2;
             }
         } else if (strcmp(a, "--sets") == 0) {
@@ -522,7 +524,7 @@ int main(int argc, char **argv)
         }
     unsigned what = SPHNB_COUNTS;
     if (pairs_path) what |= SPHNB_PAIRS;
-    if (any_order) what |= SPHNB_ANY_ORDER;
+    if (sorted) what |= SPHNB_SORTED;
     labels lb;
     if (make_labels(pts.n, sets_path, active_text, mask_path, &lb, error, sizeof error)) {
         free_labels(&lb); /* whatever it had allocated before failing */

@@ -529,13 +529,17 @@ sphnb_status sphnb__check_request(sphnb_context *ctx, double radius, unsigned wh
     RETURN_ERROR_IF(!result, ctx, SPHNB_ERR_INVALID_ARGUMENT, "sphnb_search: result is NULL");
     const unsigned outputs = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
     RETURN_ERROR_IF(!(what & outputs) ||
-                        (what & ~(outputs | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS |
+                        (what & ~(outputs | SPHNB_SORTED | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS |
                                   SPHNB_PAIR_IMAGES)),
                     ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search: 'what' is 0x%x; use SPHNB_COUNTS, SPHNB_PAIRS and/or "
-                    "SPHNB_LISTS (optionally with SPHNB_ANY_ORDER, SPHNB_PAIR_FLAGS, "
+                    "SPHNB_LISTS (optionally with SPHNB_SORTED, SPHNB_PAIR_FLAGS, "
                     "SPHNB_PAIR_IMAGES)",
                     what);
+    RETURN_ERROR_IF((what & SPHNB_SORTED) && (what & SPHNB_ANY_ORDER), ctx,
+                    SPHNB_ERR_INVALID_ARGUMENT,
+                    "sphnb_search: SPHNB_SORTED and SPHNB_ANY_ORDER contradict each other (the "
+                    "backend's own order is the default; SPHNB_ANY_ORDER is kept for old code)");
     RETURN_ERROR_IF((what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) && !(what & SPHNB_PAIRS),
                     ctx, SPHNB_ERR_INVALID_ARGUMENT,
                     "sphnb_search: SPHNB_PAIR_FLAGS and SPHNB_PAIR_IMAGES describe the pairs: "

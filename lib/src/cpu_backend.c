@@ -51,7 +51,7 @@
  *              recorded hits are replayed (or, past the mask budget, tested
  *              again) and staged in sorted order into slots reserved per
  *              thread; each particle's segment is then moved to its place in
- *              the output and sorted ascending. With SPHNB_ANY_ORDER the pairs
+ *              the output and sorted ascending (SPHNB_SORTED). By default the pairs
  *              skip the staging: each thread writes them as it replays, after
  *              the pairs of the threads before it (grid order). With a pair
  *              sink there is no pair array: sorted, a round gives each thread
@@ -219,7 +219,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
      * thread adds up the pairs it finds (with sets or masks the pairs are not
      * half the counts' sum: a pair may be active one way only; the kernels
      * then add up the active pairs they test). */
-    s->sorted_output = !(in->what & SPHNB_ANY_ORDER);
+    s->sorted_output = (in->what & SPHNB_SORTED) != 0;
     s->want_low = (in->what & SPHNB_PAIRS) && s->sorted_output;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
     /* A sink taking the pairs in any order, and no lists: one pass. */

@@ -8,7 +8,7 @@
  *             segment (make_cursors);
  *   replay  - the walk again, replaying the hit masks the count recorded (or
  *             testing again past their budget), each hit staged in sorted
- *             order, or written straight in grid order (SPHNB_ANY_ORDER);
+ *             order, or written straight in grid order (the default);
  *   place   - each particle's staged segment moved to its place in the
  *             output and sorted (place_range); for a pair sink, part by part
  *             into per-thread buffers handed out in order (stream_pairs).

@@ -107,7 +107,7 @@ typedef struct cpu_search {
     size_t chunk_cell[1025];
     /* count phase */
     int want_low;
-    int sorted_output;  /* pairs by i then j (else in grid order, SPHNB_ANY_ORDER) */
+    int sorted_output;  /* pairs by i then j (SPHNB_SORTED; else in grid order) */
     uint64_t thread_pairs[1025], pair_total; /* pairs found by each thread, all */
     uint32_t *priv_count, *priv_low; /* per-thread windows, concatenated */
     size_t priv_begin[1025], priv_end[1025], priv_offset[1025], priv_total;

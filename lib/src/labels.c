@@ -12,7 +12,7 @@
  *               order[g] remembers the caller's index of grouped particle g
  *   3. search   sphnb_search_sets() on the sets
  *   4. map back (grouped only) counts and lists to the caller's places,
- *               pairs renamed to (i, j), i < j, and, unless SPHNB_ANY_ORDER,
+ *               pairs renamed to (i, j), i < j, and, with SPHNB_SORTED,
  *               bucketed by i and sorted by j, lists sorted; pairs for a
  *               pair sink are collected as an array and handed over after
  */
@@ -218,7 +218,7 @@ static sphnb_status map_back(sphnb_context *ctx, const grouping *gr, unsigned wh
                              sphnb_pair_sink_fn sink, sphnb_result *res)
 {
     const size_t n = res->n;
-    const int sorted = !(what & SPHNB_ANY_ORDER);
+    const int sorted = (what & SPHNB_SORTED) != 0;
     if (what & SPHNB_COUNTS) FORWARD_IF_ERROR(map_counts(ctx, n, gr->order));
     if (what & SPHNB_LISTS) FORWARD_IF_ERROR(map_lists(ctx, n, gr->order, sorted));
     if (what & SPHNB_PAIRS) {

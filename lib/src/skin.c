@@ -27,7 +27,7 @@
  * found, so it is in the rows when r + 2 D <= R. Rows kept for a sorted output
  * come from sorted pairs and are ascending, so the retested pairs come sorted
  * (i, then j) and every list ascending, the canonical order; rows kept for
- * counts or SPHNB_ANY_ORDER are in the backend's order (cheaper to find), and
+ * counts or the default order are in the backend's order (cheaper to find), and
  * a later search that wants sorted output keeps sorted ones. Why it is
  * cheaper: a row holds about (1 + skin)^3 times the neighbours, against the
  * ~6 candidates a neighbour that a grid stencil tests, no grid or sort is
@@ -209,7 +209,7 @@ static void make_roles(sphnb_skin *k, const sphnb_search_input *in)
 /* Whether this search's output needs rows in ascending order. */
 static int needs_sorted_rows(unsigned what)
 {
-    return (what & (SPHNB_PAIRS | SPHNB_LISTS)) && !(what & SPHNB_ANY_ORDER);
+    return (what & (SPHNB_PAIRS | SPHNB_LISTS)) && (what & SPHNB_SORTED);
 }
 
 /* Rows from the pairs (i, j), i < j: row i holds the j, in the pairs' order
@@ -356,7 +356,7 @@ static sphnb_status keep_rows(sphnb_context *ctx, const sphnb_search_input *in, 
     /* Pairs in the backend's own order are cheaper to find; sorted rows
      * serve every later search. */
     k->rows_sorted = needs_sorted_rows(in->what);
-    wide.what = SPHNB_PAIRS | (k->rows_sorted ? 0u : SPHNB_ANY_ORDER);
+    wide.what = SPHNB_PAIRS | (k->rows_sorted ? SPHNB_SORTED : 0u);
     uint8_t *symmetric = NULL;
     if (in->filtered) {
         FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->roles, in->n, "kept roles"));

@@ -615,7 +615,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.stride = sub.sets[0].stride;
     sub.radius = L->level_cap[a];
     sub.r2 = sub.radius * sub.radius;
-    sub.what = SPHNB_PAIRS | SPHNB_ANY_ORDER;
+    sub.what = SPHNB_PAIRS;
     sub.periodic = in->periodic;
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);

@@ -40,7 +40,7 @@ sphnb_status sphnb__check_output_size(sphnb_context *ctx, uint64_t items, size_t
 static uint64_t words_a_pair(const sphnb_writer *w, unsigned what)
 {
     if (!(what & SPHNB_PAIRS)) return 0;
-    const int sorted = !(what & SPHNB_ANY_ORDER);
+    const int sorted = (what & SPHNB_SORTED) != 0;
     const int array = !w->sink || (!sorted && (what & SPHNB_LISTS));
     return (array ? 2u : 0u) + (sorted ? 1u : 0u);
 }
@@ -52,7 +52,7 @@ sphnb_status sphnb__writer_check(sphnb_context *ctx, const sphnb_writer *w, unsi
     if (!want_lists) entries = 0;
     /* a list entry: 4 bytes in the output and 4 in its staging copy */
     const uint64_t words = words_a_pair(w, what) * pairs + 2 * entries;
-    const char *staged = want_lists || !(what & SPHNB_ANY_ORDER) ? " (with their staging copy)" : "";
+    const char *staged = want_lists || (what & SPHNB_SORTED) ? " (with their staging copy)" : "";
     char what_text[160];
     if (want_pairs && want_lists)
         snprintf(what_text, sizeof what_text, "%llu pairs and %llu list entries%s",

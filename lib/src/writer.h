@@ -39,7 +39,7 @@ static inline int sphnb__writer_sinks(const sphnb_writer *w, unsigned what)
 }
 
 /* The one output-limit check: `pairs` pairs and `entries` list entries of a
- * search asked for `what` (SPHNB_PAIRS / SPHNB_LISTS / SPHNB_ANY_ORDER), by
+ * search asked for `what` (SPHNB_PAIRS / SPHNB_LISTS / SPHNB_SORTED), by
  * the rule of sphnb_config::output_limit_bytes; a message naming both. */
 sphnb_status sphnb__writer_check(sphnb_context *ctx, const sphnb_writer *w, unsigned what,
                                  uint64_t pairs, uint64_t entries);

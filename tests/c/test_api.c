@@ -175,6 +175,23 @@ static void test_invalid_arguments(void **state)
     expect_failure(ctx, &good, 0.3, 0, SPHNB_ERR_INVALID_ARGUMENT, "what = 0");
     expect_failure(ctx, &good, 0.3, SPHNB_ANY_ORDER, SPHNB_ERR_INVALID_ARGUMENT,
                    "what = SPHNB_ANY_ORDER alone");
+    expect_failure(ctx, &good, 0.3, SPHNB_SORTED, SPHNB_ERR_INVALID_ARGUMENT,
+                   "what = SPHNB_SORTED alone");
+    expect_failure(ctx, &good, 0.3, SPHNB_PAIRS | SPHNB_SORTED | SPHNB_ANY_ORDER,
+                   SPHNB_ERR_INVALID_ARGUMENT, "SPHNB_SORTED with SPHNB_ANY_ORDER");
+    assert_non_null(strstr(sphnb_last_error(ctx), "contradict"));
+    {   /* SPHNB_ANY_ORDER is the default order, kept for old code: the same result */
+        const sphnb_result *res;
+        assert_int_equal(sphnb_search(ctx, &good, 0.3, SPHNB_PAIRS, &res), SPHNB_OK);
+        uint64_t count = res->pair_count;
+        uint32_t *first = malloc(2 * count * sizeof *first + 1);
+        memcpy(first, res->pairs, 2 * count * sizeof *first);
+        assert_int_equal(sphnb_search(ctx, &good, 0.3, SPHNB_PAIRS | SPHNB_ANY_ORDER, &res),
+                         SPHNB_OK);
+        assert_int_equal(res->pair_count, count);
+        assert_memory_equal(res->pairs, first, 2 * count * sizeof *first);
+        free(first);
+    }
     expect_failure(ctx, &good, 0.3, SPHNB_COUNTS | (1u << 7), SPHNB_ERR_INVALID_ARGUMENT,
                    "what with an unknown bit");
     expect_failure(ctx, &good, 0.3, ~0u, SPHNB_ERR_INVALID_ARGUMENT, "what = ~0");

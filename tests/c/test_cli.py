@@ -135,8 +135,13 @@ def search_ok(input_path, r, points, extra=(), label=""):
                     "length %d vs %d" % (len(got_counts), len(counts)))))
     flat = read_u32(pairs_path)
     got_pairs = list(zip(flat[0::2], flat[1::2]))
-    check(got_pairs == pairs, "%s: pairs differ from brute force (%d vs %d pairs)" % (
-        label, len(got_pairs), len(pairs)))
+    # The default order is the backend's: compared once sorted, each i < j;
+    # --order sorted must be the brute force's order exactly.
+    exact = "--order" in extra and list(extra)[list(extra).index("--order") + 1] == "sorted"
+    check(all(i < j for i, j in got_pairs), "%s: a pair without i < j" % label)
+    check((got_pairs if exact else sorted(got_pairs)) == pairs,
+          "%s: pairs differ from brute force%s (%d vs %d pairs)" % (
+              label, "" if exact else " once sorted", len(got_pairs), len(pairs)))
     stats = parse_json(out, label)
     check(stats["n"] == len(points), "%s: JSON n %s" % (label, stats["n"]))
     check(stats["pairs"] == len(pairs), "%s: JSON pairs %s, brute force %d" % (
@@ -224,7 +229,7 @@ def case_outputs():
     rc, out, err = run(["--radius", repr(r), "--pairs", pp, inp])
     check(rc == 0, "--pairs alone: exit %d: %s" % (rc, err.strip()))
     flat = read_u32(pp)
-    check(list(zip(flat[0::2], flat[1::2])) == pairs, "--pairs alone: pairs differ")
+    check(sorted(zip(flat[0::2], flat[1::2])) == pairs, "--pairs alone: pairs differ")
     # Neither: statistics only.
     rc, out, err = run(["--radius", repr(r), inp])
     check(rc == 0, "no outputs: exit %d: %s" % (rc, err.strip()))
@@ -233,23 +238,24 @@ def case_outputs():
     rc, out, err = run(["--radius", repr(r), "--pairs", "/dev/null", inp])
     check(rc == 0, "--pairs /dev/null: exit %d: %s" % (rc, err.strip()))
     check(parse_json(out, "/dev/null")["pairs"] == len(pairs), "--pairs /dev/null: JSON pairs")
-    # Thread counts and backends do not change the files.
-    for extra in (["--threads", "1"], ["--threads", "3"], ["--backend", "cpu"]):
+    # Thread counts and backends do not change the answer.
+    for extra in (["--threads", "1"], ["--threads", "3"], ["--backend", "cpu"],
+                  ["--order", "sorted"], ["--order", "sorted", "--threads", "3"]):
         search_ok(inp, r, pts, extra=extra, label=" ".join(extra))
 
 
 def case_order():
-    # --order any: the same pairs as the brute force once sorted, each i < j,
-    # and the same file for every thread count (large enough to be threaded
-    # and streamed in several parts).
+    # --order grid (the default; "any" is another name for it): the same pairs
+    # as the brute force once sorted, each i < j, and the same file for every
+    # thread count (large enough to be threaded and streamed in several parts).
     pts = sample_points(8, 6000)  # 6219 points: threaded
     r = 0.03
     inp = write_raw("order.f64", pts, "d")
     pairs = sweep_pairs(pts, r)
     files = []
-    for threads in ("1", "2", "3"):
+    for threads, order in (("1", ["--order", "grid"]), ("2", []), ("3", ["--order", "any"])):
         pp = path("any_%s.u32" % threads)
-        rc, out, err = run(["--radius", repr(r), "--order", "any", "--threads", threads,
+        rc, out, err = run(["--radius", repr(r)] + order + ["--threads", threads,
                             "--pairs", pp, inp])
         check(rc == 0, "--order any: exit %d: %s" % (rc, err.strip()))
         flat = read_u32(pp)
@@ -260,7 +266,7 @@ def case_order():
         check(parse_json(out, "--order any")["pairs"] == len(pairs), "--order any: JSON pairs")
         files.append(flat)
     check(files[0] == files[1] == files[2], "--order any: files differ between thread counts")
-    # --order sorted is the default
+    # --order sorted: by i then j
     sp = path("sorted.u32")
     rc, out, err = run(["--radius", repr(r), "--order", "sorted", "--pairs", sp, inp])
     check(rc == 0, "--order sorted: exit %d: %s" % (rc, err.strip()))
@@ -270,7 +276,7 @@ def case_order():
     # The pairs go to the file while the search runs: a file that cannot be
     # written (a full device) is an error, not a silent truncation.
     if os.path.exists("/dev/full"):
-        for order in ("sorted", "any"):
+        for order in ("sorted", "grid"):
             expect_error(["--radius", repr(r), "--order", order, "--pairs", "/dev/full", inp],
                          "--pairs /dev/full (%s)" % order)
 
@@ -373,7 +379,7 @@ def case_periodic():
     for fmt, name in (("f", "box.f32"), ("d", "box.f64")):
         src = write_raw(name, pts, fmt)
         for axes_text, axes in (("xyz", (0, 1, 2)), ("x", (0,)), ("zx", (0, 2))):
-            for order in ("sorted", "any"):
+            for order in ("sorted", "grid"):
                 counts_path = path("counts.u32")
                 pairs_path = path("pairs.u32")
                 rc, out, err = run(["--radius", "0.12", "--box", box_text, "--periodic", axes_text,
@@ -385,7 +391,7 @@ def case_periodic():
                 check(read_u32(counts_path) == counts, "%s: counts differ" % label)
                 flat = read_u32(pairs_path)
                 got = list(zip(flat[0::2], flat[1::2]))
-                if order == "any":
+                if order == "grid":
                     got.sort()
                 check(got == pairs, "%s: pairs differ (%d vs %d)" % (label, len(got), len(pairs)))
                 check(parse_json(out, label)["pairs"] == len(pairs), "%s: JSON pairs" % label)

@@ -58,11 +58,17 @@ def main():
                 finds &= (mask[:, None] > 0) & (mask[None, :] > 0)
             counts = finds.sum(1)
             pairs = np.argwhere(np.triu(finds | finds.T, 1))
+            # with a mask sorted by i then j; without, the default (grid)
+            # order, compared once sorted
             extra = ["--sets", w("ids.u32")] + (["--active", text] if text else []) + \
-                    (["--mask", w("mask.u8")] if use_mask else [])
+                    (["--mask", w("mask.u8"), "--order", "sorted"] if use_mask else [])
             c, pp = run(extra)
             if c is None:
                 continue
+            if not use_mask:
+                if len(pp) and not (pp[:, 0] < pp[:, 1]).all():
+                    failures.append("%s: a pair without i < j" % extra)
+                pp = pp[np.lexsort((pp[:, 1], pp[:, 0]))]
             if not np.array_equal(c, counts) or not np.array_equal(pp, pairs):
                 failures.append("%s: counts %s, pairs %d (expected %d)" % (
                     extra, "equal" if np.array_equal(c, counts) else "differ", len(pp), len(pairs)))
@@ -78,7 +84,7 @@ def main():
 
     # a mask alone (one set)
     finds = near & (mask[:, None] > 0) & (mask[None, :] > 0)
-    c, pp = run(["--mask", w("mask.u8")])
+    c, pp = run(["--mask", w("mask.u8"), "--order", "sorted"])
     if c is not None and (not np.array_equal(c, finds.sum(1)) or
                           not np.array_equal(pp, np.argwhere(np.triu(finds, 1)))):
         failures.append("--mask alone differs from the brute force")

@@ -43,7 +43,7 @@ static const char *flag_text(unsigned what)
     static char buf[64];
     snprintf(buf, sizeof buf, "%s%s%s%s", (what & SPHNB_COUNTS) ? "C" : "",
              (what & SPHNB_PAIRS) ? "P" : "", (what & SPHNB_LISTS) ? "L" : "",
-             (what & SPHNB_ANY_ORDER) ? " any order" : "");
+             (what & SPHNB_SORTED) ? " sorted" : "");
     return buf;
 }
 
@@ -110,7 +110,7 @@ size_t check_result(const sphnb_result *res, const ref_result *ref, unsigned wha
     if (p) return p; /* the arrays would only repeat it */
     size_t n = ref->n;
     /* In any order: the same pairs and lists once sorted. */
-    const int any_order = (what & SPHNB_ANY_ORDER) != 0;
+    const int any_order = !(what & SPHNB_SORTED); /* the default order */
     uint32_t *sorted_pairs = NULL, *sorted_lists = NULL;
     const uint32_t *pairs = res->pairs, *list_indices = res->list_indices;
     if (any_order && res->pairs) {
@@ -244,10 +244,10 @@ void search_all_flags_ref(sphnb_context *ctx, const sphnb_positions *pos, double
                           const ref_result *ref, const char *label)
 {
     size_t problems = 0;
-    /* every combination, and those with pairs or lists in any order too */
+    /* every combination, and those with pairs or lists sorted too */
     for (int f = 0; f < 14; f++) {
-        unsigned what = all_flag_sets[f % 7] | (f >= 7 ? SPHNB_ANY_ORDER : 0u);
-        if (what == (SPHNB_COUNTS | SPHNB_ANY_ORDER)) continue;
+        unsigned what = all_flag_sets[f % 7] | (f >= 7 ? SPHNB_SORTED : 0u);
+        if (what == (SPHNB_COUNTS | SPHNB_SORTED)) continue;
         const sphnb_result *res = NULL;
         sphnb_status st = sphnb_search(ctx, pos, r, what, &res);
         if (st != SPHNB_OK) {

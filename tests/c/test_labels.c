@@ -143,7 +143,7 @@ static void check(const sphnb_result *res, const expected *e, const labelled *lb
                   const char *label)
 {
     const size_t n = lb->n;
-    const int any = (what & SPHNB_ANY_ORDER) != 0;
+    const int any = !(what & SPHNB_SORTED);
     size_t problems = 0;
     assert_int_equal(res->n, n);
     assert_int_equal(res->set_count, lb->set_count);
@@ -219,7 +219,7 @@ static void check_everything(sphnb_context *ctx, labelled *lb, double r, const c
         brute_force(lb, r, &e);
         for (int f = 0; f < 7; f++)
             for (int any = 0; any < 2; any++) {
-                unsigned what = all_flag_sets[f] | (any ? SPHNB_ANY_ORDER : 0u);
+                unsigned what = all_flag_sets[f] | (any ? 0u : SPHNB_SORTED);
                 char name[160];
                 snprintf(name, sizeof name, "%s, %s, what 0x%x", label,
                          type ? "float" : "double", what);
@@ -398,7 +398,7 @@ static void test_pair_sink(void **state)
         expected e;
         brute_force(&lb, 0.08, &e);
         for (int any = 0; any < 2; any++) {
-            unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | (any ? SPHNB_ANY_ORDER : 0u);
+            unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | (any ? 0u : SPHNB_SORTED);
             collected c = {NULL, 0, 0, 0};
             sphnb_set_pair_sink(ctx, collect, &c);
             const sphnb_result *res = run(ctx, &lb, 0.08, what);

@@ -181,7 +181,7 @@ static void test_points_on_both_faces(void **state)
     sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
     assert_int_equal(sphnb_set_periodic_box(ctx, box, SPHNB_PERIODIC_X), SPHNB_OK);
     const sphnb_result *res;
-    assert_int_equal(sphnb_search(ctx, &pos, 0.01, SPHNB_PAIRS, &res), SPHNB_OK);
+    assert_int_equal(sphnb_search(ctx, &pos, 0.01, SPHNB_PAIRS | SPHNB_SORTED, &res), SPHNB_OK);
     assert_true(res->pair_count >= 1);
     assert_int_equal(res->pairs[0], 0);
     assert_int_equal(res->pairs[1], 1);
@@ -315,7 +315,7 @@ static void test_sets_and_masks(void **state)
         sphnb_point_set sets[2] = {{ps_positions(&a, st), NULL}, {ps_positions(&b, st), mask}};
         assert_int_equal(sphnb_set_periodic_box(ctx, box, 7), SPHNB_OK);
         for (int order = 0; order < 2; order++) {
-            unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | (order ? SPHNB_ANY_ORDER : 0u);
+            unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | (order ? 0u : SPHNB_SORTED);
             const sphnb_result *res;
             assert_int_equal(sphnb_search_sets(ctx, sets, 2, active, r, what, &res), SPHNB_OK);
             size_t n = a.n + b.n;
@@ -388,7 +388,7 @@ static void test_pair_sink(void **state)
         collected c = {0};
         sphnb_set_pair_sink(ctx, collect, &c);
         const sphnb_result *res;
-        unsigned what = SPHNB_PAIRS | (order ? SPHNB_ANY_ORDER : 0u);
+        unsigned what = SPHNB_PAIRS | (order ? 0u : SPHNB_SORTED);
         assert_int_equal(sphnb_search(ctx, &pos, r, what, &res), SPHNB_OK);
         assert_int_equal(res->pair_count, ref.pair_count);
         assert_int_equal(c.len, 2 * ref.pair_count);
@@ -436,7 +436,7 @@ static void test_skin_and_reuse(void **state)
             const sphnb_result *res;
             /* the skin measures by the nearest image: the particles that
              * crossed the x faces moved 0.004 too, and the kept rows serve */
-            assert_int_equal(sphnb_search(ctx, &pos, 0.1, SPHNB_PAIRS | SPHNB_ANY_ORDER, &res),
+            assert_int_equal(sphnb_search(ctx, &pos, 0.1, SPHNB_PAIRS, &res),
                              SPHNB_OK);
             if (!mode && step > 0) {
                 assert_int_equal(res->skin_reused, 1);

@@ -341,7 +341,7 @@ static void check_frame_sets(const point_set *fluid, const point_set *bound, dou
     sphnb_context *plain = make_context(2, NULL);
     sphnb_positions pos = ps_positions(&all, SPHNB_FLOAT64);
     const sphnb_result *u;
-    assert_int_equal(sphnb_search(plain, &pos, r, SPHNB_PAIRS, &u), SPHNB_OK);
+    assert_int_equal(sphnb_search(plain, &pos, r, SPHNB_PAIRS | SPHNB_SORTED, &u), SPHNB_OK);
     uint32_t *want;
     uint64_t want_count;
     expect_no_bb(u, fluid->n, &want, &want_count);
@@ -354,7 +354,7 @@ static void check_frame_sets(const point_set *fluid, const point_set *bound, dou
     cfg.skin = 0.1;
     sphnb_context *skin;
     assert_int_equal(sphnb_create(&cfg, &skin), SPHNB_OK);
-    const unsigned everything = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    const unsigned everything = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED;
     int reused = 0;
     for (int step = 0; step < 4; step++) {
         const sphnb_result *f, *k;

@@ -679,7 +679,7 @@ static void test_dimensions_reported(void **state)
     ps_free(&ps);
 }
 
-/* SPHNB_ANY_ORDER with point sets, masks and inactive combinations (fluid
+/* The default order with point sets, masks and inactive combinations (fluid
  * in a box of boundary particles): the same pairs and lists as the canonical
  * order once sorted, identical for 1 and 2 threads. */
 static void test_any_order_with_sets(void **state)
@@ -711,14 +711,14 @@ static void test_any_order_with_sets(void **state)
             const sphnb_result *want, *a, *b;
             char label[96];
             snprintf(label, sizeof label, "any order, table %d, what 0x%x", tab, flags[f]);
-            assert_int_equal(sphnb_search_sets(canonical, sets, 2, tables[tab], 0.03, flags[f],
-                                               &want),
+            assert_int_equal(sphnb_search_sets(canonical, sets, 2, tables[tab], 0.03,
+                                               flags[f] | SPHNB_SORTED, &want),
                              SPHNB_OK);
             assert_int_equal(sphnb_search_sets(one, sets, 2, tables[tab], 0.03,
-                                               flags[f] | SPHNB_ANY_ORDER, &a),
+                                               flags[f], &a),
                              SPHNB_OK);
             assert_int_equal(sphnb_search_sets(two, sets, 2, tables[tab], 0.03,
-                                               flags[f] | SPHNB_ANY_ORDER, &b),
+                                               flags[f], &b),
                              SPHNB_OK);
             assert_true(want->pair_count > 1000);
             problems += compare_any_order(want, a, flags[f], label);

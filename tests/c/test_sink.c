@@ -105,9 +105,9 @@ static void test_sink_any_order(void **state)
 {
     (void)state;
     for (int threads = 1; threads <= 2; threads++) {
-        check_sink_equals_array(threads, SPHNB_PAIRS | SPHNB_ANY_ORDER, NULL, NULL, "any order");
+        check_sink_equals_array(threads, SPHNB_PAIRS, NULL, NULL, "any order");
         check_sink_equals_array(threads,
-                                SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_ANY_ORDER, NULL,
+                                SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, NULL,
                                 NULL, "any order, with counts and lists");
     }
 }
@@ -120,7 +120,7 @@ static void test_sink_with_sets_and_masks(void **state)
     for (int i = 0; i < 60000; i++) mask[i] = i % 5 == 0 ? SPHNB_MASK_QUERY : 3;
     for (int threads = 1; threads <= 2; threads++)
         for (int any = 0; any < 2; any++) {
-            unsigned order = any ? SPHNB_ANY_ORDER : 0u;
+            unsigned order = any ? 0u : SPHNB_SORTED;
             check_sink_equals_array(threads, SPHNB_PAIRS | order, no_floor_floor, NULL,
                                     "floor-floor off");
             check_sink_equals_array(threads, SPHNB_COUNTS | SPHNB_PAIRS | order, no_floor_floor,
@@ -137,7 +137,7 @@ static void test_sink_stops(void **state)
     point_set fluid, floor_ps;
     make_scene(&fluid, &floor_ps);
     sphnb_positions pos = ps_positions(&fluid, SPHNB_FLOAT64);
-    const unsigned orders[2] = {0u, SPHNB_ANY_ORDER};
+    const unsigned orders[2] = {SPHNB_SORTED, 0u};
     for (int o = 0; o < 2; o++) {
         counting_allocator ca;
         counting_allocator_init(&ca, 0);
@@ -218,7 +218,7 @@ static void test_sink_dense_cluster(void **state)
             ps_add(&ps, 0.5 + 1e-9 * rng_uniform(&g), 0.5, 0.5);
         ps_add(&ps, 5.0, 5.0, 5.0); /* far away: the box is not within r */
         sphnb_positions pos = ps_positions(&ps, SPHNB_FLOAT64);
-        const unsigned orders[2] = {0u, SPHNB_ANY_ORDER};
+        const unsigned orders[2] = {SPHNB_SORTED, 0u};
         for (int o = 0; o < 2; o++) {
             sphnb_context *plain = make_context(2, NULL), *sunk = make_context(2, NULL);
             collected got = {NULL, 0, 0, 0, 0};

@@ -19,7 +19,7 @@
 
 #include <cmocka.h>
 
-static const unsigned everything = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+static const unsigned everything = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED;
 
 static sphnb_context *skin_context(double skin, int threads)
 {
@@ -47,7 +47,7 @@ static double *jittered_block(int side, double spacing, uint64_t seed)
 }
 
 /* One search on `ctx` against a fresh context without a skin (bit for bit,
- * the sorted order included; as sets when ANY_ORDER was asked of the skin);
+ * the sorted order included; as sets when the default order was asked of the skin);
  * returns skin_reused. */
 static int same_as_fresh(sphnb_context *ctx, const sphnb_point_set *sets, int set_count,
                          const uint8_t *table, double r, unsigned what, const char *label)
@@ -57,13 +57,13 @@ static int same_as_fresh(sphnb_context *ctx, const sphnb_point_set *sets, int se
     int reused = res->skin_reused;
     assert_true(res->skin_candidates >= res->pair_count);
     sphnb_context *fresh = make_context(2, NULL);
-    assert_int_equal(sphnb_search_sets(fresh, sets, set_count, table, r, what & ~SPHNB_ANY_ORDER, &f),
+    assert_int_equal(sphnb_search_sets(fresh, sets, set_count, table, r, what | SPHNB_SORTED, &f),
                      SPHNB_OK);
     assert_int_equal(f->skin_reused, 0);
     char text[160];
     snprintf(text, sizeof text, "%s (reused %d, moved %g)", label, reused, res->skin_displacement);
-    if (what & SPHNB_ANY_ORDER)
-        assert_int_equal(compare_any_order(f, res, what & ~SPHNB_ANY_ORDER, text), 0);
+    if (!(what & SPHNB_SORTED))
+        assert_int_equal(compare_any_order(f, res, what | SPHNB_SORTED, text), 0);
     else
         assert_int_equal(compare_results(res, f, what, text), 0);
     assert_true(res->pair_count == f->pair_count && res->max_count == f->max_count);
@@ -83,7 +83,7 @@ static void advected_block(void **state)
     int reused = 0;
     for (int step = 0; step < 12; step++) {
         const sphnb_result *res;
-        unsigned what = step % 3 == 2 ? (everything | SPHNB_ANY_ORDER) : everything;
+        unsigned what = step % 3 == 2 ? (everything & ~SPHNB_SORTED) : everything;
         assert_int_equal(sphnb_search(ctx, &set.positions, r, what, &res), SPHNB_OK);
         ref_result ref;
         assert_int_equal(ref_search(&set.positions, r, &ref), 0);
@@ -116,7 +116,7 @@ static void advected_block(void **state)
 }
 
 /* Candidates kept for counts come in the backend's own order: they serve
- * SPHNB_ANY_ORDER outputs (as sets of pairs and list entries), and a search
+ * default-order outputs (as sets of pairs and list entries), and a search
  * that wants sorted output keeps sorted ones first. Thread counts 1 and 3
  * give the same any-order result. */
 static void order_of_kept_candidates(void **state)
@@ -127,7 +127,7 @@ static void order_of_kept_candidates(void **state)
     size_t n = (size_t)side * side * side;
     double *p = jittered_block(side, spacing, 11);
     sphnb_point_set set = {{p, n, SPHNB_FLOAT64, 0}, NULL};
-    const unsigned any = everything | SPHNB_ANY_ORDER;
+    const unsigned any = everything & ~SPHNB_SORTED;
     sphnb_context *one = skin_context(0.2, 1), *three = skin_context(0.2, 3);
     assert_int_equal(same_as_fresh(one, &set, 1, NULL, r, SPHNB_COUNTS, "counts first"), 0);
     assert_int_equal(same_as_fresh(three, &set, 1, NULL, r, SPHNB_COUNTS, "counts first"), 0);
@@ -197,7 +197,7 @@ static void sets_tables_and_masks(void **state)
     for (int step = 0; step < 3; step++) {
         enright_step(p, n, 0.0004);
         assert_int_equal(same_as_fresh(ctx, sets, 2, fluid_sees_boundary, r,
-                                       step == 1 ? (everything | SPHNB_ANY_ORDER) : everything,
+                                       step == 1 ? (everything & ~SPHNB_SORTED) : everything,
                                        "asym, moved"),
                          1);
     }
@@ -260,13 +260,13 @@ static void float_strided_sink_and_bad_input(void **state)
     collected c = {NULL, 0};
     const sphnb_result *res;
     assert_int_equal(sphnb_set_pair_sink(ctx, collect, &c), SPHNB_OK);
-    assert_int_equal(sphnb_search(ctx, &set.positions, r, SPHNB_PAIRS, &res), SPHNB_OK);
+    assert_int_equal(sphnb_search(ctx, &set.positions, r, SPHNB_PAIRS | SPHNB_SORTED, &res), SPHNB_OK);
     assert_int_equal(res->skin_reused, 1);
     assert_null(res->pairs);
     assert_int_equal(sphnb_set_pair_sink(ctx, NULL, NULL), SPHNB_OK);
     const sphnb_result *a;
     sphnb_context *fresh = make_context(2, NULL);
-    assert_int_equal(sphnb_search(fresh, &set.positions, r, SPHNB_PAIRS, &a), SPHNB_OK);
+    assert_int_equal(sphnb_search(fresh, &set.positions, r, SPHNB_PAIRS | SPHNB_SORTED, &a), SPHNB_OK);
     assert_int_equal(c.count, a->pair_count);
     assert_memory_equal(c.pairs, a->pairs, 2 * c.count * sizeof *c.pairs);
     sphnb_destroy(fresh);
@@ -380,16 +380,18 @@ static void sink_in_parts(void **state)
         const uint8_t *table = sets == 2 ? no_bb : NULL;
         sphnb_context *ctx = skin_context(0.1, 2), *fresh = make_context(2, NULL);
         const sphnb_result *res, *a;
-        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS, &res), SPHNB_OK);
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS | SPHNB_SORTED, &res), SPHNB_OK);
         collected c = {NULL, 0};
         assert_int_equal(sphnb_set_pair_sink(ctx, collect, &c), SPHNB_OK);
-        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &res),
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r,
+                                           SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED, &res),
                          SPHNB_OK);
         assert_int_equal(res->skin_reused, 1);
         assert_null(res->pairs);
         if (res->pair_count <= ((uint64_t)1 << 19))
             fail_msg("%d set(s): only %llu pairs", sets, (unsigned long long)res->pair_count);
-        assert_int_equal(sphnb_search_sets(fresh, set, sets, table, r, SPHNB_COUNTS | SPHNB_PAIRS, &a),
+        assert_int_equal(sphnb_search_sets(fresh, set, sets, table, r,
+                                           SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED, &a),
                          SPHNB_OK);
         assert_int_equal(c.count, a->pair_count);
         assert_int_equal(res->pair_count, a->pair_count);
@@ -398,7 +400,7 @@ static void sink_in_parts(void **state)
         free(c.pairs);
         int calls = 0;
         assert_int_equal(sphnb_set_pair_sink(ctx, stop_at_second, &calls), SPHNB_OK);
-        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS, &res), SPHNB_ERR_ABORTED);
+        assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS | SPHNB_SORTED, &res), SPHNB_ERR_ABORTED);
         assert_int_equal(calls, 2);
         assert_int_equal(sphnb_set_pair_sink(ctx, NULL, NULL), SPHNB_OK);
         assert_int_equal(same_as_fresh(ctx, set, sets, table, r, everything, "after the stop"), 1);
@@ -423,7 +425,7 @@ static void dense_cluster(void **state)
     sphnb_context *ctx = skin_context(0.1, 2);
     for (int step = 0; step < 3; step++) {
         assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, everything, "cluster"), step > 0);
-        assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_ANY_ORDER,
+        assert_int_equal(same_as_fresh(ctx, &set, 1, NULL, 0.05, SPHNB_COUNTS | SPHNB_PAIRS,
                                        "cluster, any order"),
                          1);
         for (size_t i = 0; i < dense; i++) p[3 * i] += 1e-5;

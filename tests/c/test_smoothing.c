@@ -185,7 +185,7 @@ static size_t check_h(const sphnb_result *res, const h_ref *ref, const h_case *c
                 uint64_t b = ref->offsets[i], m = ref->offsets[i + 1] - b;
                 uint32_t *got = malloc((m + 1) * sizeof *got);
                 memcpy(got, res->list_indices + b, m * sizeof *got);
-                if (what & SPHNB_ANY_ORDER) sort_u32_for_test(got, m);
+                if (!(what & SPHNB_SORTED)) sort_u32_for_test(got, m);
                 if (memcmp(got, ref->lists + b, m * sizeof *got) && bad++ < 5)
                     print_error("%s: list %zu differs\n", label, i);
                 free(got);
@@ -269,10 +269,10 @@ static void h_data_free(h_data *d)
 
 static const unsigned output_modes[] = {
     SPHNB_COUNTS,
-    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
-    SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
-    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_ANY_ORDER,
-    SPHNB_LISTS | SPHNB_ANY_ORDER,
+    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
+    SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_SORTED,
+    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
+    SPHNB_LISTS,
 };
 
 /* Every definition, inclusive and strict, both scalar types, every output
@@ -472,15 +472,15 @@ static void test_strict_fixed_radius_and_flags(void **state)
         h_ref_make(&c, &ref);
         sphnb_set_strict(ctx, strict);
         sphnb_positions pos = {d.xyz, d.n, SPHNB_FLOAT64, 0};
-        const unsigned modes[] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
-                                  SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
-                                  SPHNB_PAIRS | SPHNB_LISTS | SPHNB_ANY_ORDER};
+        const unsigned modes[] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
+                                  SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_SORTED,
+                                  SPHNB_PAIRS | SPHNB_LISTS};
         for (int m = 0; m < 3; m++) {
             const sphnb_result *res;
             assert_int_equal(sphnb_search(ctx, &pos, 0.5, modes[m], &res), SPHNB_OK);
             assert_int_equal(res->strict, strict);
             /* any order pairs: compare as a set via counts and lists only */
-            unsigned what = modes[m] & SPHNB_ANY_ORDER ? (modes[m] & ~SPHNB_PAIRS) : modes[m];
+            unsigned what = modes[m] & SPHNB_SORTED ? modes[m] : (modes[m] & ~SPHNB_PAIRS);
             assert_int_equal(check_h(res, &ref, &c, what, strict ? "strict r" : "r"), 0);
         }
         /* the lattice at spacing r: strict has no neighbours at all */
@@ -551,9 +551,9 @@ static void test_labelled(void **state)
         mask[i] = (uint8_t)(i % 13 == 0 ? SPHNB_MASK_CANDIDATE : 3);
     }
     const uint8_t table[9] = {1, 1, 0, 1, 0, 1, 1, 1, 1};
-    const unsigned modes[] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
-                              SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
-                              SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_LISTS | SPHNB_ANY_ORDER};
+    const unsigned modes[] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
+                              SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_SORTED,
+                              SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_LISTS};
     for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
         h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, 0, 0, {0, 0, 0}, set_of, 3, table, mask};
         h_ref ref;
@@ -567,10 +567,9 @@ static void test_labelled(void **state)
                                                     modes[m], &res);
             if (st != SPHNB_OK) print_error("%s\n", sphnb_last_error(ctx));
             assert_int_equal(st, SPHNB_OK);
-            /* any order: pairs compared as sorted only without ANY_ORDER */
-            unsigned what = modes[m] & SPHNB_ANY_ORDER
-                                ? SPHNB_LISTS | SPHNB_ANY_ORDER | SPHNB_PAIR_FLAGS
-                                : modes[m];
+            /* the default order: pairs compared only when sorted */
+            unsigned what = modes[m] & SPHNB_SORTED ? modes[m]
+                                                    : SPHNB_LISTS | SPHNB_PAIR_FLAGS;
             assert_int_equal(check_h(res, &ref, &c, what, "labelled"), 0);
         }
         h_ref_free(&ref);

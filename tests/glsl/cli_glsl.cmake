@@ -19,7 +19,7 @@ file(WRITE "${points}" "${text}")
 foreach(backend cpu glsl)
   execute_process(
     COMMAND "${CLI}" --radius 0.06 --backend ${backend} --counts "${WORK}/counts_${backend}.bin"
-            --pairs "${WORK}/pairs_${backend}.bin" "${points}"
+            --pairs "${WORK}/pairs_${backend}.bin" --order sorted "${points}"
     RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
   if(NOT rc EQUAL 0)
     if(backend STREQUAL "glsl" AND err MATCHES "EGL")

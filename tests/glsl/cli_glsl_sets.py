@@ -47,7 +47,7 @@ def main():
         for backend in ("cpu", "glsl"):
             counts, pairs = w("counts_%d_%s.bin" % (k, backend)), w("pairs_%d_%s.bin" % (k, backend))
             cmd = [a.cli, "--radius", "0.05", "--backend", backend, "--counts", counts,
-                   "--pairs", pairs] + extra + [w("points.f64")]
+                   "--pairs", pairs, "--order", "sorted"] + extra + [w("points.f64")]
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
                 if backend == "glsl" and "EGL" in p.stderr:

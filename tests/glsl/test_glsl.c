@@ -143,8 +143,9 @@ static const sphnb_result *compare_with(sphnb_context *ctx, const sphnb_position
     sphnb_context *cpu = NULL;
     assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
     const sphnb_result *want = NULL, *got = NULL;
-    assert_int_equal(sphnb_search(cpu, pos, r, what, &want), SPHNB_OK);
-    sphnb_status st = sphnb_search(ctx, pos, r, what, &got);
+    /* sorted: the canonical order, the same on every backend */
+    assert_int_equal(sphnb_search(cpu, pos, r, what | SPHNB_SORTED, &want), SPHNB_OK);
+    sphnb_status st = sphnb_search(ctx, pos, r, what | SPHNB_SORTED, &got);
     if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(ctx));
     assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
     check_equal(want, got, what);
@@ -393,7 +394,8 @@ static void capped_rows(void **state)
     sphnb_context *cpu = NULL, *ctx = NULL;
     assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
     const sphnb_result *want = NULL, *got = NULL;
-    assert_int_equal(sphnb_search(cpu, &pos, r, SPHNB_COUNTS | SPHNB_LISTS, &want), SPHNB_OK);
+    assert_int_equal(sphnb_search(cpu, &pos, r, SPHNB_COUNTS | SPHNB_LISTS | SPHNB_SORTED, &want),
+                     SPHNB_OK);
     const int widths[] = {5, 28, 30, 1000};
     for (int w = 0; w < 4; w++) {
         cfg.backend = SPHNB_BACKEND_GLSL;
@@ -713,9 +715,11 @@ static const sphnb_result *compare_sets_with(sphnb_context *ctx, const sphnb_poi
     const sphnb_result *got = NULL;
     for (int w = 0; w < 4; w++) {
         const sphnb_result *want = NULL;
-        assert_int_equal(sphnb_search_sets(cpu, sets, count, active, r, whats[w], &want),
+        assert_int_equal(sphnb_search_sets(cpu, sets, count, active, r,
+                                           whats[w] | SPHNB_SORTED, &want),
                          SPHNB_OK);
-        sphnb_status st = sphnb_search_sets(ctx, sets, count, active, r, whats[w], &got);
+        sphnb_status st = sphnb_search_sets(ctx, sets, count, active, r, whats[w] | SPHNB_SORTED,
+                                            &got);
         if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(ctx));
         assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
         assert_int_equal(got->set_count, count);
@@ -752,8 +756,8 @@ static void sets_labelled(void **state)
     sphnb_context *cpu = NULL;
     assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
     sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
-    const unsigned whats[3] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
-                               SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_ANY_ORDER,
+    const unsigned whats[3] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
+                               SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS,
                                SPHNB_COUNTS};
     for (int w = 0; w < 3; w++) {
         const sphnb_result *want = NULL, *got = NULL;
@@ -764,7 +768,7 @@ static void sets_labelled(void **state)
                                                 whats[w], &got);
         if (st != SPHNB_OK) fail_msg("GLSL search failed: %s", sphnb_last_error(glsl_ctx));
         assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
-        if (whats[w] & SPHNB_ANY_ORDER) /* each backend's own order: compare the counts */
+        if (!(whats[w] & SPHNB_SORTED)) /* each backend's own order: compare the counts */
             check_equal(want, got, SPHNB_COUNTS);
         else
             check_equal(want, got, whats[w]);
@@ -989,7 +993,7 @@ static void sets_long_rows(void **state)
     cfg.glsl_capped = 1;
     cfg.glsl_row_width = 12;
     assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
-    const unsigned all = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    const unsigned all = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED;
     const sphnb_result *want = NULL, *got = NULL;
     assert_int_equal(sphnb_search_sets(cpu, sets, 2, off, 0.05, all, &want), SPHNB_OK);
     assert_int_equal(sphnb_search_sets(ctx, sets, 2, off, 0.05, all, &got), SPHNB_OK);
@@ -1187,8 +1191,8 @@ static void *concurrent_search(void *arg)
     job->ok = 1;
     for (int k = 0; k < 3; k++) {
         const sphnb_result *a = NULL, *b = NULL;
-        if (sphnb_search(gpu, &pos, 0.05, SPHNB_PAIRS, &a) != SPHNB_OK ||
-            sphnb_search(cpu, &pos, 0.05, SPHNB_PAIRS, &b) != SPHNB_OK ||
+        if (sphnb_search(gpu, &pos, 0.05, SPHNB_PAIRS | SPHNB_SORTED, &a) != SPHNB_OK ||
+            sphnb_search(cpu, &pos, 0.05, SPHNB_PAIRS | SPHNB_SORTED, &b) != SPHNB_OK ||
             a->pair_count != b->pair_count ||
             memcmp(a->pairs, b->pairs, 2 * a->pair_count * sizeof *a->pairs) != 0)
             job->ok = 0;

@@ -89,14 +89,14 @@ static void same_limit_on_both_backends(void **state)
     sphnb_destroy(ctx);
     assert_true(pairs > 10 * N / 2);
 
-    expect_same_limit(12 * pairs, SPHNB_PAIRS, 0, "sorted pairs");
-    expect_same_limit(8 * pairs, SPHNB_PAIRS | SPHNB_ANY_ORDER, 0, "pairs in any order");
+    expect_same_limit(12 * pairs, SPHNB_PAIRS | SPHNB_SORTED, 0, "sorted pairs");
+    expect_same_limit(8 * pairs, SPHNB_PAIRS, 0, "pairs in any order");
     expect_same_limit(8 * entries, SPHNB_LISTS, 0, "lists");
-    expect_same_limit(12 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS, 0,
+    expect_same_limit(12 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED, 0,
                       "sorted pairs and lists");
-    expect_same_limit(8 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS | SPHNB_ANY_ORDER, 0,
+    expect_same_limit(8 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS, 0,
                       "pairs and lists in any order");
-    expect_same_limit(4 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS, 1,
+    expect_same_limit(4 * pairs + 8 * entries, SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED, 1,
                       "sorted pairs to a sink, and lists");
 }
 

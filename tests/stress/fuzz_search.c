@@ -21,7 +21,7 @@
  *            checked against the brute force of the definition (not with a
  *            box or a skin; directed definitions: counts and lists)
  *   byte 10  lattice exponent: unit 2^-(byte % 48)
- *   byte 11  bit 0: SPHNB_ANY_ORDER (the output is compared once sorted);
+ *   byte 11  bit 0: SPHNB_SORTED (else the output is compared once sorted);
  *            bit 1: then a context with a skin (sphnb_config::skin, in the
  *            periodic box of bits 6-7 if any, moved points wrapped back)
  *            0.1 * (1 + bits 4-5)) searches the points, and again after
@@ -99,8 +99,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (size < 12) return 0;
     const unsigned mode = data[0] & 3u;
     unsigned what = (data[0] >> 2) & 7u;
-    if (!what) what = ALL_OUTPUTS;
-    if (data[11] & 1u) what |= SPHNB_ANY_ORDER; /* checked once sorted */
+    if (!what) what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS;
+    if (data[11] & 1u) what |= SPHNB_SORTED; /* else checked once sorted */
     const int threads = (data[0] & 0x20) ? 2 : 1;
     const int padded = (data[0] & 0x40) != 0;
     double r;

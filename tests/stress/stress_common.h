@@ -47,6 +47,7 @@ void result_copy_free(result_copy *c);
 /* Monotonic seconds. */
 double sphnb_test_now(void);
 
-#define ALL_OUTPUTS (SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS)
+/* Sorted: the stress checks compare outputs bit for bit across transforms. */
+#define ALL_OUTPUTS (SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED)
 
 #endif

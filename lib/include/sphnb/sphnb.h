@@ -19,14 +19,18 @@
  *   are neighbours of each other. In a periodic box the nearest image
  *   counts (see sphnb_set_periodic_box()).
  *
- * Output order (deterministic, identical for every thread count and backend):
- *   - pairs are unordered pairs written once as (i, j) with i < j, sorted by
- *     i, then by j;
- *   - the neighbour list of particle i holds its neighbours in ascending
- *     index order;
- *   - unless SPHNB_ANY_ORDER is asked for: then pairs and the entries of each
- *     list come in the backend's own order (still identical for every thread
- *     count), which is cheaper.
+ * Output order (deterministic, identical for every thread count):
+ *   - pairs are unordered pairs written once as (i, j) with i < j, and the
+ *     neighbour list of particle i is at i's place;
+ *   - by default they come in the backend's own order (the CPU backend's
+ *     grid order: cell by cell), the same for a given backend, input and
+ *     context whatever the thread count. Sorting costs more than the search
+ *     itself (1M clustered particles, 23M pairs, 2 threads: 0.20 s in grid
+ *     order, 0.69 s sorted; BENCHMARKS.md), and SPH sums and VTK lines do
+ *     not need it;
+ *   - with SPHNB_SORTED, the canonical order, the same on every backend:
+ *     pairs sorted by i, then by j, and each list in ascending index order
+ *     (for diffs, files compared byte for byte, binary search in a list).
  *
  * The header in four parts: 1. the core (config, create, search, result,
  * destroy), 2. point sets and masks, 3. stepping (pair sink, skin),
@@ -144,13 +148,9 @@ enum {
     SPHNB_PAIRS = 1u << 1,
     /** result->list_offsets / list_indices: CSR neighbour lists. */
     SPHNB_LISTS = 1u << 2,
-    /** Modifier: pairs, and the entries of each list, may come in whatever
-     *  order the backend finds them (the CPU backend: grid order, which
-     *  spares it a staging copy of the pairs and a sort of every segment);
-     *  still deterministic for a given backend, input and context, and the
-     *  same for every thread count. Pairs stay (i, j) with i < j and each
-     *  list stays at its particle's place. For callers that do not need the
-     *  canonical order: VTK lines, SPH sums over neighbours. */
+    /** No effect, kept so that code written when sorted output was the
+     *  default still compiles: the backend's own order, which is now the
+     *  default (see "Output order" above). Not together with SPHNB_SORTED. */
     SPHNB_ANY_ORDER = 1u << 3,
     /** With SPHNB_PAIRS: result->pair_flags, one byte per pair saying which
      *  kernels hold it (SPHNB_PAIR_*), and the pairs are every unordered
@@ -165,7 +165,13 @@ enum {
      *  nearest image (k = 0 when two are equally near, a box exactly 2r
      *  long; always 0 on open axes). The pairs are unordered as with
      *  SPHNB_PAIR_FLAGS. See sphnb_set_periodic_box(). */
-    SPHNB_PAIR_IMAGES = 1u << 5
+    SPHNB_PAIR_IMAGES = 1u << 5,
+    /** Modifier: pairs sorted by i then j, and the entries of each list in
+     *  ascending index order, the same on every backend (the default is the
+     *  backend's own order; see "Output order" above). The CPU backend then
+     *  stages the pairs (4 bytes a pair more) and sorts every particle's
+     *  segment: 1.5-3x the time of the default for pairs. */
+    SPHNB_SORTED = 1u << 6
 };
 
 /** k (-1, 0 or 1) along `axis` (0 x, 1 y, 2 z) of a result->pair_images
@@ -229,8 +235,8 @@ typedef struct sphnb_config {
     int threads;
     /** Upper bound in bytes for the pair and list outputs of one search,
      *  checked together, with the staging copy they are built from: 12 bytes
-     *  a pair, 8 with SPHNB_ANY_ORDER; with a pair sink 4 (sorted) or 0 (any
-     *  order; 8 when lists are asked for too); 8 bytes a list entry. The
+     *  a pair with SPHNB_SORTED, 8 without; with a pair sink 4 (sorted) or 0
+     *  (the default order; 8 when lists are asked for too); 8 bytes a list entry. The
      *  same rule on every backend, so they refuse the same searches. 0 = the
      *  machine's physical memory (the default). A search whose output would
      *  exceed it fails with SPHNB_ERR_OUTPUT_TOO_LARGE before allocating it.
@@ -265,8 +271,8 @@ typedef struct sphnb_config {
      *  candidates a neighbour instead of a stencil's ~6, sorted output
      *  without sorting. Otherwise it keeps new ones, which costs 1.5-4
      *  times a plain search (a search at R and the rows). The answer is
-     *  exact either way: bit for bit the search without a skin (with
-     *  SPHNB_ANY_ORDER, in the order the candidates were found). Memory:
+     *  exact either way: bit for bit the search without a skin with
+     *  SPHNB_SORTED (without it, in the order the candidates were found). Memory:
      *  4 bytes a candidate pair and 56 bytes a particle, kept until
      *  sphnb_reset() or sphnb_destroy(). Pays off for pairs and lists when
      *  particles take several searches to move (R - r) / 2, as in weakly
@@ -705,8 +711,8 @@ SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_s
  *  particle i (0 .. set_count - 1), and results in the caller's particle
  *  order. The library groups the particles by set and maps the results back
  *  itself, so no front end regroups or remaps: counts[i], list i and the
- *  pairs (i, j), i < j, sorted by i then j (with SPHNB_ANY_ORDER: in an order
- *  that is deterministic for a given input), all name the caller's indices.
+ *  pairs (i, j), i < j, in an order that is deterministic for a given input
+ *  (with SPHNB_SORTED: sorted by i then j), all name the caller's indices.
  *  The answer is sphnb_search_sets()'s on the sets gathered in order, renamed
  *  to the caller's indices.
  *
@@ -799,12 +805,12 @@ typedef int (*sphnb_pair_sink_fn)(const uint32_t *pairs, size_t count, void *use
 /** Hands the pairs of the following searches on `ctx` to `sink` in blocks,
  *  instead of one array: result->pairs is then NULL and pair_count still
  *  says how many there were. The blocks come in the order result->pairs
- *  would have (sorted, or the backend's with SPHNB_ANY_ORDER), so a sink that
+ *  would have (the backend's, or sorted with SPHNB_SORTED), so a sink that
  *  writes them out in turn writes what the array would hold. The CPU backend
  *  then never holds all pairs at once (1M particles, 14M pairs: 110 MB less
- *  memory; with SPHNB_ANY_ORDER and no lists the search is a single pass),
- *  except where one grid cell alone holds millions of pairs, in blocks of
- *  at most a few million pairs; other backends build the array and the
+ *  memory; in the default order and without lists the search is a single
+ *  pass, except where one grid cell alone tests more than 4M candidate
+ *  pairs; sorted, in blocks of at most a few million pairs); other backends build the array and the
  *  front end hands it over. So a tool writing pairs to a file, or a solver
  *  folding them into its own structure, skips building the array. NULL
  *  `sink` goes back to arrays (the default). A search whose sink stops it

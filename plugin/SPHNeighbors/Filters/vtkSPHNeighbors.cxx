@@ -449,7 +449,7 @@ int vtkSPHNeighbors::RequestData(
   // per-particle radii they come with the directions each pair holds, in a
   // periodic box with the image of each pair.
   const unsigned what = static_cast<unsigned>(SPHNB_COUNTS) |
-    (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS | SPHNB_ANY_ORDER) : 0u) |
+    (this->GenerateLines ? static_cast<unsigned>(SPHNB_PAIRS) : 0u) |
     (this->GenerateLines && perParticle ? static_cast<unsigned>(SPHNB_PAIR_FLAGS) : 0u) |
     (this->GenerateLines && axes ? static_cast<unsigned>(SPHNB_PAIR_IMAGES) : 0u);
   sphnb_set_strict(in.Context, this->StrictInequality ? 1 : 0);

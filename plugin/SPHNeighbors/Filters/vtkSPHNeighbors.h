@@ -42,8 +42,8 @@
  *   - one vertex cell per point (GenerateVertices, default on) so that the
  *     particles render in every representation;
  *   - one line cell (i, j), i < j, per unordered neighbour pair, in the
- *     search's own order (SPHNB_ANY_ORDER: not sorted, which the search
- *     skips; the same for every thread count) (GenerateLines, default on;
+ *     search's own order (the library's default: not sorted, which the
+ *     search skips; the same for every thread count) (GenerateLines, default on;
  *     off = counts only: no pair list is ever built);
  *   - field data "SPHNeighborsRadius", "SPHNeighborsRadiusSource",
  *     "SPHNeighborsBackend", "SPHNeighborsSearchSeconds" (the library's own

@@ -37,7 +37,8 @@ static void make_cloud(void)
 static int search(sphnb_context *ctx, const sphnb_result **res, char *why, size_t why_size)
 {
     sphnb_positions pos = {cloud, CLOUD_N, SPHNB_FLOAT64, 0};
-    sphnb_status st = sphnb_search(ctx, &pos, CLOUD_RADIUS, SPHNB_COUNTS | SPHNB_PAIRS, res);
+    sphnb_status st =
+        sphnb_search(ctx, &pos, CLOUD_RADIUS, SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED, res);
     if (st != SPHNB_OK) snprintf(why, why_size, "%s: %s", sphnb_status_string(st),
                                  sphnb_last_error(ctx));
     return st == SPHNB_OK;
