@@ -10,12 +10,13 @@ For each dataset of data/generate.py (damBreak: a jittered lattice in lattice
 order, r = 0.02; blobs: Gaussian clusters in random order, r = 0.003) it runs,
 in fresh processes, interleaved REPEAT times so that machine load hits all
 alike:
-  sphnb default   sphnb-search --pairs (sorted pairs, the README's call): the
-                  search as it reports it, and the whole process;
-  sphnb any       the same with --order any;
+  sphnb default   sphnb-search --pairs (the README's call: pairs in the
+                  default grid order): the search as it reports it, and the
+                  whole process;
+  sphnb sorted    the same with --order sorted (pairs by i then j);
   sphnb counts    --counts only;
   sphnb warm      sphnb_bench --warmup: a repeated search on a warm context,
-                  sorted pairs and per-particle lists in any order;
+                  sorted pairs and per-particle lists in the default order;
   plain grid      bench/plain_grid, the single-threaded float grid (process);
   TreeNSearch     first run() of a fresh object, repeat run(), and repeat
                   run() after its own z-sort (lists, both directions);
@@ -102,16 +103,17 @@ def main():
                                data])
                 add("sphnb default", j["seconds"]); add("sphnb default process", wall)
                 pairs = j["pairs"]; mean = j["mean_count"]
-                j, wall = run([cli, "--radius", str(r), "--threads", t, "--order", "any",
+                j, wall = run([cli, "--radius", str(r), "--threads", t, "--order", "sorted",
                                "--pairs", "/dev/null", data])
-                add("sphnb any", j["seconds"]); add("sphnb any process", wall)
+                add("sphnb sorted", j["seconds"]); add("sphnb sorted process", wall)
                 j, wall = run([cli, "--radius", str(r), "--threads", t, "--counts", "/dev/null",
                                data])
                 add("sphnb counts", j["seconds"])
-                j, _ = run([bench, "--radius", str(r), "--threads", t, "--warmup", data])
+                j, _ = run([bench, "--radius", str(r), "--threads", t, "--warmup", "--sorted",
+                            data])
                 add("sphnb warm sorted", j["seconds"])
                 j, _ = run([bench, "--radius", str(r), "--threads", t, "--warmup", "--what",
-                            "lists", "--any-order", data])
+                            "lists", data])
                 add("sphnb warm lists", j["seconds"])
                 _, wall = run([plain, str(r), data])
                 add("plain grid process", wall)
@@ -159,8 +161,8 @@ def report(rows, a):
          "`|xi - xj| <= r`)." % (commit, time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
                                  a.threads, a.repeat, load[0], load[1], load[2],
                                  os.cpu_count() or 0, a.sizes, a.repeat, a.threads), ""]
-    L += ["| dataset | N | r | pairs | sphnb default | any order | counts | warm sorted | "
-          "warm lists (any) | TreeNSearch first / repeat / z-sorted | CompactNSearch first / "
+    L += ["| dataset | N | r | pairs | sphnb default (grid order) | sorted | counts | "
+          "warm sorted | warm lists (grid order) | TreeNSearch first / repeat / z-sorted | CompactNSearch first / "
           "repeat / z-sorted | TreeNSearch missed/extra | CompactNSearch missed/extra |",
           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for row in rows:
@@ -168,7 +170,7 @@ def report(rows, a):
         L.append("| %s | %d | %g | %d | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f / %.3f / %.3f | "
                  "%.3f / %.3f / %.3f | %d / %d | %d / %d |" % (
                      row["kind"], row["n"], row["r"], row["pairs"], m["sphnb default"],
-                     m["sphnb any"], m["sphnb counts"], m["sphnb warm sorted"],
+                     m["sphnb sorted"], m["sphnb counts"], m["sphnb warm sorted"],
                      m["sphnb warm lists"], m["TreeNSearch first"], m["TreeNSearch repeat"],
                      m["TreeNSearch zsorted repeat"], m["CompactNSearch first"],
                      m["CompactNSearch repeat"], m["CompactNSearch zsorted repeat"],
@@ -176,14 +178,15 @@ def report(rows, a):
                      e["CompactNSearch"][1]))
     L += ["", "The core issue's targets, read off the rows above (>= or <= the target: met):", "",
           "| dataset | TreeNSearch first / sphnb default (>= 2) | plain grid process / sphnb "
-          "--pairs process (>= 2) | sorted / any order (<= 1.3) | sphnb warm lists / TreeNSearch "
+          "--pairs process (>= 2) | sorted / default order (the default is the grid order; "
+          "sorted is the option) | sphnb warm lists / TreeNSearch "
           "z-sorted repeat (<= 1) |", "|---|---:|---:|---:|---:|"]
     for row in rows:
         m = row["med"]
         L.append("| %s %d | %.2fx | %.2fx | %.2fx | %.2fx |" % (
             row["kind"], row["n"], m["TreeNSearch first"] / m["sphnb default"],
             m["plain grid process"] / m["sphnb default process"],
-            m["sphnb default"] / m["sphnb any"],
+            m["sphnb sorted"] / m["sphnb default"],
             m["sphnb warm lists"] / m["TreeNSearch zsorted repeat"]))
     L.append(END)
     return "\n".join(L)

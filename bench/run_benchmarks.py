@@ -91,6 +91,12 @@ class Config:
             return cmd
         if t == "plain":
             return [b["plain_grid"], repr(r), path]
+        if t in ("treensearch", "compactnsearch"):
+            # the first search of a fresh object, as a program calling it once sees it
+            cmd = [b[t + "_bench"], "--radius", repr(r), "--threads", str(self.threads), "--repeat", "1"]
+            if counts_out:
+                cmd += ["--counts-out", counts_out, "--pairs-out", pairs_out]
+            return cmd + [path]
         raise ValueError(t)
 
 
@@ -99,7 +105,9 @@ REFERENCE = Config("reference", "reference: sphnb CPU, double throughout, scalar
                    "sphnb", True, threads=1,
                    env={"SPHNB_CPU_PRECISION": "double", "SPHNB_CPU_KERNEL": "scalar"})
 CONFIGS = {c.key: c for c in [
-    Config("cpu2", "sphnb CPU exact (default), 2 threads", "sphnb", True, 2),
+    Config("cpu2", "sphnb CPU exact (default: pairs in grid order), 2 threads", "sphnb", True, 2),
+    Config("cpu2_sorted", "sphnb CPU exact, pairs sorted (SPHNB_SORTED), 2 threads", "sphnb", True, 2,
+           args=["--sorted"]),
     Config("cpu1", "sphnb CPU exact (default), 1 thread", "sphnb", True, 1),
     Config("cpu2_warm", "sphnb CPU exact, 2 threads, warm context (2nd search)", "sphnb", True, 2,
            args=["--warmup"]),
@@ -129,17 +137,20 @@ CONFIGS = {c.key: c for c in [
            output="counts"),
     Config("plain", "plain float grid (bench/plain_grid), 1 thread", "plain", None, 1, output="net"),
     Config("brute", "numpy brute force (double), 1 thread", "brute", None, 1),
+    Config("tns2", "TreeNSearch (AVX octree, float), 2 threads, first search", "treensearch", None, 2),
+    Config("cns2", "CompactNSearch, 2 threads, first search", "compactnsearch", None, 2),
 ]}
-SPHNB_CPU = ["cpu2", "cpu1", "cpu2_warm", "cpu2_counts", "cpu2_double", "cpu2_noband"]
+SPHNB_CPU = ["cpu2", "cpu2_sorted", "cpu1", "cpu2_warm", "cpu2_counts", "cpu2_double", "cpu2_noband"]
 GLSL_ALL = ["glsl_k16", "glsl_k32", "glsl_k64", "glsl_k128", "glsl_cap16", "glsl_cap24", "glsl_cap32"]
 GLSL_MID = ["glsl_k16", "glsl_k64", "glsl_k128", "glsl_cap16", "glsl_cap32"]
-PEERS = ["vtk2", "kdtree_pairs", "kdtree_counts", "plain"]
-SHORT = {"cpu2": "CPU exact 2t", "cpu1": "CPU exact 1t", "cpu2_warm": "CPU exact 2t warm", "cpu2_counts": "CPU counts 2t",
+PEERS = ["vtk2", "kdtree_pairs", "kdtree_counts", "plain", "tns2", "cns2"]
+SHORT = {"cpu2": "CPU exact 2t", "cpu2_sorted": "CPU sorted 2t", "cpu1": "CPU exact 1t", "cpu2_warm": "CPU exact 2t warm", "cpu2_counts": "CPU counts 2t",
          "cpu2_double": "CPU double 2t", "cpu2_noband": "CPU no band 2t", "glsl_k16": "GLSL K16",
          "glsl_k32": "GLSL K32", "glsl_k64": "GLSL K64", "glsl_k128": "GLSL K128",
          "glsl_cap16": "GLSL capped K16", "glsl_cap24": "GLSL capped K24", "glsl_cap32": "GLSL capped K32",
          "vtk2": "VTK locator 2t", "kdtree_pairs": "cKDTree pairs", "kdtree_counts": "cKDTree counts 2w",
-         "plain": "plain float grid", "brute": "brute force"}
+         "plain": "plain float grid", "brute": "brute force", "tns2": "TreeNSearch 2t",
+         "cns2": "CompactNSearch 2t"}
 
 
 # ---------------------------------------------------------------- helpers
@@ -167,7 +178,10 @@ def run_child(cmd, env_extra):
         if p.returncode != 0:
             raise RuntimeError("%s failed (%d): %s" % (" ".join(cmd), p.returncode, errtext[-2000:]))
     lines = out.decode().strip().splitlines()
-    return json.loads(lines[-1]), wall, ru, errtext
+    js = json.loads(lines[-1])
+    if "seconds" not in js and "first_seconds" in js:  # the peers' programs
+        js["seconds"] = js["first_seconds"]
+    return js, wall, ru, errtext
 
 
 def machine():
@@ -410,7 +424,7 @@ def total_error(row):
 # ---------------------------------------------------------------- plots
 
 MARKERS = {"sphnb": "o", "glsl": "s", "glsl-capped": "D", "vtk": "^", "kdtree-pairs": "v",
-           "kdtree-counts": "<", "plain": "P", "brute": "X"}
+           "kdtree-counts": "<", "plain": "P", "brute": "X", "treensearch": "*", "compactnsearch": "h"}
 
 
 def colour_of(key):
@@ -895,12 +909,14 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     # ---- headline
     A("## Headline: sphnb against the peers")
     A("")
-    A("sphnb CPU exact (default settings, 2 threads, all pairs) against each peer on the same data in the same "
-      "run: *peer time / sphnb time* in wall time (and in CPU time, all threads, in parentheses); above 1: sphnb "
-      "is faster. The plain grid reports no CPU time. The peers' own error is in the tables below; the "
+    A("sphnb CPU exact (default settings: 2 threads, all pairs, in the default grid order) against each peer on "
+      "the same data in the same run: *peer time / sphnb time* in wall time (and in CPU time, all threads, in "
+      "parentheses); above 1: sphnb is faster. TreeNSearch and CompactNSearch: the first search of a fresh "
+      "object (per-particle lists, both directions), built from the folder given by -DSPHNB_PEERS_DIR. The "
+      "plain grid and those two report no CPU time. The peers' own error is in the tables below; the "
       "smallest frames take well under a millisecond, where the ratios mostly compare fixed costs.")
     A("")
-    peer_keys = ["vtk2", "kdtree_pairs", "kdtree_counts", "plain", "brute"]
+    peer_keys = ["tns2", "cns2", "vtk2", "kdtree_pairs", "kdtree_counts", "plain", "brute"]
     A("| dataset | N | r | mean neighbours | sphnb CPU 2t s | " + " | ".join(SHORT[k] for k in peer_keys) + " |")
     A("|---|---:|---:|---:|---:|" + "---:|" * len(peer_keys))
     names_all = []
@@ -1139,6 +1155,10 @@ def main():
     ap.add_argument("--snapshot", nargs="?", const="HEAD", metavar="REV",
                     help="benchmark a clean export of commit REV (default HEAD), built in a temporary folder "
                          "(others' uncommitted changes in lib/ stay out of the numbers)")
+    ap.add_argument("--peers-dir", metavar="DIR",
+                    help="with --snapshot: the folder of TreeNSearch/ and CompactNSearch/ sources "
+                         "(bench/CMakeLists.txt), built as peers (default: $SPHNB_PEERS_DIR; without it they "
+                         "are left out)", default=os.environ.get("SPHNB_PEERS_DIR"))
     ap.add_argument("--out", help="results folder (default bench/results; --quick: a temporary folder)")
     ap.add_argument("--repeat", type=int, help="repeats of fast configurations (default 3, --quick 1)")
     ap.add_argument("--budget", type=float, default=12.0,
@@ -1156,7 +1176,7 @@ def main():
         return 0
     work = tempfile.mkdtemp(prefix="sphnb-bench-work-")
     if a.snapshot:
-        build = snapshot_build(a.snapshot, work)
+        build = snapshot_build(a.snapshot, work, a.peers_dir)
     else:
         build = a.build or next((os.path.join(ROOT, d) for d in ("build-bench", "build")
                                  if os.path.isdir(os.path.join(ROOT, d))), os.path.join(ROOT, "build"))
@@ -1168,7 +1188,9 @@ def main():
     bins = {"sphnb_bench": os.path.join(build, "bench", "sphnb_bench"),
             "compare_result": os.path.join(build, "bench", "compare_result"),
             "plain_grid": os.path.join(build, "bench", "plain_grid"),
-            "vtk_locator_bench": os.path.join(build, "bench", "vtk_locator_bench")}
+            "vtk_locator_bench": os.path.join(build, "bench", "vtk_locator_bench"),
+            "treensearch_bench": os.path.join(build, "bench", "treensearch_bench"),
+            "compactnsearch_bench": os.path.join(build, "bench", "compactnsearch_bench")}
     for k in ("sphnb_bench", "compare_result", "plain_grid"):
         if not os.access(bins[k], os.X_OK):
             sys.exit("run_benchmarks: missing %s: build first (cmake --build %s)" % (bins[k], build))
@@ -1176,6 +1198,12 @@ def main():
     have_vtk = os.access(bins["vtk_locator_bench"], os.X_OK)
     if not have_vtk:
         notes.append("VTK peer not built (ParaView not found): left out")
+    have_peer = {k: os.access(bins[t + "_bench"], os.X_OK)
+                 for k, t in (("tns2", "treensearch"), ("cns2", "compactnsearch"))}
+    for k, ok in have_peer.items():
+        if not ok:
+            notes.append("%s not built (configure with -DSPHNB_PEERS_DIR=DIR, or pass --peers-dir to "
+                         "--snapshot): left out" % CONFIGS[k].label.split(" (")[0].split(",")[0])
     try:
         import scipy  # noqa: F401
         have_scipy = True
@@ -1201,7 +1229,8 @@ def main():
 
         def keep(keys):
             return [k for k in keys if (have_glsl or CONFIGS[k].tool != "glsl") and
-                    (have_vtk or k != "vtk2") and (have_scipy or not k.startswith("kdtree"))]
+                    (have_vtk or k != "vtk2") and (have_scipy or not k.startswith("kdtree")) and
+                    have_peer.get(k, True)]
 
         if a.quick:
             small, big = 3000, 6000
@@ -1231,6 +1260,8 @@ def main():
             cfg = full + glsl_small + (["brute"] if n <= brute_max else [])
             if a.quick and n > 5000:
                 continue
+            if path.endswith(".f64"):  # the peers' programs read float32 files only
+                cfg = [k for k in cfg if k not in ("tns2", "cns2")]
             ds = Dataset(label, path, r, "real: " + rel, keep(cfg))
             ds.directed = directed
             datasets.append((ds, "tve"))
@@ -1361,7 +1392,7 @@ def render(out, md):
                    meta["dataset_notes"])
 
 
-def snapshot_build(rev, work):
+def snapshot_build(rev, work, peers_dir=None):
     """Exports commit rev into work/src (git archive) and builds the benchmark programs there."""
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", rev], capture_output=True, text=True,
                             check=True).stdout.strip()
@@ -1373,12 +1404,16 @@ def snapshot_build(rev, work):
         f.write(commit + "\n")
     log("snapshot %s: configuring and building in %s ..." % (commit, build))
     subprocess.run(["cmake", "-S", src, "-B", build, "-DCMAKE_BUILD_TYPE=Release", "-DSPHNB_WITH_PLUGIN=OFF",
-                    "-DSPHNB_BUILD_TESTS=OFF", "-DSPHNB_INEXACT_SWITCHES=ON"], check=True,
+                    "-DSPHNB_BUILD_TESTS=OFF", "-DSPHNB_INEXACT_SWITCHES=ON"] +
+                   (["-DSPHNB_PEERS_DIR=" + os.path.abspath(peers_dir)] if peers_dir else []), check=True,
                    stdout=subprocess.DEVNULL)
-    for target in ("sphnb-search", "sphnb_bench", "compare_result", "plain_grid", "vtk_locator_bench"):
+    optional = ("vtk_locator_bench", "treensearch_bench", "compactnsearch_bench")
+    for target in ("sphnb-search", "sphnb_bench", "compare_result", "plain_grid") + optional:
+        if target in optional[1:] and not peers_dir:
+            continue
         r = subprocess.run(["cmake", "--build", build, "-j2", "--target", target], stdout=subprocess.DEVNULL,
                            stderr=subprocess.PIPE, text=True)
-        if r.returncode != 0 and target != "vtk_locator_bench":
+        if r.returncode != 0 and target not in optional:
             sys.exit("run_benchmarks: building %s of %s failed:\n%s" % (target, commit, r.stderr[-2000:]))
     return build
 
