@@ -840,7 +840,9 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     old = open(path, encoding="utf-8").read() if os.path.exists(path) else ""
     cpu_section = ""
     if BEGIN in old and END in old:
-        cpu_section = old[old.index(BEGIN):old.index(END) + len(END)]
+        # the CPU section and every section other scripts appended after it
+        # (sets, callgrind, peers, smoothing, parallel, periodic), kept as they are
+        cpu_section = old[old.index(BEGIN):].rstrip("\n")
     else:
         cpu_section = "%s\n(not measured yet: `python3 bench/bench_cpu.py --write BENCHMARKS.md`)\n%s" % (BEGIN, END)
     L = []
