@@ -449,12 +449,10 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
     in->h_stride = ctx->h_stride;
     in->support = ctx->support;
     in->definition = ctx->h_data ? ctx->definition : SPHNB_DEFINITION_FIXED;
-    /* Only the CPU backend searches periodic boxes. */
-    RETURN_ERROR_IF(in->periodic && ctx->backend && ctx->backend->id != SPHNB_BACKEND_CPU, ctx,
-                    SPHNB_ERR_BACKEND_UNAVAILABLE,
-                    "the %s backend does not search periodic boxes; use SPHNB_BACKEND_CPU or "
-                    "SPHNB_BACKEND_AUTO",
-                    ctx->backend->name);
+    /* A backend that does not wrap its walk round the faces (GLSL) gets the
+     * images of the particles near them, through smoothing.c. AUTO picks the
+     * CPU backend for periodic boxes (glsl_auto_choice). */
+    in->periodic_images = in->periodic && ctx->backend && !ctx->backend->periodic;
     for (int a = 0; a < 3; a++)
         RETURN_ERROR_IF((in->periodic >> a & 1u) && !(2.0 * in->radius <= in->box_len[a]), ctx,
                         SPHNB_ERR_INVALID_RADIUS,
@@ -486,7 +484,8 @@ static sphnb_status run_search(sphnb_context *ctx, sphnb_search_input *in,
             st = SPHNB_ALLOC(ctx, ctx->pair_images, 0, "pair images");
     } else {
         int handled = 0;
-        if (in->h_data || (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES))) {
+        if (in->h_data || (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
+            in->periodic_images) {
             /* levels of R and the exact re-decision, without the skin */
             st = sphnb__smoothing_search(ctx, in, res, &out, &ops, &reason, &handled);
         }

@@ -276,5 +276,6 @@ static sphnb_status cpu_search_run(sphnb_context *ctx, const sphnb_search_input 
 const sphnb_backend_ops sphnb__cpu_backend = {
     .id = SPHNB_BACKEND_CPU,
     .name = "cpu",
+    .periodic = 1, /* the cell walk wraps round the faces (cpu_walk.h) */
     .search = cpu_search_run,
 };

@@ -71,6 +71,10 @@ typedef struct sphnb_search_input {
      * position lies in [box_lo, box_hi] and 2r <= L there (validated). */
     unsigned periodic;
     double box_lo[3], box_hi[3], box_len[3];
+    /* 1 when the backend does not search periodic boxes itself (its ops'
+     * `periodic` is 0): smoothing.c then gives it the images of the
+     * particles near the faces and decides their pairs. */
+    int periodic_images;
     /* Smoothing lengths (sphnb_set_smoothing_lengths), or h_data NULL: h of
      * particle i (this numbering) at h_data + i * h_stride, R_i = support *
      * h_i, searched by smoothing.c; `strict` also for the fixed radius (r2). */
@@ -163,6 +167,10 @@ typedef struct sphnb_backend_ops {
      * either way; NULL = never chosen by itself (the CPU backend, which AUTO
      * falls back to). */
     int (*auto_choice)(sphnb_context *ctx, const sphnb_search_input *in, const char **reason);
+    /* 1 if search() takes in->periodic itself; 0: the front end searches
+     * periodic boxes on it through smoothing.c, with images of the particles
+     * near the faces as more candidates (exact, decided on the CPU). */
+    int periodic;
     /* Runs one search and fills the result through the writer (writer.h):
      * pairs to `out`'s sink when it has one, else into the result. It may not
      * keep pointers into `in`. */

@@ -23,9 +23,19 @@
  *               kernel, i in j's (the pair flags) and whether i counts j and
  *               j counts i under the definition;
  *   4. write  - counts from the bits; the kept pairs as rows by their lower
- *               index, each row sorted; pairs (unordered, or ordered for the
- *               directed definitions), flags and lists from the rows in the
- *               canonical order, through the writer.
+ *               index, each row sorted (a pair found twice, through images,
+ *               once); pairs (unordered, or ordered for the directed
+ *               definitions), flags and lists from the rows in the canonical
+ *               order, through the writer.
+ *
+ * Periodic boxes on a backend that does not search them (GLSL; its ops'
+ * `periodic` is 0, in->periodic_images): also for a fixed radius, each
+ * level's search gets, as more candidates of its second set, the images
+ * x + k L of the particles within its radius of a face (k = -1, 0, 1 per
+ * periodic axis, not all 0), each standing for its particle. A pair across
+ * a face is then a pair of a particle and an image, and the re-decision,
+ * which reads the particles' own coordinates, takes the nearest image
+ * exactly as the CPU backend does (sphnb__image_delta).
  *
  * Why it is exact: a pair (i, j) the definition relates has d <= R_i or
  * d <= R_j (the mean M = 0.5 (R_i + R_j) is at most the larger R, also in
@@ -89,6 +99,7 @@ typedef struct layer {
     double reach_lo[MAX_LEVELS][3], reach_hi[MAX_LEVELS][3]; /* box of levels a, a + 1, ... */
     unsigned periodic;
     double box_len[3];
+    int images; /* periodic, searched through images (in->periodic_images) */
     int threads;
     /* phase 3: this level's slot of sub-search particle 0, the candidate
      * block, and what was kept */
@@ -341,6 +352,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
             p += L->base;
             q += L->base;
         }
+        if (p == q) continue; /* a particle and its own image (L <= 2 r widened) */
         uint32_t ip = slot[p].index, iq = slot[q].index;
         if (ip > iq) {
             size_t swap = p;
@@ -565,6 +577,98 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
     return SPHNB_OK;
 }
 
+/* ---- 3c. periodic boxes through images ----
+ *
+ * For a backend that does not wrap round the faces: the finer particles
+ * (levels a + 1, ...; never pruned in a box) and the images of every
+ * particle of levels a, a + 1, ... within reach of a face, gathered as the
+ * second set, each named by its particle's slot. Reach: the level's radius
+ * widened by far more than the rounding of x + k L, so that the backend,
+ * which tests the rounded image, finds every pair the exact image holds;
+ * the extra candidates are decided like every other. Why every pair across
+ * a face is found: with d <= R along the nearest image, each end lies
+ * within R of its face, so the coarser end (set 0) meets the finer end's
+ * image, or, both in level a, each meets the other's (the write keeps one). */
+
+/* The shifts k of slot s per periodic axis c within `reach` of a face: bit 0
+ * of near[c] k = +1 (near the low face), bit 1 k = -1. Returns the number
+ * of images (combinations not all 0). */
+static int image_shifts(const layer *L, size_t s, double reach, unsigned near[3])
+{
+    const sphnb_search_input *in = L->in;
+    int combos = 1;
+    for (int c = 0; c < 3; c++) {
+        near[c] = 0;
+        if (!(L->periodic >> c & 1u)) continue;
+        const double x = (&L->slot[s].x)[c];
+        if (x - in->box_lo[c] <= reach) near[c] |= 1u;
+        if (in->box_hi[c] - x <= reach) near[c] |= 2u;
+        combos *= 1 + (near[c] & 1u) + (near[c] >> 1);
+    }
+    return combos - 1;
+}
+
+static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double **xyz_out,
+                               size_t *count_out, double *radius, double lo[3], double hi[3])
+{
+    sphnb_context *ctx = L->ctx;
+    const sphnb_search_input *in = L->in;
+    const size_t b = L->level_start[a], m = L->level_start[a + 1], e = L->n;
+    double extent = 0.0; /* |coordinates| an image can have */
+    for (int c = 0; c < 3; c++)
+        if (L->periodic >> c & 1u) {
+            double far = fmax(fabs(in->box_lo[c]), fabs(in->box_hi[c])) + L->box_len[c];
+            extent = far > extent ? far : extent;
+        }
+    const double reach = L->level_cap[a] * (1.0 + 0x1p-40) + extent * 0x1p-46;
+    size_t images = 0;
+    unsigned near[3];
+    for (size_t s = b; s < e; s++) images += (size_t)image_shifts(L, s, reach, near);
+    const size_t count = (e - m) + images;
+    uint32_t *slot_of;
+    double *xyz;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, slot_of, (m - b) + count + 1, "level slots and images"));
+    sphnb_status st = SPHNB_ALLOC(ctx, xyz, 3 * count + 3, "positions of the images");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, slot_of);
+        return st;
+    }
+    size_t at = 0;
+    for (size_t s = b; s < m; s++) slot_of[s - b] = (uint32_t)s;
+    for (size_t s = m; s < e; s++, at++) { /* the finer particles as they are */
+        slot_of[(m - b) + at] = (uint32_t)s;
+        memcpy(xyz + 3 * at, &L->slot[s].x, 3 * sizeof(double));
+    }
+    for (size_t s = b; s < e; s++) {
+        if (!image_shifts(L, s, reach, near)) continue;
+        int k[3];
+        for (k[2] = -1; k[2] <= 1; k[2]++)
+            for (k[1] = -1; k[1] <= 1; k[1]++)
+                for (k[0] = -1; k[0] <= 1; k[0]++) {
+                    int any = 0, ok = 1;
+                    for (int c = 0; c < 3; c++) {
+                        if (!k[c]) continue;
+                        any = 1;
+                        ok &= (k[c] > 0 ? near[c] & 1u : near[c] & 2u) != 0;
+                    }
+                    if (!any || !ok) continue;
+                    slot_of[(m - b) + at] = (uint32_t)s;
+                    for (int c = 0; c < 3; c++) {
+                        const double v = (&L->slot[s].x)[c] + (double)k[c] * L->box_len[c];
+                        xyz[3 * at + c] = v;
+                        lo[c] = v < lo[c] ? v : lo[c];
+                        hi[c] = v > hi[c] ? v : hi[c];
+                    }
+                    at++;
+                }
+    }
+    *slot_of_out = slot_of;
+    *xyz_out = xyz;
+    *count_out = count;
+    *radius = reach;
+    return SPHNB_OK;
+}
+
 /* The candidates of level a: one fixed-radius search, through any backend. */
 static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_backend_ops **ops,
                                const char **reason)
@@ -574,7 +678,13 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     uint32_t *kept = NULL, *slot_of = NULL;
     double *kept_xyz = NULL;
     size_t kept_count = 0;
-    FORWARD_IF_ERROR(prune_finer(L, a, &kept, &kept_count));
+    double lo[3], hi[3], radius = L->level_cap[a];
+    memcpy(lo, L->reach_lo[a], sizeof lo);
+    memcpy(hi, L->reach_hi[a], sizeof hi);
+    if (L->images) /* no pruning in a box: the finer ones and the images */
+        FORWARD_IF_ERROR(add_images(L, a, &slot_of, &kept_xyz, &kept_count, &radius, lo, hi));
+    else
+        FORWARD_IF_ERROR(prune_finer(L, a, &kept, &kept_count));
     if (kept) { /* the level, then the finer particles in reach, gathered */
         sphnb_status st = SPHNB_ALLOC(L->ctx, slot_of, (m - b) + kept_count, "level slots");
         if (st == SPHNB_OK) st = SPHNB_ALLOC(L->ctx, kept_xyz, 3 * kept_count + 3, "positions");
@@ -613,15 +723,15 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.n = (m - b) + finer;
     sub.type = SPHNB_FLOAT64;
     sub.stride = sub.sets[0].stride;
-    sub.radius = L->level_cap[a];
+    sub.radius = radius;
     sub.r2 = sub.radius * sub.radius;
     sub.what = SPHNB_PAIRS;
-    sub.periodic = in->periodic;
+    sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
     memcpy(sub.box_len, in->box_len, sizeof sub.box_len);
-    memcpy(sub.lo, L->reach_lo[a], sizeof sub.lo);
-    memcpy(sub.hi, L->reach_hi[a], sizeof sub.hi);
+    memcpy(sub.lo, lo, sizeof sub.lo);
+    memcpy(sub.hi, hi, sizeof sub.hi);
     L->base = b;
     L->sub_slot = slot_of;
     sphnb_writer candidates = {take_candidates, L, 0};
@@ -750,12 +860,30 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
         int threads = n < 65536 ? 1 : L->threads;
         sphnb__parallel(&threads, sort_rows, &job);
     }
+    uint64_t kept_count = k->count;
+    if (L->images) { /* found through two images (or also directly, L = 2 r): once */
+        uint64_t w = 0;
+        memset(counts, 0, n * sizeof *counts);
+        for (size_t i = 0; i < n; i++) {
+            const uint64_t b = offsets[i], e = offsets[i + 1];
+            offsets[i] = w;
+            for (uint64_t p = b; p < e; p++) {
+                if (p > b && entries[p] == entries[p - 1]) continue; /* the same bits too */
+                const unsigned bits = (unsigned)(entries[p] & 0xFFu);
+                counts[i] += (bits & BIT_I_COUNTS_J) != 0;
+                counts[entries[p] >> 16] += (bits & BIT_J_COUNTS_I) != 0;
+                entries[w++] = entries[p];
+            }
+        }
+        offsets[n] = w;
+        kept_count = w;
+    }
     for (size_t i = 0; i < n; i++) directed += counts[i];
     const int unordered = (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
                           L->definition == SPHNB_DEFINITION_SYMMETRIC ||
                           L->definition == SPHNB_DEFINITION_MEAN ||
                           L->definition == SPHNB_DEFINITION_FIXED;
-    const uint64_t pair_total = unordered ? k->count : directed;
+    const uint64_t pair_total = unordered ? kept_count : directed;
     st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
     if (st != SPHNB_OK) goto done;
     if ((what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS)) {
@@ -835,7 +963,9 @@ done:
  * equal R is R exactly), unless the output tells the directions apart. */
 static int one_radius(const sphnb_search_input *in, const double *R)
 {
-    if ((in->what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) || !in->h_data) return 0;
+    if ((in->what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) || !in->h_data ||
+        in->periodic_images)
+        return 0;
     if ((in->what & SPHNB_PAIRS) && (in->definition == SPHNB_DEFINITION_GATHER ||
                                      in->definition == SPHNB_DEFINITION_SCATTER))
         return 0; /* ordered pairs: both directions of each */
@@ -859,6 +989,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     L->definition = in->h_data ? in->definition : SPHNB_DEFINITION_FIXED;
     L->strict = in->strict;
     L->periodic = in->periodic;
+    L->images = in->periodic && in->periodic_images;
     memcpy(L->box_len, in->box_len, sizeof L->box_len);
     L->threads = ctx->threads > 1024 ? 1024 : ctx->threads;
     double *R = NULL, Rmax = 0.0;
@@ -888,7 +1019,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
     sphnb__free(ctx, R);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS));
+    /* through images a pair can be found twice: the rows drop the second */
+    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
     if (st == SPHNB_OK && L->counts_only) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)
@@ -910,8 +1042,12 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         res->dimensions = dimensions;
         res->cell_size = cell_size;
         res->threads = L->threads;
-        *reason = in->h_data ? "smoothing lengths: levels of R, candidates re-decided"
-                             : "pair flags: candidates re-decided";
+        *reason = in->h_data ? (L->images ? "smoothing lengths in a periodic box: levels of R, "
+                                            "images near the faces, candidates re-decided"
+                                          : "smoothing lengths: levels of R, candidates re-decided")
+                  : L->images ? "periodic box: images of the particles near the faces, "
+                                "candidates re-decided"
+                              : "pair flags: candidates re-decided";
     }
     sphnb__free(ctx, L->thread_counts);
     sphnb__free(ctx, L->kept.ij);

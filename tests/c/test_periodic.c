@@ -533,10 +533,15 @@ static void test_backends(void **state)
     sphnb_destroy(ctx);
     if (!sphnb_backend_compiled(SPHNB_BACKEND_GLSL)) return;
     cfg.backend = SPHNB_BACKEND_GLSL;
-    if (sphnb_create(&cfg, &ctx) != SPHNB_OK) return; /* no EGL here: nothing to refuse */
+    if (sphnb_create(&cfg, &ctx) != SPHNB_OK) return; /* no EGL here */
+    /* GLSL by name: through the images of the particles near the faces
+     * (tests/glsl covers every mode against the CPU) */
     assert_int_equal(sphnb_set_periodic_box(ctx, box, 1), SPHNB_OK);
-    expect_error(ctx, sphnb_search(ctx, &pos, 0.2, SPHNB_PAIRS, &res),
-                 SPHNB_ERR_BACKEND_UNAVAILABLE, "periodic");
+    assert_int_equal(sphnb_search(ctx, &pos, 0.2, SPHNB_PAIRS | SPHNB_PAIR_IMAGES, &res), SPHNB_OK);
+    assert_int_equal(res->backend, SPHNB_BACKEND_GLSL);
+    assert_int_equal(res->pair_count, 1);
+    assert_int_equal(SPHNB_PAIR_IMAGE_K(res->pair_images[0], 0), 1); /* 0.05 - 0.95 + 1 */
+    assert_non_null(strstr(res->backend_reason, "images"));
     sphnb_destroy(ctx);
 }
 

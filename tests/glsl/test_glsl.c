@@ -735,6 +735,154 @@ static const sphnb_result *compare_sets(const sphnb_point_set *sets, int count,
     return compare_sets_with(glsl_ctx, sets, count, active, r);
 }
 
+/* ---- periodic boxes: images of the particles near the faces ---- */
+
+/* One search of `pos` in `box` (periodic along `axes`) on the CPU backend
+ * and on GLSL, labelled by set when `set_of` is given: the same counts,
+ * pairs, lists and pair images, bit for bit (sorted). */
+static void compare_periodic(const sphnb_positions *pos, const double box[6], unsigned axes,
+                             double r, unsigned what, const uint8_t *set_of, int sets,
+                             const uint8_t *table, const uint8_t *mask, const char *label)
+{
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    sphnb_context *cpu = NULL;
+    assert_int_equal(sphnb_create(&cfg, &cpu), SPHNB_OK);
+    assert_int_equal(sphnb_set_periodic_box(cpu, box, axes), SPHNB_OK);
+    assert_int_equal(sphnb_set_periodic_box(glsl_ctx, box, axes), SPHNB_OK);
+    const sphnb_result *want = NULL, *got = NULL;
+    what |= SPHNB_SORTED;
+    sphnb_status st;
+    if (set_of) {
+        assert_int_equal(sphnb_search_labelled(cpu, pos, set_of, sets, table, mask, r, what, &want),
+                         SPHNB_OK);
+        st = sphnb_search_labelled(glsl_ctx, pos, set_of, sets, table, mask, r, what, &got);
+    } else {
+        assert_int_equal(sphnb_search(cpu, pos, r, what, &want), SPHNB_OK);
+        st = sphnb_search(glsl_ctx, pos, r, what, &got);
+    }
+    if (st != SPHNB_OK) fail_msg("%s: GLSL search failed: %s", label, sphnb_last_error(glsl_ctx));
+    assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+    if (want->pair_count != got->pair_count)
+        fail_msg("%s: %llu pairs on the CPU, %llu on GLSL", label,
+                 (unsigned long long)want->pair_count, (unsigned long long)got->pair_count);
+    check_equal(want, got, what);
+    if (what & SPHNB_PAIR_IMAGES)
+        assert_memory_equal(want->pair_images, got->pair_images, want->pair_count ? want->pair_count : 1);
+    assert_non_null(strstr(got->backend_reason, "images"));
+    assert_int_equal(sphnb_set_periodic_box(glsl_ctx, NULL, 0), SPHNB_OK);
+    sphnb_destroy(cpu);
+}
+
+static void periodic_boxes(void **state)
+{
+    (void)state;
+    REQUIRE_GLSL();
+    const unsigned whats[3] = {SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS, SPHNB_COUNTS,
+                               SPHNB_PAIRS | SPHNB_PAIR_IMAGES};
+    const double unit[6] = {0, 1, 0, 1, 0, 1};
+    cloud c = uniform_cloud(4000, 1.0, 31);
+    for (size_t i = 0; i < 40; i++) { /* some exactly on both faces */
+        c.xyz[3 * i + (i % 3)] = i % 2 ? 1.0 : 0.0;
+        c.xyz[3 * (i + 40)] = c.xyz[3 * (i + 40) + 1] = i % 2 ? 1.0 : 0.0;
+    }
+    sphnb_positions pos = {c.xyz, c.n, SPHNB_FLOAT64, 0};
+    /* many cells a side, three, and a box exactly 2 r long */
+    const double radii[] = {0.07, 0.3, 0.5};
+    const unsigned axes[] = {SPHNB_PERIODIC_X | SPHNB_PERIODIC_Y | SPHNB_PERIODIC_Z,
+                             SPHNB_PERIODIC_X, SPHNB_PERIODIC_X | SPHNB_PERIODIC_Z};
+    char label[96];
+    for (int k = 0; k < 3; k++)
+        for (int a = 0; a < 3; a++)
+            for (int w = 0; w < 3; w++) {
+                snprintf(label, sizeof label, "r %g, axes %u, what %u", radii[k], axes[a], whats[w]);
+                compare_periodic(&pos, unit, axes[a], radii[k], whats[w], NULL, 0, NULL, NULL,
+                                 label);
+            }
+    /* float32, strided: the same points in a struct of 4 floats */
+    float *f = malloc(4 * c.n * sizeof *f);
+    assert_non_null(f);
+    for (size_t i = 0; i < c.n; i++)
+        for (int d = 0; d < 4; d++) f[4 * i + d] = d < 3 ? (float)c.xyz[3 * i + d] : -1.0f;
+    for (size_t i = 0; i < c.n; i++) /* back inside after rounding */
+        for (int d = 0; d < 3; d++) f[4 * i + d] = f[4 * i + d] > 1.0f ? 1.0f : f[4 * i + d];
+    sphnb_positions pos32 = {f, c.n, SPHNB_FLOAT32, 4 * sizeof(float)};
+    compare_periodic(&pos32, unit, axes[0], 0.07, whats[0], NULL, 0, NULL, NULL, "float32");
+    free(f);
+    /* a box far from the origin */
+    const double far[6] = {1e6, 1e6 + 1, -3e5, -3e5 + 1, 7, 8};
+    for (size_t i = 0; i < c.n; i++) {
+        c.xyz[3 * i] += 1e6;
+        c.xyz[3 * i + 1] -= 3e5;
+        c.xyz[3 * i + 2] += 7;
+        for (int d = 0; d < 3; d++) { /* rounding must not leave the box */
+            double v = c.xyz[3 * i + d];
+            c.xyz[3 * i + d] = v < far[2 * d] ? far[2 * d] : v > far[2 * d + 1] ? far[2 * d + 1] : v;
+        }
+    }
+    compare_periodic(&pos, far, axes[0], 0.07, whats[2], NULL, 0, NULL, NULL, "far box");
+    free(c.xyz);
+    /* a lattice whose pairs sit exactly at r across the faces */
+    cloud l = make_cloud(1000);
+    for (size_t i = 0; i < l.n; i++) {
+        l.xyz[3 * i] = 0.1 * (double)(i % 10);
+        l.xyz[3 * i + 1] = 0.1 * (double)(i / 10 % 10);
+        l.xyz[3 * i + 2] = 0.1 * (double)(i / 100);
+    }
+    sphnb_positions lat = {l.xyz, l.n, SPHNB_FLOAT64, 0};
+    const double lbox[6] = {0, 1, 0, 1, 0, 1};
+    compare_periodic(&lat, lbox, axes[0], 0.1, whats[0], NULL, 0, NULL, NULL, "lattice at r");
+    compare_periodic(&lat, lbox, axes[0], 0.2, whats[2], NULL, 0, NULL, NULL, "lattice at 2r");
+    /* sets, a table and masks, labelled */
+    uint8_t *set_of = malloc(l.n), *mask = malloc(l.n);
+    assert_non_null(set_of);
+    assert_non_null(mask);
+    for (size_t i = 0; i < l.n; i++) {
+        set_of[i] = (uint8_t)(i * 7 % 3);
+        mask[i] = (uint8_t)(i % 11 == 0 ? SPHNB_MASK_CANDIDATE : 3);
+    }
+    const uint8_t table[9] = {1, 1, 0, 1, 0, 1, 1, 1, 1};
+    compare_periodic(&lat, lbox, axes[1], 0.15, whats[0], set_of, 3, table, mask, "labelled");
+    compare_periodic(&lat, lbox, axes[0], 0.15, whats[2], set_of, 3, table, mask,
+                     "labelled, images");
+    /* smoothing lengths in the box */
+    double *h = malloc(l.n * sizeof *h);
+    assert_non_null(h);
+    for (size_t i = 0; i < l.n; i++) h[i] = i % 5 == 0 ? 0.21 : 0.1 + 0.01 * (double)(i % 7);
+    for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+        sphnb_context *cpu_h = NULL;
+        sphnb_config cfg;
+        sphnb_config_init(&cfg);
+        cfg.backend = SPHNB_BACKEND_CPU;
+        assert_int_equal(sphnb_create(&cfg, &cpu_h), SPHNB_OK);
+        const sphnb_result *want, *got;
+        for (int b = 0; b < 2; b++) {
+            sphnb_context *ctx = b ? glsl_ctx : cpu_h;
+            assert_int_equal(sphnb_set_periodic_box(ctx, lbox, axes[0]), SPHNB_OK);
+            assert_int_equal(sphnb_set_smoothing_lengths(ctx, h, SPHNB_FLOAT64, 0, 2.0, def),
+                             SPHNB_OK);
+            assert_int_equal(sphnb_search(ctx, &lat, 0.0,
+                                          SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_IMAGES |
+                                              SPHNB_SORTED,
+                                          b ? &got : &want),
+                             SPHNB_OK);
+        }
+        assert_int_equal(got->backend, SPHNB_BACKEND_GLSL);
+        check_equal(want, got, SPHNB_COUNTS | SPHNB_PAIRS);
+        assert_memory_equal(want->pair_images, got->pair_images, want->pair_count);
+        assert_int_equal(sphnb_set_smoothing_lengths(glsl_ctx, NULL, SPHNB_FLOAT64, 0, 1.0,
+                                                     SPHNB_DEFINITION_GATHER),
+                         SPHNB_OK);
+        assert_int_equal(sphnb_set_periodic_box(glsl_ctx, NULL, 0), SPHNB_OK);
+        sphnb_destroy(cpu_h);
+    }
+    free(h);
+    free(set_of);
+    free(mask);
+    free(l.xyz);
+}
+
 /* Particles labelled by set (sphnb_search_labelled), interleaved so that the
  * library groups them: GLSL gives the CPU's result in the caller's order. */
 static void sets_labelled(void **state)
@@ -1261,6 +1409,7 @@ int main(void)
         cmocka_unit_test(sets_fluid_boundary), cmocka_unit_test(sets_masks),
         cmocka_unit_test(sets_many),         cmocka_unit_test(sets_long_rows),
         cmocka_unit_test(sets_real_frame),   cmocka_unit_test(sets_labelled),
+        cmocka_unit_test(periodic_boxes),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

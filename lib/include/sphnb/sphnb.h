@@ -471,9 +471,14 @@ enum {
  *  face to the image of j, or to take the minimum-image vector in a force
  *  loop.
  *
- *  Backends: the CPU backend searches periodic boxes exactly (AUTO picks it
- *  for them); the GLSL backend refuses them with
- *  SPHNB_ERR_BACKEND_UNAVAILABLE. With sphnb_config::skin > 0 the kept
+ *  Backends: both exact. The CPU backend's cell walk wraps round the faces
+ *  (AUTO picks it for periodic boxes). The GLSL backend, asked for by name,
+ *  searches the particles together with the images x + k L of those within
+ *  r of a face (as candidates only), and its pairs are decided again on the
+ *  CPU from the particles' own coordinates by the nearest image: the CPU
+ *  backend's answer, bit for bit with SPHNB_SORTED, at the cost of the
+ *  images (~6 r / L of the particles for a cube) and of deciding every
+ *  candidate on the CPU; no skin there. With sphnb_config::skin > 0 the kept
  *  candidates serve periodic searches in the same box too: displacements
  *  are measured by the nearest image, so a particle that crossed a face
  *  (and was wrapped back) moved a little; the wider radius must also fit

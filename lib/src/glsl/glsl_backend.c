@@ -68,7 +68,7 @@ static int auto_start_failed;
 static int glsl_auto_choice(sphnb_context *ctx, const sphnb_search_input *in,
                             const char **reason)
 {
-    if (in->periodic) { /* periodic boxes: the CPU backend only */
+    if (in->periodic) { /* the CPU's walk wraps; here the box would cost images */
         *reason = "auto: periodic box, searched by the CPU backend";
         return 0;
     }
@@ -919,6 +919,10 @@ static void free_search(glsl_search *s)
 static sphnb_status glsl_search_run(sphnb_context *ctx, const sphnb_search_input *in,
                                     sphnb_result *res, sphnb_writer *out)
 {
+    /* periodic boxes come as images of the particles near the faces, from
+     * smoothing.c (the ops' periodic is 0) */
+    RETURN_ERROR_IF(in->periodic, ctx, SPHNB_ERR_BACKEND_FAILURE,
+                    "GLSL: a periodic box reached the backend instead of its images");
     if (!ctx->backend_state[SPHNB_BACKEND_GLSL]) FORWARD_IF_ERROR(glsl_init(ctx));
     glsl_search s;
     memset(&s, 0, sizeof s);
