@@ -222,10 +222,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     s->sorted_output = (in->what & SPHNB_SORTED) != 0;
     s->want_low = (in->what & SPHNB_PAIRS) && s->sorted_output;
     s->use_bits = (in->what & (SPHNB_PAIRS | SPHNB_LISTS)) != 0;
-    /* A sink taking the pairs in any order, and no lists: one pass. */
+    /* Pairs in grid order, no lists: one pass to a sink, or parts counted
+     * and then written to their places in the array (no hit masks). */
     int one_pass = 0;
-    if (s->out->sink && (in->what & SPHNB_PAIRS) && !s->sorted_output &&
-        !(in->what & SPHNB_LISTS))
+    if ((in->what & SPHNB_PAIRS) && !s->sorted_output && !(in->what & SPHNB_LISTS))
         FORWARD_IF_ERROR(sphnb__cpu_count_and_stream(s, &one_pass));
     if (!one_pass) FORWARD_IF_ERROR(sphnb__cpu_count_neighbours(s));
     double t3 = sphnb__now();

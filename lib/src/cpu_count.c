@@ -12,9 +12,12 @@
  *              tested once; the hit masks recorded;
  *   reduce   - the windows summed into counts (and pair-owner counts), in
  *              original and sorted order (reduce_counts).
- * And the one pass (count_and_stream): a pair sink taking the pairs in any
- * order, without lists, gets them from the count kernel as it finds them,
- * part by part; no masks, no second walk.
+ * And the one pass (count_and_stream): a pair sink taking the pairs in the
+ * default (grid) order, without lists, gets them from the count kernel as it
+ * finds them, part by part; no masks, no second walk. Without a sink the
+ * same parts are counted first (a walk with the count kernel, no masks),
+ * then each is written into its own buffer and copied to its place in the
+ * array.
  */
 #include "cpu_walk.h"
 #include "writer.h"
@@ -179,6 +182,7 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
 
 typedef struct fused_round {
     cpu_search *s;
+    uint64_t *part_offsets; /* the array: where each part's pairs go */
     uint64_t pair_capacity;
     uint32_t *windows;  /* per thread: window_capacity counters */
     size_t window_capacity;
@@ -344,6 +348,28 @@ static void fused_part_done(void *arg, size_t part, int t, uint64_t pairs)
     s->pair_total += pairs;
 }
 
+/* The grid-order array's first pass: part k counted, its window as the one
+ * pass leaves it, its pairs returned (nothing written). */
+static uint64_t count_part(void *arg, size_t k, int t, uint32_t *buffer)
+{
+    (void)buffer;
+    fused_round *round = arg;
+    cpu_search *s = round->s;
+    size_t c0 = s->part_cell[k], c1 = s->part_cell[k + 1], base = s->cell_start[c0];
+    uint32_t *cnt = round->windows + round->window_capacity * (size_t)t;
+    memset(cnt, 0, (s->fused_window_end[k] - base + 8) * sizeof *cnt);
+    count_visit v = {s->kernels, base, cnt, NULL, NULL, 0};
+    walk_count(s, c0, c1, &v, 1);
+    return v.pairs;
+}
+
+static void count_part_done(void *arg, size_t part, int t, uint64_t pairs)
+{
+    fused_round *round = arg;
+    fused_part_done(arg, part, t, pairs);
+    round->part_offsets[part + 1] = pairs; /* summed into offsets after */
+}
+
 static void fused_counts(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
@@ -352,6 +378,33 @@ static void fused_counts(void *arg, int t, int threads)
     for (size_t k = b; k < e; k++) s->counts[s->perm[k]] = s->count_sorted_all[k];
 }
 
+
+/* Pairs into the array in grid order: the parts counted (rounds of one part
+ * a thread, windows added in part order), the array opened for their total
+ * (the one limit check), then each part written again into a buffer and
+ * copied to its place. */
+static sphnb_status count_and_place(cpu_search *s, fused_round *round)
+{
+    sphnb_context *ctx = s->ctx;
+    const size_t parts = s->part_count;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round->part_offsets, parts + 1, "part offsets"));
+    round->part_offsets[0] = 0;
+    sphnb_status st = sphnb__writer_stream_parts(ctx, NULL, s->threads, parts, 1, count_part,
+                                                 count_part_done, round, NULL);
+    for (size_t k = 0; st == SPHNB_OK && k < parts; k++)
+        round->part_offsets[k + 1] += round->part_offsets[k];
+    if (st == SPHNB_OK)
+        st = sphnb__writer_open(ctx, s->out, s->in->what, s->n, round->part_offsets[parts], NULL,
+                                1, NULL);
+    /* +slack: the kernel stores whole groups of 8 */
+    if (st == SPHNB_OK)
+        st = sphnb__writer_stream_parts(ctx, s->out, s->threads, parts,
+                                        round->pair_capacity + SPHNB_EMIT_SLACK, fused_part, NULL,
+                                        round, round->part_offsets);
+    sphnb__free(ctx, round->part_offsets);
+    round->part_offsets = NULL;
+    return st;
+}
 
 /* Returns SPHNB_OK with *done = 0, having changed nothing the other path
  * uses, when a part would need more than FUSED_MAX_PAIRS of buffer. */
@@ -377,10 +430,13 @@ sphnb_status sphnb__cpu_count_and_stream(cpu_search *s, int *done)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, round.windows, round.window_capacity * (size_t)s->threads,
                                  "per-part counts"));
     s->pair_total = 0;
-    /* +slack: the kernel stores whole groups of 8 */
-    sphnb_status st = sphnb__writer_stream_parts(ctx, s->out, s->threads, s->part_count,
-                                                 round.pair_capacity + SPHNB_EMIT_SLACK,
-                                                 fused_part, fused_part_done, &round);
+    sphnb_status st;
+    if (s->out->sink) /* +slack: the kernel stores whole groups of 8 */
+        st = sphnb__writer_stream_parts(ctx, s->out, s->threads, s->part_count,
+                                        round.pair_capacity + SPHNB_EMIT_SLACK, fused_part,
+                                        fused_part_done, &round, NULL);
+    else
+        st = count_and_place(s, &round);
     sphnb__free(ctx, round.windows);
     FORWARD_IF_ERROR(st);
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->counts, s->n, "counts"));

@@ -222,7 +222,7 @@ static sphnb_status stream_pairs(cpu_search *s)
         capacity = m > capacity ? m : capacity;
     }
     return sphnb__writer_stream_parts(s->ctx, s->out, s->threads, s->part_count, capacity,
-                                      fill_part, NULL, s);
+                                      fill_part, NULL, s, NULL);
 }
 
 /* Sorted-order parts for a pair sink: runs of particles (original order) of

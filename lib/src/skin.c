@@ -706,7 +706,7 @@ static sphnb_status stream_pairs(sphnb_context *ctx, sphnb_writer *out, retest_j
     part[parts] = n;
     stream_job sj = {job, part};
     sphnb_status st = sphnb__writer_stream_parts(ctx, out, threads, parts, largest + 1, write_part,
-                                                 NULL, &sj);
+                                                 NULL, &sj, NULL);
     sphnb__free(ctx, part);
     return st;
 }

@@ -101,6 +101,9 @@ typedef struct part_round {
     uint32_t *buffers; /* 2 * capacity indices a thread */
     uint64_t capacity;
     uint64_t filled[1024];
+    const uint64_t *offsets; /* the array's parts, or NULL */
+    uint32_t *array;
+    uint8_t mismatch[1024];
 } part_round;
 
 static void fill_one_part(void *arg, int t, int threads)
@@ -108,15 +111,19 @@ static void fill_one_part(void *arg, int t, int threads)
     (void)threads;
     part_round *round = arg;
     size_t part = round->first + (size_t)t;
-    round->filled[t] = part < round->parts
-                           ? round->fill(round->arg, part, t,
-                                         round->buffers + 2 * round->capacity * (size_t)t)
-                           : 0;
+    uint32_t *buffer = round->buffers + 2 * round->capacity * (size_t)t;
+    round->filled[t] = part < round->parts ? round->fill(round->arg, part, t, buffer) : 0;
+    if (round->array && part < round->parts) { /* to its place, in parallel */
+        const uint64_t at = round->offsets[part], m = round->offsets[part + 1] - at;
+        round->mismatch[t] |= round->filled[t] != m;
+        if (round->filled[t] == m) memcpy(round->array + 2 * at, buffer, 2 * m * sizeof *buffer);
+    }
 }
 
 sphnb_status sphnb__writer_stream_parts(sphnb_context *ctx, sphnb_writer *w, int threads,
                                         size_t parts, uint64_t capacity, sphnb_fill_part_fn fill,
-                                        sphnb_part_done_fn done, void *arg)
+                                        sphnb_part_done_fn done, void *arg,
+                                        const uint64_t *part_offsets)
 {
     if (threads > 1024) threads = 1024;
     if ((size_t)threads > parts) threads = parts ? (int)parts : 1;
@@ -127,21 +134,31 @@ sphnb_status sphnb__writer_stream_parts(sphnb_context *ctx, sphnb_writer *w, int
     round->arg = arg;
     round->parts = parts;
     round->capacity = capacity;
+    const int to_sink = w && w->sink;
+    if (w && !w->sink) { /* the array, opened for the parts' total */
+        round->offsets = part_offsets;
+        round->array = ctx->pairs;
+    }
     sphnb_status st = SPHNB_ALLOC(ctx, round->buffers, 2 * (size_t)capacity * (size_t)threads + 2,
-                                  "pair sink buffers");
+                                  "pair part buffers");
     for (size_t k = 0; st == SPHNB_OK && k < parts; k += (size_t)threads) {
         round->first = k;
         int used = threads;
         sphnb__parallel(&used, fill_one_part, round);
         for (int t = 0; t < used && st == SPHNB_OK && k + (size_t)t < parts; t++) {
             if (done) done(arg, k + (size_t)t, t, round->filled[t]);
-            st = sphnb__writer_sink(ctx, w, round->buffers + 2 * capacity * (size_t)t,
-                                    round->filled[t]);
+            if (to_sink)
+                st = sphnb__writer_sink(ctx, w, round->buffers + 2 * capacity * (size_t)t,
+                                        round->filled[t]);
+            else if (round->mismatch[t])
+                st = sphnb__fail(ctx, SPHNB_ERR_BACKEND_FAILURE,
+                                 "internal: part %zu found another number of pairs than it "
+                                 "counted", k + (size_t)t);
         }
     }
     sphnb__free(ctx, round->buffers);
     sphnb__free(ctx, round);
-    if (st == SPHNB_OK) w->streamed = 1; /* even if empty */
+    if (st == SPHNB_OK && to_sink) w->streamed = 1; /* even if empty */
     return st;
 }
 

@@ -58,18 +58,25 @@ sphnb_status sphnb__writer_open(sphnb_context *ctx, const sphnb_writer *w, unsig
 sphnb_status sphnb__writer_sink(sphnb_context *ctx, sphnb_writer *w, const uint32_t *pairs,
                                 uint64_t count);
 
-/* Pairs to the sink in `parts` parts, in part order, without an array:
- * round after round each of up to `threads` threads fills one part,
- * fill(arg, part, t, buffer) writing at most `capacity` pairs into its own
- * buffer and returning how many; then the calling thread runs
- * done(arg, part, t, pairs) when given (e.g. to add the part's counts) and
- * hands the buffers to the sink. Parts do not depend on the thread count, so
- * neither do the blocks the sink sees. */
+/* Pairs in `parts` parts, in part order: round after round each of up to
+ * `threads` threads fills one part, fill(arg, part, t, buffer) writing at
+ * most `capacity` pairs into its own buffer and returning how many; then the
+ * calling thread runs done(arg, part, t, pairs) when given (e.g. to add the
+ * part's counts) and
+ *   - with a sink, hands the buffers to it (no array);
+ *   - without one, each thread has already copied its part to its place in
+ *     ctx->pairs (opened for the total), part k at part_offsets[k]; a part
+ *     that found another number of pairs is an error;
+ *   - with w NULL, nothing is written: the rounds only count (fill returns
+ *     the part's pairs, done gets them).
+ * Parts do not depend on the thread count, so neither do the blocks the sink
+ * sees, nor the array. */
 typedef uint64_t (*sphnb_fill_part_fn)(void *arg, size_t part, int t, uint32_t *buffer);
 typedef void (*sphnb_part_done_fn)(void *arg, size_t part, int t, uint64_t pairs);
 sphnb_status sphnb__writer_stream_parts(sphnb_context *ctx, sphnb_writer *w, int threads,
                                         size_t parts, uint64_t capacity, sphnb_fill_part_fn fill,
-                                        sphnb_part_done_fn done, void *arg);
+                                        sphnb_part_done_fn done, void *arg,
+                                        const uint64_t *part_offsets);
 
 /* A neighbour segment in the output's order: m entries from src to dst,
  * sorted ascending for sorted output (scratch holds m). */
