@@ -66,7 +66,8 @@ def main():
             # --backend cpu: with the GLSL backend built, AUTO's first search in a
             # process also probes EGL (~1 ms here), which is not what is measured
             cmd = [search, "--backend", "cpu", "--radius", repr(r), "--threads", "2", "--sets", idf,
-                   "--counts", os.path.join(tmp, "c"), "--pairs", os.path.join(tmp, "pp"), pts]
+                   "--order", "sorted", "--counts", os.path.join(tmp, "c"), "--pairs",
+                   os.path.join(tmp, "pp"), pts]
             if active:
                 cmd[-1:-1] = ["--active", active]
             secs = []

@@ -90,7 +90,7 @@ def main():
             ref = (os.path.join(tmp, "ref.counts"), os.path.join(tmp, "ref.pairs"))
             out_c, out_p = os.path.join(tmp, "t.counts"), os.path.join(tmp, "t.pairs")
             run([cli, "--radius", str(r), "--threads", t, "--counts", ref[0], "--pairs", ref[1],
-                 data])
+                 "--order", "sorted", data])  # compare_result reads sorted files
             times = {}
 
             def add(key, value):

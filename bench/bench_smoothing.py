@@ -106,7 +106,7 @@ def main():
             exact[d] = np.fromfile(w("c_%s.u32" % d), "<u4")
             js, wall = sphnb(["--radius", repr(fixed_r[d])])
             add("sphnb fixed r, %s's mean count" % d, js["seconds"], wall)
-        js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32")])
+        js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32"), "--order", "sorted"])
         add("sphnb symmetric (counts + sorted pairs)", js["seconds"], wall)
         pairs_sym = js["pairs"]
         js, wall = smoothing("symmetric", hfile="hc.f32")

@@ -868,8 +868,10 @@ def write_markdown(path, rows, tve_names, scale_n_rows, scale_r_rows, info, comm
     A("**How everything is timed.** Every program loads its input file first, then times one search from the "
       "positions in memory to the result in memory: structure build included (sphnb's grid and sort, VTK's "
       "`BuildLocator`, scipy's tree), file reading and writing, process and interpreter start excluded. "
-      "sphnb and VTK produce every unordered pair (sphnb: sorted by i then j; VTK: pairs i < j in the "
-      "locator's order), cKDTree `query_pairs` an unsorted array, `query_ball_point` counts only. "
+      "sphnb and VTK produce every unordered pair (sphnb: an array in its default grid order, or sorted "
+      "by i then j where the setting says so; VTK: pairs i < j in the locator's order), TreeNSearch and "
+      "CompactNSearch per-particle lists in both directions, cKDTree `query_pairs` an unsorted array, "
+      "`query_ball_point` counts only. "
       "Each run is a fresh process with a fresh context (allocation included); the GLSL runs do one untimed "
       "warm-up search first (shader compilation, ~1 s on llvmpipe). Memory: *search MiB* = the process's "
       "VmHWM read right after the search minus its RSS after loading the input (what the search added at "
@@ -1335,6 +1337,8 @@ def main():
         if a.quick and os.path.exists(os.path.join(ROOT, "BENCHMARKS.md")):
             shutil.copy(os.path.join(ROOT, "BENCHMARKS.md"), md)
         command = "/usr/bin/python3 bench/run_benchmarks.py" + (" --quick" if a.quick else "") + \
+            (" --peers-dir DIR" if a.snapshot and a.peers_dir else "") + \
+            (" --no-cpu-section" if a.no_cpu_section else "") + \
             (" --snapshot" + ("" if a.snapshot == "HEAD" else " " + a.snapshot) if a.snapshot else "") + \
             (" --build %s" % a.build if a.build and not a.snapshot else "") + \
             (" --repeat %d" % a.repeat if a.repeat else "")
