@@ -259,7 +259,8 @@
           drawn to an image point of its second particle appended after the
           input's points (vtkGhostType DUPLICATEPOINT, ImageOf naming the
           particle), so that no line crosses the box. Requires 2 r &lt;= the
-          box length on those axes. One rank only.
+          box length on those axes. On several ranks the halo reaches across
+          the faces too: the serial answer.
         </Documentation>
       </IntVectorProperty>
 
@@ -270,7 +271,7 @@
         <Documentation>
           The periodic box: xmin xmax ymin ymax zmin zmax (only the periodic
           axes' values are used). All 0, the default, takes the input's
-          bounds; a run's box is rarely its particles' bounds, so type it.
+          bounds (on several ranks, of all ranks' points); a run's box is rarely its particles' bounds, so type it.
           Particles must lie inside it on the periodic axes.
         </Documentation>
       </DoubleVectorProperty>

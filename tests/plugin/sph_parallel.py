@@ -25,6 +25,10 @@ GROUP bundled (data/dam_break_10k.csv, r = 0.02):
   h5part-gather   the same with NeighborDefinition Gather on its varying h
   spatial-symmetric  the spatial partition with a varying h (Calculator),
              NeighborDefinition Symmetric
+  spatial-periodic   periodic in x and y in the default box (the bounds of
+             all ranks' points): lines across the faces to image points
+  spatial-periodic-z periodic in z in a given box just larger than the
+             particles, with a varying h (NeighborDefinition Gather)
   pvtp       a 3-piece .pvtp written here (index partition, the middle piece
              empty: an empty rank at -np 3), GlobalIds present in the file
   pvtp-auto  the same with Radius 0 and no h: the spacing estimate samples
@@ -186,6 +190,17 @@ def cases():
         yield ("spatial-symmetric", SPHNeighbors(Input=hvar, SupportFactor=1.5,
                                                  SmoothingLengthArray="hvar",
                                                  NeighborDefinition="Symmetric"), "PointIds")
+        # Periodic boxes: the halo reaches across the faces (sent as they are;
+        # each rank's search takes the nearest image), lines across a face
+        # end at image points on every rank as serially.
+        yield ("spatial-periodic", SPHNeighbors(Input=spatial, Radius=0.02, PeriodicAxes=[1, 1, 0]),
+               "PointIds")
+        yield ("spatial-periodic-z", SPHNeighbors(Input=hvar, SupportFactor=1.5,
+                                                  SmoothingLengthArray="hvar",
+                                                  NeighborDefinition="Gather",
+                                                  PeriodicAxes=[0, 0, 1],
+                                                  PeriodicBox=[-1, 1, -1, 1, -0.0011, 0.1511]),
+               "PointIds")
         if serial:
             write_pvtp(a.work, (4000, 4000))
         pvtp = OpenDataFile(os.path.join(a.work, "dam_pieces.pvtp"))
@@ -304,7 +319,9 @@ for name, f, identity in cases():
     if got is None:
         continue
     if serial:
-        t.check((len(got["keys"]) > 0 or name.endswith("counts")) and got["ghost_points"] == 0,
+        # serially the only ghost points are a periodic box's image points
+        t.check((len(got["keys"]) > 0 or name.endswith("counts")) and
+                ((got["ghost_points"] > 0) if "periodic" in name else got["ghost_points"] == 0),
                 "%s: serial output" % name)
         for k in ("ids", "counts", "keys", "radius"):
             reference["%s/%s" % (name, k)] = np.asarray(got[k])

@@ -349,6 +349,33 @@ int vtkSPHNeighbors::RequestData(
     }
   }
 
+  // A periodic box: the filter's, or the input's bounds (in parallel, of
+  // all ranks' points); the halo reaches across its faces too.
+  unsigned axes = (this->PeriodicAxes[0] ? static_cast<unsigned>(SPHNB_PERIODIC_X) : 0u) |
+    (this->PeriodicAxes[1] ? static_cast<unsigned>(SPHNB_PERIODIC_Y) : 0u) |
+    (this->PeriodicAxes[2] ? static_cast<unsigned>(SPHNB_PERIODIC_Z) : 0u);
+  if (!halo && n == 0)
+  {
+    axes = 0; // nothing to wrap (and no bounds to take)
+  }
+  double box[6];
+  std::copy(this->PeriodicBox, this->PeriodicBox + 6, box);
+  if (axes && std::all_of(box, box + 6, [](double v) { return v == 0.0; }))
+  {
+    double local[6] = { 1, -1, 1, -1, 1, -1 };
+    if (points && n > 0)
+    {
+      points->GetBounds(local);
+    }
+    std::copy(local, local + 6, box);
+    for (int a = 0; halo && a < 3; ++a) // the same calls on every rank
+    {
+      box[2 * a] = halo->Min(n > 0 ? local[2 * a] : std::numeric_limits<double>::infinity());
+      box[2 * a + 1] =
+        halo->Max(n > 0 ? local[2 * a + 1] : -std::numeric_limits<double>::infinity());
+    }
+  }
+
   // 4. In parallel: the halo, with each particle's set and mask as bytes.
   double haloSeconds = 0.0;
   if (halo)
@@ -368,7 +395,7 @@ int vtkSPHNeighbors::RequestData(
     ownData->AddArray(setBytes);
     ownData->AddArray(maskBytes);
     const Clock::time_point tHalo = Clock::now();
-    halo->Exchange(points, ownData, radius);
+    halo->Exchange(points, ownData, radius, axes, box);
     haloSeconds = std::chrono::duration<double>(Clock::now() - tHalo).count();
     pos = gathered.Positions(halo->Points());
     const vtkIdType all = halo->Points()->GetNumberOfPoints();
@@ -422,23 +449,6 @@ int vtkSPHNeighbors::RequestData(
     }
     in.ContextBackend = this->Backend;
     in.ContextThreads = this->NumberOfThreads;
-  }
-  // A periodic box: the filter's, or the input's bounds; on one rank only.
-  const unsigned axes = n == 0 ? 0u
-                                : (this->PeriodicAxes[0] ? static_cast<unsigned>(SPHNB_PERIODIC_X) : 0u) |
-      (this->PeriodicAxes[1] ? static_cast<unsigned>(SPHNB_PERIODIC_Y) : 0u) |
-      (this->PeriodicAxes[2] ? static_cast<unsigned>(SPHNB_PERIODIC_Z) : 0u);
-  double box[6];
-  std::copy(this->PeriodicBox, this->PeriodicBox + 6, box);
-  if (std::all_of(box, box + 6, [](double v) { return v == 0.0; }) && points)
-  {
-    points->GetBounds(box);
-  }
-  if (axes && halo)
-  {
-    vtkErrorMacro(<< "PeriodicAxes: periodic boxes are searched on one rank only (this run has "
-                  << halo->Size() << "); run serially, or turn PeriodicAxes off");
-    return fail(0);
   }
   if (sphnb_set_periodic_box(in.Context, axes ? box : nullptr, axes) != SPHNB_OK)
   {
@@ -531,9 +541,23 @@ int vtkSPHNeighbors::RequestData(
     output->Initialize();
     return 1;
   }
-  if (res->pair_images)
+  if (res->pair_images && !halo)
   {
-    vtkSPHNeighborsOutput::AddImages(output, res->pair_images, n, box, axes);
+    vtkSPHNeighborsOutput::AddImages(output, res->pair_images, box, axes);
+  }
+  else if (res->pair_images)
+  {
+    // the images of the lines BuildParallel drew: the pairs of an own first
+    // particle, in their order
+    std::vector<uint8_t> lineImages;
+    for (uint64_t k = 0; k < res->pair_count; ++k)
+    {
+      if (static_cast<vtkIdType>(res->pairs[2 * k]) < n)
+      {
+        lineImages.push_back(res->pair_images[k]);
+      }
+    }
+    vtkSPHNeighborsOutput::AddImages(output, lineImages.data(), box, axes);
   }
   const Clock::time_point tLines = Clock::now();
 

@@ -187,7 +187,8 @@ public:
    * such a pair is drawn to an image point of its second particle, appended
    * after the input's points, flagged DUPLICATEPOINT in vtkGhostType, with
    * "ImageOf" naming the particle it images, so that no line crosses the
-   * box. Serial only (an error on several ranks).
+   * box. On several ranks the halo reaches across the faces (the default
+   * box is then the bounds of all ranks' points): the serial answer.
    */
   vtkSetVector3Macro(PeriodicAxes, int);
   vtkGetVector3Macro(PeriodicAxes, int);

@@ -191,8 +191,15 @@ vtkIdType vtkSPHNeighborsHalo::SentCount() const
 
 //------------------------------------------------------------------------------
 // 4, 5. Boxes and the halo exchange.
-void vtkSPHNeighborsHalo::Exchange(vtkPoints* own, vtkPointData* ownData, double reach)
+void vtkSPHNeighborsHalo::Exchange(
+  vtkPoints* own, vtkPointData* ownData, double reach, unsigned axes, const double* periodicBox)
 {
+  // The box length along each periodic axis (0: open).
+  double length[3] = { 0, 0, 0 };
+  for (int a = 0; a < 3 && periodicBox; ++a)
+  {
+    length[a] = (axes >> a & 1u) ? periodicBox[2 * a + 1] - periodicBox[2 * a] : 0.0;
+  }
   this->Own = own ? own->GetNumberOfPoints() : 0;
   // valid, xmin, xmax, ymin, ymax, zmin, zmax of each rank.
   double box[7] = { 0, 0, 0, 0, 0, 0, 0 };
@@ -216,10 +223,18 @@ void vtkSPHNeighborsHalo::Exchange(vtkPoints* own, vtkPointData* ownData, double
     }
   }
   const double m = reach * (1.0 + 1e-9) + 1e-12 * scale;
+  // p in partner box b widened by m, or (periodic axes) in one of its
+  // images one box length away.
   auto inside = [&](const double* p, const double* b) {
     for (int a = 0; a < 3; ++a)
     {
-      if (p[a] < b[1 + 2 * a] - m || p[a] > b[2 + 2 * a] + m)
+      bool in = false;
+      for (int k = length[a] > 0.0 ? -1 : 0; k <= (length[a] > 0.0 ? 1 : 0) && !in; ++k)
+      {
+        const double q = p[a] + k * length[a];
+        in = !(q < b[1 + 2 * a] - m || q > b[2 + 2 * a] + m);
+      }
+      if (!in)
       {
         return false;
       }
@@ -234,8 +249,16 @@ void vtkSPHNeighborsHalo::Exchange(vtkPoints* own, vtkPointData* ownData, double
     for (int a = 0; a < 3 && meets; ++a)
     {
       // The gap between the two boxes: the same two differences on both
-      // ranks, so both decide alike.
-      const double gap = std::max(b[1 + 2 * a] - box[2 + 2 * a], box[1 + 2 * a] - b[2 + 2 * a]);
+      // ranks, so both decide alike; along a periodic axis also with the
+      // partner's box shifted by -L or +L (the other rank computes the same
+      // two sums in the other order: d1 + kL there is d2 - kL here).
+      const double d1 = b[1 + 2 * a] - box[2 + 2 * a], d2 = box[1 + 2 * a] - b[2 + 2 * a];
+      double gap = std::max(d1, d2);
+      if (length[a] > 0.0)
+      {
+        gap = std::min({ gap, std::max(d1 + length[a], d2 - length[a]),
+          std::max(d1 - length[a], d2 + length[a]) });
+      }
       meets = gap <= m;
     }
     if (meets)

@@ -21,9 +21,12 @@
  *                exclusive scan of the point counts) + the local index
  *   4. boxes     AllGather of the ranks' bounding boxes; the partners of a
  *                rank are the ranks whose box, expanded by the reach, meets
- *                its own (a symmetric relation)
+ *                its own (a symmetric relation); in a periodic box also
+ *                through a shift of one box length along a periodic axis
  *   5. exchange  to each partner the own particles within the reach of that
- *                partner's box (positions and every point array, the set and
+ *                partner's box, in a periodic box of it or of its images
+ *                (sent as they are: the search takes the nearest image
+ *                itself) (positions and every point array, the set and
  *                mask bytes included) as one vtkPolyData message; exchanges
  *                run pairwise in ascending partner order, the lower rank
  *                sending first, so blocking sends cannot deadlock. Result:
@@ -92,7 +95,10 @@ public:
    * 4, 5. Sends the own particles within `reach` of each partner's box,
    * receives the halo. `ownData` must hold the GlobalIds attribute.
    */
-  void Exchange(vtkPoints* own, vtkPointData* ownData, double reach);
+  // axes (SPHNB_PERIODIC_*) and box (xmin xmax ymin ymax zmin zmax, the
+  // same on every rank): the periodic box the search runs in, or axes 0.
+  void Exchange(vtkPoints* own, vtkPointData* ownData, double reach, unsigned axes = 0,
+    const double* box = nullptr);
 
   /** Own + halo particles and their point data (common arrays), own first. */
   vtkPoints* Points() const { return this->AllPoints; }

@@ -260,9 +260,10 @@ void AddString(vtkFieldData* fd, const char* name, const std::string& value)
 
 //------------------------------------------------------------------------------
 // 1-4 on one rank.
-void vtkSPHNeighborsOutput::AddImages(vtkPolyData* output, const uint8_t* images, vtkIdType n,
-  const double box[6], unsigned axes)
+void vtkSPHNeighborsOutput::AddImages(
+  vtkPolyData* output, const uint8_t* images, const double box[6], unsigned axes)
 {
+  const vtkIdType n = output->GetNumberOfPoints(); // the images go after these
   vtkCellArray* lines = output->GetLines();
   if (!lines || lines->GetNumberOfCells() == 0)
   {
@@ -334,6 +335,7 @@ void vtkSPHNeighborsOutput::AddImages(vtkPolyData* output, const uint8_t* images
   {
     extended->CopyData(pd, source[static_cast<size_t>(q)], n + q);
   }
+  vtkDataArray* before = pd->GetArray(vtkDataSetAttributes::GhostArrayName()); // halo points
   vtkNew<vtkUnsignedCharArray> ghost;
   ghost->SetName(vtkDataSetAttributes::GhostArrayName());
   ghost->SetNumberOfTuples(n + m);
@@ -342,7 +344,9 @@ void vtkSPHNeighborsOutput::AddImages(vtkPolyData* output, const uint8_t* images
   imageOf->SetNumberOfTuples(n + m);
   for (vtkIdType i = 0; i < n + m; ++i)
   {
-    ghost->SetValue(i, i < n ? 0 : static_cast<unsigned char>(vtkDataSetAttributes::DUPLICATEPOINT));
+    ghost->SetValue(i,
+      i < n ? (before ? static_cast<unsigned char>(before->GetComponent(i, 0)) : 0)
+            : static_cast<unsigned char>(vtkDataSetAttributes::DUPLICATEPOINT));
     imageOf->SetValue(i, i < n ? i : source[static_cast<size_t>(i - n)]);
   }
   extended->AddArray(ghost);

@@ -19,7 +19,10 @@
  *   4b. images    periodic boxes (AddImages): a line whose pair lies across a
  *                 face ends at an image of its second point, appended after
  *                 the points (one per particle and shift), DUPLICATEPOINT in
- *                 vtkGhostType, "ImageOf" the particle it images
+ *                 vtkGhostType, "ImageOf" the particle it images; in parallel
+ *                 after the halo points too, and the lines across faces
+ *                 between two ranks are drawn like the others (one rank
+ *                 unflagged)
  *   5. figures    field data: radius, backend, timings and their split, pairs;
  *                 in parallel the rank's halo figures, also in the log
  * In parallel 1-3 are the halo's (vtkSPHNeighborsHalo::BuildOutput: own
@@ -73,12 +76,14 @@ public:
     vtkPolyData* output, vtkIdType& drawn, Stamps& stamps);
 
   /**
-   * 4b. `images` (result->pair_images, one per line of `output`): the lines
-   * across a face redrawn to image points of their second end, at
-   * x_j - k L, appended after the `n` points with their point data.
+   * 4b. `images` (result->pair_images of the pairs drawn, one per line of
+   * `output`): the lines across a face redrawn to image points of their
+   * second end, at x_j - k L, appended after the output's points (in
+   * parallel the own and the halo points) with their point data; the points
+   * before them keep their ghost flags.
    */
-  static void AddImages(vtkPolyData* output, const uint8_t* images, vtkIdType n,
-    const double box[6], unsigned axes);
+  static void AddImages(vtkPolyData* output, const uint8_t* images, const double box[6],
+    unsigned axes);
 
   /** 5. The execution's figures; `stamps` are the 8 phase boundaries (7 phases). */
   struct Figures
