@@ -5,6 +5,7 @@
   python3 data/generate.py blobs N OUT ...
   python3 data/generate.py sheet N OUT ...
   python3 data/generate.py lattice N OUT ...
+  python3 data/generate.py periodic N OUT ...
 
 damBreak  jittered lattice block, spacing 0.01, jitter +-0.1 spacing, aspect
           1:2:1 (at N = 1M: 79 x 158 x 79), the classic dam-break column.
@@ -13,6 +14,11 @@ blobs     clustered: a few dense Gaussian blobs over a uniform background
 sheet     2D jittered lattice in the x-y plane, z = 0 exactly.
 lattice   damBreak without jitter: an exact cubic lattice (as rounded to the
           output type), many pairs exactly at 1, sqrt(2), 2, ... spacings.
+periodic  a fully periodic box (a Taylor-Green or turbulence start): m^3 >= N
+          lattice points of spacing 0.01 filling [0, L)^3, L = m * 0.01, the
+          first N of them, without jitter; the box is printed (for
+          --box / PeriodicBox). In that box every particle of a whole lattice
+          has the same neighbours, across the faces included.
 
 Only the standard library and numpy (Debian: python3-numpy) are used.
 """
@@ -61,6 +67,14 @@ def sheet(n, rng, spacing=0.01, jitter=0.1):
     return p
 
 
+def periodic(n, rng, spacing=0.01):
+    m = max(1, round(n ** (1.0 / 3.0)))
+    while m ** 3 < n:
+        m += 1
+    i = np.arange(n)
+    return np.stack([i % m, (i // m) % m, i // (m * m)], axis=1).astype(np.float64) * spacing
+
+
 def write(points, path):
     if path.endswith(".f32"):
         points.astype("<f4").tofile(path)
@@ -72,17 +86,23 @@ def write(points, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("kind", choices=["damBreak", "blobs", "sheet", "lattice"])
+    ap.add_argument("kind", choices=["damBreak", "blobs", "sheet", "lattice", "periodic"])
     ap.add_argument("n", type=int)
     ap.add_argument("out")
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
     kinds = {"damBreak": dam_break, "blobs": blobs, "sheet": sheet,
-             "lattice": lambda n, rng: dam_break(n, rng, jitter=0.0)}
+             "lattice": lambda n, rng: dam_break(n, rng, jitter=0.0), "periodic": periodic}
     points = kinds[a.kind](a.n, rng)
     write(points, a.out)
-    print(f"{a.out}: {len(points)} particles ({a.kind}, seed {a.seed})", file=sys.stderr)
+    box = ""
+    if a.kind == "periodic":
+        m = max(1, round(a.n ** (1.0 / 3.0)))
+        while m ** 3 < a.n:
+            m += 1
+        box = ", box 0,%.17g,0,%.17g,0,%.17g" % ((m * 0.01,) * 3)
+    print(f"{a.out}: {len(points)} particles ({a.kind}, seed {a.seed}){box}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -135,6 +135,13 @@ if(SPHNB_PARAVIEW AND SPHNB_XVFB)
     --work ${work}/gui_smoothing --paraview ${SPHNB_PARAVIEW})
   set_tests_properties(plugin_gui_smoothing PROPERTIES TIMEOUT 300 LABELS plugin
     SKIP_RETURN_CODE 77)
+  # The GUI with a periodic box: data/generate.py's periodic lattice, every
+  # particle the same count across the faces, lines to image points.
+  add_test(NAME plugin_gui_periodic COMMAND ${SPHNB_SYSTEM_PYTHON} ${here}/gui_periodic.py
+    --plugin ${plugin_so} --generate ${PROJECT_SOURCE_DIR}/data/generate.py
+    --work ${work}/gui_periodic --paraview ${SPHNB_PARAVIEW})
+  set_tests_properties(plugin_gui_periodic PROPERTIES TIMEOUT 300 LABELS plugin
+    SKIP_RETURN_CODE 77)
 endif()
 
 # MPI (issue 16): sph_mpi.py runs sph_parallel.py serially (the reference),
