@@ -537,8 +537,10 @@ typedef enum sphnb_definition {
  *    - symmetric, mean: pairs are unordered (i, j), i < j; lists hold both
  *      ends;
  *    - gather, scatter: list i holds the neighbours of i; pairs are the
- *      ordered (i, j) with j a neighbour of i (i > j happens), sorted by i
- *      then j, and result->pair_count is their number (the sum of the
+ *      ordered (i, j) with j a neighbour of i (i > j happens), by i then j
+ *      (with smoothing lengths the output is in that canonical order
+ *      whether SPHNB_SORTED is given or not), and result->pair_count is
+ *      their number (the sum of the
  *      counts); with SPHNB_PAIR_FLAGS, the unordered pairs with their flags
  *      instead.
  *  The search costs what the neighbours cost, not what the largest h costs:
@@ -725,8 +727,8 @@ SPHNB_API sphnb_status sphnb_search_sets(sphnb_context *ctx, const sphnb_point_s
  *  files written set after set), the positions and mask are searched in
  *  place and nothing is copied or renamed; otherwise the positions and the
  *  mask are gathered (one copy, 3 scalars and a byte a particle) and the
- *  results renamed and re-sorted (about 8 bytes a pair and 16 a particle
- *  while it runs). A pair sink then receives the pairs after the search, in
+ *  results renamed (and with SPHNB_SORTED re-sorted; about 8 bytes a pair
+ *  and 16 a particle while it runs). A pair sink then receives the pairs after the search, in
  *  blocks, from an array built for it.
  *
  *  @param pos        the positions of all particles; read during the call.
