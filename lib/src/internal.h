@@ -187,6 +187,8 @@ extern const sphnb_backend_ops sphnb__glsl_backend;
 
 /* Candidate rows kept between searches (sphnb_config::skin), skin.c's own. */
 typedef struct sphnb_skin sphnb_skin;
+/* The same for searches with smoothing lengths, smoothing.c's own. */
+typedef struct sphnb_h_skin sphnb_h_skin;
 
 #define SPHNB_ERROR_CAPACITY 512
 #define SPHNB_CACHE_BLOCKS 32
@@ -209,6 +211,7 @@ struct sphnb_context {
     double glsl_pass_seconds[SPHNB_GLSL_PASS_COUNT_OF];  /* glsl_stats.pass_seconds */
     sphnb_glsl_stats glsl_stats;                         /* result.glsl */
     sphnb_skin *skin;                  /* NULL until a search with cfg.skin keeps rows */
+    sphnb_h_skin *h_skin;              /* the same with smoothing lengths */
     char error[SPHNB_ERROR_CAPACITY];
     struct block_header *cache[SPHNB_CACHE_BLOCKS]; /* freed blocks kept for reuse */
     int cached;
@@ -276,6 +279,8 @@ sphnb_status sphnb__skin_search(sphnb_context *ctx, sphnb_search_input *in, sphn
                                 const char **reason, int *handled);
 /* Frees the kept rows. */
 void sphnb__skin_release(sphnb_context *ctx);
+/* smoothing.c's kept pairs (ctx->h_skin), freed; sphnb__skin_release calls it. */
+void sphnb__h_skin_release(sphnb_context *ctx);
 
 /* Smoothing lengths, SPHNB_PAIR_FLAGS or SPHNB_PAIR_IMAGES (smoothing.c): validates `in`, then
  * finds the candidates of each level of R through the backends and decides

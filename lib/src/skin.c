@@ -96,6 +96,7 @@ static void clear_rows(sphnb_context *ctx, sphnb_skin *k)
 
 void sphnb__skin_release(sphnb_context *ctx)
 {
+    sphnb__h_skin_release(ctx);
     if (!ctx->skin) return;
     clear_rows(ctx, ctx->skin);
     sphnb__free(ctx, ctx->skin);

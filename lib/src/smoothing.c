@@ -28,6 +28,17 @@
  *               definitions), flags and lists from the rows in the canonical
  *               order, through the writer.
  *
+ * The skin (sphnb_config::skin = s > 0, plain searches: no sets, masks or
+ * images): a search that keeps runs phase 3 with every R times 1 + s and the
+ * symmetric definition, and keeps those pairs (ctx->h_skin) with the
+ * positions and the widened R; then, like every later search they cover,
+ * it decides the kept pairs under the search's own definition and radii
+ * instead of running phase 3. They cover a search when each particle's R
+ * now plus twice the largest displacement D (by the nearest image in a box)
+ * is below its widened R then: a pair the definition relates now has
+ * d_now <= max(R_i, R_j) now, so d_then <= d_now + 2 D < (1 + s) max R then,
+ * the kept pairs' own bound (the mean is at most the larger R).
+ *
  * Periodic boxes on a backend that does not search them (GLSL; its ops'
  * `periodic` is 0, in->periodic_images): also for a fixed radius, each
  * level's search gets, as more candidates of its second set, the images
@@ -957,6 +968,155 @@ done:
     return st;
 }
 
+/* ---- 5. the skin ---- */
+
+struct sphnb_h_skin {
+    size_t n;
+    uint64_t count;      /* kept pairs */
+    uint32_t *ij;        /* [2 count] i < j, result numbering */
+    double *xyz;         /* [3 n] the positions they were kept at */
+    double *R;           /* [n] each particle's R then, times 1 + s */
+    unsigned periodic;
+    double box_len[3];
+    int dimensions;
+    double cell_size;
+    const sphnb_backend_ops *backend; /* that found them */
+};
+
+void sphnb__h_skin_release(sphnb_context *ctx)
+{
+    sphnb_h_skin *k = ctx->h_skin;
+    if (!k) return;
+    sphnb__free(ctx, k->ij);
+    sphnb__free(ctx, k->xyz);
+    sphnb__free(ctx, k->R);
+    sphnb__free(ctx, k);
+    ctx->h_skin = NULL;
+}
+
+/* Searches that keep pairs: smoothing lengths with a skin, one set, no
+ * masks, no images; the widened radii fitting the box. */
+static int skin_applies(const sphnb_context *ctx, const sphnb_search_input *in, double Rmax)
+{
+    const double s = ctx->config.skin;
+    if (!(s > 0.0) || !in->h_data || in->filtered || in->set_count > 1 || in->periodic_images ||
+        ctx->config.glsl_capped || !((1.0 + s) * Rmax <= DBL_MAX / 4))
+        return 0;
+    for (int a = 0; a < 3; a++)
+        if ((in->periodic >> a & 1u) && !(2.0 * (1.0 + s) * Rmax <= in->box_len[a])) return 0;
+    return 1;
+}
+
+/* Whether the kept pairs cover this search (see the top), with D. */
+static int skin_covers(const sphnb_h_skin *k, const sphnb_search_input *in, const double *R,
+                       double *D_out)
+{
+    if (!k || k->n != in->n || k->periodic != in->periodic) return 0;
+    for (int a = 0; a < 3; a++)
+        if ((in->periodic >> a & 1u) && k->box_len[a] != in->box_len[a]) return 0;
+    double d2max = 0.0;
+    for (size_t i = 0; i < in->n; i++) {
+        double d2 = 0.0;
+        for (int a = 0; a < 3; a++) {
+            double t = sphnb__coord(in, i, a) - k->xyz[3 * i + a];
+            if (in->periodic >> a & 1u) t = sphnb__image_delta(t, 0.0, 1, in->box_len[a]);
+            d2 += t * t;
+        }
+        d2max = d2 > d2max ? d2 : d2max;
+    }
+    if (!(d2max <= DBL_MAX)) return 0; /* NaN or Inf: the validation names it */
+    const double D = sqrt(d2max);
+    for (size_t i = 0; i < in->n; i++) /* a margin far above the rounding */
+        if (!((R[i] + 2.0 * D) * (1.0 + 1e-9) <= k->R[i] * (1.0 - 1e-9))) return 0;
+    *D_out = D;
+    return 1;
+}
+
+/* The kept pairs, decided under this search's definition and radii. */
+static sphnb_status decide_kept(layer *L, const sphnb_h_skin *k)
+{
+    uint32_t *slot_of;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(L->ctx, slot_of, L->n + 1, "slots of the kept pairs"));
+    for (size_t s = 0; s < L->n; s++) slot_of[L->slot[s].index] = (uint32_t)s;
+    L->base = 0;
+    L->sub_slot = NULL;
+    L->kept.count = 0;
+    sphnb_status st = SPHNB_OK;
+    for (uint64_t p = 0; p < k->count && st == SPHNB_OK; p++) {
+        L->block[2 * L->block_count] = slot_of[k->ij[2 * p]];
+        L->block[2 * L->block_count + 1] = slot_of[k->ij[2 * p + 1]];
+        if (++L->block_count == BLOCK_PAIRS) st = flush_block(L);
+    }
+    if (st == SPHNB_OK) st = flush_block(L);
+    sphnb__free(L->ctx, slot_of);
+    return st;
+}
+
+/* Phase 3 with every R times 1 + s, symmetric, the pairs kept in ctx->h_skin
+ * with the positions and the widened R (by result index). */
+static sphnb_status keep_pairs(layer *L, const double *R, double s, sphnb_result *res,
+                               const sphnb_backend_ops **ops, const char **reason)
+{
+    sphnb_context *ctx = L->ctx;
+    const sphnb_search_input *in = L->in;
+    const size_t n = L->n;
+    sphnb__h_skin_release(ctx);
+    sphnb_h_skin *k;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k, 1, "kept pairs"));
+    memset(k, 0, sizeof *k);
+    ctx->h_skin = k;
+    sphnb_status st = SPHNB_ALLOC(ctx, k->xyz, 3 * n + 3, "kept positions");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, k->R, n + 1, "kept radii");
+    if (st != SPHNB_OK) return st;
+    for (size_t i = 0; i < n; i++) {
+        for (int a = 0; a < 3; a++) k->xyz[3 * i + a] = sphnb__coord(in, i, a);
+        k->R[i] = (1.0 + s) * R[i];
+    }
+    /* the keep: widened radii and levels, either kernel, inclusive */
+    const int definition = L->definition, strict = L->strict;
+    double cap[MAX_LEVELS];
+    memcpy(cap, L->level_cap, sizeof cap);
+    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] *= 1.0 + s;
+    for (size_t q = 0; q < n; q++) {
+        slot_data *d = &L->slot[q];
+        d->R = k->R[d->index];
+        d->R2 = d->R * d->R;
+    }
+    L->definition = SPHNB_DEFINITION_SYMMETRIC;
+    L->strict = 0;
+    int dimensions = 0;
+    for (int a = 0; st == SPHNB_OK && a < MAX_LEVELS; a++) {
+        if (L->level_start[a] == L->level_start[a + 1]) continue;
+        st = find_level(L, a, res, ops, reason);
+        if (res->dimensions > dimensions) dimensions = res->dimensions;
+    }
+    /* back to the search's own */
+    memcpy(L->level_cap, cap, sizeof cap);
+    L->definition = definition;
+    L->strict = strict;
+    for (size_t q = 0; q < n; q++) {
+        slot_data *d = &L->slot[q];
+        d->R = R[d->index];
+        d->R2 = strict_bound(d->R * d->R, strict);
+    }
+    if (st != SPHNB_OK) return st;
+    k->n = n;
+    k->count = L->kept.count;
+    k->ij = L->kept.ij; /* the layer's array becomes the skin's */
+    L->kept.ij = NULL;
+    L->kept.capacity = 0;
+    L->kept.count = 0;
+    k->periodic = in->periodic;
+    memcpy(k->box_len, in->box_len, sizeof k->box_len);
+    k->dimensions = dimensions;
+    k->cell_size = res->cell_size;
+    k->backend = *ops;
+    /* the next keep_more makes the layer's own arrays again */
+    sphnb__free(ctx, L->kept.bits);
+    L->kept.bits = NULL;
+    return SPHNB_OK;
+}
+
 /* ---- the layer ---- */
 
 /* One R for all: every definition is the fixed radius R (the mean of two
@@ -1017,10 +1177,15 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
-    sphnb__free(ctx, R);
+    /* the skin: kept pairs that cover this search, or new ones to keep */
+    int skin = st == SPHNB_OK && skin_applies(ctx, in, Rmax);
+    double D = 0.0;
+    const int reuse = skin && skin_covers(ctx->h_skin, in, R, &D);
+    if (!skin) sphnb__h_skin_release(ctx);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-    /* through images a pair can be found twice: the rows drop the second */
-    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
+    /* through images a pair can be found twice: the rows drop the second;
+     * kept pairs are decided as pairs too */
+    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images && !skin;
     if (st == SPHNB_OK && L->counts_only) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)
@@ -1029,11 +1194,33 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");
     int dimensions = 0;
-    for (int a = 0; st == SPHNB_OK && a < MAX_LEVELS; a++) {
+    res->skin_reused = 0;
+    res->skin_displacement = 0.0;
+    if (st == SPHNB_OK && skin && !reuse) {
+        st = keep_pairs(L, R, ctx->config.skin, res, ops, reason);
+        if (st == SPHNB_ERR_OUTPUT_TOO_LARGE) { /* the widened pairs do not fit: no skin */
+            sphnb__h_skin_release(ctx);
+            ctx->error[0] = '\0';
+            L->kept.count = 0;
+            skin = 0;
+            st = SPHNB_OK;
+        }
+    }
+    if (st == SPHNB_OK && skin) {
+        const sphnb_h_skin *k = ctx->h_skin;
+        st = decide_kept(L, k);
+        dimensions = k->dimensions;
+        res->cell_size = k->cell_size;
+        *ops = k->backend;
+        res->skin_reused = reuse;
+        res->skin_displacement = D;
+    }
+    for (int a = 0; st == SPHNB_OK && !skin && a < MAX_LEVELS; a++) {
         if (L->level_start[a] == L->level_start[a + 1]) continue;
         st = find_level(L, a, res, ops, reason);
         if (res->dimensions > dimensions) dimensions = res->dimensions;
     }
+    sphnb__free(ctx, R);
     sphnb__free(ctx, L->block);
     sphnb__free(ctx, L->block_bits);
     if (st == SPHNB_OK) {
@@ -1042,7 +1229,9 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         res->dimensions = dimensions;
         res->cell_size = cell_size;
         res->threads = L->threads;
-        *reason = in->h_data ? (L->images ? "smoothing lengths in a periodic box: levels of R, "
+        *reason = skin ? (reuse ? "smoothing lengths, skin: kept pairs decided again"
+                                : "smoothing lengths, skin: pairs within (1 + skin) R kept")
+                  : in->h_data ? (L->images ? "smoothing lengths in a periodic box: levels of R, "
                                             "images near the faces, candidates re-decided"
                                           : "smoothing lengths: levels of R, candidates re-decided")
                   : L->images ? "periodic box: images of the particles near the faces, "

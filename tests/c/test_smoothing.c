@@ -698,6 +698,82 @@ static int copy_pairs(const uint32_t *pairs, size_t count, void *user)
 
 /* A pair sink gets the pairs the array would hold; threads 1 and 2 agree
  * on a large set. */
+/* The skin with smoothing lengths: steps that move the particles and change
+ * h a little decide the kept pairs again (skin_reused), a step beyond the
+ * skin keeps new ones; every step, every definition and output mode, in an
+ * open and in a periodic box, the brute force's answer. */
+static void test_skin_steps(void **state)
+{
+    (void)state;
+    sphnb_config cfg;
+    sphnb_config_init(&cfg);
+    cfg.backend = SPHNB_BACKEND_CPU;
+    cfg.skin = 0.2;
+    sphnb_context *ctx;
+    assert_int_equal(sphnb_create(&cfg, &ctx), SPHNB_OK);
+    h_data d;
+    h_data_init(&d, 1500);
+    const double box[6] = {0, 1, 0, 1, 0, 1};
+    for (int periodic = 0; periodic <= 1; periodic++) {
+        rng g = {41};
+        for (size_t i = 0; i < d.n; i++) {
+            for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
+            d.h[i] = 0.03 * pow(4.0, rng_uniform(&g));
+        }
+        assert_int_equal(sphnb_set_periodic_box(ctx, periodic ? box : NULL, periodic ? 7u : 0u),
+                         SPHNB_OK);
+        int reused = 0;
+        for (int step = 0; step < 7; step++) {
+            /* small moves (across the faces too, wrapped back), h grows 0.5 %;
+             * step 4 jumps beyond the skin */
+            const double move = step == 4 ? 0.05 : 0.002;
+            for (size_t i = 0; step > 0 && i < d.n; i++) {
+                for (int a = 0; a < 3; a++) {
+                    double v = d.xyz[3 * i + a] + move * (rng_uniform(&g) - 0.5);
+                    if (periodic) v = v < 0.0 ? v + 1.0 : v > 1.0 ? v - 1.0 : v;
+                    else v = v < 0.0 ? 0.0 : v > 1.0 ? 1.0 : v;
+                    d.xyz[3 * i + a] = v;
+                }
+                d.h[i] *= 1.005;
+            }
+            for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+                h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, step % 2, periodic ? 7u : 0u,
+                            {1, 1, 1}, NULL, 0, NULL, NULL};
+                h_ref ref;
+                h_ref_make(&c, &ref);
+                assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0, def),
+                                 SPHNB_OK);
+                sphnb_set_strict(ctx, step % 2);
+                sphnb_positions pos = {d.xyz, d.n, SPHNB_FLOAT64, 0};
+                for (size_t m = 0; m < sizeof output_modes / sizeof *output_modes; m++) {
+                    const sphnb_result *res;
+                    char label[120];
+                    snprintf(label, sizeof label, "skin, periodic %d, step %d, definition %d, 0x%x",
+                             periodic, step, def, output_modes[m]);
+                    sphnb_status st = sphnb_search(ctx, &pos, 0.0, output_modes[m], &res);
+                    if (st != SPHNB_OK) print_error("%s: %s\n", label, sphnb_last_error(ctx));
+                    assert_int_equal(st, SPHNB_OK);
+                    assert_int_equal(check_h(res, &ref, &c, output_modes[m], label), 0);
+                    if (step == 4 && def == SPHNB_DEFINITION_GATHER && m == 0)
+                        assert_int_equal(res->skin_reused, 0); /* beyond the skin */
+                    if (res->skin_reused) { /* 0 within the step that kept them */
+                        assert_true(res->skin_displacement >= 0.0 &&
+                                    res->skin_displacement < 0.01);
+                        assert_non_null(strstr(res->backend_reason, "skin"));
+                    }
+                    reused += res->skin_reused;
+                }
+                h_ref_free(&ref);
+            }
+        }
+        /* most searches after the first (and after the jump) re-decide */
+        if (reused < 6 * 4 * 5 / 2) fail_msg("periodic %d: only %d reused", periodic, reused);
+    }
+    sphnb_set_strict(ctx, 0);
+    h_data_free(&d);
+    sphnb_destroy(ctx);
+}
+
 static void test_sink_and_threads(void **state)
 {
     (void)state;
@@ -859,6 +935,7 @@ int main(void)
         cmocka_unit_test(test_sets_and_masks),
         cmocka_unit_test(test_labelled),
         cmocka_unit_test(test_periodic),
+        cmocka_unit_test(test_skin_steps),
         cmocka_unit_test(test_sink_and_threads),
         cmocka_unit_test(test_bad_h),
         cmocka_unit_test(test_overflowing_radii),

@@ -484,8 +484,8 @@ enum {
  *  (and was wrapped back) moved a little; the wider radius must also fit
  *  (2 r (1 + skin) <= L) and the box be within ~10^4 r of the origin and in
  *  length (so that its image shifts round far below r), else the search
- *  runs without the skin. With
- *  smoothing lengths the skin is not used. The box applies to sphnb_search(),
+ *  runs without the skin (with
+ *  smoothing lengths: 2 (1 + skin) max R <= L). The box applies to sphnb_search(),
  *  sphnb_search_sets() and sphnb_search_labelled(), every output and a pair
  *  sink alike.
  *
@@ -548,8 +548,14 @@ typedef enum sphnb_definition {
  *  width, against itself and the levels of smaller R), and the candidates
  *  are re-decided exactly in double. Point sets, masks (applied per
  *  direction, as with a fixed radius), periodic boxes (2 max R_k <= L
- *  required), a pair sink and both backends apply; with sphnb_config::skin
- *  a search with smoothing lengths runs without the skin.
+ *  required), a pair sink and both backends apply. With sphnb_config::skin
+ *  = s > 0 (one set, no mask; else no skin): a search keeps every pair
+ *  within (1 + s) max(R_i, R_j), the positions and the R, and later
+ *  searches whose R plus twice the largest displacement stay within each
+ *  particle's (1 + s) R then only decide those pairs again, whatever the
+ *  definition (result->skin_reused; h may change between steps: the
+ *  condition takes each particle's R now). Exact either way, the order the
+ *  canonical one. Memory: 8 bytes a kept pair and 32 a particle.
  *
  *  @param h           the smoothing lengths; kept and read at every search,
  *                     so it must stay valid and unchanged until the next
