@@ -3,6 +3,7 @@
  * against a fresh search every step, measured side by side in one run.
  *
  *   bench_skin [--side N] [--steps S] [--threads T] [--shuffle] [--move M --skin S]
+ *              [--h-ratio X]
  *
  * A jittered block of N^3 particles (spacing 1/(2N), r = 2 spacing) in the
  * unit cube is advected by Enright's velocity field, with time steps in which
@@ -16,6 +17,9 @@
  * markdown table per output (counts, pairs, lists): the mean time per step over
  * all steps (rebuilds included: what a solver pays), the medians of the
  * re-test steps and of the rebuild steps, and how many steps reused.
+ * --h-ratio X gives every particle its own smoothing length, log-uniform
+ * over a factor X around r (K = 1, NeighborDefinition symmetric), so that
+ * the skin of sphnb_set_smoothing_lengths() is measured instead.
  */
 #include <sphnb/sphnb.h>
 
@@ -84,7 +88,7 @@ static int same(const sphnb_result *a, const sphnb_result *b, unsigned what)
 int main(int argc, char **argv)
 {
     int side = 60, steps = 40, threads = 2, shuffle = 0;
-    double only_move = 0.0, only_skin = 0.0;
+    double only_move = 0.0, only_skin = 0.0, h_ratio = 0.0;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--shuffle")) shuffle = 1;
         else if (i + 1 < argc && !strcmp(argv[i], "--side")) side = atoi(argv[++i]);
@@ -92,10 +96,12 @@ int main(int argc, char **argv)
         else if (i + 1 < argc && !strcmp(argv[i], "--threads")) threads = atoi(argv[++i]);
         else if (i + 1 < argc && !strcmp(argv[i], "--move")) only_move = atof(argv[++i]);
         else if (i + 1 < argc && !strcmp(argv[i], "--skin")) only_skin = atof(argv[++i]);
+        else if (i + 1 < argc && !strcmp(argv[i], "--h-ratio")) h_ratio = atof(argv[++i]);
         else die(NULL, "usage: bench_skin [--side N] [--steps S] [--threads T] [--shuffle] "
-                       "[--move M --skin S]");
+                       "[--move M --skin S] [--h-ratio X]");
     }
-    if (side < 4 || steps < 2 || threads < 1 || (only_move > 0) != (only_skin > 0))
+    if (side < 4 || steps < 2 || threads < 1 || (only_move > 0) != (only_skin > 0) ||
+        h_ratio < 0 || (h_ratio > 0 && h_ratio < 1))
         die(NULL, "bad arguments (--move and --skin go together)");
     const size_t n = (size_t)side * side * side;
     const double spacing = 0.5 / side, r = 2.0 * spacing;
@@ -115,6 +121,13 @@ int main(int argc, char **argv)
                 start[3 * j + a] = t;
             }
         }
+    double *h = NULL; /* per-particle smoothing lengths (--h-ratio) */
+    if (h_ratio > 0) {
+        h = malloc(n * sizeof *h);
+        if (!h) die(NULL, "out of memory");
+        for (size_t i = 0; i < n; i++) h[i] = r * pow(h_ratio, uniform() - 0.5);
+        printf("Smoothing lengths log-uniform over %gx around r (K = 1, symmetric).\n", h_ratio);
+    }
     printf("%zu particles (%s order), r = %g, Enright's vortex, %d steps, %d threads, CPU "
            "backend. Move: how far the fastest particle goes in a step (speed %.2f), as a "
            "fraction of r (weakly compressible SPH, whose CFL condition takes the speed of "
@@ -130,7 +143,7 @@ int main(int argc, char **argv)
         skins[0] = only_skin;
         move_count = skin_count = 1;
     }
-    const unsigned whats[] = {SPHNB_COUNTS, SPHNB_PAIRS, SPHNB_LISTS};
+    const unsigned whats[] = {SPHNB_COUNTS, SPHNB_PAIRS | SPHNB_SORTED, SPHNB_LISTS | SPHNB_SORTED};
     const char *what_name[] = {"counts", "pairs (sorted)", "lists (sorted)"};
     int all_same = 1;
     double *t_plain = malloc((size_t)steps * sizeof(double)),
@@ -144,6 +157,11 @@ int main(int argc, char **argv)
             for (size_t k = 0; k < skin_count; k++) {
                 memcpy(p, start, 3 * n * sizeof *p);
                 sphnb_context *plain = context(threads, 0.0), *skin = context(threads, skins[k]);
+                if (h && (sphnb_set_smoothing_lengths(plain, h, SPHNB_FLOAT64, 0, 1.0,
+                                                      SPHNB_DEFINITION_SYMMETRIC) != SPHNB_OK ||
+                          sphnb_set_smoothing_lengths(skin, h, SPHNB_FLOAT64, 0, 1.0,
+                                                      SPHNB_DEFINITION_SYMMETRIC) != SPHNB_OK))
+                    die(plain, "smoothing lengths");
                 sphnb_positions pos = {p, n, SPHNB_FLOAT64, 0};
                 double sum_plain = 0, sum_skin = 0, cand = 0;
                 int reuses = 0, builds = 0;
@@ -154,7 +172,7 @@ int main(int argc, char **argv)
                     for (int turn = 0; turn < 2; turn++) {
                         int skin_turn = (turn + s) % 2 == 1;
                         double start = now();
-                        if (sphnb_search(skin_turn ? skin : plain, &pos, r, whats[w],
+                        if (sphnb_search(skin_turn ? skin : plain, &pos, h ? 0.0 : r, whats[w],
                                          skin_turn ? &b : &a) != SPHNB_OK)
                             die(skin_turn ? skin : plain, skin_turn ? "skin" : "plain");
                         *(skin_turn ? &t0 : &t1) = now() - start;
@@ -187,5 +205,6 @@ int main(int argc, char **argv)
     free(t_build);
     free(start);
     free(p);
+    free(h);
     return all_same ? 0 : 1;
 }

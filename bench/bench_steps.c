@@ -197,7 +197,9 @@ int main(int argc, char **argv)
             const sphnb_result *res;
             long f0 = page_faults();
             double c0 = cpu_now(), t0 = now();
-            if (sphnb_search(c, &pos, rr, SPHNB_PAIRS, &res) != SPHNB_OK) die(c, kind_name[k]);
+            /* sorted: the kinds' results are compared bit for bit */
+            if (sphnb_search(c, &pos, rr, SPHNB_PAIRS | SPHNB_SORTED, &res) != SPHNB_OK)
+                die(c, kind_name[k]);
             double t1 = now(), c1 = cpu_now();
             long f1 = page_faults();
             if (s > 0) { /* step 0 has nothing to reuse */

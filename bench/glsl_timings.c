@@ -73,7 +73,7 @@ int main(int argc, char **argv)
         if (!xyz || fread(xyz, 12, n, in) != n) return 1;
         fclose(in);
         sphnb_positions pos = {xyz, n, SPHNB_FLOAT32, 0};
-        const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS;
+        const unsigned what = SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED; /* as the CPU's */
         const sphnb_result *res;
         double total[99], pass[SPHNB_GLSL_PASS_COUNT_OF][99], emit[99], cpu_time[99];
         uint64_t redecided = 0, cpu_rows = 0;

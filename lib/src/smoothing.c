@@ -1084,6 +1084,8 @@ static sphnb_status keep_pairs(layer *L, const double *R, double s, sphnb_result
     }
     L->definition = SPHNB_DEFINITION_SYMMETRIC;
     L->strict = 0;
+    const int counts_only = L->counts_only; /* the keep needs the pairs */
+    L->counts_only = 0;
     int dimensions = 0;
     for (int a = 0; st == SPHNB_OK && a < MAX_LEVELS; a++) {
         if (L->level_start[a] == L->level_start[a + 1]) continue;
@@ -1094,6 +1096,7 @@ static sphnb_status keep_pairs(layer *L, const double *R, double s, sphnb_result
     memcpy(L->level_cap, cap, sizeof cap);
     L->definition = definition;
     L->strict = strict;
+    L->counts_only = counts_only;
     for (size_t q = 0; q < n; q++) {
         slot_data *d = &L->slot[q];
         d->R = R[d->index];
@@ -1111,6 +1114,7 @@ static sphnb_status keep_pairs(layer *L, const double *R, double s, sphnb_result
     k->dimensions = dimensions;
     k->cell_size = res->cell_size;
     k->backend = *ops;
+    L->related = 0; /* the keep's pairs are not this search's */
     /* the next keep_more makes the layer's own arrays again */
     sphnb__free(ctx, L->kept.bits);
     L->kept.bits = NULL;
@@ -1183,9 +1187,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     const int reuse = skin && skin_covers(ctx->h_skin, in, R, &D);
     if (!skin) sphnb__h_skin_release(ctx);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-    /* through images a pair can be found twice: the rows drop the second;
-     * kept pairs are decided as pairs too */
-    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images && !skin;
+    /* through images a pair can be found twice: the rows drop the second */
+    L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
     if (st == SPHNB_OK && L->counts_only) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)
@@ -1196,6 +1199,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     int dimensions = 0;
     res->skin_reused = 0;
     res->skin_displacement = 0.0;
+    res->skin_candidates = 0;
     if (st == SPHNB_OK && skin && !reuse) {
         st = keep_pairs(L, R, ctx->config.skin, res, ops, reason);
         if (st == SPHNB_ERR_OUTPUT_TOO_LARGE) { /* the widened pairs do not fit: no skin */
@@ -1214,6 +1218,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         *ops = k->backend;
         res->skin_reused = reuse;
         res->skin_displacement = D;
+        res->skin_candidates = k->count;
     }
     for (int a = 0; st == SPHNB_OK && !skin && a < MAX_LEVELS; a++) {
         if (L->level_start[a] == L->level_start[a + 1]) continue;

@@ -736,7 +736,10 @@ static void test_skin_steps(void **state)
                 }
                 d.h[i] *= 1.005;
             }
-            for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+            for (int order = 0; order < 4; order++) {
+                /* the step's first search keeps when the skin no longer
+                 * covers: each definition first in some step */
+                const int def = SPHNB_DEFINITION_GATHER + (order + step) % 4;
                 h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, step % 2, periodic ? 7u : 0u,
                             {1, 1, 1}, NULL, 0, NULL, NULL};
                 h_ref ref;
@@ -754,7 +757,7 @@ static void test_skin_steps(void **state)
                     if (st != SPHNB_OK) print_error("%s: %s\n", label, sphnb_last_error(ctx));
                     assert_int_equal(st, SPHNB_OK);
                     assert_int_equal(check_h(res, &ref, &c, output_modes[m], label), 0);
-                    if (step == 4 && def == SPHNB_DEFINITION_GATHER && m == 0)
+                    if (step == 4 && order == 0 && m == 0)
                         assert_int_equal(res->skin_reused, 0); /* beyond the skin */
                     if (res->skin_reused) { /* 0 within the step that kept them */
                         assert_true(res->skin_displacement >= 0.0 &&
