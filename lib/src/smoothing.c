@@ -995,15 +995,27 @@ void sphnb__h_skin_release(sphnb_context *ctx)
 }
 
 /* Searches that keep pairs: smoothing lengths with a skin, one set, no
- * masks, no images; the widened radii fitting the box. */
-static int skin_applies(const sphnb_context *ctx, const sphnb_search_input *in, double Rmax)
+ * masks, no images. As for the fixed radius's skin (skin.c), the relative
+ * error bounds of the cover need every R*R normal and the widened ones
+ * finite, and in a box the widened radii must fit (2 (1 + s) max R <= L)
+ * and the image shifts round far inside the margin (a box far larger than
+ * the smallest R, or far from the origin, runs without the skin). */
+static int skin_applies(const sphnb_context *ctx, const sphnb_search_input *in,
+                        const double *R, double Rmax)
 {
     const double s = ctx->config.skin;
     if (!(s > 0.0) || !in->h_data || in->filtered || in->set_count > 1 || in->periodic_images ||
-        ctx->config.glsl_capped || !((1.0 + s) * Rmax <= DBL_MAX / 4))
+        ctx->config.glsl_capped)
         return 0;
-    for (int a = 0; a < 3; a++)
-        if ((in->periodic >> a & 1u) && !(2.0 * (1.0 + s) * Rmax <= in->box_len[a])) return 0;
+    double Rmin = Rmax;
+    for (size_t i = 0; i < in->n; i++) Rmin = R[i] < Rmin ? R[i] : Rmin;
+    const double wide = (1.0 + s) * Rmax;
+    if (!(Rmin * Rmin >= 0x1p-900) || !(wide * wide <= 0x1p1000)) return 0;
+    for (int a = 0; a < 3; a++) {
+        if (!(in->periodic >> a & 1u)) continue;
+        const double scale = fabs(in->box_lo[a]) + fabs(in->box_hi[a]) + in->box_len[a];
+        if (!(2.0 * wide <= in->box_len[a]) || !(scale * 0x1p-45 <= 1e-9 * Rmin)) return 0;
+    }
     return 1;
 }
 
@@ -1182,7 +1194,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
     /* the skin: kept pairs that cover this search, or new ones to keep */
-    int skin = st == SPHNB_OK && skin_applies(ctx, in, Rmax);
+    int skin = st == SPHNB_OK && skin_applies(ctx, in, R, Rmax);
     double D = 0.0;
     const int reuse = skin && skin_covers(ctx->h_skin, in, R, &D);
     if (!skin) sphnb__h_skin_release(ctx);

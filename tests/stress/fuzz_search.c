@@ -362,6 +362,33 @@ static void check_smoothing(uint8_t flags, const uint8_t *point_bytes, size_t in
         size_t problems = check_result(res, &ref, asked, "fuzz h");
         sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, SPHNB_DEFINITION_FIXED);
         sphnb_set_strict(ctx, 0);
+        /* the same through a skin: the search that keeps the pairs within
+         * (1 + s) max R, then one that decides the kept pairs again */
+        sphnb_config cfg;
+        sphnb_config_init(&cfg);
+        cfg.backend = SPHNB_BACKEND_CPU;
+        cfg.threads = threads;
+        cfg.skin = 0.25;
+        sphnb_context *skin;
+        if (sphnb_create(&cfg, &skin) != SPHNB_OK) abort();
+        if (sphnb_set_smoothing_lengths(skin, h32 ? (const void *)hf : (const void *)h,
+                                        h32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, 0, 1.0,
+                                        (sphnb_definition)definition) != SPHNB_OK)
+            abort();
+        sphnb_set_strict(skin, strict);
+        int kept = 0;
+        for (int k = 0; k < 2 && !problems; k++) {
+            st = sphnb_search(skin, pos, 0.0, asked, &res);
+            if (st != SPHNB_OK)
+                FUZZ_FAIL("smoothing skin, search %d: %s: %s", k, sphnb_status_string(st),
+                          sphnb_last_error(skin));
+            problems += check_result(res, &ref, asked, k ? "fuzz h skin, kept pairs" : "fuzz h skin");
+            /* pairs kept at these very positions cover a search at them */
+            if (k == 0) kept = res->backend_reason && strstr(res->backend_reason, "skin") != NULL;
+            if (k == 1 && kept && !res->skin_reused)
+                FUZZ_FAIL("smoothing skin: the kept pairs did not serve the same positions");
+        }
+        sphnb_destroy(skin);
         free(indices);
         if (problems)
             FUZZ_FAIL("smoothing n %zu, r %.17g, definition %d, strict %d, h32 %d, what %u: %zu "
