@@ -137,14 +137,19 @@ def main():
     text = report(rows, a)
     print(text)
     if a.write:
-        with open(a.write) as f:
-            doc = f.read()
-        if BEGIN in doc and END in doc:
-            doc = doc[:doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
-        else:
-            doc = doc.rstrip("\n") + "\n\n" + text + "\n"
-        with open(a.write, "w") as f:
-            f.write(doc)
+        write_section(a.write, BEGIN, END, text)
+
+
+def write_section(path, begin, end, text):
+    """Puts `text` (which starts with `begin` and ends with `end`) in place of
+    that marked section of the Markdown file `path`, or appends it."""
+    doc = open(path).read() if os.path.exists(path) else ""
+    if begin in doc and end in doc:
+        doc = doc[:doc.index(begin)] + text + doc[doc.index(end) + len(end):]
+    else:
+        doc = doc.rstrip("\n") + "\n\n" + text + "\n"
+    with open(path, "w") as f:
+        f.write(doc)
 
 
 def report(rows, a):

@@ -22,6 +22,9 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_peers import write_section  # noqa: E402  (a BENCHMARKS.md section in place)
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 BEGIN, END = "<!-- periodic-ckdtree:begin -->", "<!-- periodic-ckdtree:end -->"
@@ -93,12 +96,7 @@ def main():
     text = "\n".join(lines)
     print(text)
     if a.write:
-        doc = open(a.write).read()
-        if BEGIN in doc and END in doc:
-            doc = doc[:doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
-        else:
-            doc = doc.rstrip("\n") + "\n\n" + text + "\n"
-        open(a.write, "w").write(doc)
+        write_section(a.write, BEGIN, END, text)
     return 0
 
 

@@ -37,7 +37,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_peers import run  # noqa: E402  (one process, its JSON line and wall time)
+from bench_peers import run, write_section  # noqa: E402  (a process's JSON line and wall time; a BENCHMARKS.md section)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -181,12 +181,7 @@ def main():
     text = "\n".join(lines)
     print(text)
     if a.write:
-        doc = open(a.write).read() if os.path.exists(a.write) else ""
-        if BEGIN in doc and END in doc:
-            doc = doc[:doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
-        else:
-            doc = doc.rstrip("\n") + "\n\n" + text + "\n"
-        open(a.write, "w").write(doc)
+        write_section(a.write, BEGIN, END, text)
 
 
 if __name__ == "__main__":

@@ -541,23 +541,14 @@ int vtkSPHNeighbors::RequestData(
     output->Initialize();
     return 1;
   }
-  if (res->pair_images && !halo)
+  if (res->pair_images)
   {
-    vtkSPHNeighborsOutput::AddImages(output, res->pair_images, box, axes);
-  }
-  else if (res->pair_images)
-  {
-    // the images of the lines BuildParallel drew: the pairs of an own first
-    // particle, in their order
-    std::vector<uint8_t> lineImages;
-    for (uint64_t k = 0; k < res->pair_count; ++k)
-    {
-      if (static_cast<vtkIdType>(res->pairs[2 * k]) < n)
-      {
-        lineImages.push_back(res->pair_images[k]);
-      }
-    }
-    vtkSPHNeighborsOutput::AddImages(output, lineImages.data(), box, axes);
+    // in parallel, the images of the lines BuildParallel drew
+    const std::vector<uint8_t> lineImages = halo
+      ? vtkSPHNeighborsOutput::DrawnLineBytes(res, res->pair_images, n)
+      : std::vector<uint8_t>();
+    vtkSPHNeighborsOutput::AddImages(
+      output, halo ? lineImages.data() : res->pair_images, box, axes);
   }
   const Clock::time_point tLines = Clock::now();
 

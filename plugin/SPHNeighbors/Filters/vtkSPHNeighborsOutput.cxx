@@ -481,27 +481,36 @@ bool vtkSPHNeighborsOutput::BuildParallel(vtkAlgorithm* self, vtkSPHNeighborsHal
   }
   output->GetPointData()->RemoveArray("vtkSPHNeighborsSet");
   output->GetPointData()->RemoveArray("vtkSPHNeighborsMask");
-  // 4. Which kernels hold each drawn line's pair: the lines are the pairs
-  // with an own first end, in order (vertex cells first).
+  // 4. Which kernels hold each drawn line's pair (vertex cells first).
   if (res->pair_flags && generateLines)
   {
+    const std::vector<uint8_t> flags = DrawnLineBytes(res, res->pair_flags, n);
     vtkNew<vtkUnsignedCharArray> direction;
     direction->SetName("NeighborDirection");
     const vtkIdType verts = output->GetNumberOfVerts();
+    const vtkIdType lines = std::min(output->GetNumberOfLines(), static_cast<vtkIdType>(flags.size()));
     direction->SetNumberOfTuples(verts + output->GetNumberOfLines());
     unsigned char* d = direction->GetPointer(0);
-    std::fill(d, d + verts, static_cast<unsigned char>(0));
-    vtkIdType at = verts;
-    for (vtkIdType k = 0; k < npairs && at < direction->GetNumberOfTuples(); ++k)
-    {
-      if (pairsPtr[2 * k] < static_cast<uint32_t>(n))
-      {
-        d[at++] = res->pair_flags[k];
-      }
-    }
+    std::fill(d, d + verts + output->GetNumberOfLines(), static_cast<unsigned char>(0));
+    std::copy(flags.begin(), flags.begin() + lines, d + verts);
     output->GetCellData()->AddArray(direction);
   }
   return true;
+}
+
+//------------------------------------------------------------------------------
+std::vector<uint8_t> vtkSPHNeighborsOutput::DrawnLineBytes(
+  const sphnb_result* res, const uint8_t* perPair, vtkIdType n)
+{
+  std::vector<uint8_t> bytes;
+  for (uint64_t k = 0; k < res->pair_count; ++k)
+  {
+    if (res->pairs[2 * k] < static_cast<uint32_t>(n))
+    {
+      bytes.push_back(perPair[k]);
+    }
+  }
+  return bytes;
 }
 
 //------------------------------------------------------------------------------

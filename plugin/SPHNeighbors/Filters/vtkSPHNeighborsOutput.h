@@ -85,6 +85,14 @@ public:
   static void AddImages(vtkPolyData* output, const uint8_t* images, const double box[6],
     unsigned axes);
 
+  /**
+   * In parallel the drawn lines are the pairs with an own first end (index
+   * < n), in order: `perPair` (one byte a pair of `res`, e.g. its flags or
+   * images) for those lines.
+   */
+  static std::vector<uint8_t> DrawnLineBytes(
+    const sphnb_result* res, const uint8_t* perPair, vtkIdType n);
+
   /** 5. The execution's figures; `stamps` are the 8 phase boundaries (7 phases). */
   struct Figures
   {
