@@ -108,6 +108,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->bits);
     sphnb__free(ctx, s->qmask);
     sphnb__free(ctx, s->cbit);
+    sphnb__free(ctx, s->slot_r2);
+    sphnb__free(ctx, s->slot_r2_out);
     sphnb__free(ctx, s->cell_group);
     sphnb__free(ctx, s->group_start);
     sphnb__free(ctx, s->group_role);
@@ -203,6 +205,16 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         memset(s->cbit + s->n, 0, 8 * sizeof *s->cbit);
         s->soa.qmask = s->qmask;
         s->soa.cbit = s->cbit;
+    }
+    if (in->candidate_R) { /* padded by 8 as the positions */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_r2, s->n + 8, "kernel radii"));
+        memset(s->slot_r2 + s->n, 0, 8 * sizeof *s->slot_r2);
+        s->soa.slot_r2 = s->slot_r2;
+        if (s->soa.precision == SPHNB_SOA_FLOAT) {
+            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_r2_out, s->n + 8, "kernel radii"));
+            memset(s->slot_r2_out + s->n, 0, 8 * sizeof *s->slot_r2_out);
+            s->soa.slot_r2_out = s->slot_r2_out;
+        }
     }
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, sphnb__cpu_gather_positions, s);

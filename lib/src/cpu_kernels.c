@@ -19,6 +19,8 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
     sphnb__exact_xyz(soa, slot, &q->x, &q->y, &q->z);
     q->sx = q->sy = q->sz = 0.0;
+    q->r2 = soa->slot_r2 ? soa->slot_r2[slot] : soa->r2;
+    q->r2_out = soa->slot_r2_out ? soa->slot_r2_out[slot] : soa->r2_out;
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
@@ -26,6 +28,13 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     } else {
         q->fx = q->fy = q->fz = 0.0f;
     }
+}
+
+/* The larger of the two ends' R^2 (soa->slot_r2), else r2. */
+static inline double pair_r2(const sphnb_soa *soa, const sphnb_query *q, size_t k)
+{
+    if (!soa->slot_r2) return soa->r2;
+    return q->r2 > soa->slot_r2[k] ? q->r2 : soa->slot_r2[k];
 }
 
 /* The neighbour definition itself, on the caller's coordinates (as doubles,
@@ -38,7 +47,7 @@ static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, si
     double dx = sphnb__image_delta(q->x - xk, q->sx, f & 1u, soa->box_len[0]);
     double dy = sphnb__image_delta(q->y - yk, q->sy, f >> 1 & 1u, soa->box_len[1]);
     double dz = sphnb__image_delta(q->z - zk, q->sz, f >> 2 & 1u, soa->box_len[2]);
-    return (dx * dx + dy * dy + dz * dz) <= soa->r2;
+    return (dx * dx + dy * dy + dz * dz) <= pair_r2(soa, q, k);
 }
 
 static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
@@ -48,6 +57,8 @@ static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, s
     const float *x = soa->x, *y = soa->y, *z = soa->z;
     float dx = q->fx - x[k], dy = q->fy - y[k], dz = q->fz - z[k];
     float d2 = dx * dx + dy * dy + dz * dz;
+    if (soa->slot_r2_out) /* a superset, re-decided by the caller: no band */
+        return d2 <= (q->r2_out > soa->slot_r2_out[k] ? q->r2_out : soa->slot_r2_out[k]);
     if (d2 <= soa->r2_in) return 1;
     if (d2 > soa->r2_out) return 0;
     return exact_neighbour(soa, q, k);
@@ -161,18 +172,23 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
     if (soa->precision == SPHNB_SOA_DOUBLE) {
         const double *x = soa->x, *y = soa->y, *z = soa->z;
         const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
-                      qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(soa->r2);
+                      qz = _mm256_set1_pd(q->z), r2 = _mm256_set1_pd(q->r2);
         unsigned mask = 0;
         for (int half = 0; half < 2; half++) {
             size_t h = at + 4 * (size_t)half;
             __m256d d2 = d2_pd(qx, qy, qz, x + h, y + h, z + h);
-            mask |= (unsigned)_mm256_movemask_pd(_mm256_cmp_pd(d2, r2, _CMP_LE_OQ)) << (4 * half);
+            __m256d t = soa->slot_r2 ? _mm256_max_pd(r2, _mm256_loadu_pd(soa->slot_r2 + h)) : r2;
+            mask |= (unsigned)_mm256_movemask_pd(_mm256_cmp_pd(d2, t, _CMP_LE_OQ)) << (4 * half);
         }
         return mask & valid;
     }
     const float *x = soa->x, *y = soa->y, *z = soa->z;
     __m256 d2 = d2_ps(_mm256_set1_ps(q->fx), _mm256_set1_ps(q->fy), _mm256_set1_ps(q->fz), x + at,
                       y + at, z + at);
+    if (soa->slot_r2_out) { /* a superset, re-decided by the caller: no band */
+        __m256 t = _mm256_max_ps(_mm256_set1_ps(q->r2_out), _mm256_loadu_ps(soa->slot_r2_out + at));
+        return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, t, _CMP_LE_OQ)) & valid;
+    }
     unsigned in =
         (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_set1_ps(soa->r2_in), _CMP_LE_OQ)) &
         valid;
@@ -222,7 +238,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                                               sphnb_bitwriter *bits, uint32_t **pairs,
                                               const int fp32, const int with_low,
                                               const int with_bits, const int filtered,
-                                              const int with_emit)
+                                              const int with_emit, const int per_slot)
 {
     uint32_t *out = with_emit ? *pairs : NULL;
     const __m256i query_plain = _mm256_set1_epi32((int32_t)q->index);
@@ -234,7 +250,10 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                  qfz = _mm256_set1_ps(q->fz), r2_in = _mm256_set1_ps(soa->r2_in),
                  r2_out = _mm256_set1_ps(soa->r2_out);
     const __m256d qdx = _mm256_set1_pd(qx), qdy = _mm256_set1_pd(qy), qdz = _mm256_set1_pd(qz),
-                  r2d = _mm256_set1_pd(r2);
+                  r2d = _mm256_set1_pd(r2), q_r2 = _mm256_set1_pd(q->r2);
+    const __m256 q_r2_out = _mm256_set1_ps(q->r2_out);
+    const double *slot_r2 = soa->slot_r2;
+    const float *slot_r2_out = soa->slot_r2_out;
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
     const __m256i lane_index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256i sign = _mm256_set1_epi32(INT32_MIN);
@@ -258,7 +277,11 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 len - k >= 8 ? _mm256_set1_epi32(-1)
                              : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
             __m256i hit;
-            if (fp32) {
+            if (fp32 && per_slot) { /* a superset, re-decided by the caller: no band */
+                __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
+                __m256 t = _mm256_max_ps(q_r2_out, _mm256_loadu_ps(slot_r2_out + at));
+                hit = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, t, _CMP_LE_OQ)), valid);
+            } else if (fp32) {
                 __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
                 hit = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, r2_in, _CMP_LE_OQ)), valid);
                 __m256i band = _mm256_andnot_si256(
@@ -283,7 +306,8 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 __m256d half[2];
                 for (int h = 0; h < 2; h++) {
                     size_t o = at + 4 * (size_t)h;
-                    half[h] = _mm256_cmp_pd(d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o), r2d, _CMP_LE_OQ);
+                    const __m256d t = per_slot ? _mm256_max_pd(q_r2, _mm256_loadu_pd(slot_r2 + o)) : r2d;
+                    half[h] = _mm256_cmp_pd(d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o), t, _CMP_LE_OQ);
                 }
                 /* two 4 x 64-bit masks to one 8 x 32-bit mask, lanes in order */
                 __m256 packed = _mm256_shuffle_ps(_mm256_castpd_ps(half[0]), _mm256_castpd_ps(half[1]),
@@ -341,42 +365,54 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     return (uint32_t)-lane_sum(found);
 }
 
-#define COUNT_VARIANT(F, L, B, M)                                                              \
-    AVX2 static uint32_t count_avx2_##F##L##B##M(                                             \
+#define COUNT_VARIANT(F, L, B, M, P)                                                           \
+    AVX2 static uint32_t count_avx2_##F##L##B##M##P(                                          \
         const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
         uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, NULL, F, L, B, M,   \
-                          0);                                                                  \
+                          0, P);                                                               \
     }
-#define COUNT_EMIT_VARIANT(F, M)                                                               \
-    AVX2 static uint32_t count_emit_avx2_##F##M(                                              \
+#define COUNT_EMIT_VARIANT(F, M, P)                                                            \
+    AVX2 static uint32_t count_emit_avx2_##F##M##P(                                           \
         const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
         uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
-                          1);                                                                  \
+                          1, P);                                                               \
     }
-COUNT_EMIT_VARIANT(0, 0) COUNT_EMIT_VARIANT(0, 1) COUNT_EMIT_VARIANT(1, 0) COUNT_EMIT_VARIANT(1, 1)
-COUNT_VARIANT(0, 0, 0, 0) COUNT_VARIANT(0, 0, 0, 1) COUNT_VARIANT(0, 0, 1, 0) COUNT_VARIANT(0, 0, 1, 1)
-COUNT_VARIANT(0, 1, 0, 0) COUNT_VARIANT(0, 1, 0, 1) COUNT_VARIANT(0, 1, 1, 0) COUNT_VARIANT(0, 1, 1, 1)
-COUNT_VARIANT(1, 0, 0, 0) COUNT_VARIANT(1, 0, 0, 1) COUNT_VARIANT(1, 0, 1, 0) COUNT_VARIANT(1, 0, 1, 1)
-COUNT_VARIANT(1, 1, 0, 0) COUNT_VARIANT(1, 1, 0, 1) COUNT_VARIANT(1, 1, 1, 0) COUNT_VARIANT(1, 1, 1, 1)
+/* P: the per-slot pair test (soa->slot_r2) */
+#define COUNT_VARIANTS(P)                                                                       \
+    COUNT_VARIANT(0, 0, 0, 0, P) COUNT_VARIANT(0, 0, 0, 1, P) COUNT_VARIANT(0, 0, 1, 0, P)       \
+    COUNT_VARIANT(0, 0, 1, 1, P) COUNT_VARIANT(0, 1, 0, 0, P) COUNT_VARIANT(0, 1, 0, 1, P)       \
+    COUNT_VARIANT(0, 1, 1, 0, P) COUNT_VARIANT(0, 1, 1, 1, P) COUNT_VARIANT(1, 0, 0, 0, P)       \
+    COUNT_VARIANT(1, 0, 0, 1, P) COUNT_VARIANT(1, 0, 1, 0, P) COUNT_VARIANT(1, 0, 1, 1, P)       \
+    COUNT_VARIANT(1, 1, 0, 0, P) COUNT_VARIANT(1, 1, 0, 1, P) COUNT_VARIANT(1, 1, 1, 0, P)       \
+    COUNT_VARIANT(1, 1, 1, 1, P)                                                                \
+    COUNT_EMIT_VARIANT(0, 0, P) COUNT_EMIT_VARIANT(0, 1, P) COUNT_EMIT_VARIANT(1, 0, P)         \
+    COUNT_EMIT_VARIANT(1, 1, P)
+COUNT_VARIANTS(0)
+COUNT_VARIANTS(1)
 
 typedef uint32_t (*count_fn)(const sphnb_soa *, const sphnb_query *, const sphnb_ranges *, size_t,
                              uint32_t *, uint32_t *, uint32_t *, sphnb_bitwriter *);
-static const count_fn count_variants[16] = {
-    count_avx2_0000, count_avx2_0001, count_avx2_0010, count_avx2_0011,
-    count_avx2_0100, count_avx2_0101, count_avx2_0110, count_avx2_0111,
-    count_avx2_1000, count_avx2_1001, count_avx2_1010, count_avx2_1011,
-    count_avx2_1100, count_avx2_1101, count_avx2_1110, count_avx2_1111,
+static const count_fn count_variants[32] = {
+    count_avx2_00000, count_avx2_00010, count_avx2_00100, count_avx2_00110,
+    count_avx2_01000, count_avx2_01010, count_avx2_01100, count_avx2_01110,
+    count_avx2_10000, count_avx2_10010, count_avx2_10100, count_avx2_10110,
+    count_avx2_11000, count_avx2_11010, count_avx2_11100, count_avx2_11110,
+    count_avx2_00001, count_avx2_00011, count_avx2_00101, count_avx2_00111,
+    count_avx2_01001, count_avx2_01011, count_avx2_01101, count_avx2_01111,
+    count_avx2_10001, count_avx2_10011, count_avx2_10101, count_avx2_10111,
+    count_avx2_11001, count_avx2_11011, count_avx2_11101, count_avx2_11111,
 };
 
 static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
                            size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                            sphnb_bitwriter *bits)
 {
-    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 3 | (low != NULL) << 2 | (bits != NULL) << 1;
+    unsigned v = (soa->slot_r2 != NULL) << 4 | (soa->precision == SPHNB_SOA_FLOAT) << 3 |
+                 (low != NULL) << 2 | (bits != NULL) << 1;
     if (!soa->qmask) return count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);
     /* Filtered, but every range all active: the unfiltered variant, whose
      * neighbours are then also the active pairs. */
@@ -402,15 +438,16 @@ AVX2 static size_t find_avx2(const sphnb_soa *soa, const sphnb_query *q, size_t 
 
 typedef uint32_t (*count_emit_fn)(const sphnb_soa *, const sphnb_query *, const sphnb_ranges *,
                                   size_t, uint32_t *, uint32_t *, uint32_t **);
-static const count_emit_fn count_emit_variants[4] = {
-    count_emit_avx2_00, count_emit_avx2_01, count_emit_avx2_10, count_emit_avx2_11};
+static const count_emit_fn count_emit_variants[8] = {
+    count_emit_avx2_000, count_emit_avx2_010, count_emit_avx2_100, count_emit_avx2_110,
+    count_emit_avx2_001, count_emit_avx2_011, count_emit_avx2_101, count_emit_avx2_111};
 
 /* As count_avx2: filtered ranges only where roles differ. */
 static uint32_t count_emit_avx2(const sphnb_soa *soa, const sphnb_query *q,
                                 const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
                                 uint32_t *low_query, uint32_t **pairs)
 {
-    unsigned v = (soa->precision == SPHNB_SOA_FLOAT) << 1;
+    unsigned v = (soa->slot_r2 != NULL) << 2 | (soa->precision == SPHNB_SOA_FLOAT) << 1;
     if (!soa->qmask) return count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);
     if (ranges->filter) return count_emit_variants[v | 1u](soa, q, ranges, base, cnt, low_query, pairs);
     uint32_t found = count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);

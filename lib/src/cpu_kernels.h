@@ -14,9 +14,10 @@
  *     agree; in a jittered fluid block about 1 candidate in 10^5 is re-decided.
  * Every variant (scalar, AVX2) gives bit-identical results.
  *
- * These are the walk's pair test (cpu_walk.h): the one place a per-particle
- * radius (issue 14: d2 <= R_i^2 and / or R_j^2) would enter, through the
- * query (sphnb_query) and a per-slot radius array beside the positions.
+ * These are the walk's pair test (cpu_walk.h), and the one place a
+ * per-particle radius enters: with soa->slot_r2 (smoothing.c's level
+ * searches) the test is d2 <= max(R_q^2, R_k^2), the query's R in
+ * sphnb_query, the candidate's in an array beside the positions.
  */
 #ifndef SPHNB_CPU_KERNELS_H
 #define SPHNB_CPU_KERNELS_H
@@ -81,6 +82,13 @@ typedef struct sphnb_soa {
      * kernels only. */
     unsigned free_axes;
     double box_len[3];
+    /* in->candidate_R given (smoothing.c's level searches), or NULL: per
+     * slot R_k^2 and, with float positions, a float above R_k^2 + the band.
+     * The test is then d2 <= max(the query's, the candidate's): in double
+     * exactly, in float against the bounds without re-deciding the band,
+     * a superset of the pairs within the larger R that the layer re-decides. */
+    const double *slot_r2;
+    const float *slot_r2_out;
 } sphnb_soa;
 
 /* The caller's coordinates of slot k, as doubles (exact for both types). */
@@ -109,6 +117,9 @@ typedef struct sphnb_query {
      * pair's exact test is ((x_q - x_j) + sx)^2 + ...; the float
      * coordinates above then carry the shift too. */
     double sx, sy, sz;
+    /* its own R^2 and float bound (soa->slot_r2), else soa's r2 / r2_out */
+    double r2;
+    float r2_out;
 } sphnb_query;
 
 /* Ranges one query may have: one a stencil row without point sets; with

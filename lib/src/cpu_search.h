@@ -82,6 +82,9 @@ typedef struct cpu_search {
     void *x, *y, *z;    /* positions in sorted order: see soa.precision */
     double *xd, *yd, *zd; /* float precision: the exact doubles too, for re-decisions */
     float *xo, *yo, *zo;  /* ... or the caller's floats, when every set is float32 */
+    double band;          /* float precision: the rounding band of r2 (cpu_sort.c) */
+    double *slot_r2;      /* in->candidate_R: per sorted slot R^2 ... */
+    float *slot_r2_out;   /* ... and, float precision, above R^2 + band */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
      * bit as a candidate (0: not a candidate). A cell's particles come in

@@ -53,6 +53,7 @@ void sphnb__cpu_choose_precision(cpu_search *s)
     if (!(band <= 0.01 * s->r2) || !(s->r2 >= 0x1p-100 && s->r2 <= 0x1p100) || !(M <= 0x1p60))
         return;
     s->soa.precision = SPHNB_SOA_FLOAT;
+    s->band = band;
     s->soa.r2_in = nextafterf((float)(s->r2 - band), 0.0f);
     s->soa.r2_out = nextafterf((float)(s->r2 + band), INFINITY);
 #if SPHNB_INEXACT_SWITCHES
@@ -62,6 +63,18 @@ void sphnb__cpu_choose_precision(cpu_search *s)
     const char *band_env = getenv("SPHNB_CPU_BAND");
     if (band_env && strcmp(band_env, "off") == 0) s->soa.r2_in = s->soa.r2_out = (float)s->r2;
 #endif
+}
+
+/* A float above v (0 < v < FLT_MAX): the next one after fl32(v), by its
+ * bits, without a libm call per particle. */
+static inline float float_above(double v)
+{
+    float f = (float)v;
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    u++;
+    memcpy(&f, &u, sizeof f);
+    return f;
 }
 
 void sphnb__cpu_gather_positions(void *arg, int t, int threads)
@@ -78,6 +91,15 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
             unsigned role = mask ? mask[i - in->set_offset[set]] : 3u;
             s->qmask[k] = (role & SPHNB_MASK_QUERY) ? in->active_row[set] : 0u;
             s->cbit[k] = (role & SPHNB_MASK_CANDIDATE) ? 1u << set : 0u;
+        }
+    }
+    if (s->slot_r2) { /* a pair test per particle (smoothing.c) */
+        const double *R = s->in->candidate_R;
+        const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
+        for (size_t k = b; k < e; k++) {
+            const double r = R[s->perm[k]], r2 = r * r;
+            s->slot_r2[k] = r2;
+            if (fp32) s->slot_r2_out[k] = float_above(r2 + s->band);
         }
     }
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {

@@ -31,11 +31,12 @@
  * only one image of such a pair can be (the others are >= (n - 2) cells of
  * width >= h > r away), so the row's shift is the pair's k.
  *
- * Where coming features plug in: per-particle smoothing lengths
- * (issue 14) change the stencil (cells per h level, rows of the levels a
- * query reaches) and the pair test (d2 <= R_i^2 and / or R_j^2, in the
- * kernels, which already take the query as a struct). Neither touches the
- * visitors or the writer.
+ * Per-particle smoothing lengths (smoothing.c) walk one level's grid at a
+ * time, its largest R the cell size; the pair test with each particle's R
+ * (d2 <= max(R_i^2, R_j^2)) is the kernels' (soa->slot_r2), so neither the
+ * walk nor the visitors or the writer change for it. What is left for the
+ * walk (BENCHMARKS.md): one grid per level that the finer levels' particles
+ * search across levels, instead of each level's search gridding them again.
  */
 #ifndef SPHNB_CPU_WALK_H
 #define SPHNB_CPU_WALK_H

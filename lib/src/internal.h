@@ -84,6 +84,12 @@ typedef struct sphnb_search_input {
     double support;
     int definition;
     int strict;
+    /* smoothing.c's level searches: per particle (this numbering) its
+     * kernel radius R_k <= radius, or NULL. A backend may then leave out the
+     * pairs with d > max(R_i, R_j) (the CPU's kernels do; others need not):
+     * the layer re-decides every pair it gets, and those it can relate lie
+     * within the larger R. The grid and the cover stay those of `radius`. */
+    const double *candidate_R;
 } sphnb_search_input;
 
 /* The set that particle i belongs to. */

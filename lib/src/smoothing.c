@@ -15,8 +15,12 @@
  *               positions gathered in that order as doubles (exact);
  *   3. find   - for each level a, from the largest R: one fixed-radius
  *               search at the level's largest R over the particles of levels
- *               a, a + 1, ... as two sets, level a and the rest, with the
- *               rest against itself off; its pairs go to our own sink, which
+ *               a, a + 1, ... (the finer ones in reach, 3b) as two sets,
+ *               level a and the rest, with the rest against itself off, and
+ *               each particle's R (in->candidate_R: the CPU's kernels then
+ *               report only the pairs within the larger R of their ends, in
+ *               float with the band, a superset of those any definition
+ *               relates); its pairs go to our own sink, which
  *               re-decides them in blocks, in parallel (both kernels, the
  *               mean, the caller's roles) and keeps those the definition
  *               relates in some direction, each with 4 bits: j in i's
@@ -197,17 +201,94 @@ static int level_of(double r, const double *bound)
 
 /* ---- 2. order ---- */
 
-/* 19 bits of each axis interleaved (x lowest). */
-static uint64_t morton(uint32_t x, uint32_t y, uint32_t z)
+/* The order within a level is for locality only: 1024 steps an axis
+ * (whole-frame extent / 1024, about the smallest R of a 1M frame) in 30
+ * bits, so that the radix sort of level and key takes 4 passes, not 6. */
+#define MORTON_AXIS_BITS 10
+#define MORTON_BITS (3 * MORTON_AXIS_BITS)
+#define MORTON_MAX ((1u << MORTON_AXIS_BITS) - 1u)
+
+/* v's 10 bits spread to every third bit. */
+static inline uint64_t spread3(uint32_t v)
 {
-    uint64_t key = 0;
-    for (int b = 0; b < 19; b++)
-        key |= ((uint64_t)(x >> b & 1u) << (3 * b)) | ((uint64_t)(y >> b & 1u) << (3 * b + 1)) |
-               ((uint64_t)(z >> b & 1u) << (3 * b + 2));
-    return key;
+    uint64_t x = v & 0x3FFu;
+    x = (x | x << 16) & 0x030000FFull;
+    x = (x | x << 8) & 0x0300F00Full;
+    x = (x | x << 4) & 0x030C30C3ull;
+    x = (x | x << 2) & 0x09249249ull;
+    return x;
 }
 
-#define MORTON_BITS 57
+/* The axes interleaved, x lowest. */
+static inline uint64_t morton(uint32_t x, uint32_t y, uint32_t z)
+{
+    return spread3(x) | spread3(y) << 1 | spread3(z) << 2;
+}
+
+/* The per-particle steps of the order, in parallel: keys (level, Morton)
+ * with each thread's level counts and caps, then the slots filled. */
+typedef struct order_job {
+    layer *L;
+    const double *R;
+    const double *bound, *scale;
+    uint64_t *key;
+    uint32_t *order;
+    size_t count[1024][MAX_LEVELS];
+    double cap[1024][MAX_LEVELS];
+} order_job;
+
+static void level_keys(void *arg, int t, int threads)
+{
+    order_job *job = arg;
+    const sphnb_search_input *in = job->L->in;
+    size_t b, e;
+    sphnb__split(job->L->n, threads, t, &b, &e);
+    size_t *count = job->count[t];
+    double *cap = job->cap[t];
+    for (int a = 0; a < MAX_LEVELS; a++) {
+        count[a] = 0;
+        cap[a] = 0.0;
+    }
+    for (size_t i = b; i < e; i++) {
+        const double r = job->R[i];
+        int a = level_of(r, job->bound);
+        count[a]++;
+        if (r > cap[a]) cap[a] = r;
+        uint32_t q[3];
+        for (int k = 0; k < 3; k++) {
+            double v = (sphnb__coord(in, i, k) - in->lo[k]) * job->scale[k];
+            q[k] = v >= 0.0 && v <= (double)MORTON_MAX ? (uint32_t)v : (v > 0.0 ? MORTON_MAX : 0u);
+        }
+        job->key[i] = (uint64_t)a << MORTON_BITS | morton(q[0], q[1], q[2]);
+        job->order[i] = (uint32_t)i;
+    }
+}
+
+static void fill_slots(void *arg, int t, int threads)
+{
+    order_job *job = arg;
+    layer *L = job->L;
+    const sphnb_search_input *in = L->in;
+    size_t b, e;
+    sphnb__split(L->n, threads, t, &b, &e);
+    for (size_t k = b; k < e; k++) {
+        const size_t i = job->order[k];
+        slot_data *d = &L->slot[k];
+        d->x = sphnb__coord(in, i, 0);
+        d->y = sphnb__coord(in, i, 1);
+        d->z = sphnb__coord(in, i, 2);
+        d->R = job->R[i];
+        d->R2 = strict_bound(job->R[i] * job->R[i], L->strict);
+        d->index = (uint32_t)i;
+        d->qmask = d->cbit = d->pad = 0;
+        if (in->filtered) {
+            int s = sphnb__set_of(in, i);
+            unsigned m = sphnb__mask_of(in, i);
+            d->qmask = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
+            d->cbit = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
+        }
+    }
+}
 
 static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
 {
@@ -216,36 +297,41 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     const size_t n = L->n;
     uint64_t *key = NULL, *key_scratch = NULL;
     uint32_t *order = NULL, *order_scratch = NULL;
+    order_job *job = NULL;
     sphnb_status st = SPHNB_ALLOC(ctx, key, n, "level keys");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, key_scratch, n, "level keys");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order, n, "level order");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order_scratch, n, "level order");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, job, 1, "level order");
     if (st != SPHNB_OK) {
         sphnb__free(ctx, key);
         sphnb__free(ctx, key_scratch);
         sphnb__free(ctx, order);
+        sphnb__free(ctx, order_scratch);
         return st;
     }
-    size_t count[MAX_LEVELS] = {0};
-    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
     double scale[3];
     double bound[MAX_LEVELS + 1];
     level_bounds(Rmax, bound);
     for (int a = 0; a < 3; a++) {
         double extent = in->hi[a] - in->lo[a];
-        scale[a] = extent > 0.0 && isfinite(extent) ? 524287.0 / extent : 0.0;
+        scale[a] = extent > 0.0 && isfinite(extent) ? (double)MORTON_MAX / extent : 0.0;
     }
-    for (size_t i = 0; i < n; i++) {
-        int a = level_of(R[i], bound);
-        count[a]++;
-        if (R[i] > L->level_cap[a]) L->level_cap[a] = R[i];
-        uint32_t q[3];
-        for (int k = 0; k < 3; k++) {
-            double t = (sphnb__coord(in, i, k) - in->lo[k]) * scale[k];
-            q[k] = t >= 0.0 && t <= 524287.0 ? (uint32_t)t : (t > 0.0 ? 524287u : 0u);
+    job->L = L;
+    job->R = R;
+    job->bound = bound;
+    job->scale = scale;
+    job->key = key;
+    job->order = order;
+    int threads = n < 65536 ? 1 : L->threads;
+    sphnb__parallel(&threads, level_keys, job);
+    size_t count[MAX_LEVELS] = {0};
+    for (int a = 0; a < MAX_LEVELS; a++) {
+        L->level_cap[a] = 0.0;
+        for (int t = 0; t < threads; t++) {
+            count[a] += job->count[t][a];
+            if (job->cap[t][a] > L->level_cap[a]) L->level_cap[a] = job->cap[t][a];
         }
-        key[i] = (uint64_t)a << MORTON_BITS | morton(q[0], q[1], q[2]);
-        order[i] = (uint32_t)i;
     }
     L->level_start[0] = 0;
     for (int a = 0; a < MAX_LEVELS; a++) L->level_start[a + 1] = L->level_start[a] + count[a];
@@ -258,28 +344,14 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     sphnb__free(ctx, order_scratch);
     L->filtered = in->filtered;
     st = SPHNB_ALLOC(ctx, L->slot, n + 1, "particles by level");
-    if (st != SPHNB_OK) {
-        sphnb__free(ctx, order);
-        return st;
-    }
-    for (size_t k = 0; k < n; k++) {
-        const size_t i = order[k];
-        slot_data *d = &L->slot[k];
-        d->x = sphnb__coord(in, i, 0);
-        d->y = sphnb__coord(in, i, 1);
-        d->z = sphnb__coord(in, i, 2);
-        d->R = R[i];
-        d->R2 = strict_bound(R[i] * R[i], L->strict);
-        d->index = (uint32_t)i;
-        d->qmask = d->cbit = d->pad = 0;
-        if (in->filtered) {
-            int s = sphnb__set_of(in, i);
-            unsigned m = sphnb__mask_of(in, i);
-            d->qmask = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
-            d->cbit = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
-        }
+    if (st == SPHNB_OK) {
+        job->order = order;
+        threads = n < 65536 ? 1 : L->threads;
+        sphnb__parallel(&threads, fill_slots, job);
     }
     sphnb__free(ctx, order);
+    sphnb__free(ctx, job);
+    if (st != SPHNB_OK) return st;
     /* the bounding box of each level's search: levels a .. last, found from
      * the last level up */
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
@@ -342,6 +414,19 @@ static DECIDE_INLINE unsigned decide(const layer *L, size_t p, size_t q, const i
            (image << 8);
 }
 
+/* The level slots of candidate k of the block. */
+static DECIDE_INLINE void candidate_slots(const layer *L, size_t k, size_t *p, size_t *q)
+{
+    const uint32_t a = L->block[2 * k], b = L->block[2 * k + 1];
+    if (L->sub_slot) {
+        *p = L->sub_slot[a];
+        *q = L->sub_slot[b];
+    } else {
+        *p = L->base + a;
+        *q = L->base + b;
+    }
+}
+
 /* Candidates b .. e of the block re-decided; what is kept is compacted to
  * the front of that share (as result indices, i < j), or only counted into
  * `counts`. Returns the number kept. */
@@ -353,16 +438,22 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
     uint16_t *out_bits = L->block_bits + b;
     const slot_data *slot = L->slot;
     uint64_t kept = 0;
-    const uint32_t *sub_slot = L->sub_slot;
-    for (size_t k = b; k < e; k++) {
-        size_t p = L->block[2 * k], q = L->block[2 * k + 1];
-        if (sub_slot) {
-            p = sub_slot[p];
-            q = sub_slot[q];
-        } else {
-            p += L->base;
-            q += L->base;
+    if (counts) { /* no images here (no pair twice), and no branch on the
+                   * order of the ends or on what is kept: the bits of (q, p)
+                   * mirror those of (p, q) */
+        for (size_t k = b; k < e; k++) {
+            size_t p, q;
+            candidate_slots(L, k, &p, &q);
+            const unsigned bits = decide(L, p, q, definition, periodic, filtered);
+            counts[p] += (bits & BIT_I_COUNTS_J) != 0; /* by slot: nearby in memory */
+            counts[q] += (bits & BIT_J_COUNTS_I) != 0;
+            kept += (bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I)) != 0;
         }
+        return kept;
+    }
+    for (size_t k = b; k < e; k++) {
+        size_t p, q;
+        candidate_slots(L, k, &p, &q);
         if (p == q) continue; /* a particle and its own image (L <= 2 r widened) */
         uint32_t ip = slot[p].index, iq = slot[q].index;
         if (ip > iq) {
@@ -376,11 +467,6 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         unsigned bits = decide(L, p, q, definition, periodic, filtered);
         if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
         kept++;
-        if (counts) {
-            counts[p] += (bits & BIT_I_COUNTS_J) != 0; /* by slot: nearby in memory */
-            counts[q] += (bits & BIT_J_COUNTS_I) != 0;
-            continue;
-        }
         *out++ = ip;
         *out++ = iq;
         *out_bits++ = (uint16_t)bits;
@@ -493,11 +579,21 @@ static int take_candidates(const uint32_t *pairs, size_t count, void *user)
 /* ---- 3b. the finer particles a level can reach ----
  *
  * A finer particle more than the level's radius from every particle of the
- * level has no pair in its search. The level's particles mark the cells
- * (of a little more than that radius) around their own in a hash set; a
- * finer particle whose cell is not marked is left out. Worth it where the
- * levels lie apart (h follows density: the coarse levels in the sparse
- * regions, the fine ones in the clusters). */
+ * level has no pair in its search. The level's particles mark their cells
+ * (of a little more than that radius) in a hash set; the finer particles,
+ * in runs of PRUNE_RUN slots (Morton order within a level: a run is a small
+ * box), are left out a run at a time when no cell within one of the run's
+ * cells is marked. Worth it where the levels lie apart (h follows density:
+ * the coarse levels in the sparse regions, the fine ones in the clusters);
+ * it costs one insertion per particle of the level and a few lookups per
+ * run, far less than searching the finer particles that are not in reach.
+ *
+ * Why none in reach is lost: with w = cap (1 + 2^-20) and every coordinate
+ * within 2^20 cells of lo, the computed cell coordinates floor((x - lo) / w)
+ * of two points within cap of each other differ by at most 1 (their exact
+ * quotients by less than 1 - 2^-20, the rounding by far less), so a level
+ * particle within cap of a run's particle has its cell in the run's cell box
+ * widened by one. */
 
 typedef struct cell_set {
     uint64_t *slot; /* 0: empty, else key + 1 */
@@ -530,16 +626,33 @@ static inline int cell_member(const cell_set *c, uint64_t key)
 }
 
 #define PRUNE_CELL_BITS 20
+/* Finer slots tested together, and the most cells a run's widened box may
+ * have before the run is kept untested. */
+#define PRUNE_RUN 32
+#define PRUNE_RUN_CELLS 64
 
-/* The cell of slot k (coordinates of PRUNE_CELL_BITS bits, packed). */
-static inline uint64_t prune_key(const layer *L, size_t k, const double *lo, double inv_w, int d[3])
+/* The cell coordinates of slot k, from 1 (so that one below stays >= 0). */
+static inline void prune_cell(const layer *L, size_t k, const double *lo, double inv_w, int64_t v[3])
 {
-    uint64_t key = 0;
-    for (int c = 0; c < 3; c++) {
-        int64_t v = (int64_t)(((&L->slot[k].x)[c] - lo[c]) * inv_w) + 1 + d[c];
-        key |= (uint64_t)v << (PRUNE_CELL_BITS * c);
-    }
-    return key;
+    for (int c = 0; c < 3; c++) v[c] = (int64_t)(((&L->slot[k].x)[c] - lo[c]) * inv_w) + 1;
+}
+
+static inline uint64_t prune_key(const int64_t v[3])
+{
+    return (uint64_t)v[0] | (uint64_t)v[1] << PRUNE_CELL_BITS | (uint64_t)v[2] << (2 * PRUNE_CELL_BITS);
+}
+
+/* Whether a marked cell lies in the box of cells lo .. hi (or the box is too
+ * large to look: then it counts as in reach). */
+static int box_marked(const cell_set *cells, const int64_t *lo, const int64_t *hi)
+{
+    if ((hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1) > PRUNE_RUN_CELLS) return 1;
+    int64_t v[3];
+    for (v[2] = lo[2]; v[2] <= hi[2]; v[2]++)
+        for (v[1] = lo[1]; v[1] <= hi[1]; v[1]++)
+            for (v[0] = lo[0]; v[0] <= hi[0]; v[0]++)
+                if (cell_member(cells, prune_key(v))) return 1;
+    return 0;
 }
 
 /* The finer slots m .. e that level a (slots b .. m) can reach, into *kept
@@ -555,31 +668,44 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
     const double *lo = L->reach_lo[a], *hi = L->reach_hi[a];
     /* cap^2 overflowing admits every pair whose d2 overflows too, and a
      * subnormal one pairs farther than cap: no geometric reach then */
-    if (L->periodic || !(cap * cap >= DBL_MIN && cap * cap <= DBL_MAX) ||
-        27 * (m - b) > 2 * (e - m))
+    if (L->periodic || !(cap * cap >= DBL_MIN && cap * cap <= DBL_MAX) || e - m < 4 * PRUNE_RUN)
         return SPHNB_OK;
     for (int c = 0; c < 3; c++)
         if (!((hi[c] - lo[c]) / w < (double)((1 << PRUNE_CELL_BITS) - 4))) return SPHNB_OK;
     const double inv_w = 1.0 / w;
     size_t size = 64;
-    while (size < 2 * 27 * (m - b)) size *= 2;
+    while (size < 2 * (m - b)) size *= 2;
     cell_set cells = {NULL, size - 1};
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, cells.slot, size, "cells of a level"));
     memset(cells.slot, 0, size * sizeof *cells.slot);
-    int d[3];
-    for (size_t k = b; k < m; k++)
-        for (d[2] = -1; d[2] <= 1; d[2]++)
-            for (d[1] = -1; d[1] <= 1; d[1]++)
-                for (d[0] = -1; d[0] <= 1; d[0]++) cell_insert(&cells, prune_key(L, k, lo, inv_w, d));
+    int64_t v[3];
+    for (size_t k = b; k < m; k++) {
+        prune_cell(L, k, lo, inv_w, v);
+        cell_insert(&cells, prune_key(v));
+    }
     uint32_t *list;
     sphnb_status st = SPHNB_ALLOC(ctx, list, e - m, "finer particles in reach");
     size_t n = 0;
-    const int none[3] = {0, 0, 0};
-    for (size_t k = m; st == SPHNB_OK && k < e; k++)
-        if (cell_member(&cells, prune_key(L, k, lo, inv_w, (int *)none))) list[n++] = (uint32_t)k;
+    for (size_t r = m; st == SPHNB_OK && r < e; r += PRUNE_RUN) {
+        const size_t r_end = r + PRUNE_RUN < e ? r + PRUNE_RUN : e;
+        int64_t box_lo[3] = {INT64_MAX, INT64_MAX, INT64_MAX}, box_hi[3] = {0, 0, 0};
+        for (size_t k = r; k < r_end; k++) {
+            prune_cell(L, k, lo, inv_w, v);
+            for (int c = 0; c < 3; c++) {
+                box_lo[c] = v[c] < box_lo[c] ? v[c] : box_lo[c];
+                box_hi[c] = v[c] > box_hi[c] ? v[c] : box_hi[c];
+            }
+        }
+        for (int c = 0; c < 3; c++) {
+            box_lo[c]--;
+            box_hi[c]++;
+        }
+        if (!box_marked(&cells, box_lo, box_hi)) continue;
+        for (size_t k = r; k < r_end; k++) list[n++] = (uint32_t)k;
+    }
     sphnb__free(ctx, cells.slot);
     if (st != SPHNB_OK) return st;
-    if (n > (e - m) / 4 * 3) { /* most are in reach: the suffix as it is */
+    if (n > (e - m) / 8 * 7) { /* nearly all are in reach: the suffix as it is */
         sphnb__free(ctx, list);
         return SPHNB_OK;
     }
@@ -712,6 +838,17 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sphnb__free(L->ctx, kept);
     }
     const size_t finer = slot_of ? kept_count : e - m;
+    /* each sub-search particle's R: the backend may then skip the pairs
+     * beyond the larger R of their ends, which no definition relates */
+    double *cand_R;
+    sphnb_status st = SPHNB_ALLOC(L->ctx, cand_R, (m - b) + finer + 1, "kernel radii of a level");
+    if (st != SPHNB_OK) {
+        sphnb__free(L->ctx, slot_of);
+        sphnb__free(L->ctx, kept_xyz);
+        return st;
+    }
+    for (size_t k = 0; k < (m - b) + finer; k++)
+        cand_R[k] = L->slot[slot_of ? slot_of[k] : b + k].R;
     sphnb_search_input sub;
     memset(&sub, 0, sizeof sub);
     sub.set_count = finer ? 2 : 1;
@@ -737,6 +874,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.radius = radius;
     sub.r2 = sub.radius * sub.radius;
     sub.what = SPHNB_PAIRS;
+    sub.candidate_R = cand_R;
     sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
@@ -746,7 +884,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     L->base = b;
     L->sub_slot = slot_of;
     sphnb_writer candidates = {take_candidates, L, 0};
-    sphnb_status st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
+    st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
     if (st == SPHNB_ERR_ABORTED && L->status != SPHNB_OK) st = L->status;
     /* backends that do not stream leave their pairs in an array */
     if (st == SPHNB_OK && !candidates.streamed && L->ctx->pairs && take_candidates(
@@ -754,6 +892,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         st = L->status;
     if (st == SPHNB_OK) st = flush_block(L);
     L->sub_slot = NULL;
+    sphnb__free(L->ctx, cand_R);
     sphnb__free(L->ctx, slot_of);
     sphnb__free(L->ctx, kept_xyz);
     sphnb__free(L->ctx, L->ctx->pairs);
