@@ -178,7 +178,10 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         int all_float32 = 1;
         for (int set = 0; set < in->set_count; set++)
             all_float32 &= in->sets[set].type == SPHNB_FLOAT32;
-        if (all_float32) { /* exact as floats: 12 bytes a particle, not 24 */
+        if (in->candidate_R) {
+            /* a per-particle test in float never re-decides (cpu_kernels.h):
+             * no exact coordinates to keep */
+        } else if (all_float32) { /* exact as floats: 12 bytes a particle, not 24 */
             FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->xo, s->n, "sorted positions (exact)"));
             FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->yo, s->n, "sorted positions (exact)"));
             FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->zo, s->n, "sorted positions (exact)"));

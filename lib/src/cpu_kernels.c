@@ -17,7 +17,10 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->index = soa->perm[slot];
     q->qmask = soa->qmask ? soa->qmask[slot] : 0u;
     q->cbit = soa->cbit ? soa->cbit[slot] : 0u;
-    sphnb__exact_xyz(soa, slot, &q->x, &q->y, &q->z);
+    if (soa->xo || soa->xd)
+        sphnb__exact_xyz(soa, slot, &q->x, &q->y, &q->z);
+    else /* float precision with soa->slot_r2_out: never re-decided */
+        q->x = q->y = q->z = 0.0;
     q->sx = q->sy = q->sz = 0.0;
     q->r2 = soa->slot_r2 ? soa->slot_r2[slot] : soa->r2;
     q->r2_out = soa->slot_r2_out ? soa->slot_r2_out[slot] : soa->r2_out;

@@ -69,7 +69,9 @@ typedef struct sphnb_soa {
      * memory of doubles, and as exact); else NULL and xd .. zd below */
     const float *xo, *yo, *zo;
     const double *xd, *yd, *zd; /* the caller's coordinates as doubles, sorted (the
-                                  * same arrays as x, y, z for SPHNB_SOA_DOUBLE) */
+                                  * same arrays as x, y, z for SPHNB_SOA_DOUBLE);
+                                  * neither with slot_r2_out, which never
+                                  * re-decides */
     double r2;
     float r2_in, r2_out;     /* float band: <= r2_in in, > r2_out out */
     /* point sets / masks, or NULL: per slot, the candidate sets a query

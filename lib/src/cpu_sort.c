@@ -121,7 +121,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
                 s->xo[k] = (float)dx;
                 s->yo[k] = (float)dy;
                 s->zo[k] = (float)dz;
-            } else {
+            } else if (s->xd) {
                 s->xd[k] = dx;
                 s->yd[k] = dy;
                 s->zd[k] = dz;

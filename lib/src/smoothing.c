@@ -806,6 +806,41 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
+/* A level search's particles: each one's R, and, the finer ones pruned
+ * (kept), their slots and positions gathered. Search particle k is level
+ * slot b + k for k < level_n; after that kept[k - level_n], or
+ * slot_of[k] (images), or b + k (the whole suffix). */
+typedef struct gather_job {
+    const layer *L;
+    size_t b, level_n;
+    const uint32_t *kept;
+    uint32_t *slot_of;
+    double *xyz;
+    double *cand_R;
+    size_t total;
+} gather_job;
+
+static void gather_level(void *arg, int t, int threads)
+{
+    gather_job *job = arg;
+    const slot_data *slot = job->L->slot;
+    size_t from, to;
+    sphnb__split(job->total, threads, t, &from, &to);
+    for (size_t k = from; k < to; k++) {
+        size_t s = job->b + k;
+        if (job->kept) {
+            if (k >= job->level_n) {
+                s = job->kept[k - job->level_n];
+                memcpy(job->xyz + 3 * (k - job->level_n), &slot[s].x, 3 * sizeof(double));
+            }
+            job->slot_of[k] = (uint32_t)s;
+        } else if (job->slot_of) {
+            s = job->slot_of[k];
+        }
+        job->cand_R[k] = slot[s].R;
+    }
+}
+
 /* The candidates of level a: one fixed-radius search, through any backend. */
 static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_backend_ops **ops,
                                const char **reason)
@@ -830,12 +865,6 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
             sphnb__free(L->ctx, slot_of);
             return st;
         }
-        for (size_t k = b; k < m; k++) slot_of[k - b] = (uint32_t)k;
-        for (size_t k = 0; k < kept_count; k++) {
-            slot_of[(m - b) + k] = kept[k];
-            memcpy(kept_xyz + 3 * k, &L->slot[kept[k]].x, 3 * sizeof(double));
-        }
-        sphnb__free(L->ctx, kept);
     }
     const size_t finer = slot_of ? kept_count : e - m;
     /* each sub-search particle's R: the backend may then skip the pairs
@@ -843,12 +872,15 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     double *cand_R;
     sphnb_status st = SPHNB_ALLOC(L->ctx, cand_R, (m - b) + finer + 1, "kernel radii of a level");
     if (st != SPHNB_OK) {
+        sphnb__free(L->ctx, kept);
         sphnb__free(L->ctx, slot_of);
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    for (size_t k = 0; k < (m - b) + finer; k++)
-        cand_R[k] = L->slot[slot_of ? slot_of[k] : b + k].R;
+    gather_job gather = {L, b, m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer};
+    int threads = gather.total < 65536 ? 1 : L->threads;
+    sphnb__parallel(&threads, gather_level, &gather);
+    sphnb__free(L->ctx, kept);
     sphnb_search_input sub;
     memset(&sub, 0, sizeof sub);
     sub.set_count = finer ? 2 : 1;
