@@ -24,6 +24,12 @@
 // row only if the pair is active in at least one direction (particleRoles:
 // the sets a particle queries, its own set bit as a candidate), so the rows
 // stay symmetric; the host takes each direction from them.
+//
+// With per-particle radii (perParticle: smoothing lengths, one level's
+// search), each particle's (R / h)^2 comes with its roles (particleRoles.z)
+// and a pair's band is max(R_i, R_j)^2 +- bandTol instead of r^2's: the rows
+// then hold the pairs within the larger R of their ends, which the host
+// re-decides in double as for r (its long rows too, so rows stay symmetric).
 
 uniform usampler2D entries;   // sorted RGBA32UI: key high, key low, index, 0
 uniform usampler2D particles; // reordered RGBA32UI, row-major: in-cell position bits, index
@@ -35,8 +41,11 @@ uniform usampler2D ranges4;
 uniform uint particleCount;
 uniform usampler2D cellStarts; // R32UI, dense mode
 uniform usampler2D previousMeta; // meta of the previous draw, for later draws
-uniform usampler2D particleRoles; // RG32UI, row-major like particles (filtered only)
+uniform usampler2D particleRoles; // RGBA32UI, row-major like particles: roles (filtered),
+                                  // (R / h)^2 bits (perParticle)
 uniform bool filtered;
+uniform bool perParticle;
+uniform float bandTol;
 uniform bool denseTable;
 uniform int tableWidthLog2;
 uniform uint tableSize;
@@ -129,7 +138,9 @@ void main()
         uvec2 key = texelFetch(entries, texel, 0).xy;
         uvec4 me = texelFetch(particles, rowMajorTexel(slot), 0);
         vec3 p = uintBitsToFloat(me.xyz);
-        uvec2 myRoles = filtered ? texelFetch(particleRoles, rowMajorTexel(slot), 0).xy : uvec2(0u);
+        bool roles = filtered || perParticle;
+        uvec4 myRoles = roles ? texelFetch(particleRoles, rowMajorTexel(slot), 0) : uvec4(0u);
+        float myR2 = uintBitsToFloat(myRoles.z);
         uint total = firstRank, mask = 0u, last = 0xFFFFFFFFu;
         bool seeking = firstRank > 0u; /* looking for the resume slot */
         bool full = false;             /* a later draw has all its 28 ranks */
@@ -151,10 +162,15 @@ void main()
                 float dz = cell.y + (q.z - p.z);
                 float d2 = dx * dx + dy * dy + dz * dz;
                 if (d2 <= bandHigh) {
-                    if (filtered) { /* the role test after the distance: few fetches */
-                        uvec2 o = texelFetch(particleRoles, rowMajorTexel(j), 0).xy;
-                        if (((myRoles.x & o.y) | (o.x & myRoles.y)) == 0u) continue;
+                    float low = bandLow;
+                    /* roles and R after the distance: few fetches */
+                    uvec4 o = roles ? texelFetch(particleRoles, rowMajorTexel(j), 0) : uvec4(0u);
+                    if (perParticle) { /* the pair's own band, within the cap's */
+                        float r2 = max(myR2, uintBitsToFloat(o.z));
+                        if (d2 > r2 + bandTol) continue;
+                        low = r2 - bandTol;
                     }
+                    if (filtered && ((myRoles.x & o.y) | (o.x & myRoles.y)) == 0u) continue;
                     uint k = total - firstRank;
                     if (k < 28u) {
                         uint v = other.w;
@@ -165,7 +181,7 @@ void main()
                         PUT(f4, 16u);
                         PUT(f5, 20u);
                         PUT(f6, 24u);
-                        if (d2 > bandLow) mask |= 1u << k;
+                        if (d2 > low) mask |= 1u << k;
                         if (k == 27u) last = j;
                     }
                     total += 1u;

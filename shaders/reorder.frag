@@ -10,17 +10,21 @@
 //
 // Output (RGBA32UI): the three floats' bits and the particle index, slots in
 // row-major order (rowMajorTexel), which the neighbour map walks linearly.
-// With point sets or masks (filtered) also the particle's roles (RG32UI):
-// the candidate sets it queries and its own set bit as a candidate.
+// With point sets or masks (filtered) also the particle's roles: the
+// candidate sets it queries and its own set bit as a candidate; with
+// per-particle radii (perParticle) its (R / h)^2, the offsets' fourth
+// component: RGBA32UI (queries, own bit, (R / h)^2 bits, 0), read with the
+// particle's position by the neighbour map.
 
 uniform usampler2D entries; // sorted RGBA32UI: key high, key low, index, 0
 uniform sampler2D offsets;  // RGBA32F in the caller's order
 uniform usampler2D roles;   // RG32UI in the caller's order (filtered only)
 uniform uint particleCount;
 uniform bool filtered;
+uniform bool perParticle;
 
 layout(location = 0) out uvec4 particle;
-layout(location = 1) out uvec2 particleRoles;
+layout(location = 1) out uvec4 particleRoles;
 
 void main()
 {
@@ -28,11 +32,12 @@ void main()
     uint slot = (uint(texel.y) << uint(widthLog2)) | uint(texel.x); /* row-major output */
     if (slot >= particleCount) {
         particle = uvec4(0u);
-        particleRoles = uvec2(0u);
+        particleRoles = uvec4(0u);
         return;
     }
     uint index = texelFetch(entries, texelOf(slot), 0).z;
-    vec3 f = texelFetch(offsets, texelOf(index), 0).xyz;
-    particle = uvec4(floatBitsToUint(f), index);
-    particleRoles = filtered ? texelFetch(roles, texelOf(index), 0).xy : uvec2(0u);
+    vec4 f = texelFetch(offsets, texelOf(index), 0);
+    particle = uvec4(floatBitsToUint(f.xyz), index);
+    uvec2 r = filtered ? texelFetch(roles, texelOf(index), 0).xy : uvec2(0u);
+    particleRoles = uvec4(r, perParticle ? floatBitsToUint(f.w) : 0u, 0u);
 }

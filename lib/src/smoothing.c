@@ -746,7 +746,8 @@ static int image_shifts(const layer *L, size_t s, double reach, unsigned near[3]
 }
 
 static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double **xyz_out,
-                               size_t *count_out, double *radius, double lo[3], double hi[3])
+                               size_t *count_out, double *radius, double *slack, double lo[3],
+                               double hi[3])
 {
     sphnb_context *ctx = L->ctx;
     const sphnb_search_input *in = L->in;
@@ -757,7 +758,8 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
             double far = fmax(fabs(in->box_lo[c]), fabs(in->box_hi[c])) + L->box_len[c];
             extent = far > extent ? far : extent;
         }
-    const double reach = L->level_cap[a] * (1.0 + 0x1p-40) + extent * 0x1p-46;
+    *slack = extent * 0x1p-46;
+    const double reach = L->level_cap[a] * (1.0 + 0x1p-40) + *slack;
     size_t images = 0;
     unsigned near[3];
     for (size_t s = b; s < e; s++) images += (size_t)image_shifts(L, s, reach, near);
@@ -806,7 +808,8 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
-/* A level search's particles: each one's R, and, the finer ones pruned
+/* A level search's particles: each one's R (through images widened as the
+ * search's reach, for the rounding of x + k L), and, the finer ones pruned
  * (kept), their slots and positions gathered. Search particle k is level
  * slot b + k for k < level_n; after that kept[k - level_n], or
  * slot_of[k] (images), or b + k (the whole suffix). */
@@ -818,6 +821,7 @@ typedef struct gather_job {
     double *xyz;
     double *cand_R;
     size_t total;
+    double slack; /* images: each R widened as the reach (add_images), else < 0 */
 } gather_job;
 
 static void gather_level(void *arg, int t, int threads)
@@ -837,7 +841,8 @@ static void gather_level(void *arg, int t, int threads)
         } else if (job->slot_of) {
             s = job->slot_of[k];
         }
-        job->cand_R[k] = slot[s].R;
+        const double R = slot[s].R;
+        job->cand_R[k] = job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack : R;
     }
 }
 
@@ -850,11 +855,12 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     uint32_t *kept = NULL, *slot_of = NULL;
     double *kept_xyz = NULL;
     size_t kept_count = 0;
-    double lo[3], hi[3], radius = L->level_cap[a];
+    double lo[3], hi[3], radius = L->level_cap[a], slack = -1.0;
     memcpy(lo, L->reach_lo[a], sizeof lo);
     memcpy(hi, L->reach_hi[a], sizeof hi);
     if (L->images) /* no pruning in a box: the finer ones and the images */
-        FORWARD_IF_ERROR(add_images(L, a, &slot_of, &kept_xyz, &kept_count, &radius, lo, hi));
+        FORWARD_IF_ERROR(
+            add_images(L, a, &slot_of, &kept_xyz, &kept_count, &radius, &slack, lo, hi));
     else
         FORWARD_IF_ERROR(prune_finer(L, a, &kept, &kept_count));
     if (kept) { /* the level, then the finer particles in reach, gathered */
@@ -877,7 +883,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    gather_job gather = {L, b, m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer};
+    gather_job gather = {L, b, m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer, slack};
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);

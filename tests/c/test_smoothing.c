@@ -899,6 +899,35 @@ static void test_glsl_backend(void **state)
     assert_int_equal(res->backend, SPHNB_BACKEND_GLSL);
     sphnb_destroy(gl);
     h_data_free(&d);
+    /* The neighbour map tests each pair against its larger R with the band
+     * (re-decided in double), and rows longer than the row width are
+     * searched again on the CPU with the same exact test, or the rows would
+     * not be symmetric: ties at R (h from the 6th neighbour's distance) with
+     * rows of 4, so that most rows are completed on the CPU. */
+    cfg.glsl_row_width = 4;
+    assert_int_equal(sphnb_create(&cfg, &gl), SPHNB_OK);
+    h_data_init(&d, 700);
+    for (size_t i = 0; i < d.n; i++)
+        for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_gauss(&g) * (i % 5 ? 1.0 : 0.05);
+    for (size_t i = 0; i < d.n; i++) {
+        double best[6] = {INFINITY, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY};
+        for (size_t j = 0; j < d.n; j++) {
+            if (j == i) continue;
+            double dx = d.xyz[3 * i] - d.xyz[3 * j], dy = d.xyz[3 * i + 1] - d.xyz[3 * j + 1],
+                   dz = d.xyz[3 * i + 2] - d.xyz[3 * j + 2], r = sqrt(dx * dx + dy * dy + dz * dz);
+            for (int k = 0; k < 6; k++)
+                if (r < best[k]) {
+                    for (int m = 5; m > k; m--) best[m] = best[m - 1];
+                    best[k] = r;
+                    break;
+                }
+        }
+        d.h[i] = best[5];
+    }
+    h_data_floats(&d);
+    check_all(gl, &d, 1.0, "glsl, rows of 4, h from the 6th neighbour");
+    sphnb_destroy(gl);
+    h_data_free(&d);
 }
 
 /* R * R (or r * r) overflowing: every pair whose d2 overflows too is a

@@ -288,11 +288,18 @@ static inline int pair_active(const glsl_search *s, uint32_t i, uint32_t j)
     return !s->qrow || ((s->qrow[i] & s->cbit[j]) | (s->qrow[j] & s->cbit[i])) != 0;
 }
 
+/* The pair test: d2 <= r2, or with per-particle R (in->candidate_R) d2 <=
+ * the larger of R_i^2 and R_j^2, exactly, so that rows stay symmetric
+ * whether the GPU or the CPU (long rows) decided them. */
 static inline int exact_neighbour(const sphnb_search_input *in, size_t i, size_t j, double r2)
 {
     double dx = sphnb__coord(in, i, 0) - sphnb__coord(in, j, 0);
     double dy = sphnb__coord(in, i, 1) - sphnb__coord(in, j, 1);
     double dz = sphnb__coord(in, i, 2) - sphnb__coord(in, j, 2);
+    if (in->candidate_R) {
+        const double Ri = in->candidate_R[i], Rj = in->candidate_R[j];
+        r2 = Ri > Rj ? Ri * Ri : Rj * Rj;
+    }
     return dx * dx + dy * dy + dz * dz <= r2;
 }
 
@@ -327,6 +334,10 @@ static void fill_uploads_part(void *arg, int t_, int threads)
         for (int ch = g->dims; ch < 3; ch++) c[ch] = 0;
         c[3] = 0;
         o[3] = 0.0f;
+        if (in->candidate_R) { /* (R / h)^2: far inside float range (R <= r) */
+            const double u = in->candidate_R[i] * g->inv_h;
+            o[3] = (float)(u * u);
+        }
     }
 }
 
@@ -749,6 +760,11 @@ static sphnb_status run(glsl_search *s, sphnb_result *res)
     job->wrap = 4.0f * (float)s->g.reach;
     job->band_low = (float)(R - tol);
     job->band_high = (float)(R + tol);
+    /* per-particle R <= r: the same absolute error bound, so the same tol
+     * around each pair's (max R / h)^2 (its float rounding, 2^-24 of it,
+     * far below tol >= 2^-14 r^2 / h^2) */
+    job->per_particle = in->candidate_R != NULL;
+    job->band_tol = (float)tol;
 
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cells, 4 * s->texels, "cell coordinates"));
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->offsets, 4 * s->texels, "in-cell positions"));

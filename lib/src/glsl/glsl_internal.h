@@ -80,6 +80,11 @@ typedef struct sphnb_gl_job {
     uint32_t row_low[SPHNB_GLSL_MAX_ROWS][2], row_high[SPHNB_GLSL_MAX_ROWS][2]; /* hi, lo */
     int32_t row_cell[SPHNB_GLSL_MAX_ROWS][2];
     float band_low, band_high;
+    /* smoothing.c's level searches (in->candidate_R): each particle's
+     * (R / h)^2 rides in its offsets' fourth component, and a pair's band
+     * is max of its ends' +- band_tol */
+    int per_particle;
+    float band_tol;
     float wrap; /* 4 x cells per radius: field-0 cell coordinates ride along modulo this */
     /* dense cell-start table over the whole key space (else per-cell ranges) */
     int dense;

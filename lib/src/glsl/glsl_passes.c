@@ -46,8 +46,11 @@ struct sphnb_gl_state {
     uint32_t height;
     GLuint tex_cells, tex_offsets, tex_sort[2], tex_ranges[5], tex_particles, tex_nmap[8];
     GLuint fbo_sort[2], fbo_ranges, fbo_particles, fbo_nmap;
-    GLuint tex_roles, tex_particle_roles[2]; /* RG32UI: roles uploaded, roles in slot order */
-    GLuint fbo_particles_roles;              /* reorder with roles: two attachments */
+    GLuint tex_roles;             /* RG32UI: roles uploaded */
+    /* the particles and, in slot order, their roles and (R / h)^2 bits
+     * (RGBA32UI, filtered or per-particle searches) */
+    GLuint tex_particle_roles[2];
+    GLuint fbo_particles_roles;   /* reorder with roles: two attachments */
     GLuint tex_meta_next, fbo_nmap_next; /* draws after the first keep draw 0's meta */
     uint32_t table_size;
     int table_width_log2;
@@ -246,7 +249,7 @@ static int ensure_targets(sphnb_gl_state *gs, const sphnb_gl_job *job)
     gs->tex_meta_next = uint_texture(w, h);
     gs->tex_roles = texture(GL_RG32UI, GL_RG_INTEGER, GL_UNSIGNED_INT, w, h);
     gs->tex_particle_roles[0] = gs->tex_particles;
-    gs->tex_particle_roles[1] = texture(GL_RG32UI, GL_RG_INTEGER, GL_UNSIGNED_INT, w, h);
+    gs->tex_particle_roles[1] = uint_texture(w, h);
     GLuint next[8];
     memcpy(next, gs->tex_nmap, 7 * sizeof *next);
     next[7] = gs->tex_meta_next;
@@ -352,6 +355,8 @@ static void neighbour_map(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     bind_texture(p, "particleRoles", 9, gs->tex_particle_roles[1]);
     common_uniforms(p, job);
     glUniform1i(glGetUniformLocation(p, "filtered"), job->filtered);
+    glUniform1i(glGetUniformLocation(p, "perParticle"), job->per_particle);
+    glUniform1f(glGetUniformLocation(p, "bandTol"), job->band_tol);
     glUniform1i(glGetUniformLocation(p, "denseTable"), job->dense);
     glUniform1i(glGetUniformLocation(p, "tableWidthLog2"), job->table_width_log2);
     glUniform1ui(glGetUniformLocation(p, "tableSize"), job->table_size);
@@ -462,7 +467,8 @@ static void all_passes(sphnb_gl_state *gs, sphnb_gl_job *job, double *t)
     bind_texture(p, "roles", 2, gs->tex_roles);
     common_uniforms(p, job);
     glUniform1i(glGetUniformLocation(p, "filtered"), job->filtered);
-    draw(gs, job->filtered ? gs->fbo_particles_roles : gs->fbo_particles);
+    glUniform1i(glGetUniformLocation(p, "perParticle"), job->per_particle);
+    draw(gs, job->filtered || job->per_particle ? gs->fbo_particles_roles : gs->fbo_particles);
     job->seconds[SPHNB_GLSL_REORDER] += stamp(t);
 
     job->chunk = 0;
