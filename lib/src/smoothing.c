@@ -32,14 +32,15 @@
  *               definitions), flags and lists from the rows in the canonical
  *               order, through the writer.
  *
- * The skin (sphnb_config::skin = s > 0, plain searches: no sets, masks or
- * images): a search that keeps runs phase 3 with every R times 1 + s and the
- * symmetric definition, and keeps those pairs (ctx->h_skin) with the
- * positions and the widened R; then, like every later search they cover,
+ * The skin (sphnb_config::skin = s > 0; not through images): a search that
+ * keeps runs phase 3 with every R times 1 + s and the symmetric definition,
+ * and keeps those pairs (ctx->h_skin, with point sets or masks those active
+ * in some direction) with the positions, the widened R and the roles; then, like every later search they cover,
  * it decides the kept pairs under the search's own definition and radii
  * instead of running phase 3. They cover a search when each particle's R
  * now plus twice the largest displacement D (by the nearest image in a box)
- * is below its widened R then: a pair the definition relates now has
+ * is below its widened R then, and the roles are the same: a pair the
+ * definition relates now has
  * d_now <= max(R_i, R_j) now, so d_then <= d_now + 2 D < (1 + s) max R then,
  * the kept pairs' own bound (the mean is at most the larger R).
  *
@@ -1153,6 +1154,10 @@ struct sphnb_h_skin {
     uint32_t *ij;        /* [2 count] i < j, result numbering */
     double *xyz;         /* [3 n] the positions they were kept at */
     double *R;           /* [n] each particle's R then, times 1 + s */
+    /* point sets / masks: [2 n] each particle's query sets and own
+     * candidate bit then (kept were the pairs active in some direction);
+     * NULL unfiltered */
+    uint32_t *roles;
     unsigned periodic;
     double box_len[3];
     int dimensions;
@@ -1167,6 +1172,7 @@ void sphnb__h_skin_release(sphnb_context *ctx)
     sphnb__free(ctx, k->ij);
     sphnb__free(ctx, k->xyz);
     sphnb__free(ctx, k->R);
+    sphnb__free(ctx, k->roles);
     sphnb__free(ctx, k);
     ctx->h_skin = NULL;
 }
@@ -1181,8 +1187,7 @@ static int skin_applies(const sphnb_context *ctx, const sphnb_search_input *in,
                         const double *R, double Rmax)
 {
     const double s = ctx->config.skin;
-    if (!(s > 0.0) || !in->h_data || in->filtered || in->set_count > 1 || in->periodic_images ||
-        ctx->config.glsl_capped)
+    if (!(s > 0.0) || !in->h_data || in->periodic_images || ctx->config.glsl_capped)
         return 0;
     double Rmin = Rmax;
     for (size_t i = 0; i < in->n; i++) Rmin = R[i] < Rmin ? R[i] : Rmin;
@@ -1196,11 +1201,19 @@ static int skin_applies(const sphnb_context *ctx, const sphnb_search_input *in,
     return 1;
 }
 
-/* Whether the kept pairs cover this search (see the top), with D. */
-static int skin_covers(const sphnb_h_skin *k, const sphnb_search_input *in, const double *R,
-                       double *D_out)
+/* Whether the kept pairs cover this search (see the top), with D: the same
+ * particles, box and roles (as the fixed radius's skin asks for the same
+ * sets, table and masks), moved little enough. */
+static int skin_covers(const layer *L, const sphnb_h_skin *k, const double *R, double *D_out)
 {
-    if (!k || k->n != in->n || k->periodic != in->periodic) return 0;
+    const sphnb_search_input *in = L->in;
+    if (!k || k->n != in->n || k->periodic != in->periodic || !k->roles != !L->filtered) return 0;
+    if (k->roles)
+        for (size_t s = 0; s < L->n; s++) {
+            const slot_data *d = &L->slot[s];
+            if (k->roles[2 * d->index] != d->qmask || k->roles[2 * d->index + 1] != d->cbit)
+                return 0;
+        }
     for (int a = 0; a < 3; a++)
         if ((in->periodic >> a & 1u) && k->box_len[a] != in->box_len[a]) return 0;
     double d2max = 0.0;
@@ -1260,6 +1273,14 @@ static sphnb_status keep_pairs(layer *L, const double *R, double s, sphnb_result
     for (size_t i = 0; i < n; i++) {
         for (int a = 0; a < 3; a++) k->xyz[3 * i + a] = sphnb__coord(in, i, a);
         k->R[i] = (1.0 + s) * R[i];
+    }
+    if (L->filtered) { /* the pairs kept are those these roles make active */
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->roles, 2 * n + 2, "kept roles"));
+        for (size_t q = 0; q < n; q++) {
+            const slot_data *d = &L->slot[q];
+            k->roles[2 * d->index] = d->qmask;
+            k->roles[2 * d->index + 1] = d->cbit;
+        }
     }
     /* the keep: widened radii and levels, either kernel, inclusive */
     const int definition = L->definition, strict = L->strict;
@@ -1373,7 +1394,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     /* the skin: kept pairs that cover this search, or new ones to keep */
     int skin = st == SPHNB_OK && skin_applies(ctx, in, R, Rmax);
     double D = 0.0;
-    const int reuse = skin && skin_covers(ctx->h_skin, in, R, &D);
+    const int reuse = skin && skin_covers(L, ctx->h_skin, R, &D);
     if (!skin) sphnb__h_skin_release(ctx);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
     /* through images a pair can be found twice: the rows drop the second */

@@ -714,7 +714,14 @@ static void test_skin_steps(void **state)
     h_data d;
     h_data_init(&d, 1500);
     const double box[6] = {0, 1, 0, 1, 0, 1};
-    for (int periodic = 0; periodic <= 1; periodic++) {
+    /* open, periodic, and two sets with masks (open; set 1 with itself
+     * off), whose masks change at step 5: no reuse across that change */
+    const size_t n0 = 900;
+    int *set_of = malloc(d.n * sizeof *set_of);
+    uint8_t *mask = malloc(d.n);
+    const uint8_t table[4] = {1, 1, 1, 0};
+    for (int variant = 0; variant <= 2; variant++) {
+        const int periodic = variant == 1, filtered = variant == 2;
         rng g = {41};
         for (size_t i = 0; i < d.n; i++) {
             for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
@@ -736,12 +743,21 @@ static void test_skin_steps(void **state)
                 }
                 d.h[i] *= 1.005;
             }
+            for (size_t i = 0; i < d.n; i++) {
+                set_of[i] = i < n0 ? 0 : 1;
+                mask[i] = (uint8_t)((i + (step >= 5)) % 7 == 0   ? SPHNB_MASK_QUERY
+                                    : (i + (step >= 5)) % 11 == 0 ? SPHNB_MASK_CANDIDATE
+                                                                  : 3);
+            }
+            sphnb_point_set sets[2] = {{{d.xyz, n0, SPHNB_FLOAT64, 0}, mask},
+                                       {{d.xyz + 3 * n0, d.n - n0, SPHNB_FLOAT64, 0}, mask + n0}};
             for (int order = 0; order < 4; order++) {
                 /* the step's first search keeps when the skin no longer
                  * covers: each definition first in some step */
                 const int def = SPHNB_DEFINITION_GATHER + (order + step) % 4;
                 h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, step % 2, periodic ? 7u : 0u,
-                            {1, 1, 1}, NULL, 0, NULL, NULL};
+                            {1, 1, 1}, filtered ? set_of : NULL, filtered ? 2 : 0,
+                            filtered ? table : NULL, filtered ? mask : NULL};
                 h_ref ref;
                 h_ref_make(&c, &ref);
                 assert_int_equal(sphnb_set_smoothing_lengths(ctx, d.h, SPHNB_FLOAT64, 0, 1.0, def),
@@ -751,14 +767,16 @@ static void test_skin_steps(void **state)
                 for (size_t m = 0; m < sizeof output_modes / sizeof *output_modes; m++) {
                     const sphnb_result *res;
                     char label[120];
-                    snprintf(label, sizeof label, "skin, periodic %d, step %d, definition %d, 0x%x",
-                             periodic, step, def, output_modes[m]);
-                    sphnb_status st = sphnb_search(ctx, &pos, 0.0, output_modes[m], &res);
+                    snprintf(label, sizeof label, "skin, variant %d, step %d, definition %d, 0x%x",
+                             variant, step, def, output_modes[m]);
+                    sphnb_status st =
+                        filtered ? sphnb_search_sets(ctx, sets, 2, table, 0.0, output_modes[m], &res)
+                                 : sphnb_search(ctx, &pos, 0.0, output_modes[m], &res);
                     if (st != SPHNB_OK) print_error("%s: %s\n", label, sphnb_last_error(ctx));
                     assert_int_equal(st, SPHNB_OK);
                     assert_int_equal(check_h(res, &ref, &c, output_modes[m], label), 0);
-                    if (step == 4 && order == 0 && m == 0)
-                        assert_int_equal(res->skin_reused, 0); /* beyond the skin */
+                    if ((step == 4 || (filtered && step == 5)) && order == 0 && m == 0)
+                        assert_int_equal(res->skin_reused, 0); /* beyond the skin, new masks */
                     if (res->skin_reused) { /* 0 within the step that kept them */
                         assert_true(res->skin_displacement >= 0.0 &&
                                     res->skin_displacement < 0.01);
@@ -770,9 +788,11 @@ static void test_skin_steps(void **state)
             }
         }
         /* most searches after the first (and after the jump) re-decide */
-        if (reused < 6 * 4 * 5 / 2) fail_msg("periodic %d: only %d reused", periodic, reused);
+        if (reused < 6 * 4 * 5 / 2) fail_msg("variant %d: only %d reused", variant, reused);
     }
     sphnb_set_strict(ctx, 0);
+    free(set_of);
+    free(mask);
     h_data_free(&d);
     sphnb_destroy(ctx);
 }

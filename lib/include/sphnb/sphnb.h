@@ -549,13 +549,14 @@ typedef enum sphnb_definition {
  *  are re-decided exactly in double. Point sets, masks (applied per
  *  direction, as with a fixed radius), periodic boxes (2 max R_k <= L
  *  required), a pair sink and both backends apply. With sphnb_config::skin
- *  = s > 0 (one set, no mask; else no skin): a search keeps every pair
- *  within (1 + s) max(R_i, R_j), the positions and the R, and later
- *  searches whose R plus twice the largest displacement stay within each
- *  particle's (1 + s) R then only decide those pairs again, whatever the
- *  definition (result->skin_reused; h may change between steps: the
- *  condition takes each particle's R now). Exact either way, the order the
- *  canonical one. Memory: 8 bytes a kept pair and 32 a particle.
+ *  = s > 0: a search keeps every pair within (1 + s) max(R_i, R_j) (with
+ *  point sets or masks, those active in some direction), the positions, the
+ *  R and the roles, and later searches with the same roles whose R plus
+ *  twice the largest displacement stay within each particle's (1 + s) R
+ *  then only decide those pairs again, whatever the definition
+ *  (result->skin_reused; h may change between steps: the condition takes
+ *  each particle's R now). Exact either way, the order the canonical one.
+ *  Memory: 8 bytes a kept pair and 32 a particle (40 with sets or masks).
  *
  *  @param h           the smoothing lengths; kept and read at every search,
  *                     so it must stay valid and unchanged until the next
