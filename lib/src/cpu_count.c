@@ -244,6 +244,24 @@ static WALK_INLINE void bound_of_query(void *visitor, const cpu_search *s, const
 DEFINE_WALK(walk_cell_bounds, bound_of_cell, walk_no_query)
 DEFINE_WALK(walk_filtered_cell_bounds, bound_of_cell, bound_of_query)
 
+typedef struct bounds_job {
+    cpu_search *s;
+    uint64_t *bound;
+} bounds_job;
+
+/* Thread t's cells' bounds (each cell's its own: any split gives the same). */
+static void cell_bounds_part(void *arg, int t, int threads)
+{
+    (void)threads;
+    bounds_job *job = arg;
+    cpu_search *s = job->s;
+    cell_bounds v = {job->bound, 0};
+    if (s->qmask)
+        walk_filtered_cell_bounds(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, 0);
+    else
+        walk_cell_bounds(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, 0);
+}
+
 /* Parts: runs of cells of at most PART_SLOTS particles and PART_CANDIDATES
  * candidates (dense clusters: a cell of m particles tests m^2 / 2), the
  * same for every thread count. Returns SPHNB_OK with no parts made when one
@@ -253,11 +271,9 @@ static sphnb_status make_fused_parts(cpu_search *s, size_t *window_capacity,
 {
     uint64_t *bound;
     FORWARD_IF_ERROR(SPHNB_ALLOC(s->ctx, bound, s->cells, "candidate bounds"));
-    cell_bounds v = {bound, 0};
-    if (s->qmask)
-        walk_filtered_cell_bounds(s, 0, s->cells, &v, 0);
-    else
-        walk_cell_bounds(s, 0, s->cells, &v, 0);
+    bounds_job job = {s, bound};
+    int threads = s->threads; /* the shares of chunk_cell */
+    sphnb__parallel(&threads, cell_bounds_part, &job);
     /* Room a part needs: its window, and a pair for every candidate it tests
      * (a bound; the pages a buffer does not fill are never touched). */
     *window_capacity = 0;

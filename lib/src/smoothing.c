@@ -579,27 +579,41 @@ static int take_candidates(const uint32_t *pairs, size_t count, void *user)
 
 /* ---- 3b. the finer particles a level can reach ----
  *
- * A finer particle more than the level's radius from every particle of the
- * level has no pair in its search. The level's particles mark their cells
- * (of a little more than that radius) in a hash set; the finer particles,
- * in runs of PRUNE_RUN slots (Morton order within a level: a run is a small
- * box), are left out a run at a time when no cell within one of the run's
- * cells is marked. Worth it where the levels lie apart (h follows density:
- * the coarse levels in the sparse regions, the fine ones in the clusters);
- * it costs one insertion per particle of the level and a few lookups per
- * run, far less than searching the finer particles that are not in reach.
+ * A finer particle more than the level's radius `cap` from every particle
+ * of the level has no pair in its search (every pair it could have lies
+ * within the larger R, at most cap). The level's particles are binned into
+ * cells (of a little more than cap) in a hash table, each cell with the
+ * bounding box of its level particles. The finer particles, in runs of
+ * PRUNE_RUN slots (Morton order within a level: a run is a small box), look
+ * at the cells around their run's cells: a cell whose box lies within cap of
+ * the run's box is a match, and a particle of the run is kept when it lies
+ * within cap of a matched box. On 1M blobs (h from the 32nd neighbour) the
+ * boxes keep about a fifth of what the cells alone keep: the levels
+ * interleave, and a level particle among finer ones holds a small box.
  *
  * Why none in reach is lost: with w = cap (1 + 2^-20) and every coordinate
  * within 2^20 cells of lo, the computed cell coordinates floor((x - lo) / w)
  * of two points within cap of each other differ by at most 1 (their exact
- * quotients by less than 1 - 2^-20, the rounding by far less), so a level
- * particle within cap of a run's particle has its cell in the run's cell box
- * widened by one. */
+ * quotients by less than 1 - 2^-20, the rounding by far less), so the cell
+ * of a level particle within cap of a run's particle lies in the run's cell
+ * box widened by one; that particle is in its cell's box, so the box is
+ * within cap of the finer particle and of the run's box. The distances to
+ * boxes are compared with cap (1 + 2^-30), far beyond their rounding. */
 
-typedef struct cell_set {
-    uint64_t *slot; /* 0: empty, else key + 1 */
-    size_t mask;
-} cell_set;
+#define PRUNE_CELL_BITS 20
+/* Finer slots tested together; the most cells a run's widened box may have
+ * before the run is kept untested, and the most matched cells a run tests
+ * its particles against (more: the run is kept). */
+#define PRUNE_RUN 32
+#define PRUNE_RUN_CELLS 64
+#define PRUNE_MATCHES 8
+
+typedef struct cell_boxes {
+    uint64_t *key;   /* [mask + 1] 0: empty, else cell key + 1 */
+    uint32_t *which; /* [mask + 1] its box */
+    double (*box)[6]; /* [cells] lo x, y, z, hi x, y, z of the level's particles */
+    size_t mask, cells;
+} cell_boxes;
 
 static inline uint64_t cell_hash(uint64_t key)
 {
@@ -609,33 +623,38 @@ static inline uint64_t cell_hash(uint64_t key)
     return key;
 }
 
-static inline void cell_insert(cell_set *c, uint64_t key)
+/* The box of a cell, made empty when new. */
+static inline double *cell_box(cell_boxes *c, uint64_t key)
 {
     size_t at = (size_t)cell_hash(key) & c->mask;
-    while (c->slot[at] && c->slot[at] != key + 1) at = (at + 1) & c->mask;
-    c->slot[at] = key + 1;
+    while (c->key[at] && c->key[at] != key + 1) at = (at + 1) & c->mask;
+    if (!c->key[at]) {
+        c->key[at] = key + 1;
+        c->which[at] = (uint32_t)c->cells;
+        double *b = c->box[c->cells++];
+        for (int k = 0; k < 3; k++) {
+            b[k] = INFINITY;
+            b[3 + k] = -INFINITY;
+        }
+    }
+    return c->box[c->which[at]];
 }
 
-static inline int cell_member(const cell_set *c, uint64_t key)
+/* The box of a cell, or NULL. */
+static inline const double *find_box(const cell_boxes *c, uint64_t key)
 {
     size_t at = (size_t)cell_hash(key) & c->mask;
-    while (c->slot[at]) {
-        if (c->slot[at] == key + 1) return 1;
+    while (c->key[at]) {
+        if (c->key[at] == key + 1) return c->box[c->which[at]];
         at = (at + 1) & c->mask;
     }
-    return 0;
+    return NULL;
 }
 
-#define PRUNE_CELL_BITS 20
-/* Finer slots tested together, and the most cells a run's widened box may
- * have before the run is kept untested. */
-#define PRUNE_RUN 32
-#define PRUNE_RUN_CELLS 64
-
-/* The cell coordinates of slot k, from 1 (so that one below stays >= 0). */
-static inline void prune_cell(const layer *L, size_t k, const double *lo, double inv_w, int64_t v[3])
+/* The cell coordinate of x on axis c, from 1 (so that one below stays >= 0). */
+static inline int64_t prune_coord(double x, double lo, double inv_w)
 {
-    for (int c = 0; c < 3; c++) v[c] = (int64_t)(((&L->slot[k].x)[c] - lo[c]) * inv_w) + 1;
+    return (int64_t)((x - lo) * inv_w) + 1;
 }
 
 static inline uint64_t prune_key(const int64_t v[3])
@@ -643,17 +662,76 @@ static inline uint64_t prune_key(const int64_t v[3])
     return (uint64_t)v[0] | (uint64_t)v[1] << PRUNE_CELL_BITS | (uint64_t)v[2] << (2 * PRUNE_CELL_BITS);
 }
 
-/* Whether a marked cell lies in the box of cells lo .. hi (or the box is too
- * large to look: then it counts as in reach). */
-static int box_marked(const cell_set *cells, const int64_t *lo, const int64_t *hi)
+/* Squared distance between the boxes a and b (lo[3], hi[3] each); a point
+ * is a box with lo = hi. */
+static inline double box_gap2(const double *a_lo, const double *a_hi, const double *b)
 {
-    if ((hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1) > PRUNE_RUN_CELLS) return 1;
-    int64_t v[3];
-    for (v[2] = lo[2]; v[2] <= hi[2]; v[2]++)
-        for (v[1] = lo[1]; v[1] <= hi[1]; v[1]++)
-            for (v[0] = lo[0]; v[0] <= hi[0]; v[0]++)
-                if (cell_member(cells, prune_key(v))) return 1;
-    return 0;
+    double g2 = 0.0;
+    for (int k = 0; k < 3; k++) {
+        double g = b[k] - a_hi[k];
+        const double h = a_lo[k] - b[3 + k];
+        g = h > g ? h : g;
+        if (g > 0.0) g2 += g * g;
+    }
+    return g2;
+}
+
+/* The runs of finer slots m .. e split by thread: thread t writes the slots
+ * it keeps from the start of its share's own place in the list. */
+typedef struct prune_job {
+    const layer *L;
+    const cell_boxes *cells;
+    const double *lo;
+    double inv_w, reach2;
+    size_t m, e;
+    uint32_t *list;
+    size_t kept[1024];
+} prune_job;
+
+static void prune_runs(void *arg, int t, int threads)
+{
+    prune_job *job = arg;
+    const layer *L = job->L;
+    const double *lo = job->lo, inv_w = job->inv_w, reach2 = job->reach2;
+    size_t from, to, n = 0;
+    sphnb__split((job->e - job->m + PRUNE_RUN - 1) / PRUNE_RUN, threads, t, &from, &to);
+    uint32_t *list = job->list + from * PRUNE_RUN;
+    const size_t r_to = job->m + to * PRUNE_RUN < job->e ? job->m + to * PRUNE_RUN : job->e;
+    for (size_t r = job->m + from * PRUNE_RUN; r < r_to; r += PRUNE_RUN) {
+        const size_t r_end = r + PRUNE_RUN < job->e ? r + PRUNE_RUN : job->e;
+        double run_lo[3] = {INFINITY, INFINITY, INFINITY},
+               run_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        for (size_t k = r; k < r_end; k++)
+            for (int c = 0; c < 3; c++) {
+                const double x = (&L->slot[k].x)[c];
+                run_lo[c] = x < run_lo[c] ? x : run_lo[c];
+                run_hi[c] = x > run_hi[c] ? x : run_hi[c];
+            }
+        int64_t v_lo[3], v_hi[3], v[3];
+        int64_t volume = 1;
+        for (int c = 0; c < 3; c++) { /* the floor is monotone: the corners bound the run */
+            v_lo[c] = prune_coord(run_lo[c], lo[c], inv_w) - 1;
+            v_hi[c] = prune_coord(run_hi[c], lo[c], inv_w) + 1;
+            volume *= v_hi[c] - v_lo[c] + 1;
+        }
+        const double *match[PRUNE_MATCHES];
+        int matches = 0, keep_all = volume > PRUNE_RUN_CELLS;
+        for (v[2] = v_lo[2]; !keep_all && v[2] <= v_hi[2]; v[2]++)
+            for (v[1] = v_lo[1]; !keep_all && v[1] <= v_hi[1]; v[1]++)
+                for (v[0] = v_lo[0]; !keep_all && v[0] <= v_hi[0]; v[0]++) {
+                    const double *box = find_box(job->cells, prune_key(v));
+                    if (!box || !(box_gap2(run_lo, run_hi, box) <= reach2)) continue;
+                    if (matches == PRUNE_MATCHES) keep_all = 1;
+                    else match[matches++] = box;
+                }
+        for (size_t k = r; k < r_end && (keep_all || matches); k++) {
+            const double *x = &L->slot[k].x;
+            int in = keep_all;
+            for (int q = 0; q < matches && !in; q++) in = box_gap2(x, x, match[q]) <= reach2;
+            if (in) list[n++] = (uint32_t)k;
+        }
+    }
+    job->kept[t] = n;
 }
 
 /* The finer slots m .. e that level a (slots b .. m) can reach, into *kept
@@ -669,43 +747,50 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
     const double *lo = L->reach_lo[a], *hi = L->reach_hi[a];
     /* cap^2 overflowing admits every pair whose d2 overflows too, and a
      * subnormal one pairs farther than cap: no geometric reach then */
-    if (L->periodic || !(cap * cap >= DBL_MIN && cap * cap <= DBL_MAX) || e - m < 4 * PRUNE_RUN)
+    const double reach = cap * (1.0 + 0x1p-30), reach2 = reach * reach;
+    if (L->periodic || !(cap * cap >= DBL_MIN && reach2 <= DBL_MAX) || e - m < 4 * PRUNE_RUN)
         return SPHNB_OK;
     for (int c = 0; c < 3; c++)
         if (!((hi[c] - lo[c]) / w < (double)((1 << PRUNE_CELL_BITS) - 4))) return SPHNB_OK;
     const double inv_w = 1.0 / w;
     size_t size = 64;
     while (size < 2 * (m - b)) size *= 2;
-    cell_set cells = {NULL, size - 1};
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, cells.slot, size, "cells of a level"));
-    memset(cells.slot, 0, size * sizeof *cells.slot);
-    int64_t v[3];
-    for (size_t k = b; k < m; k++) {
-        prune_cell(L, k, lo, inv_w, v);
-        cell_insert(&cells, prune_key(v));
-    }
-    uint32_t *list;
-    sphnb_status st = SPHNB_ALLOC(ctx, list, e - m, "finer particles in reach");
+    cell_boxes cells = {NULL, NULL, NULL, size - 1, 0};
+    uint32_t *list = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, cells.key, size, "cells of a level");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, cells.which, size, "cells of a level");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, cells.box, m - b, "boxes of a level");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, list, e - m, "finer particles in reach");
     size_t n = 0;
-    for (size_t r = m; st == SPHNB_OK && r < e; r += PRUNE_RUN) {
-        const size_t r_end = r + PRUNE_RUN < e ? r + PRUNE_RUN : e;
-        int64_t box_lo[3] = {INT64_MAX, INT64_MAX, INT64_MAX}, box_hi[3] = {0, 0, 0};
-        for (size_t k = r; k < r_end; k++) {
-            prune_cell(L, k, lo, inv_w, v);
+    if (st == SPHNB_OK) {
+        memset(cells.key, 0, size * sizeof *cells.key);
+        for (size_t k = b; k < m; k++) {
+            const double *x = &L->slot[k].x;
+            int64_t v[3];
+            for (int c = 0; c < 3; c++) v[c] = prune_coord(x[c], lo[c], inv_w);
+            double *box = cell_box(&cells, prune_key(v));
             for (int c = 0; c < 3; c++) {
-                box_lo[c] = v[c] < box_lo[c] ? v[c] : box_lo[c];
-                box_hi[c] = v[c] > box_hi[c] ? v[c] : box_hi[c];
+                box[c] = x[c] < box[c] ? x[c] : box[c];
+                box[3 + c] = x[c] > box[3 + c] ? x[c] : box[3 + c];
             }
         }
-        for (int c = 0; c < 3; c++) {
-            box_lo[c]--;
-            box_hi[c]++;
+        prune_job job = {L, &cells, lo, inv_w, reach2, m, e, list, {0}};
+        int threads = e - m < 65536 ? 1 : L->threads;
+        sphnb__parallel(&threads, prune_runs, &job);
+        for (int t = 0; t < threads; t++) { /* each share's list, in order */
+            size_t from, to;
+            sphnb__split((e - m + PRUNE_RUN - 1) / PRUNE_RUN, threads, t, &from, &to);
+            memmove(list + n, list + from * PRUNE_RUN, job.kept[t] * sizeof *list);
+            n += job.kept[t];
         }
-        if (!box_marked(&cells, box_lo, box_hi)) continue;
-        for (size_t k = r; k < r_end; k++) list[n++] = (uint32_t)k;
     }
-    sphnb__free(ctx, cells.slot);
-    if (st != SPHNB_OK) return st;
+    sphnb__free(ctx, cells.key);
+    sphnb__free(ctx, cells.which);
+    sphnb__free(ctx, cells.box);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, list);
+        return st;
+    }
     if (n > (e - m) / 8 * 7) { /* nearly all are in reach: the suffix as it is */
         sphnb__free(ctx, list);
         return SPHNB_OK;
