@@ -419,6 +419,11 @@ sphnb_status sphnb__backend_search(sphnb_context *ctx, sphnb_search_input *in, s
                                    sphnb_writer *out, const sphnb_backend_ops **ops,
                                    const char **reason)
 {
+    if (in->directed_r2) { /* per-direction counts: the CPU backend's alone */
+        *ops = &sphnb__cpu_backend;
+        *reason = "smoothing lengths: counts per direction";
+        return (*ops)->search(ctx, in, res, out);
+    }
     if (!in->filtered && sphnb__all_pairs_within(in)) {
         /* The box is within r: every pair is a neighbour, no backend needed. */
         *ops = ctx->backend ? ctx->backend : &sphnb__cpu_backend;

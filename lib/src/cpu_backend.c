@@ -110,6 +110,9 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->cbit);
     sphnb__free(ctx, s->slot_r2);
     sphnb__free(ctx, s->slot_r2_out);
+    sphnb__free(ctx, s->dir_r2);
+    sphnb__free(ctx, s->dir_r2_in);
+    sphnb__free(ctx, s->dir_r2_out);
     sphnb__free(ctx, s->cell_group);
     sphnb__free(ctx, s->group_start);
     sphnb__free(ctx, s->group_role);
@@ -119,6 +122,15 @@ static void free_search(cpu_search *s, int64_t **coords)
     sphnb__free(ctx, s->count_sorted_all);
     sphnb__free(ctx, s->index_part);
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
+}
+
+/* n entries of `size` bytes and 8 more, zeroed, for the SIMD kernels. */
+static sphnb_status alloc_padded(sphnb_context *ctx, void **p, size_t n, size_t size,
+                                 const char *what)
+{
+    FORWARD_IF_ERROR(sphnb__alloc_or_fail(ctx, p, n + 8, size, what));
+    memset((char *)*p + n * size, 0, 8 * size);
+    return SPHNB_OK;
 }
 
 static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coords)
@@ -201,23 +213,31 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         s->soa.yd = s->y;
         s->soa.zd = s->z;
     }
+    /* per-slot arrays beside the positions, padded by 8 as they are */
+    const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
     if (s->in->filtered) {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->qmask, s->n + 8, "query roles"));
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->cbit, s->n + 8, "candidate roles"));
-        memset(s->qmask + s->n, 0, 8 * sizeof *s->qmask);
-        memset(s->cbit + s->n, 0, 8 * sizeof *s->cbit);
+        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->qmask, s->n, sizeof *s->qmask, "query roles"));
+        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->cbit, s->n, sizeof *s->cbit, "candidate roles"));
         s->soa.qmask = s->qmask;
         s->soa.cbit = s->cbit;
     }
-    if (in->candidate_R) { /* padded by 8 as the positions */
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_r2, s->n + 8, "kernel radii"));
-        memset(s->slot_r2 + s->n, 0, 8 * sizeof *s->slot_r2);
+    if (in->candidate_R) {
+        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->slot_r2, s->n, sizeof(double), "kernel radii"));
+        if (fp32)
+            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->slot_r2_out, s->n, sizeof(float), "kernel radii"));
         s->soa.slot_r2 = s->slot_r2;
-        if (s->soa.precision == SPHNB_SOA_FLOAT) {
-            FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->slot_r2_out, s->n + 8, "kernel radii"));
-            memset(s->slot_r2_out + s->n, 0, 8 * sizeof *s->slot_r2_out);
-            s->soa.slot_r2_out = s->slot_r2_out;
+        s->soa.slot_r2_out = s->slot_r2_out;
+    }
+    if (in->directed_r2) { /* per-direction counts */
+        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2, s->n, sizeof(double), "kernel bounds"));
+        if (fp32) {
+            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2_in, s->n, sizeof(float), "kernel bounds"));
+            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2_out, s->n, sizeof(float), "kernel bounds"));
         }
+        s->soa.dir_r2 = s->dir_r2;
+        s->soa.dir_r2_in = s->dir_r2_in;
+        s->soa.dir_r2_out = s->dir_r2_out;
+        s->soa.dir_definition = in->directed_definition;
     }
     used = s->n < 65536 ? 1 : s->threads;
     sphnb__parallel(&used, sphnb__cpu_gather_positions, s);

@@ -24,6 +24,9 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     q->sx = q->sy = q->sz = 0.0;
     q->r2 = soa->slot_r2 ? soa->slot_r2[slot] : soa->r2;
     q->r2_out = soa->slot_r2_out ? soa->slot_r2_out[slot] : soa->r2_out;
+    q->dr2 = soa->dir_r2 ? soa->dir_r2[slot] : 0.0;
+    q->dr2_in = soa->dir_r2_in ? soa->dir_r2_in[slot] : 0.0f;
+    q->dr2_out = soa->dir_r2_out ? soa->dir_r2_out[slot] : 0.0f;
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];
@@ -40,9 +43,9 @@ static inline double pair_r2(const sphnb_soa *soa, const sphnb_query *q, size_t 
     return q->r2 > soa->slot_r2[k] ? q->r2 : soa->slot_r2[k];
 }
 
-/* The neighbour definition itself, on the caller's coordinates (as doubles,
- * in sorted order), for the candidate in slot k. */
-static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, size_t k)
+/* The squared distance of the neighbour definition, on the caller's
+ * coordinates (as doubles, in sorted order), for the candidate in slot k. */
+static inline double exact_d2(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
     double xk, yk, zk;
     sphnb__exact_xyz(soa, k, &xk, &yk, &zk);
@@ -50,7 +53,49 @@ static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, si
     double dx = sphnb__image_delta(q->x - xk, q->sx, f & 1u, soa->box_len[0]);
     double dy = sphnb__image_delta(q->y - yk, q->sy, f >> 1 & 1u, soa->box_len[1]);
     double dz = sphnb__image_delta(q->z - zk, q->sz, f >> 2 & 1u, soa->box_len[2]);
-    return (dx * dx + dy * dy + dz * dz) <= pair_r2(soa, q, k);
+    return dx * dx + dy * dy + dz * dz;
+}
+
+static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, size_t k)
+{
+    return exact_d2(soa, q, k) <= pair_r2(soa, q, k);
+}
+
+/* Per direction (soa->dir_r2): *in_q when d2 <= the query's bound, *in_k
+ * when d2 <= the candidate's, exactly (the band re-decided in double). */
+static inline void directed_hits(const sphnb_soa *soa, const sphnb_query *q, size_t k,
+                                 uint32_t *in_q, uint32_t *in_k)
+{
+    if (soa->precision == SPHNB_SOA_DOUBLE) {
+        const double d2 = exact_d2(soa, q, k);
+        *in_q = d2 <= q->dr2;
+        *in_k = d2 <= soa->dir_r2[k];
+        return;
+    }
+    const float *x = soa->x, *y = soa->y, *z = soa->z;
+    float dx = q->fx - x[k], dy = q->fy - y[k], dz = q->fz - z[k];
+    float d2 = dx * dx + dy * dy + dz * dz;
+    const int band_q = d2 > q->dr2_in && d2 <= q->dr2_out;
+    const int band_k = d2 > soa->dir_r2_in[k] && d2 <= soa->dir_r2_out[k];
+    const double e = band_q || band_k ? exact_d2(soa, q, k) : 0.0;
+    *in_q = band_q ? e <= q->dr2 : d2 <= q->dr2_in;
+    *in_k = band_k ? e <= soa->dir_r2[k] : d2 <= soa->dir_r2_in[k];
+}
+
+/* What each end counts of a pair with in_q / in_k (directed_hits) under the
+ * definition: *finds the query the candidate, *found_by the other way. */
+static inline void directed_roles(int definition, uint32_t in_q, uint32_t in_k, uint32_t *finds,
+                                  uint32_t *found_by)
+{
+    if (definition == SPHNB_DEFINITION_SCATTER) {
+        *finds = in_k;
+        *found_by = in_q;
+    } else if (definition == SPHNB_DEFINITION_SYMMETRIC) {
+        *finds = *found_by = in_q | in_k;
+    } else { /* gather */
+        *finds = in_q;
+        *found_by = in_k;
+    }
 }
 
 static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
@@ -80,13 +125,19 @@ static uint32_t count_scalar_impl(const sphnb_soa *soa, const sphnb_query *q,
         for (size_t k = b; k < e; k += 4) {
             unsigned mask = 0;
             for (size_t m = k; m < k + 4 && m < e; m++) {
-                uint32_t hit = (uint32_t)neighbour_scalar(soa, q, m);
-                uint32_t finds = hit, found_by = hit, pair = hit; /* query -> m, m -> query */
-                if (test_roles) {
-                    finds = hit & ((q->qmask & soa->cbit[m]) != 0);
-                    found_by = hit & ((soa->qmask[m] & q->cbit) != 0);
-                    pair = finds | found_by;
+                uint32_t finds, found_by; /* query -> m, m -> query */
+                if (soa->dir_r2) {
+                    uint32_t in_q, in_k;
+                    directed_hits(soa, q, m, &in_q, &in_k);
+                    directed_roles(soa->dir_definition, in_q, in_k, &finds, &found_by);
+                } else {
+                    finds = found_by = (uint32_t)neighbour_scalar(soa, q, m);
                 }
+                if (test_roles) {
+                    finds &= (q->qmask & soa->cbit[m]) != 0;
+                    found_by &= (soa->qmask[m] & q->cbit) != 0;
+                }
+                uint32_t pair = finds | found_by;
                 cnt[m - base] += found_by;
                 found += finds;
                 mask |= pair << (m - k);
@@ -206,6 +257,24 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
     return in;
 }
 
+/* The exact squared distance of a band candidate (the SIMD kernels: no
+ * free axes), a row across a periodic face with its image shift (else 0). */
+static inline double shifted_d2(const sphnb_soa *soa, const sphnb_query *q, size_t k)
+{
+    double xk, yk, zk;
+    sphnb__exact_xyz(soa, k, &xk, &yk, &zk);
+    const double ux = (q->x - xk) + q->sx, uy = (q->y - yk) + q->sy, uz = (q->z - zk) + q->sz;
+    return ux * ux + uy * uy + uz * uz;
+}
+
+/* Two 4 x 64-bit masks to one 8 x 32-bit mask, lanes in order. */
+AVX2 static inline __m256i pack_masks(const __m256d *half)
+{
+    __m256 packed = _mm256_shuffle_ps(_mm256_castpd_ps(half[0]), _mm256_castpd_ps(half[1]),
+                                      _MM_SHUFFLE(2, 0, 2, 0));
+    return _mm256_castpd_si256(_mm256_permute4x64_pd(_mm256_castps_pd(packed), _MM_SHUFFLE(3, 1, 2, 0)));
+}
+
 /* Sum of the eight int32 lanes. */
 AVX2 static inline uint32_t lane_sum(__m256i v)
 {
@@ -241,7 +310,8 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                                               sphnb_bitwriter *bits, uint32_t **pairs,
                                               const int fp32, const int with_low,
                                               const int with_bits, const int filtered,
-                                              const int with_emit, const int per_slot)
+                                              const int with_emit, const int per_slot,
+                                              const int directed)
 {
     uint32_t *out = with_emit ? *pairs : NULL;
     const __m256i query_plain = _mm256_set1_epi32((int32_t)q->index);
@@ -257,6 +327,10 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     const __m256 q_r2_out = _mm256_set1_ps(q->r2_out);
     const double *slot_r2 = soa->slot_r2;
     const float *slot_r2_out = soa->slot_r2_out;
+    const double *dir_r2 = soa->dir_r2;
+    const float *dir_r2_in = soa->dir_r2_in, *dir_r2_out = soa->dir_r2_out;
+    const __m256 q_dr2_in = _mm256_set1_ps(q->dr2_in), q_dr2_out = _mm256_set1_ps(q->dr2_out);
+    const __m256d q_dr2 = _mm256_set1_pd(q->dr2);
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
     const __m256i lane_index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256i sign = _mm256_set1_epi32(INT32_MIN);
@@ -279,8 +353,56 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
             const __m256i valid =
                 len - k >= 8 ? _mm256_set1_epi32(-1)
                              : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
-            __m256i hit;
-            if (fp32 && per_slot) { /* a superset, re-decided by the caller: no band */
+            __m256i hit, finds, found_by; /* query -> candidate, candidate -> query */
+            if (directed) { /* each end's own bound (soa->dir_r2); `directed` the definition */
+                __m256i in_q, in_k;
+                if (fp32) {
+                    __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
+                    in_q = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, q_dr2_in, _CMP_LE_OQ)), valid);
+                    in_k = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(
+                                                d2, _mm256_loadu_ps(dir_r2_in + at), _CMP_LE_OQ)), valid);
+                    const __m256i band_q = _mm256_andnot_si256(in_q, _mm256_and_si256(_mm256_castps_si256(
+                                               _mm256_cmp_ps(d2, q_dr2_out, _CMP_LE_OQ)), valid));
+                    const __m256i band_k = _mm256_andnot_si256(in_k, _mm256_and_si256(_mm256_castps_si256(
+                                               _mm256_cmp_ps(d2, _mm256_loadu_ps(dir_r2_out + at), _CMP_LE_OQ)), valid));
+                    unsigned maybe = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_or_si256(band_q, band_k)));
+                    if (maybe) { /* inside a rounding band: decide in double */
+                        const unsigned bq = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band_q)),
+                                       bk = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band_k));
+                        unsigned mq = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(in_q)),
+                                 mk = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(in_k));
+                        while (maybe) {
+                            unsigned m = (unsigned)__builtin_ctz(maybe);
+                            maybe &= maybe - 1;
+                            const double e = shifted_d2(soa, q, at + m);
+                            if ((bq >> m & 1u) && e <= q->dr2) mq |= 1u << m;
+                            if ((bk >> m & 1u) && e <= dir_r2[at + m]) mk |= 1u << m;
+                        }
+                        in_q = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int32_t)mq), lane_bit), lane_bit);
+                        in_k = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int32_t)mk), lane_bit), lane_bit);
+                    }
+                } else {
+                    __m256d hq[2], hk[2];
+                    for (int h = 0; h < 2; h++) {
+                        size_t o = at + 4 * (size_t)h;
+                        __m256d d2 = d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o);
+                        hq[h] = _mm256_cmp_pd(d2, q_dr2, _CMP_LE_OQ);
+                        hk[h] = _mm256_cmp_pd(d2, _mm256_loadu_pd(dir_r2 + o), _CMP_LE_OQ);
+                    }
+                    in_q = _mm256_and_si256(pack_masks(hq), valid);
+                    in_k = _mm256_and_si256(pack_masks(hk), valid);
+                }
+                if (directed == SPHNB_DEFINITION_GATHER) {
+                    finds = in_q;
+                    found_by = in_k;
+                } else if (directed == SPHNB_DEFINITION_SCATTER) {
+                    finds = in_k;
+                    found_by = in_q;
+                } else {
+                    finds = found_by = _mm256_or_si256(in_q, in_k);
+                }
+                hit = _mm256_or_si256(finds, found_by);
+            } else if (fp32 && per_slot) { /* a superset, re-decided by the caller: no band */
                 __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
                 __m256 t = _mm256_max_ps(q_r2_out, _mm256_loadu_ps(slot_r2_out + at));
                 hit = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, t, _CMP_LE_OQ)), valid);
@@ -295,12 +417,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                     while (maybe) {
                         unsigned m = (unsigned)__builtin_ctz(maybe);
                         maybe &= maybe - 1;
-                        double xk, yk, zk;
-                        sphnb__exact_xyz(soa, at + m, &xk, &yk, &zk);
-                        /* a row across a periodic face: the image shift (else 0) */
-                        double ux = (qx - xk) + q->sx, uy = (qy - yk) + q->sy,
-                               uz = (qz - zk) + q->sz;
-                        if ((ux * ux + uy * uy + uz * uz) <= r2) mask |= 1u << m;
+                        if (shifted_d2(soa, q, at + m) <= r2) mask |= 1u << m;
                     }
                     hit = _mm256_cmpeq_epi32(
                         _mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
@@ -312,20 +429,15 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                     const __m256d t = per_slot ? _mm256_max_pd(q_r2, _mm256_loadu_pd(slot_r2 + o)) : r2d;
                     half[h] = _mm256_cmp_pd(d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o), t, _CMP_LE_OQ);
                 }
-                /* two 4 x 64-bit masks to one 8 x 32-bit mask, lanes in order */
-                __m256 packed = _mm256_shuffle_ps(_mm256_castpd_ps(half[0]), _mm256_castpd_ps(half[1]),
-                                                  _MM_SHUFFLE(2, 0, 2, 0));
-                hit = _mm256_and_si256(
-                    _mm256_castpd_si256(_mm256_permute4x64_pd(_mm256_castps_pd(packed), _MM_SHUFFLE(3, 1, 2, 0))),
-                    valid);
+                hit = _mm256_and_si256(pack_masks(half), valid);
             }
             /* no early exit on an empty mask: that branch is unpredictable */
-            __m256i finds = hit, found_by = hit; /* query -> candidate, candidate -> query */
+            if (!directed) finds = found_by = hit;
             if (test_roles) {
                 __m256i cb = _mm256_loadu_si256((const __m256i *)(cbit + at));
                 __m256i qm = _mm256_loadu_si256((const __m256i *)(qmask + at));
-                finds = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero), hit);
-                found_by = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero), hit);
+                finds = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero), finds);
+                found_by = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero), found_by);
                 hit = _mm256_or_si256(finds, found_by); /* the pair is active */
             }
             if (with_bits)
@@ -374,7 +486,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
         uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, NULL, F, L, B, M,   \
-                          0, P);                                                               \
+                          0, P, 0);                                                            \
     }
 #define COUNT_EMIT_VARIANT(F, M, P)                                                            \
     AVX2 static uint32_t count_emit_avx2_##F##M##P(                                           \
@@ -382,8 +494,24 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
         uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
-                          1, P);                                                               \
+                          1, P, 0);                                                            \
     }
+/* Counts per direction (soa->dir_r2) under definition D: no owners, masks
+ * or pairs. */
+#define COUNT_DIRECTED_VARIANT(F, M, D)                                                        \
+    AVX2 static uint32_t count_directed_avx2_##F##M##D(                                       \
+        const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
+        uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
+    {                                                                                          \
+        (void)low;                                                                             \
+        (void)bits;                                                                            \
+        return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, NULL, F, 0, 0, M,  \
+                          0, 0, D);                                                            \
+    }
+#define COUNT_DIRECTED_VARIANTS(D)                                                              \
+    COUNT_DIRECTED_VARIANT(0, 0, D) COUNT_DIRECTED_VARIANT(0, 1, D)                             \
+    COUNT_DIRECTED_VARIANT(1, 0, D) COUNT_DIRECTED_VARIANT(1, 1, D)
+COUNT_DIRECTED_VARIANTS(1) COUNT_DIRECTED_VARIANTS(2) COUNT_DIRECTED_VARIANTS(3)
 /* P: the per-slot pair test (soa->slot_r2) */
 #define COUNT_VARIANTS(P)                                                                       \
     COUNT_VARIANT(0, 0, 0, 0, P) COUNT_VARIANT(0, 0, 0, 1, P) COUNT_VARIANT(0, 0, 1, 0, P)       \
@@ -414,6 +542,21 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
                            size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                            sphnb_bitwriter *bits)
 {
+    if (soa->dir_r2) { /* counts only (no owners, no masks) */
+        static const count_fn directed[12] = {
+            count_directed_avx2_001, count_directed_avx2_011, count_directed_avx2_101,
+            count_directed_avx2_111, count_directed_avx2_002, count_directed_avx2_012,
+            count_directed_avx2_102, count_directed_avx2_112, count_directed_avx2_003,
+            count_directed_avx2_013, count_directed_avx2_103, count_directed_avx2_113};
+        /* SPHNB_DEFINITION_GATHER, SCATTER, SYMMETRIC: 1, 2, 3 */
+        const unsigned d = 4u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
+                           (soa->precision == SPHNB_SOA_FLOAT) << 1;
+        if (!soa->qmask) return directed[d](soa, q, ranges, base, cnt, NULL, low_query, NULL);
+        if (ranges->filter) return directed[d | 1u](soa, q, ranges, base, cnt, NULL, low_query, NULL);
+        uint32_t found = directed[d](soa, q, ranges, base, cnt, NULL, low_query, NULL);
+        *low_query += found; /* the active pairs: as below, counted as the query's finds */
+        return found;
+    }
     unsigned v = (soa->slot_r2 != NULL) << 4 | (soa->precision == SPHNB_SOA_FLOAT) << 3 |
                  (low != NULL) << 2 | (bits != NULL) << 1;
     if (!soa->qmask) return count_variants[v](soa, q, ranges, base, cnt, low, low_query, bits);

@@ -15,9 +15,11 @@
  * Every variant (scalar, AVX2) gives bit-identical results.
  *
  * These are the walk's pair test (cpu_walk.h), and the one place a
- * per-particle radius enters: with soa->slot_r2 (smoothing.c's level
- * searches) the test is d2 <= max(R_q^2, R_k^2), the query's R in
- * sphnb_query, the candidate's in an array beside the positions.
+ * per-particle radius enters (smoothing.c's level searches), the query's in
+ * sphnb_query, the candidate's in an array beside the positions: with
+ * soa->slot_r2 the test is d2 <= max(R_q^2, R_k^2), a superset of the
+ * pairs; with soa->dir_r2 count() counts each direction against its own
+ * end's bound, exactly.
  */
 #ifndef SPHNB_CPU_KERNELS_H
 #define SPHNB_CPU_KERNELS_H
@@ -91,6 +93,15 @@ typedef struct sphnb_soa {
      * a superset of the pairs within the larger R that the layer re-decides. */
     const double *slot_r2;
     const float *slot_r2_out;
+    /* in->directed_r2 given (smoothing.c's counts), or NULL: per slot the
+     * exact bound of its kernel and, with float positions, the floats below
+     * and above it by the band; count() then counts per direction (the
+     * query a candidate when d2 <= the query's bound under gather, the
+     * candidate's under scatter, either under symmetric; the candidate the
+     * query likewise), exact, the band re-decided in double. */
+    const double *dir_r2;
+    const float *dir_r2_in, *dir_r2_out;
+    int dir_definition;
 } sphnb_soa;
 
 /* The caller's coordinates of slot k, as doubles (exact for both types). */
@@ -122,6 +133,9 @@ typedef struct sphnb_query {
     /* its own R^2 and float bound (soa->slot_r2), else soa's r2 / r2_out */
     double r2;
     float r2_out;
+    /* its own kernel's bound and band (soa->dir_r2) */
+    double dr2;
+    float dr2_in, dr2_out;
 } sphnb_query;
 
 /* Ranges one query may have: one a stencil row without point sets; with

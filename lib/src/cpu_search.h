@@ -85,6 +85,8 @@ typedef struct cpu_search {
     double band;          /* float precision: the rounding band of r2 (cpu_sort.c) */
     double *slot_r2;      /* in->candidate_R: per sorted slot R^2 ... */
     float *slot_r2_out;   /* ... and, float precision, above R^2 + band */
+    double *dir_r2;       /* in->directed_r2: per sorted slot its bound ... */
+    float *dir_r2_in, *dir_r2_out; /* ... and, float precision, the band around it */
     /* point sets / masks (NULL when the search is not filtered), per sorted
      * slot: the sets a query looks into (0: not a query), and its own set
      * bit as a candidate (0: not a candidate). A cell's particles come in

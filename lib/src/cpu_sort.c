@@ -102,6 +102,18 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
             if (fp32) s->slot_r2_out[k] = float_above(r2 + s->band);
         }
     }
+    if (s->dir_r2) { /* per-direction counts (smoothing.c) */
+        const double *B = s->in->directed_r2;
+        const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
+        for (size_t k = b; k < e; k++) {
+            const double r2 = B[s->perm[k]];
+            s->dir_r2[k] = r2;
+            if (fp32) { /* below: within it in float is within it exactly */
+                s->dir_r2_in[k] = nextafterf((float)(r2 - s->band), -INFINITY);
+                s->dir_r2_out[k] = float_above(r2 + s->band);
+            }
+        }
+    }
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {
         double *x = s->x, *y = s->y, *z = s->z;
         for (size_t k = b; k < e; k++) {

@@ -90,6 +90,15 @@ typedef struct sphnb_search_input {
      * the layer re-decides every pair it gets, and those it can relate lie
      * within the larger R. The grid and the cover stay those of `radius`. */
     const double *candidate_R;
+    /* smoothing.c's level searches for counts alone, or NULL: per particle
+     * the exact bound of its kernel (R^2; strict: the double below), and
+     * the definition (SPHNB_DEFINITION_GATHER, SCATTER or SYMMETRIC). The
+     * counts are then per direction: i counts j when d2 <= i's bound
+     * (gather), j's (scatter) or either (symmetric), with the roles as
+     * ever. Only the CPU backend counts so (sphnb__backend_search sends
+     * such searches there); no pairs or lists are asked for with it. */
+    const double *directed_r2;
+    int directed_definition;
 } sphnb_search_input;
 
 /* The set that particle i belongs to. */

@@ -25,7 +25,11 @@
  *               mean, the caller's roles) and keeps those the definition
  *               relates in some direction, each with 4 bits: j in i's
  *               kernel, i in j's (the pair flags) and whether i counts j and
- *               j counts i under the definition;
+ *               j counts i under the definition. Counts alone under gather,
+ *               scatter or symmetric with no roles of the caller's: the
+ *               CPU backend counts per direction itself (in->directed_r2,
+ *               each particle's exact bound, the band re-decided in its
+ *               kernels) and no pair leaves the walk;
  *   4. write  - counts from the bits; the kept pairs as rows by their lower
  *               index, each row sorted (a pair found twice, through images,
  *               once); pairs (unordered, or ordered for the directed
@@ -130,6 +134,7 @@ typedef struct layer {
      * thread_counts ([threads][n], by level slot), summed at the end */
     int counts_only;
     uint32_t *thread_counts;
+    int directed;     /* some level was counted per direction by the CPU backend */
     uint64_t related; /* pairs the definition relates, kept or not */
     sphnb_status status;
 } layer;
@@ -908,6 +913,7 @@ typedef struct gather_job {
     double *cand_R;
     size_t total;
     double slack; /* images: each R widened as the reach (add_images), else < 0 */
+    double *cand_R2; /* counts per direction: each one's kernel bound, or NULL */
 } gather_job;
 
 static void gather_level(void *arg, int t, int threads)
@@ -929,6 +935,7 @@ static void gather_level(void *arg, int t, int threads)
         }
         const double R = slot[s].R;
         job->cand_R[k] = job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack : R;
+        if (job->cand_R2) job->cand_R2[k] = slot[s].R2;
     }
 }
 
@@ -969,7 +976,28 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    gather_job gather = {L, b, m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer, slack};
+    /* Counts alone, every pair active (no roles of the caller's), and a
+     * definition of the two kernels: the CPU backend counts per direction
+     * itself, exactly, and nothing is re-decided here. */
+    const int directed = L->counts_only && !L->filtered && !L->images &&
+                         (L->definition == SPHNB_DEFINITION_GATHER ||
+                          L->definition == SPHNB_DEFINITION_SCATTER ||
+                          L->definition == SPHNB_DEFINITION_SYMMETRIC) &&
+                         (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
+    double *cand_R2 = NULL;
+    L->directed |= directed;
+    if (directed) {
+        st = SPHNB_ALLOC(L->ctx, cand_R2, (m - b) + finer + 1, "kernel bounds of a level");
+        if (st != SPHNB_OK) {
+            sphnb__free(L->ctx, kept);
+            sphnb__free(L->ctx, slot_of);
+            sphnb__free(L->ctx, kept_xyz);
+            sphnb__free(L->ctx, cand_R);
+            return st;
+        }
+    }
+    gather_job gather = {L,     b,    m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer,
+                         slack, cand_R2};
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);
@@ -997,8 +1025,10 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.stride = sub.sets[0].stride;
     sub.radius = radius;
     sub.r2 = sub.radius * sub.radius;
-    sub.what = SPHNB_PAIRS;
-    sub.candidate_R = cand_R;
+    sub.what = directed ? SPHNB_COUNTS : SPHNB_PAIRS;
+    sub.candidate_R = directed ? NULL : cand_R;
+    sub.directed_r2 = cand_R2;
+    sub.directed_definition = L->definition;
     sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
@@ -1015,8 +1045,18 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
             L->ctx->pairs, (size_t)res->pair_count, L))
         st = L->status;
     if (st == SPHNB_OK) st = flush_block(L);
+    if (st == SPHNB_OK && directed) { /* the level's counts, by slot */
+        const uint32_t *counts = L->ctx->counts;
+        uint64_t sum = 0;
+        for (size_t k = 0; k < sub.n; k++) {
+            L->thread_counts[slot_of ? slot_of[k] : b + k] += counts[k];
+            sum += counts[k];
+        }
+        L->related += sum / 2; /* symmetric: each pair counted by both ends */
+    }
     L->sub_slot = NULL;
     sphnb__free(L->ctx, cand_R);
+    sphnb__free(L->ctx, cand_R2);
     sphnb__free(L->ctx, slot_of);
     sphnb__free(L->ctx, kept_xyz);
     sphnb__free(L->ctx, L->ctx->pairs);
@@ -1533,7 +1573,9 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
                                 : "smoothing lengths, skin: pairs within (1 + skin) R kept")
                   : in->h_data ? (L->images ? "smoothing lengths in a periodic box: levels of R, "
                                             "images near the faces, candidates re-decided"
-                                          : "smoothing lengths: levels of R, candidates re-decided")
+                                  : L->directed ? "smoothing lengths: levels of R, counted per "
+                                                  "direction in the CPU kernels"
+                                                : "smoothing lengths: levels of R, candidates re-decided")
                   : L->images ? "periodic box: images of the particles near the faces, "
                                 "candidates re-decided"
                               : "pair flags: candidates re-decided";
