@@ -461,21 +461,19 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         size_t p, q;
         candidate_slots(L, k, &p, &q);
         if (p == q) continue; /* a particle and its own image (L <= 2 r widened) */
-        uint32_t ip = slot[p].index, iq = slot[q].index;
-        if (ip > iq) {
-            size_t swap = p;
-            p = q;
-            q = swap;
-            uint32_t iswap = ip;
-            ip = iq;
-            iq = iswap;
-        }
-        unsigned bits = decide(L, p, q, definition, periodic, filtered);
-        if (!(bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I))) continue;
-        kept++;
-        *out++ = ip;
-        *out++ = iq;
-        *out_bits++ = (uint16_t)bits;
+        /* the lower index first, and the pair written whether kept or not
+         * (out never passes the candidate read): no branch on either */
+        const uint32_t ip = slot[p].index, iq = slot[q].index;
+        const int swap = ip > iq;
+        const size_t lo = swap ? q : p, hi = swap ? p : q;
+        const unsigned bits = decide(L, lo, hi, definition, periodic, filtered);
+        const unsigned keep = (bits & (BIT_I_COUNTS_J | BIT_J_COUNTS_I)) != 0;
+        out[0] = swap ? iq : ip;
+        out[1] = swap ? ip : iq;
+        *out_bits = (uint16_t)bits;
+        out += 2 * keep;
+        out_bits += keep;
+        kept += keep;
     }
     return kept;
 }
@@ -513,7 +511,7 @@ static sphnb_status keep_more(layer *L, uint64_t more)
 {
     kept_pairs *k = &L->kept;
     if (k->count + more <= k->capacity) return SPHNB_OK;
-    uint64_t want = k->capacity + k->capacity / 2 + more + 4096;
+    uint64_t want = 2 * k->capacity + more + 4096; /* few copies of a large keep */
     FORWARD_IF_ERROR(sphnb__check_output_size(L->ctx, want, 2 * sizeof(uint32_t) + 1,
                                               "the pairs of a search with smoothing lengths"));
     uint32_t *ij = sphnb__alloc(L->ctx, 2 * (size_t)want, sizeof *ij);
@@ -1136,9 +1134,57 @@ static sphnb_status write_counts(layer *L, sphnb_result *res, sphnb_writer *out)
     return SPHNB_OK;
 }
 
+/* Unordered pairs in the order they were kept (no SPHNB_SORTED, no lists,
+ * no images: each pair kept once), as the fixed radius gives them in grid
+ * order: deterministic for every thread count (blocks of the level
+ * searches' grid-order parts, each compacted in order), without the rows. */
+static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const unsigned what = L->in->what;
+    const size_t n = L->n;
+    const kept_pairs *k = &L->kept;
+    uint32_t *counts;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    memset(counts, 0, n * sizeof *counts);
+    for (uint64_t p = 0; p < k->count; p++) {
+        counts[k->ij[2 * p]] += (k->bits[p] & BIT_I_COUNTS_J) != 0;
+        counts[k->ij[2 * p + 1]] += (k->bits[p] & BIT_J_COUNTS_I) != 0;
+    }
+    sphnb_status st = sphnb__writer_open(ctx, out, what, n, k->count, counts, 1, NULL);
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS))
+        st = SPHNB_ALLOC(ctx, ctx->pair_flags, k->count, "pair flags");
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_IMAGES))
+        st = SPHNB_ALLOC(ctx, ctx->pair_images, k->count, "pair images");
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
+    }
+    if (what & SPHNB_PAIRS) {
+        if (k->count) memcpy(ctx->pairs, k->ij, 2 * k->count * sizeof *k->ij);
+        for (uint64_t p = 0; ctx->pair_flags && p < k->count; p++)
+            ctx->pair_flags[p] = (uint8_t)(k->bits[p] & 3u);
+        for (uint64_t p = 0; ctx->pair_images && p < k->count; p++)
+            ctx->pair_images[p] = (uint8_t)(k->bits[p] >> 8);
+    }
+    res->n = n;
+    st = sphnb__finish_counts(ctx, res, counts, what);
+    res->pair_count = k->count;
+    return st;
+}
+
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
+    {
+        const unsigned what = L->in->what;
+        const int unordered = (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
+                              L->definition == SPHNB_DEFINITION_SYMMETRIC ||
+                              L->definition == SPHNB_DEFINITION_MEAN ||
+                              L->definition == SPHNB_DEFINITION_FIXED;
+        if (unordered && !(what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
+            return write_kept_order(L, res, out);
+    }
     sphnb_context *ctx = L->ctx;
     const unsigned what = L->in->what;
     const size_t n = L->n;

@@ -68,8 +68,9 @@ def main():
                     failures.append("%s: counts differ in %d particles" % (label, int((counts != m.sum(axis=1)).sum())))
                 if name in ("gather", "scatter"):
                     want = np.argwhere(m)          # (i, j), sorted by i then j
-                else:
+                else:                              # unordered: in grid order, compared sorted
                     want = np.argwhere(np.triu(m, 1))
+                    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
                 if pairs.shape != want.shape or not np.array_equal(pairs, want):
                     failures.append("%s: %d pairs, expected %d" % (label, len(pairs), len(want)))
                 js = json.loads(out.stdout)

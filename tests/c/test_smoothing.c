@@ -31,6 +31,12 @@ static int compare_u32(const void *a, const void *b)
 
 static void sort_u32_for_test(uint32_t *v, size_t m) { qsort(v, m, sizeof *v, compare_u32); }
 
+static int compare_u64_for_test(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return (x > y) - (x < y);
+}
+
 typedef struct h_case {
     const double *xyz; /* [3n] exact coordinates (the caller's, as doubles) */
     size_t n;
@@ -201,16 +207,24 @@ static size_t check_h(const sphnb_result *res, const h_ref *ref, const h_case *c
                             (unsigned long long)ref->unordered);
                 return bad + 1;
             }
+            /* without SPHNB_SORTED in the order they were found: compared
+             * sorted (i << 32 | j, the flags beside) */
+            uint64_t *got = malloc((ref->unordered + 1) * sizeof *got);
+            for (uint64_t p = 0; p < ref->unordered; p++)
+                got[p] = ((uint64_t)res->pairs[2 * p] << 40) | ((uint64_t)res->pairs[2 * p + 1] << 8) |
+                         (flags ? res->pair_flags[p] : 0u);
+            if (!(what & SPHNB_SORTED)) qsort(got, ref->unordered, sizeof *got, compare_u64_for_test);
             for (uint64_t p = 0; p < ref->unordered; p++) {
-                if ((res->pairs[2 * p] != ref->pairs[2 * p] ||
-                     res->pairs[2 * p + 1] != ref->pairs[2 * p + 1]) && bad++ < 5)
+                const uint32_t i = (uint32_t)(got[p] >> 40), j = (uint32_t)(got[p] >> 8 & 0xFFFFFFFFu);
+                const unsigned f = (unsigned)(got[p] & 0xFFu);
+                if ((i != ref->pairs[2 * p] || j != ref->pairs[2 * p + 1]) && bad++ < 5)
                     print_error("%s: pair %llu = (%u, %u), expected (%u, %u)\n", label,
-                                (unsigned long long)p, res->pairs[2 * p], res->pairs[2 * p + 1],
-                                ref->pairs[2 * p], ref->pairs[2 * p + 1]);
-                if (flags && res->pair_flags[p] != ref->flags[p] && bad++ < 5)
+                                (unsigned long long)p, i, j, ref->pairs[2 * p], ref->pairs[2 * p + 1]);
+                if (flags && f != ref->flags[p] && bad++ < 5)
                     print_error("%s: flags of pair %llu = %u, expected %u\n", label,
-                                (unsigned long long)p, res->pair_flags[p], ref->flags[p]);
+                                (unsigned long long)p, f, ref->flags[p]);
             }
+            free(got);
         } else {
             if (res->pair_count != sum) {
                 print_error("%s: %llu ordered pairs, expected %llu\n", label,
@@ -820,9 +834,15 @@ static void test_sink_and_threads(void **state)
         assert_int_equal(sphnb_search(one, &pos, 0.0, what, &a), SPHNB_OK);
         assert_int_equal(sphnb_search(two, &pos, 0.0, what, &b), SPHNB_OK);
         assert_int_equal(compare_results(a, b, what, "threads 1 / 2"), 0);
+        /* pairs alone: in the order found (unordered definitions), the same
+         * for every thread count; sorted, the canonical order */
+        assert_int_equal(sphnb_search(one, &pos, 0.0, SPHNB_PAIRS, &a), SPHNB_OK);
+        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS, &b), SPHNB_OK);
+        assert_int_equal(compare_results(a, b, SPHNB_PAIRS, "pairs in the order found, 1 / 2"), 0);
+        assert_int_equal(sphnb_search(one, &pos, 0.0, what, &a), SPHNB_OK);
         sink_copy s = {NULL, 0};
         assert_int_equal(sphnb_set_pair_sink(two, copy_pairs, &s), SPHNB_OK);
-        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS, &b), SPHNB_OK);
+        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS | SPHNB_SORTED, &b), SPHNB_OK);
         assert_int_equal(s.count, a->pair_count);
         assert_memory_equal(s.pairs, a->pairs, 2 * s.count * sizeof *s.pairs);
         assert_int_equal(sphnb_set_pair_sink(two, NULL, NULL), SPHNB_OK);

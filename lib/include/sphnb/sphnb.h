@@ -534,19 +534,20 @@ typedef enum sphnb_definition {
  *  the result's numbering (set after set). Output:
  *    - counts: per particle, under the definition (gather: the particles in
  *      its kernel; scatter: the kernels it lies in);
- *    - symmetric, mean: pairs are unordered (i, j), i < j; lists hold both
- *      ends;
+ *    - symmetric, mean: pairs are unordered (i, j), i < j, in the order they
+ *      were found (deterministic, the same for every thread count) or with
+ *      SPHNB_SORTED by i then j; lists hold both ends;
  *    - gather, scatter: list i holds the neighbours of i; pairs are the
- *      ordered (i, j) with j a neighbour of i (i > j happens), by i then j
- *      (with smoothing lengths the output is in that canonical order
- *      whether SPHNB_SORTED is given or not), and result->pair_count is
- *      their number (the sum of the
- *      counts); with SPHNB_PAIR_FLAGS, the unordered pairs with their flags
- *      instead.
+ *      ordered (i, j) with j a neighbour of i (i > j happens), by i then j,
+ *      and result->pair_count is their number (the sum of the counts); with
+ *      SPHNB_PAIR_FLAGS, the unordered pairs with their flags instead (in
+ *      the order found, or sorted with SPHNB_SORTED);
+ *    - lists are always in ascending index order.
  *  The search costs what the neighbours cost, not what the largest h costs:
  *  particles are searched by levels of R (each level on a grid of its own
- *  width, against itself and the levels of smaller R), and the candidates
- *  are re-decided exactly in double. Point sets, masks (applied per
+ *  width, against itself and the levels of smaller R, the pair test with
+ *  each particle's R in the CPU kernels), and the candidates are decided
+ *  exactly in double. Point sets, masks (applied per
  *  direction, as with a fixed radius), periodic boxes (2 max R_k <= L
  *  required), a pair sink and both backends apply. With sphnb_config::skin
  *  = s > 0: a search keeps every pair within (1 + s) max(R_i, R_j) (with
@@ -555,7 +556,7 @@ typedef enum sphnb_definition {
  *  twice the largest displacement stay within each particle's (1 + s) R
  *  then only decide those pairs again, whatever the definition
  *  (result->skin_reused; h may change between steps: the condition takes
- *  each particle's R now). Exact either way, the order the canonical one.
+ *  each particle's R now). Exact either way (with SPHNB_SORTED bit for bit).
  *  Memory: 8 bytes a kept pair and 32 a particle (40 with sets or masks).
  *
  *  @param h           the smoothing lengths; kept and read at every search,
