@@ -10,7 +10,8 @@ support K = 1: each particle's 32nd neighbour lies exactly at R_i (or one
 float32 step beyond), the hard case for exactness. In fresh processes,
 interleaved REPEAT times so that machine load hits all alike:
   sphnb gather / symmetric   sphnb-search --smoothing-length (counts; and
-                             symmetric with --pairs), the search's own time;
+                             symmetric with --pairs, in the order found and
+                             sorted), the search's own time;
   sphnb fixed r              --radius r with r chosen (bisection) so that the
                              mean count equals gather's / symmetric's: the
                              fixed-radius search at the same mean neighbours;
@@ -106,6 +107,8 @@ def main():
             exact[d] = np.fromfile(w("c_%s.u32" % d), "<u4")
             js, wall = sphnb(["--radius", repr(fixed_r[d])])
             add("sphnb fixed r, %s's mean count" % d, js["seconds"], wall)
+        js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32")])
+        add("sphnb symmetric (counts + pairs in the order found, the default)", js["seconds"], wall)
         js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32"), "--order", "sorted"])
         add("sphnb symmetric (counts + sorted pairs)", js["seconds"], wall)
         pairs_sym = js["pairs"]

@@ -897,6 +897,18 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
+/* Counts alone, every pair active (no roles of the caller's), and a
+ * definition of the two kernels, on the CPU backend (or AUTO): the CPU
+ * backend counts per direction itself, exactly, and nothing is re-decided
+ * here. */
+static int counts_per_direction(const layer *L)
+{
+    return L->counts_only && !L->in->filtered && !L->images &&
+           (L->definition == SPHNB_DEFINITION_GATHER || L->definition == SPHNB_DEFINITION_SCATTER ||
+            L->definition == SPHNB_DEFINITION_SYMMETRIC) &&
+           (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
+}
+
 /* A level search's particles: each one's R (through images widened as the
  * search's reach, for the rounding of x + k L), and, the finer ones pruned
  * (kept), their slots and positions gathered. Search particle k is level
@@ -974,14 +986,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    /* Counts alone, every pair active (no roles of the caller's), and a
-     * definition of the two kernels: the CPU backend counts per direction
-     * itself, exactly, and nothing is re-decided here. */
-    const int directed = L->counts_only && !L->filtered && !L->images &&
-                         (L->definition == SPHNB_DEFINITION_GATHER ||
-                          L->definition == SPHNB_DEFINITION_SCATTER ||
-                          L->definition == SPHNB_DEFINITION_SYMMETRIC) &&
-                         (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
+    const int directed = counts_per_direction(L);
     double *cand_R2 = NULL;
     L->directed |= directed;
     if (directed) {
@@ -1562,14 +1567,19 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
     if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
-    /* the skin: kept pairs that cover this search, or new ones to keep */
-    int skin = st == SPHNB_OK && skin_applies(ctx, in, R, Rmax);
-    double D = 0.0;
-    const int reuse = skin && skin_covers(L, ctx->h_skin, R, &D);
-    if (!skin) sphnb__h_skin_release(ctx);
-    res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
     /* through images a pair can be found twice: the rows drop the second */
     L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
+    /* the skin: kept pairs that cover this search, or new ones to keep.
+     * Counts the CPU kernels count per direction are faster searched
+     * afresh than decided from kept pairs (bench_skin --h-ratio 3: the
+     * re-decision took 1.2x a fresh search): those pass the skin by and
+     * leave what it kept for the next search */
+    const int fresh_counts = counts_per_direction(L);
+    int skin = st == SPHNB_OK && !fresh_counts && skin_applies(ctx, in, R, Rmax);
+    double D = 0.0;
+    const int reuse = skin && skin_covers(L, ctx->h_skin, R, &D);
+    if (!skin && !fresh_counts) sphnb__h_skin_release(ctx);
+    res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
     if (st == SPHNB_OK && L->counts_only) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)

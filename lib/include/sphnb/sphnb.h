@@ -557,6 +557,9 @@ typedef enum sphnb_definition {
  *  then only decide those pairs again, whatever the definition
  *  (result->skin_reused; h may change between steps: the condition takes
  *  each particle's R now). Exact either way (with SPHNB_SORTED bit for bit).
+ *  Counts alone under gather, scatter or symmetric without sets or masks
+ *  (on the CPU) are searched afresh, which is faster than deciding kept
+ *  pairs, and leave the kept pairs for the next search.
  *  Memory: 8 bytes a kept pair and 32 a particle (40 with sets or masks).
  *
  *  @param h           the smoothing lengths; kept and read at every search,
