@@ -1,8 +1,9 @@
 /*
  * Per-particle smoothing lengths (sphnb_set_smoothing_lengths()) and pair
  * flags (SPHNB_PAIR_FLAGS): a layer around any backend, like the skin. The
- * backends search one radius; this layer asks them for the candidates of
- * each level of R and decides every candidate exactly.
+ * backends search one radius, with each particle's R as a filter; this
+ * layer asks them for the candidates of each level of R and decides every
+ * candidate exactly (counts alone the CPU kernels count exactly themselves).
  *
  * Phases:
  *   1. radii  - h checked (the first bad one named), R_i = K * h_i and
@@ -30,21 +31,24 @@
  *               CPU backend counts per direction itself (in->directed_r2,
  *               each particle's exact bound, the band re-decided in its
  *               kernels) and no pair leaves the walk;
- *   4. write  - counts from the bits; the kept pairs as rows by their lower
- *               index, each row sorted (a pair found twice, through images,
- *               once); pairs (unordered, or ordered for the directed
+ *   4. write  - counts from the bits (or the levels' own counts); unordered
+ *               pairs and flags without SPHNB_SORTED in the order they were
+ *               kept; otherwise the kept pairs as rows by their lower index,
+ *               each row sorted (a pair found twice, through images, once),
+ *               and pairs (unordered, or ordered for the directed
  *               definitions), flags and lists from the rows in the canonical
  *               order, through the writer.
  *
  * The skin (sphnb_config::skin = s > 0; not through images): a search that
  * keeps runs phase 3 with every R times 1 + s and the symmetric definition,
  * and keeps those pairs (ctx->h_skin, with point sets or masks those active
- * in some direction) with the positions, the widened R and the roles; then, like every later search they cover,
- * it decides the kept pairs under the search's own definition and radii
- * instead of running phase 3. They cover a search when each particle's R
- * now plus twice the largest displacement D (by the nearest image in a box)
- * is below its widened R then, and the roles are the same: a pair the
- * definition relates now has
+ * in some direction) with the positions, the widened R and the roles; then,
+ * like every later search they cover, it decides the kept pairs under the
+ * search's own definition and radii instead of running phase 3 (counts the
+ * CPU kernels count per direction excepted: a fresh search is faster). They
+ * cover a search when each particle's R now plus twice the largest
+ * displacement D (by the nearest image in a box) is below its widened R
+ * then, and the roles are the same: a pair the definition relates now has
  * d_now <= max(R_i, R_j) now, so d_then <= d_now + 2 D < (1 + s) max R then,
  * the kept pairs' own bound (the mean is at most the larger R).
  *
@@ -66,8 +70,11 @@
  * the rest's pairs among themselves are off there.
  * Why it is fast: a level's search tests the pairs within its own largest R,
  * at most 1.6 times (in 3-D 4.1 times the volume) the R of its particles, not
- * the pairs within the largest R of the whole frame; a frame with one h
- * level costs one search plus the re-decision.
+ * the pairs within the largest R of the whole frame, and only the finer
+ * particles in reach of the level join it; a frame with one h level costs
+ * one search. What it still costs over a fixed radius (3x on 1M blobs,
+ * BENCHMARKS.md): cells of the level's largest R, and the finer particles
+ * gridded again by every coarser level that reaches them.
  */
 #include "writer.h"
 
