@@ -693,10 +693,25 @@ typedef struct prune_job {
     const cell_boxes *cells;
     const double *lo;
     double inv_w, reach2;
+    double reach; /* periodic boxes: within it of a periodic face, kept */
     size_t m, e;
     uint32_t *list;
     size_t kept[1024];
 } prune_job;
+
+/* Periodic boxes: whether the box lo .. hi (a point: lo = hi) comes within
+ * `reach` of a periodic face, where a pair through an image can start. A
+ * finer particle within reach of a level particle only through an image is
+ * within reach of a face; one that is not near a face has its pairs direct,
+ * and the open prune applies. */
+static int near_face(const layer *L, const double *lo, const double *hi, double reach)
+{
+    for (int c = 0; c < 3; c++)
+        if ((L->periodic >> c & 1u) &&
+            (!(lo[c] - L->in->box_lo[c] > reach) || !(L->in->box_hi[c] - hi[c] > reach)))
+            return 1;
+    return 0;
+}
 
 static void prune_runs(void *arg, int t, int threads)
 {
@@ -726,6 +741,7 @@ static void prune_runs(void *arg, int t, int threads)
         }
         const double *match[PRUNE_MATCHES];
         int matches = 0, keep_all = volume > PRUNE_RUN_CELLS;
+        const int near = L->periodic && near_face(L, run_lo, run_hi, job->reach);
         for (v[2] = v_lo[2]; !keep_all && v[2] <= v_hi[2]; v[2]++)
             for (v[1] = v_lo[1]; !keep_all && v[1] <= v_hi[1]; v[1]++)
                 for (v[0] = v_lo[0]; !keep_all && v[0] <= v_hi[0]; v[0]++) {
@@ -734,9 +750,9 @@ static void prune_runs(void *arg, int t, int threads)
                     if (matches == PRUNE_MATCHES) keep_all = 1;
                     else match[matches++] = box;
                 }
-        for (size_t k = r; k < r_end && (keep_all || matches); k++) {
+        for (size_t k = r; k < r_end && (keep_all || matches || near); k++) {
             const double *x = &L->slot[k].x;
-            int in = keep_all;
+            int in = keep_all || (near && near_face(L, x, x, job->reach));
             for (int q = 0; q < matches && !in; q++) in = box_gap2(x, x, match[q]) <= reach2;
             if (in) list[n++] = (uint32_t)k;
         }
@@ -758,7 +774,7 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
     /* cap^2 overflowing admits every pair whose d2 overflows too, and a
      * subnormal one pairs farther than cap: no geometric reach then */
     const double reach = cap * (1.0 + 0x1p-30), reach2 = reach * reach;
-    if (L->periodic || !(cap * cap >= DBL_MIN && reach2 <= DBL_MAX) || e - m < 4 * PRUNE_RUN)
+    if (!(cap * cap >= DBL_MIN && reach2 <= DBL_MAX) || e - m < 4 * PRUNE_RUN)
         return SPHNB_OK;
     for (int c = 0; c < 3; c++)
         if (!((hi[c] - lo[c]) / w < (double)((1 << PRUNE_CELL_BITS) - 4))) return SPHNB_OK;
@@ -784,7 +800,8 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
                 box[3 + c] = x[c] > box[3 + c] ? x[c] : box[3 + c];
             }
         }
-        prune_job job = {L, &cells, lo, inv_w, reach2, m, e, list, {0}};
+        /* the face test with a margin far beyond the rounding of x - lo */
+        prune_job job = {L, &cells, lo, inv_w, reach2, reach * (1.0 + 0x1p-20), m, e, list, {0}};
         int threads = e - m < 65536 ? 1 : L->threads;
         sphnb__parallel(&threads, prune_runs, &job);
         for (int t = 0; t < threads; t++) { /* each share's list, in order */

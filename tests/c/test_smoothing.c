@@ -638,6 +638,35 @@ static void test_periodic(void **state)
             assert_int_equal(check_h(res, &ref, &c, what, "periodic"), 0);
             h_ref_free(&ref);
         }
+    /* Pairs through an image only: a few coarse particles against the
+     * x = 0 face, many fine ones against x = 1, far apart directly (the
+     * finer particles a level can reach include those near a face) */
+    {
+        h_data e;
+        h_data_init(&e, 440);
+        for (size_t i = 0; i < e.n; i++) {
+            const int coarse = i < 40;
+            e.xyz[3 * i] = coarse ? 0.02 * rng_uniform(&g) : 1.0 - 0.02 * rng_uniform(&g);
+            for (int a = 1; a < 3; a++) e.xyz[3 * i + a] = 0.4 + 0.2 * rng_uniform(&g);
+            e.h[i] = coarse ? 0.05 : 0.004 * pow(1.5, rng_uniform(&g));
+        }
+        for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+            h_case c = {e.xyz, e.n, e.h, 1.0, 0.0, def, 0, 1u, {1, 1, 1}, NULL, 0, NULL, NULL};
+            h_ref ref;
+            h_ref_make(&c, &ref);
+            assert_int_equal(sphnb_set_periodic_box(ctx, box, 1u), SPHNB_OK);
+            assert_int_equal(sphnb_set_smoothing_lengths(ctx, e.h, SPHNB_FLOAT64, 0, 1.0, def),
+                             SPHNB_OK);
+            sphnb_positions pos = {e.xyz, e.n, SPHNB_FLOAT64, 0};
+            for (size_t m = 0; m < sizeof output_modes / sizeof *output_modes; m++) {
+                const sphnb_result *res;
+                assert_int_equal(sphnb_search(ctx, &pos, 0.0, output_modes[m], &res), SPHNB_OK);
+                assert_int_equal(check_h(res, &ref, &c, output_modes[m], "through the x image"), 0);
+            }
+            h_ref_free(&ref);
+        }
+        h_data_free(&e);
+    }
     /* the image of every pair: the nearest one, k = 0 on open axes, and
      * the same pairs as without images */
     for (int ac = 0; ac < 2; ac++) {
