@@ -22,11 +22,22 @@ void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q)
     else /* float precision with soa->slot_r2_out: never re-decided */
         q->x = q->y = q->z = 0.0;
     q->sx = q->sy = q->sz = 0.0;
-    q->r2 = soa->slot_r2 ? soa->slot_r2[slot] : soa->r2;
-    q->r2_out = soa->slot_r2_out ? soa->slot_r2_out[slot] : soa->r2_out;
-    q->dr2 = soa->dir_r2 ? soa->dir_r2[slot] : 0.0;
-    q->dr2_in = soa->dir_r2_in ? soa->dir_r2_in[slot] : 0.0f;
-    q->dr2_out = soa->dir_r2_out ? soa->dir_r2_out[slot] : 0.0f;
+    /* the query's own bounds with per-particle R (smoothing.c), else r's */
+    q->r2 = soa->r2;
+    q->r2_out = soa->r2_out;
+    q->dr2 = 0.0;
+    q->dr2_in = q->dr2_out = 0.0f;
+    if (soa->slot_r2) {
+        q->r2 = soa->slot_r2[slot];
+        if (soa->slot_r2_out) q->r2_out = soa->slot_r2_out[slot];
+    }
+    if (soa->dir_r2) {
+        q->dr2 = soa->dir_r2[slot];
+        if (soa->dir_r2_in) {
+            q->dr2_in = soa->dir_r2_in[slot];
+            q->dr2_out = soa->dir_r2_out[slot];
+        }
+    }
     if (soa->precision == SPHNB_SOA_FLOAT) {
         q->fx = ((const float *)soa->x)[slot];
         q->fy = ((const float *)soa->y)[slot];

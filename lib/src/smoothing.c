@@ -927,27 +927,28 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
  * here. */
 static int counts_per_direction(const layer *L)
 {
-    return L->counts_only && !L->in->filtered && !L->images &&
+    return L->counts_only && !L->filtered && !L->images &&
            (L->definition == SPHNB_DEFINITION_GATHER || L->definition == SPHNB_DEFINITION_SCATTER ||
             L->definition == SPHNB_DEFINITION_SYMMETRIC) &&
            (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
 }
 
-/* A level search's particles: each one's R (through images widened as the
- * search's reach, for the rounding of x + k L), and, the finer ones pruned
- * (kept), their slots and positions gathered. Search particle k is level
- * slot b + k for k < level_n; after that kept[k - level_n], or
- * slot_of[k] (images), or b + k (the whole suffix). */
+/* A level search's particles: what the backend's pair test takes of each
+ * (its R, through images widened as the search's reach for the rounding
+ * of x + k L; or, counted per direction, its kernel's exact bound R2), and,
+ * the finer ones pruned (kept), their slots and positions gathered. Search
+ * particle k is level slot b + k for k < level_n; after that
+ * kept[k - level_n], or slot_of[k] (images), or b + k (the whole suffix). */
 typedef struct gather_job {
     const layer *L;
     size_t b, level_n;
     const uint32_t *kept;
     uint32_t *slot_of;
     double *xyz;
-    double *cand_R;
+    double *radius;   /* [total] R, or R2 with `bound` */
     size_t total;
-    double slack; /* images: each R widened as the reach (add_images), else < 0 */
-    double *cand_R2; /* counts per direction: each one's kernel bound, or NULL */
+    double slack;     /* images: each R widened as the reach (add_images), else < 0 */
+    int bound;
 } gather_job;
 
 static void gather_level(void *arg, int t, int threads)
@@ -968,8 +969,9 @@ static void gather_level(void *arg, int t, int threads)
             s = job->slot_of[k];
         }
         const double R = slot[s].R;
-        job->cand_R[k] = job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack : R;
-        if (job->cand_R2) job->cand_R2[k] = slot[s].R2;
+        job->radius[k] = job->bound          ? slot[s].R2
+                         : job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack
+                                             : R;
     }
 }
 
@@ -1001,7 +1003,10 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     }
     const size_t finer = slot_of ? kept_count : e - m;
     /* each sub-search particle's R: the backend may then skip the pairs
-     * beyond the larger R of their ends, which no definition relates */
+     * beyond the larger R of their ends, which no definition relates; or,
+     * counted per direction, its kernel's exact bound */
+    const int directed = counts_per_direction(L);
+    L->directed |= directed;
     double *cand_R;
     sphnb_status st = SPHNB_ALLOC(L->ctx, cand_R, (m - b) + finer + 1, "kernel radii of a level");
     if (st != SPHNB_OK) {
@@ -1010,21 +1015,8 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    const int directed = counts_per_direction(L);
-    double *cand_R2 = NULL;
-    L->directed |= directed;
-    if (directed) {
-        st = SPHNB_ALLOC(L->ctx, cand_R2, (m - b) + finer + 1, "kernel bounds of a level");
-        if (st != SPHNB_OK) {
-            sphnb__free(L->ctx, kept);
-            sphnb__free(L->ctx, slot_of);
-            sphnb__free(L->ctx, kept_xyz);
-            sphnb__free(L->ctx, cand_R);
-            return st;
-        }
-    }
     gather_job gather = {L,     b,    m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer,
-                         slack, cand_R2};
+                         slack, directed};
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);
@@ -1054,7 +1046,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.r2 = sub.radius * sub.radius;
     sub.what = directed ? SPHNB_COUNTS : SPHNB_PAIRS;
     sub.candidate_R = directed ? NULL : cand_R;
-    sub.directed_r2 = cand_R2;
+    sub.directed_r2 = directed ? cand_R : NULL;
     sub.directed_definition = L->definition;
     sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
@@ -1083,7 +1075,6 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     }
     L->sub_slot = NULL;
     sphnb__free(L->ctx, cand_R);
-    sphnb__free(L->ctx, cand_R2);
     sphnb__free(L->ctx, slot_of);
     sphnb__free(L->ctx, kept_xyz);
     sphnb__free(L->ctx, L->ctx->pairs);
@@ -1163,6 +1154,16 @@ static sphnb_status write_counts(layer *L, sphnb_result *res, sphnb_writer *out)
     return SPHNB_OK;
 }
 
+/* Whether the pairs asked for are unordered (i < j, each once): symmetric,
+ * mean, a fixed radius, or any definition with flags or images; else the
+ * ordered (i, j) of gather and scatter. */
+static int unordered_pairs(const layer *L)
+{
+    return (L->in->what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
+           L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN ||
+           L->definition == SPHNB_DEFINITION_FIXED;
+}
+
 /* Unordered pairs in the order they were kept (no SPHNB_SORTED, no lists,
  * no images: each pair kept once), as the fixed radius gives them in grid
  * order: deterministic for every thread count (blocks of the level
@@ -1205,15 +1206,9 @@ static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
-    {
-        const unsigned what = L->in->what;
-        const int unordered = (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
-                              L->definition == SPHNB_DEFINITION_SYMMETRIC ||
-                              L->definition == SPHNB_DEFINITION_MEAN ||
-                              L->definition == SPHNB_DEFINITION_FIXED;
-        if (unordered && !(what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
-            return write_kept_order(L, res, out);
-    }
+    const int unordered = unordered_pairs(L);
+    if (unordered && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
+        return write_kept_order(L, res, out);
     sphnb_context *ctx = L->ctx;
     const unsigned what = L->in->what;
     const size_t n = L->n;
@@ -1268,10 +1263,6 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
         kept_count = w;
     }
     for (size_t i = 0; i < n; i++) directed += counts[i];
-    const int unordered = (what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) ||
-                          L->definition == SPHNB_DEFINITION_SYMMETRIC ||
-                          L->definition == SPHNB_DEFINITION_MEAN ||
-                          L->definition == SPHNB_DEFINITION_FIXED;
     const uint64_t pair_total = unordered ? kept_count : directed;
     st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
     if (st != SPHNB_OK) goto done;
