@@ -196,20 +196,35 @@ def run_pvserver(a, work):
     return ok
 
 
-def start_xvfb():
-    read_fd, write_fd = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1280x1024x24",
-                             "-nolisten", "tcp"], pass_fds=(write_fd,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write_fd)
-    number = b""
-    while not number.endswith(b"\n"):
-        chunk = os.read(read_fd, 16)
-        if not chunk:
-            break
-        number += chunk
-    os.close(read_fd)
-    return xvfb, ":" + number.decode().strip()
+def start_xvfb(attempts=3):
+    """An Xvfb on a free display, checked to accept a client before it is
+    handed out: a CI run once had ParaView find no server on the display
+    Xvfb had just reported (plugin_gui_periodic, "could not connect to
+    display :0"), so a server that is gone or refuses is replaced."""
+    from Xlib import display as xdisplay
+    for attempt in range(attempts):
+        read_fd, write_fd = os.pipe()
+        xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0",
+                                 "1280x1024x24", "-nolisten", "tcp"], pass_fds=(write_fd,),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(write_fd)
+        number = b""
+        while not number.endswith(b"\n"):
+            chunk = os.read(read_fd, 16)
+            if not chunk:
+                break
+            number += chunk
+        os.close(read_fd)
+        name = ":" + number.decode().strip()
+        try:
+            if xvfb.poll() is None and number.strip():
+                xdisplay.Display(name).close()
+                return xvfb, name
+        except Exception as e:  # Xlib's connection errors have no common base
+            print("Xvfb on %s refused a client (%s); starting another" % (name, e), flush=True)
+        xvfb.kill()
+        xvfb.wait()
+    raise RuntimeError("Xvfb: no display accepted a client after %d starts" % attempts)
 
 
 def mapped_windows(display, word):
