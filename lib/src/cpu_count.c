@@ -22,6 +22,7 @@
 #include "cpu_walk.h"
 #include "writer.h"
 
+#include <stdlib.h>
 #include <string.h>
 
 /* Thread t's count: the walk with the count kernel into its window. */
@@ -140,6 +141,10 @@ sphnb_status sphnb__cpu_count_neighbours(cpu_search *s)
         for (int t = 0; t < s->threads; t++) s->bits_offset[t + 1] += s->bits_offset[t];
         size_t words = s->bits_offset[s->threads];
         s->use_bits = words <= (size_t)8 << 20 || words <= 4 * s->n;
+        /* SPHNB_CPU_HIT_MASKS=off: test twice, as past the budget (tests
+         * check that path, the find kernels, on small sets) */
+        const char *masks = getenv("SPHNB_CPU_HIT_MASKS");
+        if (masks && strcmp(masks, "off") == 0) s->use_bits = 0;
         if (s->use_bits) FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, s->bits, words + 1, "hit masks"));
     }
     sphnb__parallel(&used, count_chunk, s);

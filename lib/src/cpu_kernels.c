@@ -111,6 +111,11 @@ static inline void directed_roles(int definition, uint32_t in_q, uint32_t in_k, 
 
 static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
+    if (soa->dir_r2) { /* per direction: a pair when either end holds the other */
+        uint32_t in_q, in_k;
+        directed_hits(soa, q, k, &in_q, &in_k);
+        return (int)(in_q | in_k);
+    }
     if (soa->precision == SPHNB_SOA_DOUBLE) /* with a periodic box's shifts and free axes */
         return exact_neighbour(soa, q, k);
     const float *x = soa->x, *y = soa->y, *z = soa->z;
@@ -234,6 +239,39 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
 {
     unsigned valid = len - k >= 8 ? 0xFFu : (1u << (len - k)) - 1u;
     size_t at = b + k;
+    if (soa->dir_r2) { /* per direction: a pair when either end holds the other */
+        unsigned in = 0, maybe = 0;
+        if (soa->precision == SPHNB_SOA_DOUBLE) {
+            const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
+                          qz = _mm256_set1_pd(q->z), bq = _mm256_set1_pd(q->dr2);
+            for (int half = 0; half < 2; half++) {
+                size_t h = at + 4 * (size_t)half;
+                __m256d d2 = d2_pd(qx, qy, qz, (const double *)soa->x + h, (const double *)soa->y + h,
+                                   (const double *)soa->z + h);
+                __m256d hit = _mm256_or_pd(_mm256_cmp_pd(d2, bq, _CMP_LE_OQ),
+                                           _mm256_cmp_pd(d2, _mm256_loadu_pd(soa->dir_r2 + h), _CMP_LE_OQ));
+                in |= (unsigned)_mm256_movemask_pd(hit) << (4 * half);
+            }
+            return in & valid;
+        }
+        __m256 d2 = d2_ps(_mm256_set1_ps(q->fx), _mm256_set1_ps(q->fy), _mm256_set1_ps(q->fz),
+                          (const float *)soa->x + at, (const float *)soa->y + at,
+                          (const float *)soa->z + at);
+        in = (unsigned)_mm256_movemask_ps(_mm256_or_ps(
+                 _mm256_cmp_ps(d2, _mm256_set1_ps(q->dr2_in), _CMP_LE_OQ),
+                 _mm256_cmp_ps(d2, _mm256_loadu_ps(soa->dir_r2_in + at), _CMP_LE_OQ))) & valid;
+        maybe = (unsigned)_mm256_movemask_ps(_mm256_or_ps(
+                    _mm256_cmp_ps(d2, _mm256_set1_ps(q->dr2_out), _CMP_LE_OQ),
+                    _mm256_cmp_ps(d2, _mm256_loadu_ps(soa->dir_r2_out + at), _CMP_LE_OQ))) & valid & ~in;
+        while (maybe) { /* inside a rounding band: decide in double */
+            unsigned m = (unsigned)__builtin_ctz(maybe);
+            maybe &= maybe - 1;
+            uint32_t in_q, in_k;
+            directed_hits(soa, q, at + m, &in_q, &in_k);
+            if (in_q | in_k) in |= 1u << m;
+        }
+        return in;
+    }
     if (soa->precision == SPHNB_SOA_DOUBLE) {
         const double *x = soa->x, *y = soa->y, *z = soa->z;
         const __m256d qx = _mm256_set1_pd(q->x), qy = _mm256_set1_pd(q->y),
@@ -509,19 +547,31 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     }
 /* Counts per direction (soa->dir_r2) under definition D: no owners, masks
  * or pairs. */
-#define COUNT_DIRECTED_VARIANT(F, M, D)                                                        \
-    AVX2 static uint32_t count_directed_avx2_##F##M##D(                                       \
+#define COUNT_DIRECTED_VARIANT(F, B, M, D)                                                     \
+    AVX2 static uint32_t count_directed_avx2_##F##B##M##D(                                    \
         const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
         uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
     {                                                                                          \
         (void)low;                                                                             \
-        (void)bits;                                                                            \
-        return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, NULL, F, 0, 0, M,  \
+        return count_impl(soa, q, ranges, base, cnt, NULL, low_query, bits, NULL, F, 0, B, M,  \
                           0, 0, D);                                                            \
     }
+/* ... and writing the pairs either end counts (smoothing.c's exact pairs). */
+#define COUNT_EMIT_DIRECTED_VARIANT(F, M, D)                                                   \
+    AVX2 static uint32_t count_emit_directed_avx2_##F##M##D(                                  \
+        const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
+        uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
+    {                                                                                          \
+        return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
+                          1, 0, D);                                                            \
+    }
 #define COUNT_DIRECTED_VARIANTS(D)                                                              \
-    COUNT_DIRECTED_VARIANT(0, 0, D) COUNT_DIRECTED_VARIANT(0, 1, D)                             \
-    COUNT_DIRECTED_VARIANT(1, 0, D) COUNT_DIRECTED_VARIANT(1, 1, D)
+    COUNT_DIRECTED_VARIANT(0, 0, 0, D) COUNT_DIRECTED_VARIANT(0, 0, 1, D)                       \
+    COUNT_DIRECTED_VARIANT(0, 1, 0, D) COUNT_DIRECTED_VARIANT(0, 1, 1, D)                       \
+    COUNT_DIRECTED_VARIANT(1, 0, 0, D) COUNT_DIRECTED_VARIANT(1, 0, 1, D)                       \
+    COUNT_DIRECTED_VARIANT(1, 1, 0, D) COUNT_DIRECTED_VARIANT(1, 1, 1, D)                       \
+    COUNT_EMIT_DIRECTED_VARIANT(0, 0, D) COUNT_EMIT_DIRECTED_VARIANT(0, 1, D)                   \
+    COUNT_EMIT_DIRECTED_VARIANT(1, 0, D) COUNT_EMIT_DIRECTED_VARIANT(1, 1, D)
 COUNT_DIRECTED_VARIANTS(1) COUNT_DIRECTED_VARIANTS(2) COUNT_DIRECTED_VARIANTS(3)
 /* P: the per-slot pair test (soa->slot_r2) */
 #define COUNT_VARIANTS(P)                                                                       \
@@ -553,18 +603,22 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
                            size_t base, uint32_t *cnt, uint32_t *low, uint32_t *low_query,
                            sphnb_bitwriter *bits)
 {
-    if (soa->dir_r2) { /* counts only (no owners, no masks) */
-        static const count_fn directed[12] = {
-            count_directed_avx2_001, count_directed_avx2_011, count_directed_avx2_101,
-            count_directed_avx2_111, count_directed_avx2_002, count_directed_avx2_012,
-            count_directed_avx2_102, count_directed_avx2_112, count_directed_avx2_003,
-            count_directed_avx2_013, count_directed_avx2_103, count_directed_avx2_113};
+    if (soa->dir_r2) { /* no owners; hit masks for the emit's replay */
+        static const count_fn directed[24] = {
+            count_directed_avx2_0001, count_directed_avx2_0011, count_directed_avx2_0101,
+            count_directed_avx2_0111, count_directed_avx2_1001, count_directed_avx2_1011,
+            count_directed_avx2_1101, count_directed_avx2_1111, count_directed_avx2_0002,
+            count_directed_avx2_0012, count_directed_avx2_0102, count_directed_avx2_0112,
+            count_directed_avx2_1002, count_directed_avx2_1012, count_directed_avx2_1102,
+            count_directed_avx2_1112, count_directed_avx2_0003, count_directed_avx2_0013,
+            count_directed_avx2_0103, count_directed_avx2_0113, count_directed_avx2_1003,
+            count_directed_avx2_1013, count_directed_avx2_1103, count_directed_avx2_1113};
         /* SPHNB_DEFINITION_GATHER, SCATTER, SYMMETRIC: 1, 2, 3 */
-        const unsigned d = 4u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
-                           (soa->precision == SPHNB_SOA_FLOAT) << 1;
-        if (!soa->qmask) return directed[d](soa, q, ranges, base, cnt, NULL, low_query, NULL);
-        if (ranges->filter) return directed[d | 1u](soa, q, ranges, base, cnt, NULL, low_query, NULL);
-        uint32_t found = directed[d](soa, q, ranges, base, cnt, NULL, low_query, NULL);
+        const unsigned d = 8u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
+                           (soa->precision == SPHNB_SOA_FLOAT) << 2 | (bits != NULL) << 1;
+        if (!soa->qmask) return directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
+        if (ranges->filter) return directed[d | 1u](soa, q, ranges, base, cnt, NULL, low_query, bits);
+        uint32_t found = directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
         *low_query += found; /* the active pairs: as below, counted as the query's finds */
         return found;
     }
@@ -604,10 +658,23 @@ static uint32_t count_emit_avx2(const sphnb_soa *soa, const sphnb_query *q,
                                 const sphnb_ranges *ranges, size_t base, uint32_t *cnt,
                                 uint32_t *low_query, uint32_t **pairs)
 {
+    const count_emit_fn *table = count_emit_variants;
     unsigned v = (soa->slot_r2 != NULL) << 2 | (soa->precision == SPHNB_SOA_FLOAT) << 1;
-    if (!soa->qmask) return count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);
-    if (ranges->filter) return count_emit_variants[v | 1u](soa, q, ranges, base, cnt, low_query, pairs);
-    uint32_t found = count_emit_variants[v](soa, q, ranges, base, cnt, low_query, pairs);
+    if (soa->dir_r2) { /* per direction, as count_avx2 */
+        static const count_emit_fn directed[12] = {
+            count_emit_directed_avx2_001, count_emit_directed_avx2_011,
+            count_emit_directed_avx2_101, count_emit_directed_avx2_111,
+            count_emit_directed_avx2_002, count_emit_directed_avx2_012,
+            count_emit_directed_avx2_102, count_emit_directed_avx2_112,
+            count_emit_directed_avx2_003, count_emit_directed_avx2_013,
+            count_emit_directed_avx2_103, count_emit_directed_avx2_113};
+        table = directed;
+        v = 4u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
+            (soa->precision == SPHNB_SOA_FLOAT) << 1;
+    }
+    if (!soa->qmask) return table[v](soa, q, ranges, base, cnt, low_query, pairs);
+    if (ranges->filter) return table[v | 1u](soa, q, ranges, base, cnt, low_query, pairs);
+    uint32_t found = table[v](soa, q, ranges, base, cnt, low_query, pairs);
     *low_query += found;
     return found;
 }

@@ -98,7 +98,10 @@ typedef struct sphnb_soa {
      * and above it by the band; count() then counts per direction (the
      * query a candidate when d2 <= the query's bound under gather, the
      * candidate's under scatter, either under symmetric; the candidate the
-     * query likewise), exact, the band re-decided in double. */
+     * query likewise), exact, the band re-decided in double; count_emit()
+     * writes the pairs either end counts, and find() the candidates within
+     * either end's bound (smoothing.c's exact pairs), and the hit masks
+     * are those pairs. */
     const double *dir_r2;
     const float *dir_r2_in, *dir_r2_out;
     int dir_definition;

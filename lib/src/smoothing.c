@@ -13,7 +13,9 @@
  *   2. order  - particles ordered by level (level 0, the largest R, first),
  *               along a Morton curve within a level (so that a level's
  *               candidates, found cell by cell, touch nearby memory),
- *               positions gathered in that order as doubles (exact);
+ *               positions gathered in that order as doubles (exact),
+ *               with the boxes of each level and of each run of PRUNE_RUN
+ *               slots (3b tests the runs' boxes, found once);
  *   3. find   - for each level a, from the largest R: one fixed-radius
  *               search at the level's largest R over the particles of levels
  *               a, a + 1, ... (the finer ones in reach, 3b) as two sets,
@@ -30,8 +32,13 @@
  *               scatter or symmetric with no roles of the caller's: the
  *               CPU backend counts per direction itself (in->directed_r2,
  *               each particle's exact bound, the band re-decided in its
- *               kernels) and no pair leaves the walk;
- *   4. write  - counts from the bits (or the levels' own counts); unordered
+ *               kernels) and no pair leaves the walk; symmetric pairs in
+ *               the order found (exact_pairs) likewise, its kernels then
+ *               writing exactly the pairs within either R, which are kept
+ *               as they come (result indices, in chunks), not re-decided;
+ *   4. write  - counts from the bits (or the levels' own counts); exact
+ *               pairs as the result's array (the one chunk handed over, or
+ *               the chunks copied into one); unordered
  *               pairs and flags without SPHNB_SORTED in the order they were
  *               kept; otherwise the kept pairs as rows by their lower index,
  *               each row sorted (a pair found twice, through images, once),
@@ -103,6 +110,16 @@ typedef struct kept_pairs {
     uint64_t count, capacity;
 } kept_pairs;
 
+/* Exact pairs (no bits) in chunks of growing size: nothing is copied while
+ * they come, and once at the end (none with one chunk). */
+#define MAX_CHUNKS 48
+typedef struct pair_chunks {
+    uint32_t *ij[MAX_CHUNKS];
+    uint64_t count[MAX_CHUNKS], capacity[MAX_CHUNKS];
+    int chunks;
+    uint64_t total;
+} pair_chunks;
+
 typedef struct slot_data {
     double x, y, z;       /* the caller's position, exact */
     double R, R2;         /* kernel radius, its square (strict: the double below) */
@@ -124,6 +141,8 @@ typedef struct layer {
     size_t level_start[MAX_LEVELS + 1];
     double level_cap[MAX_LEVELS]; /* largest R of each level */
     double reach_lo[MAX_LEVELS][3], reach_hi[MAX_LEVELS][3]; /* box of levels a, a + 1, ... */
+    double level_box[MAX_LEVELS][6]; /* box of level a alone: lo x, y, z, hi x, y, z */
+    double (*run_box)[6]; /* [runs] box of slots PRUNE_RUN r .. PRUNE_RUN (r + 1) - 1 */
     unsigned periodic;
     double box_len[3];
     int images; /* periodic, searched through images (in->periodic_images) */
@@ -137,9 +156,15 @@ typedef struct layer {
     size_t block_count;
     uint64_t thread_kept[1024];
     kept_pairs kept;
+    pair_chunks exact_kept; /* L->exact */
     /* counts alone: nothing kept, each thread counts into its own row of
      * thread_counts ([threads][n], by level slot), summed at the end */
     int counts_only;
+    /* symmetric pairs in the order found (exact_pairs): the CPU kernels
+     * decide them exactly and count per direction, the layer keeps them as
+     * they come (no re-decision, no bits) */
+    int exact;
+    const uint32_t *sub_index; /* its result index, per sub-search particle */
     uint32_t *thread_counts;
     int directed;     /* some level was counted per direction by the CPU backend */
     uint64_t related; /* pairs the definition relates, kept or not */
@@ -214,6 +239,34 @@ static int level_of(double r, const double *bound)
 
 /* ---- 2. order ---- */
 
+/* Slots boxed together, for the prune of 3b (run_box): a run's box is
+ * found once, in the order, whatever level's search tests it. */
+#define PRUNE_RUN 32
+
+static void empty_box(double *box)
+{
+    for (int c = 0; c < 3; c++) {
+        box[c] = INFINITY;
+        box[3 + c] = -INFINITY;
+    }
+}
+
+static void grow_box(double *box, const double *x)
+{
+    for (int c = 0; c < 3; c++) {
+        box[c] = x[c] < box[c] ? x[c] : box[c];
+        box[3 + c] = x[c] > box[3 + c] ? x[c] : box[3 + c];
+    }
+}
+
+static void merge_box(double *box, const double *more)
+{
+    for (int c = 0; c < 3; c++) {
+        box[c] = more[c] < box[c] ? more[c] : box[c];
+        box[3 + c] = more[3 + c] > box[3 + c] ? more[3 + c] : box[3 + c];
+    }
+}
+
 /* The order within a level is for locality only: 1024 steps an axis
  * (whole-frame extent / 1024, about the smallest R of a 1M frame) in 30
  * bits, so that the radix sort of level and key takes 4 passes, not 6. */
@@ -248,6 +301,7 @@ typedef struct order_job {
     uint32_t *order;
     size_t count[1024][MAX_LEVELS];
     double cap[1024][MAX_LEVELS];
+    double box[1024][MAX_LEVELS][6]; /* each thread's share of the level boxes */
 } order_job;
 
 static void level_keys(void *arg, int t, int threads)
@@ -277,28 +331,47 @@ static void level_keys(void *arg, int t, int threads)
     }
 }
 
+/* Slot k of the order: particle order[k]'s position, R and roles. */
+static inline void fill_slot(const order_job *job, size_t k)
+{
+    const layer *L = job->L;
+    const sphnb_search_input *in = L->in;
+    const size_t i = job->order[k];
+    slot_data *d = &L->slot[k];
+    d->x = sphnb__coord(in, i, 0);
+    d->y = sphnb__coord(in, i, 1);
+    d->z = sphnb__coord(in, i, 2);
+    d->R = job->R[i];
+    d->R2 = strict_bound(job->R[i] * job->R[i], L->strict);
+    d->index = (uint32_t)i;
+    d->qmask = d->cbit = d->pad = 0;
+    if (in->filtered) {
+        int s = sphnb__set_of(in, i);
+        unsigned m = sphnb__mask_of(in, i);
+        d->qmask = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
+        d->cbit = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
+    }
+}
+
+/* The slots, in whole runs a thread, with the runs' and the levels' boxes. */
 static void fill_slots(void *arg, int t, int threads)
 {
     order_job *job = arg;
     layer *L = job->L;
-    const sphnb_search_input *in = L->in;
-    size_t b, e;
-    sphnb__split(L->n, threads, t, &b, &e);
-    for (size_t k = b; k < e; k++) {
-        const size_t i = job->order[k];
-        slot_data *d = &L->slot[k];
-        d->x = sphnb__coord(in, i, 0);
-        d->y = sphnb__coord(in, i, 1);
-        d->z = sphnb__coord(in, i, 2);
-        d->R = job->R[i];
-        d->R2 = strict_bound(job->R[i] * job->R[i], L->strict);
-        d->index = (uint32_t)i;
-        d->qmask = d->cbit = d->pad = 0;
-        if (in->filtered) {
-            int s = sphnb__set_of(in, i);
-            unsigned m = sphnb__mask_of(in, i);
-            d->qmask = (m & SPHNB_MASK_QUERY) ? in->active_row[s] : 0u;
-            d->cbit = (m & SPHNB_MASK_CANDIDATE) ? 1u << s : 0u;
+    size_t r_from, r_to;
+    sphnb__split((L->n + PRUNE_RUN - 1) / PRUNE_RUN, threads, t, &r_from, &r_to);
+    double(*level_box)[6] = job->box[t];
+    for (int a = 0; a < MAX_LEVELS; a++) empty_box(level_box[a]);
+    int a = 0;
+    for (size_t r = r_from; r < r_to; r++) {
+        const size_t b = r * PRUNE_RUN, e = b + PRUNE_RUN < L->n ? b + PRUNE_RUN : L->n;
+        double *run_box = L->run_box[r];
+        empty_box(run_box);
+        for (size_t k = b; k < e; k++) {
+            fill_slot(job, k);
+            while (k >= L->level_start[a + 1]) a++;
+            grow_box(run_box, &L->slot[k].x);
+            grow_box(level_box[a], &L->slot[k].x);
         }
     }
 }
@@ -357,27 +430,29 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     sphnb__free(ctx, order_scratch);
     L->filtered = in->filtered;
     st = SPHNB_ALLOC(ctx, L->slot, n + 1, "particles by level");
+    if (st == SPHNB_OK)
+        st = SPHNB_ALLOC(ctx, L->run_box, (n + PRUNE_RUN - 1) / PRUNE_RUN + 1, "boxes of runs");
     if (st == SPHNB_OK) {
         job->order = order;
         threads = n < 65536 ? 1 : L->threads;
         sphnb__parallel(&threads, fill_slots, job);
     }
+    if (st == SPHNB_OK) {
+        /* each level's box, and the bounding box of each level's search:
+         * levels a .. last, from the last level up */
+        double reach[6];
+        empty_box(reach);
+        for (int a = MAX_LEVELS - 1; a >= 0; a--) {
+            empty_box(L->level_box[a]);
+            for (int t = 0; t < threads; t++) merge_box(L->level_box[a], job->box[t][a]);
+            merge_box(reach, L->level_box[a]);
+            memcpy(L->reach_lo[a], reach, sizeof L->reach_lo[a]);
+            memcpy(L->reach_hi[a], reach + 3, sizeof L->reach_hi[a]);
+        }
+    }
     sphnb__free(ctx, order);
     sphnb__free(ctx, job);
     if (st != SPHNB_OK) return st;
-    /* the bounding box of each level's search: levels a .. last, found from
-     * the last level up */
-    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    for (int a = MAX_LEVELS - 1; a >= 0; a--) {
-        for (size_t k = L->level_start[a]; k < L->level_start[a + 1]; k++)
-            for (int c = 0; c < 3; c++) {
-                double v = (&L->slot[k].x)[c];
-                lo[c] = v < lo[c] ? v : lo[c];
-                hi[c] = v > hi[c] ? v : hi[c];
-            }
-        memcpy(L->reach_lo[a], lo, sizeof lo);
-        memcpy(L->reach_hi[a], hi, sizeof hi);
-    }
     return SPHNB_OK;
 }
 
@@ -493,6 +568,23 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         else kept = decide_range(L, b, e, counts, def, 0, 0);                                \
         break;
 
+/* Exact pairs (L->exact): thread t's share of the block as result
+ * indices, i < j, into the kept pairs from L->kept.count on. */
+static void map_block(void *arg, int t, int threads)
+{
+    layer *L = arg;
+    size_t b, e;
+    sphnb__split(L->block_count, threads, t, &b, &e);
+    const uint32_t *index = L->sub_index, *block = L->block;
+    const pair_chunks *c = &L->exact_kept;
+    uint32_t *out = c->ij[c->chunks - 1] + 2 * (c->count[c->chunks - 1] + b);
+    for (size_t k = b; k < e; k++) {
+        const uint32_t i = index[block[2 * k]], j = index[block[2 * k + 1]];
+        out[2 * (k - b)] = i < j ? i : j;
+        out[2 * (k - b) + 1] = i < j ? j : i;
+    }
+}
+
 /* Thread t re-decides its share of the block. */
 static void decide_block(void *arg, int t, int threads)
 {
@@ -542,9 +634,52 @@ static sphnb_status keep_more(layer *L, uint64_t more)
     return SPHNB_OK;
 }
 
+/* Room for `more` exact pairs in the last chunk, or a new chunk, twice
+ * the last one's size (the first: a block's). */
+static sphnb_status chunk_room(layer *L, uint64_t more)
+{
+    pair_chunks *c = &L->exact_kept;
+    const int last = c->chunks - 1;
+    if (c->chunks && c->count[last] + more <= c->capacity[last]) return SPHNB_OK;
+    FORWARD_IF_ERROR(sphnb__check_output_size(L->ctx, c->total + more, 2 * sizeof(uint32_t),
+                                              "the pairs of a search with smoothing lengths"));
+    RETURN_ERROR_IF(c->chunks == MAX_CHUNKS, L->ctx, SPHNB_ERR_OUT_OF_MEMORY,
+                    "out of memory for %llu pairs (smoothing lengths)",
+                    (unsigned long long)(c->total + more));
+    /* no more than the output limit lets the rest be (the check above) */
+    const uint64_t allowed = (uint64_t)(L->ctx->output_limit / (2 * sizeof(uint32_t))) - c->total;
+    /* the first: 32 pairs a particle (SPH frames relate 15 - 35), address
+     * space more than memory (pages are touched as pairs come), so that
+     * the one chunk is most often the result's array itself */
+    uint64_t want = c->chunks ? 2 * c->capacity[last] : 32 * (uint64_t)L->n;
+    want = want > allowed ? allowed : want;
+    want = want < more ? more : want;
+    c->ij[c->chunks] = sphnb__alloc(L->ctx, 2 * (size_t)want, sizeof(uint32_t));
+    if (!c->ij[c->chunks] && want > more) { /* no room for the growth: what is needed */
+        want = more;
+        c->ij[c->chunks] = sphnb__alloc(L->ctx, 2 * (size_t)want, sizeof(uint32_t));
+    }
+    RETURN_ERROR_IF(!c->ij[c->chunks], L->ctx, SPHNB_ERR_OUT_OF_MEMORY,
+                    "out of memory for %llu pairs (smoothing lengths)",
+                    (unsigned long long)(c->total + more));
+    c->count[c->chunks] = 0;
+    c->capacity[c->chunks] = want;
+    c->chunks++;
+    return SPHNB_OK;
+}
+
 static sphnb_status flush_block(layer *L)
 {
     if (!L->block_count) return SPHNB_OK;
+    if (L->exact) { /* every pair kept: mapped straight into the keep */
+        FORWARD_IF_ERROR(chunk_room(L, L->block_count));
+        int threads = L->block_count >= 65536 ? L->threads : 1;
+        sphnb__parallel(&threads, map_block, L);
+        L->exact_kept.count[L->exact_kept.chunks - 1] += L->block_count;
+        L->exact_kept.total += L->block_count;
+        L->block_count = 0;
+        return SPHNB_OK;
+    }
     /* counts alone: always every thread, each into its own row */
     int threads = L->block_count >= 65536 || L->counts_only ? L->threads : 1;
     sphnb__parallel(&threads, decide_block, L);
@@ -614,7 +749,6 @@ static int take_candidates(const uint32_t *pairs, size_t count, void *user)
 /* Finer slots tested together; the most cells a run's widened box may have
  * before the run is kept untested, and the most matched cells a run tests
  * its particles against (more: the run is kept). */
-#define PRUNE_RUN 32
 #define PRUNE_RUN_CELLS 64
 #define PRUNE_MATCHES 8
 
@@ -693,10 +827,11 @@ typedef struct prune_job {
     const cell_boxes *cells;
     const double *lo;
     double inv_w, reach2;
+    const double *level_box; /* level a's own box */
     double reach; /* periodic boxes: within it of a periodic face, kept */
     size_t m, e;
     uint32_t *list;
-    size_t kept[1024];
+    size_t kept[1024], offset[1024]; /* each thread's list: list + offset[t], kept[t] long */
 } prune_job;
 
 /* Periodic boxes: whether the box lo .. hi (a point: lo = hi) comes within
@@ -718,20 +853,24 @@ static void prune_runs(void *arg, int t, int threads)
     prune_job *job = arg;
     const layer *L = job->L;
     const double *lo = job->lo, inv_w = job->inv_w, reach2 = job->reach2;
+    const double *level = job->level_box;
+    /* the runs that hold slots m .. e - 1 (the first may start before m:
+     * its box is then a superset's, which keeps no fewer) */
+    const size_t r0 = job->m / PRUNE_RUN, r1 = (job->e + PRUNE_RUN - 1) / PRUNE_RUN;
     size_t from, to, n = 0;
-    sphnb__split((job->e - job->m + PRUNE_RUN - 1) / PRUNE_RUN, threads, t, &from, &to);
-    uint32_t *list = job->list + from * PRUNE_RUN;
-    const size_t r_to = job->m + to * PRUNE_RUN < job->e ? job->m + to * PRUNE_RUN : job->e;
-    for (size_t r = job->m + from * PRUNE_RUN; r < r_to; r += PRUNE_RUN) {
-        const size_t r_end = r + PRUNE_RUN < job->e ? r + PRUNE_RUN : job->e;
-        double run_lo[3] = {INFINITY, INFINITY, INFINITY},
-               run_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-        for (size_t k = r; k < r_end; k++)
-            for (int c = 0; c < 3; c++) {
-                const double x = (&L->slot[k].x)[c];
-                run_lo[c] = x < run_lo[c] ? x : run_lo[c];
-                run_hi[c] = x > run_hi[c] ? x : run_hi[c];
-            }
+    sphnb__split(r1 - r0, threads, t, &from, &to);
+    from += r0;
+    to += r0;
+    const size_t first = from * PRUNE_RUN > job->m ? from * PRUNE_RUN : job->m;
+    job->offset[t] = first - job->m;
+    uint32_t *list = job->list + job->offset[t];
+    for (size_t r = from; r < to; r++) {
+        const size_t r_begin = r * PRUNE_RUN > job->m ? r * PRUNE_RUN : job->m,
+                     r_end = r * PRUNE_RUN + PRUNE_RUN < job->e ? r * PRUNE_RUN + PRUNE_RUN : job->e;
+        const double *run_lo = L->run_box[r], *run_hi = L->run_box[r] + 3;
+        const int near = L->periodic && near_face(L, run_lo, run_hi, job->reach);
+        /* the whole level out of reach: no cell can match */
+        if (!near && !(box_gap2(run_lo, run_hi, level) <= reach2)) continue;
         int64_t v_lo[3], v_hi[3], v[3];
         int64_t volume = 1;
         for (int c = 0; c < 3; c++) { /* the floor is monotone: the corners bound the run */
@@ -741,7 +880,6 @@ static void prune_runs(void *arg, int t, int threads)
         }
         const double *match[PRUNE_MATCHES];
         int matches = 0, keep_all = volume > PRUNE_RUN_CELLS;
-        const int near = L->periodic && near_face(L, run_lo, run_hi, job->reach);
         for (v[2] = v_lo[2]; !keep_all && v[2] <= v_hi[2]; v[2]++)
             for (v[1] = v_lo[1]; !keep_all && v[1] <= v_hi[1]; v[1]++)
                 for (v[0] = v_lo[0]; !keep_all && v[0] <= v_hi[0]; v[0]++) {
@@ -750,7 +888,7 @@ static void prune_runs(void *arg, int t, int threads)
                     if (matches == PRUNE_MATCHES) keep_all = 1;
                     else match[matches++] = box;
                 }
-        for (size_t k = r; k < r_end && (keep_all || matches || near); k++) {
+        for (size_t k = r_begin; k < r_end && (keep_all || matches || near); k++) {
             const double *x = &L->slot[k].x;
             int in = keep_all || (near && near_face(L, x, x, job->reach));
             for (int q = 0; q < matches && !in; q++) in = box_gap2(x, x, match[q]) <= reach2;
@@ -801,13 +939,12 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
             }
         }
         /* the face test with a margin far beyond the rounding of x - lo */
-        prune_job job = {L, &cells, lo, inv_w, reach2, reach * (1.0 + 0x1p-20), m, e, list, {0}};
+        prune_job job = {L,    &cells, lo,   inv_w, reach2, L->level_box[a], reach * (1.0 + 0x1p-20),
+                         m,    e,      list, {0},   {0}};
         int threads = e - m < 65536 ? 1 : L->threads;
         sphnb__parallel(&threads, prune_runs, &job);
         for (int t = 0; t < threads; t++) { /* each share's list, in order */
-            size_t from, to;
-            sphnb__split((e - m + PRUNE_RUN - 1) / PRUNE_RUN, threads, t, &from, &to);
-            memmove(list + n, list + from * PRUNE_RUN, job.kept[t] * sizeof *list);
+            memmove(list + n, list + job.offset[t], job.kept[t] * sizeof *list);
             n += job.kept[t];
         }
     }
@@ -925,6 +1062,18 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
  * definition of the two kernels, on the CPU backend (or AUTO): the CPU
  * backend counts per direction itself, exactly, and nothing is re-decided
  * here. */
+/* Symmetric pairs in the order found (no lists, flags, images or caller's
+ * roles), on the CPU: its kernels emit exactly the pairs within either R
+ * and count per direction, as for counts alone, so nothing is re-decided. */
+static int exact_pairs(const layer *L)
+{
+    const unsigned what = L->in->what;
+    return !L->counts_only && (what & SPHNB_PAIRS) &&
+           !(what & (SPHNB_LISTS | SPHNB_SORTED | SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
+           !L->filtered && !L->images && L->definition == SPHNB_DEFINITION_SYMMETRIC &&
+           (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
+}
+
 static int counts_per_direction(const layer *L)
 {
     return L->counts_only && !L->filtered && !L->images &&
@@ -946,6 +1095,7 @@ typedef struct gather_job {
     uint32_t *slot_of;
     double *xyz;
     double *radius;   /* [total] R, or R2 with `bound` */
+    uint32_t *index;  /* [total] the result index, or NULL */
     size_t total;
     double slack;     /* images: each R widened as the reach (add_images), else < 0 */
     int bound;
@@ -969,6 +1119,7 @@ static void gather_level(void *arg, int t, int threads)
             s = job->slot_of[k];
         }
         const double R = slot[s].R;
+        if (job->index) job->index[k] = slot[s].index;
         job->radius[k] = job->bound          ? slot[s].R2
                          : job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack
                                              : R;
@@ -1005,18 +1156,22 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     /* each sub-search particle's R: the backend may then skip the pairs
      * beyond the larger R of their ends, which no definition relates; or,
      * counted per direction, its kernel's exact bound */
-    const int directed = counts_per_direction(L);
+    const int directed = counts_per_direction(L) || L->exact;
     L->directed |= directed;
     double *cand_R;
+    uint32_t *sub_index = NULL;
     sphnb_status st = SPHNB_ALLOC(L->ctx, cand_R, (m - b) + finer + 1, "kernel radii of a level");
+    if (st == SPHNB_OK && L->exact)
+        st = SPHNB_ALLOC(L->ctx, sub_index, (m - b) + finer + 1, "result indices of a level");
     if (st != SPHNB_OK) {
+        sphnb__free(L->ctx, cand_R);
         sphnb__free(L->ctx, kept);
         sphnb__free(L->ctx, slot_of);
         sphnb__free(L->ctx, kept_xyz);
         return st;
     }
-    gather_job gather = {L,     b,    m - b, kept, slot_of, kept_xyz, cand_R, (m - b) + finer,
-                         slack, directed};
+    gather_job gather = {L,         b,      m - b,           kept,  slot_of, kept_xyz,
+                         cand_R,    sub_index, (m - b) + finer, slack, directed};
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);
@@ -1044,7 +1199,8 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.stride = sub.sets[0].stride;
     sub.radius = radius;
     sub.r2 = sub.radius * sub.radius;
-    sub.what = directed ? SPHNB_COUNTS : SPHNB_PAIRS;
+    /* exact pairs: the kernels' pairs within either R, counted per direction */
+    sub.what = L->exact ? SPHNB_PAIRS | SPHNB_COUNTS : directed ? SPHNB_COUNTS : SPHNB_PAIRS;
     sub.candidate_R = directed ? NULL : cand_R;
     sub.directed_r2 = directed ? cand_R : NULL;
     sub.directed_definition = L->definition;
@@ -1056,6 +1212,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     memcpy(sub.hi, hi, sizeof sub.hi);
     L->base = b;
     L->sub_slot = slot_of;
+    L->sub_index = sub_index;
     sphnb_writer candidates = {take_candidates, L, 0};
     st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
     if (st == SPHNB_ERR_ABORTED && L->status != SPHNB_OK) st = L->status;
@@ -1074,6 +1231,8 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         L->related += sum / 2; /* symmetric: each pair counted by both ends */
     }
     L->sub_slot = NULL;
+    L->sub_index = NULL;
+    sphnb__free(L->ctx, sub_index);
     sphnb__free(L->ctx, cand_R);
     sphnb__free(L->ctx, slot_of);
     sphnb__free(L->ctx, kept_xyz);
@@ -1127,19 +1286,27 @@ static void sort_rows(void *arg, int t, int threads)
 
 /* Counts alone: the threads' rows summed, from level slots to the result's
  * numbering. */
+/* The counts by result index from the threads' rows; returns their sum. */
+static uint64_t sum_thread_counts(const layer *L, uint32_t *counts)
+{
+    const size_t n = L->n;
+    uint64_t sum = 0;
+    for (size_t k = 0; k < n; k++) {
+        uint32_t c = L->thread_counts[k];
+        for (int t = 1; t < L->threads; t++) c += L->thread_counts[(size_t)t * n + k];
+        counts[L->slot[k].index] = c;
+        sum += c;
+    }
+    return sum;
+}
+
 static sphnb_status write_counts(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
     const size_t n = L->n;
     uint32_t *counts;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
-    uint64_t directed = 0;
-    for (size_t k = 0; k < n; k++) {
-        uint32_t c = L->thread_counts[k];
-        for (int t = 1; t < L->threads; t++) c += L->thread_counts[(size_t)t * n + k];
-        counts[L->slot[k].index] = c;
-        directed += c;
-    }
+    const uint64_t directed = sum_thread_counts(L, counts);
     sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, 0, counts, 1, NULL);
     if (st != SPHNB_OK) {
         sphnb__free(ctx, counts);
@@ -1203,9 +1370,73 @@ static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *
     return st;
 }
 
+/* The chunks copied into one array, in parallel (each thread its share of
+ * the pairs, across chunk ends). */
+typedef struct chunk_copy {
+    const pair_chunks *c;
+    uint32_t *to;
+} chunk_copy;
+
+static void copy_chunks(void *arg, int t, int threads)
+{
+    const chunk_copy *job = arg;
+    const pair_chunks *c = job->c;
+    size_t from, to;
+    sphnb__split((size_t)c->total, threads, t, &from, &to);
+    uint64_t start = 0; /* of chunk k in the whole */
+    for (int k = 0; k < c->chunks && from < to; k++) {
+        const uint64_t end = start + c->count[k];
+        if (from < end) {
+            const uint64_t m = (to < end ? to : end) - from;
+            memcpy(job->to + 2 * from, c->ij[k] + 2 * (from - start), 2 * m * sizeof(uint32_t));
+            from += m;
+        }
+        start = end;
+    }
+}
+
+static void free_chunks(sphnb_context *ctx, pair_chunks *c)
+{
+    for (int k = 0; k < c->chunks; k++) sphnb__free(ctx, c->ij[k]);
+    c->chunks = 0;
+    c->total = 0;
+}
+
+/* Exact pairs (L->exact): the counts the kernels counted, and the kept
+ * pairs in the order kept, as the result's array: the one chunk handed
+ * over, or the chunks copied into one. */
+static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const size_t n = L->n;
+    pair_chunks *c = &L->exact_kept;
+    uint32_t *counts;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    sum_thread_counts(L, counts);
+    sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, c->total, counts, 0, NULL);
+    if (st == SPHNB_OK && c->chunks == 1) {
+        ctx->pairs = c->ij[0];
+        c->chunks = 0;
+    } else if (st == SPHNB_OK) {
+        st = SPHNB_ALLOC(ctx, ctx->pairs, 2 * (size_t)c->total + 2, "pairs");
+        chunk_copy job = {c, ctx->pairs};
+        int threads = c->total >= 65536 ? L->threads : 1;
+        if (st == SPHNB_OK) sphnb__parallel(&threads, copy_chunks, &job);
+    }
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
+    }
+    res->n = n;
+    FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, L->in->what));
+    res->pair_count = c->total;
+    return SPHNB_OK;
+}
+
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
+    if (L->exact) return write_exact(L, res, out);
     const int unordered = unordered_pairs(L);
     if (unordered && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
         return write_kept_order(L, res, out);
@@ -1595,7 +1826,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     const int reuse = skin && skin_covers(L, ctx->h_skin, R, &D);
     if (!skin && !fresh_counts) sphnb__h_skin_release(ctx);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-    if (st == SPHNB_OK && L->counts_only) {
+    L->exact = st == SPHNB_OK && !skin && exact_pairs(L);
+    if (st == SPHNB_OK && (L->counts_only || L->exact)) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)
             memset(L->thread_counts, 0, (size_t)L->threads * in->n * sizeof *L->thread_counts);
@@ -1654,7 +1886,9 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     sphnb__free(ctx, L->thread_counts);
     sphnb__free(ctx, L->kept.ij);
     sphnb__free(ctx, L->kept.bits);
+    free_chunks(ctx, &L->exact_kept);
     sphnb__free(ctx, L->slot);
+    sphnb__free(ctx, L->run_box);
     sphnb__free(ctx, L);
     return st;
 }

@@ -65,6 +65,14 @@ foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink te
     ENVIRONMENT "SPHNB_CPU_PRECISION=double")
 endforeach()
 
+# SPHNB_CPU_HIT_MASKS=off: the emit tests every distance again (the find
+# kernels), as it does past the hit-mask budget on dense clusters.
+foreach(t IN ITEMS test_search test_sink test_periodic test_smoothing)
+  add_test(NAME c_${t}_no_hit_masks COMMAND ${t})
+  set_tests_properties(c_${t}_no_hit_masks PROPERTIES TIMEOUT 120 LABELS "c"
+    ENVIRONMENT "SPHNB_CPU_HIT_MASKS=off")
+endforeach()
+
 # SPHNB_CPU_BAND=off would make the float test inexact: a library built
 # without SPHNB_INEXACT_SWITCHES ignores it, and stays exact.
 if(NOT SPHNB_INEXACT_SWITCHES)

@@ -283,6 +283,8 @@ static void h_data_free(h_data *d)
 
 static const unsigned output_modes[] = {
     SPHNB_COUNTS,
+    /* symmetric: the pairs the CPU kernels decide themselves (exact_pairs) */
+    SPHNB_COUNTS | SPHNB_PAIRS,
     SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
     SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_SORTED,
     SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
@@ -853,7 +855,10 @@ static void test_sink_and_threads(void **state)
     }
     sphnb_positions pos = {xyz, n, SPHNB_FLOAT64, 0};
     sphnb_context *one = make_context(1, NULL), *two = make_context(2, NULL);
-    for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def += 3) {
+    const int definitions[] = {SPHNB_DEFINITION_GATHER, SPHNB_DEFINITION_SYMMETRIC,
+                               SPHNB_DEFINITION_MEAN};
+    for (int d = 0; d < 3; d++) {
+        const int def = definitions[d];
         assert_int_equal(sphnb_set_smoothing_lengths(one, h, SPHNB_FLOAT64, 0, 1.0, def),
                          SPHNB_OK);
         assert_int_equal(sphnb_set_smoothing_lengths(two, h, SPHNB_FLOAT64, 0, 1.0, def),
@@ -872,6 +877,13 @@ static void test_sink_and_threads(void **state)
         sink_copy s = {NULL, 0};
         assert_int_equal(sphnb_set_pair_sink(two, copy_pairs, &s), SPHNB_OK);
         assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS | SPHNB_SORTED, &b), SPHNB_OK);
+        assert_int_equal(s.count, a->pair_count);
+        assert_memory_equal(s.pairs, a->pairs, 2 * s.count * sizeof *s.pairs);
+        free(s.pairs);
+        /* and in the order found: the sink gets the array's order */
+        assert_int_equal(sphnb_search(one, &pos, 0.0, SPHNB_PAIRS, &a), SPHNB_OK);
+        s = (sink_copy){NULL, 0};
+        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS, &b), SPHNB_OK);
         assert_int_equal(s.count, a->pair_count);
         assert_memory_equal(s.pairs, a->pairs, 2 * s.count * sizeof *s.pairs);
         assert_int_equal(sphnb_set_pair_sink(two, NULL, NULL), SPHNB_OK);
