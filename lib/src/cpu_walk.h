@@ -20,7 +20,9 @@
  *   faces   - periodic boxes: the cells a face cell pairs with across the
  *             box faces (wrap_rows), each with its image shift; every query
  *             of the cell visits them after its own rows, as a query moved
- *             by that shift. Interior cells have none and run unchanged.
+ *             by that shift, with point sets or masks only their groups
+ *             that can form an active pair with it (wrap_pieces, as the
+ *             rows' role view). Interior cells have none and run unchanged.
  *
  * Periodic pairs once: on a periodic field of n >= 3 cells a cell's -1 and
  * +1 neighbours (modulo n) are distinct cells, so each unordered pair of
@@ -189,9 +191,10 @@ static inline int wrap_keys(const cpu_search *s, size_t cell, uint64_t *key_lo,
     return count;
 }
 
-/* wrap_keys as slot ranges, the empty ones left out. */
+/* wrap_keys as slot ranges (and their cells, first and past the last),
+ * the empty ones left out. */
 static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, size_t *end,
-                            double (*shift)[3])
+                            size_t *cell_begin, size_t *cell_end, double (*shift)[3])
 {
     uint64_t lo[MAX_WRAPS], hi[MAX_WRAPS];
     double key_shift[MAX_WRAPS][3];
@@ -199,11 +202,13 @@ static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, siz
     for (int w = 0; w < keys; w++) {
         /* a range is at most three cells: its end a few steps after its start */
         size_t first = lower_bound(s->cell_key, s->cells, lo[w]);
-        size_t b = s->cell_start[first];
-        size_t e = s->cell_start[advance_to(s->cell_key, s->cells, first, hi[w] + 1)];
+        size_t last = advance_to(s->cell_key, s->cells, first, hi[w] + 1);
+        size_t b = s->cell_start[first], e = s->cell_start[last];
         if (b >= e) continue;
         begin[count] = b;
         end[count] = e;
+        cell_begin[count] = first;
+        cell_end[count] = last;
         memcpy(shift[count++], key_shift[w], sizeof key_shift[w]);
     }
     return count;
@@ -228,6 +233,7 @@ typedef struct half_rows {
      * wrap_group[g + 1] (a query tests a group in one kernel call) */
     int wrap_count, wrap_groups;
     size_t wrap_begin[MAX_WRAPS], wrap_end[MAX_WRAPS];
+    size_t wrap_cell_begin[MAX_WRAPS], wrap_cell_end[MAX_WRAPS];
     double wrap_shift[MAX_WRAPS][3];
     int wrap_group[MAX_WRAPS + 1];
 } half_rows;
@@ -246,13 +252,18 @@ static inline void group_wraps(half_rows *h)
             for (int v = w + 1; v < h->wrap_count; v++) {
                 if (memcmp(h->wrap_shift[v], h->wrap_shift[w], sizeof h->wrap_shift[w])) continue;
                 size_t b = h->wrap_begin[v], e = h->wrap_end[v];
+                size_t cb = h->wrap_cell_begin[v], ce = h->wrap_cell_end[v];
                 for (int u = v; u > at; u--) {
                     h->wrap_begin[u] = h->wrap_begin[u - 1];
                     h->wrap_end[u] = h->wrap_end[u - 1];
+                    h->wrap_cell_begin[u] = h->wrap_cell_begin[u - 1];
+                    h->wrap_cell_end[u] = h->wrap_cell_end[u - 1];
                     memcpy(h->wrap_shift[u], h->wrap_shift[u - 1], sizeof h->wrap_shift[u]);
                 }
                 h->wrap_begin[at] = b;
                 h->wrap_end[at] = e;
+                h->wrap_cell_begin[at] = cb;
+                h->wrap_cell_end[at] = ce;
                 memcpy(h->wrap_shift[at], h->wrap_shift[w], sizeof h->wrap_shift[at]);
                 at++;
             }
@@ -278,7 +289,9 @@ static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     h->cell = cell;
     h->roles_known = 0;
     /* grouped by shift only where queries test them (the walk, below) */
-    h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_shift) : 0;
+    h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_cell_begin,
+                                           h->wrap_cell_end, h->wrap_shift)
+                               : 0;
     h->wrap_groups = 0;
 }
 
@@ -372,6 +385,40 @@ static inline size_t walk_reach_end(const cpu_search *s, size_t c0, size_t c1)
     return end > reach ? end : reach;
 }
 
+/* With point sets or masks, the pieces of the wraps w .. w + count - 1 that
+ * can form an active pair with a query of these roles, as the rows' role
+ * view has them (the groups with neither direction active go: a fluid
+ * query near a face skips the boundary across it), all marked for the role
+ * tests. Returns 0, changing nothing, when they would be more than
+ * SPHNB_MAX_RANGES pieces. */
+static inline int wrap_pieces(const cpu_search *s, const half_rows *h, int w, int count,
+                              uint32_t targets, uint32_t mine, sphnb_ranges *ranges)
+{
+    const uint32_t *start = s->group_start;
+    const group_roles *role = s->group_role;
+    size_t begin[SPHNB_MAX_RANGES], end[SPHNB_MAX_RANGES];
+    int pieces = 0;
+    for (int k = 0; k < count; k++)
+        for (size_t g = s->cell_group[h->wrap_cell_begin[w + k]];
+             g < s->cell_group[h->wrap_cell_end[w + k]]; g++) {
+            if (!(targets & role[g].candidates) && !(role[g].queries & mine)) continue;
+            if (pieces && end[pieces - 1] == start[g]) {
+                end[pieces - 1] = start[g + 1];
+                continue;
+            }
+            if (pieces == SPHNB_MAX_RANGES) return 0;
+            begin[pieces] = start[g];
+            end[pieces++] = start[g + 1];
+        }
+    for (int k = 0; k < pieces; k++) {
+        ranges->begin[k] = begin[k];
+        ranges->end[k] = end[k];
+    }
+    ranges->count = pieces;
+    ranges->filter = pieces == 32 ? ~0u : (1u << pieces) - 1u;
+    return 1;
+}
+
 /* The ranges across faces of shift group g as the query in slot a sees
  * them (0: nothing to test), and the query moved by the group's image
  * shift. With point sets or masks they are tested with per-candidate role
@@ -391,8 +438,10 @@ static inline int wrap_query(const cpu_search *s, const half_rows *h, int g, siz
         uint32_t targets = s->qmask[a], mine = s->cbit[a];
         if (!targets && !mine) return 0;
         if (!((mine & s->every_queries_and) && s->every_candidates &&
-              !(s->every_candidate & ~targets)))
+              !(s->every_candidate & ~targets)) &&
+            !wrap_pieces(s, h, w, count, targets, mine, ranges)) /* too many: whole */
             ranges->filter = (1u << count) - 1u;
+        if (!ranges->count) return 0;
     }
     *shifted = *q;
     shifted->sx = h->wrap_shift[w][0];
