@@ -14,7 +14,11 @@ interleaved REPEAT times so that machine load hits all alike:
                              sorted), the search's own time;
   sphnb fixed r              --radius r with r chosen (bisection) so that the
                              mean count equals gather's / symmetric's: the
-                             fixed-radius search at the same mean neighbours;
+                             fixed-radius search at the same mean neighbours
+                             (counts; at symmetric's, also with --pairs);
+  sphnb periodic box         gather counts and symmetric pairs in a box of
+                             the set's bounds (widened by 1e-6), periodic on
+                             every axis: against the open search;
   sphnb constant h           every h the median h: --smoothing-length against
                              --radius K h (the cost of the layer when h is
                              constant);
@@ -92,6 +96,9 @@ def main():
             lo, hi = (mid, hi) if m < target else (lo, mid)
         fixed_r[d] = (lo * hi) ** 0.5
     rc = float(hc[0])
+    lo3, hi3 = p.min(axis=0) - 1e-6, p.max(axis=0) + 1e-6
+    box = ["--box", ",".join("%.9g,%.9g" % (lo3[k], hi3[k]) for k in range(3)),
+           "--periodic", "xyz"]
 
     rows = {}
     def add(name, seconds, wall=None):
@@ -109,6 +116,12 @@ def main():
             add("sphnb fixed r, %s's mean count" % d, js["seconds"], wall)
         js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32")])
         add("sphnb symmetric (counts + pairs in the order found, the default)", js["seconds"], wall)
+        js, wall = sphnb(["--radius", repr(fixed_r["symmetric"]), "--pairs", w("pairs.u32")])
+        add("sphnb fixed r, symmetric's mean count (counts + pairs)", js["seconds"], wall)
+        js, wall = smoothing("gather", extra=box)
+        add("sphnb gather (counts), periodic box", js["seconds"], wall)
+        js, wall = smoothing("symmetric", extra=box + ["--pairs", w("pairs.u32")])
+        add("sphnb symmetric (counts + pairs), periodic box", js["seconds"], wall)
         js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32"), "--order", "sorted"])
         add("sphnb symmetric (counts + sorted pairs)", js["seconds"], wall)
         pairs_sym = js["pairs"]
@@ -176,6 +189,13 @@ def main():
               "(goal <= 1.5x)"
               % (ratio("sphnb gather (counts)", "sphnb fixed r, gather's mean count"),
                  ratio("sphnb symmetric (counts)", "sphnb fixed r, symmetric's mean count")),
+              "- the same for symmetric counts + pairs in the order found: %.2fx"
+              % ratio("sphnb symmetric (counts + pairs in the order found, the default)",
+                      "sphnb fixed r, symmetric's mean count (counts + pairs)"),
+              "- periodic box / open: gather counts %.2fx, symmetric counts + pairs %.2fx"
+              % (ratio("sphnb gather (counts), periodic box", "sphnb gather (counts)"),
+                 ratio("sphnb symmetric (counts + pairs), periodic box",
+                       "sphnb symmetric (counts + pairs in the order found, the default)")),
               "- sphnb constant h / sphnb --radius K h: %.2fx (goal: no slower)"
               % ratio("sphnb constant h (symmetric)", "sphnb --radius K h (same)"),
               "- cKDTree gather / sphnb gather: %.2fx"
