@@ -72,11 +72,23 @@ static inline int exact_neighbour(const sphnb_soa *soa, const sphnb_query *q, si
     return exact_d2(soa, q, k) <= pair_r2(soa, q, k);
 }
 
+/* The mean's exact test of a pair at squared distance e (exact): as the
+ * layer's, M = 0.5 (R_q + R_k), e <= M * M (strict: <). */
+static inline uint32_t mean_hit(const sphnb_soa *soa, const sphnb_query *q, size_t k, double e)
+{
+    const double m = 0.5 * (q->dr2 + soa->dir_r2[k]), b = m * m;
+    return soa->dir_strict ? e < b : e <= b;
+}
+
 /* Per direction (soa->dir_r2): *in_q when d2 <= the query's bound, *in_k
  * when d2 <= the candidate's, exactly (the band re-decided in double). */
 static inline void directed_hits(const sphnb_soa *soa, const sphnb_query *q, size_t k,
                                  uint32_t *in_q, uint32_t *in_k)
 {
+    if (soa->dir_definition == SPHNB_DEFINITION_MEAN) { /* one bound, both ends' */
+        *in_q = *in_k = mean_hit(soa, q, k, exact_d2(soa, q, k));
+        return;
+    }
     if (soa->precision == SPHNB_SOA_DOUBLE) {
         const double d2 = exact_d2(soa, q, k);
         *in_q = d2 <= q->dr2;
@@ -101,8 +113,8 @@ static inline void directed_roles(int definition, uint32_t in_q, uint32_t in_k, 
     if (definition == SPHNB_DEFINITION_SCATTER) {
         *finds = in_k;
         *found_by = in_q;
-    } else if (definition == SPHNB_DEFINITION_SYMMETRIC) {
-        *finds = *found_by = in_q | in_k;
+    } else if (definition == SPHNB_DEFINITION_SYMMETRIC || definition == SPHNB_DEFINITION_MEAN) {
+        *finds = *found_by = in_q | in_k; /* the mean: in_q = in_k */
     } else { /* gather */
         *finds = in_q;
         *found_by = in_k;
@@ -239,6 +251,29 @@ AVX2 static inline unsigned hits8(const sphnb_soa *soa, const sphnb_query *q, si
 {
     unsigned valid = len - k >= 8 ? 0xFFu : (1u << (len - k)) - 1u;
     size_t at = b + k;
+    if (soa->dir_r2 && soa->dir_definition == SPHNB_DEFINITION_MEAN) { /* M^2, a pair's own */
+        unsigned in = 0, maybe = 0;
+        if (soa->precision == SPHNB_SOA_DOUBLE) {
+            for (size_t m = at; m < at + 8 && m < b + len; m++)
+                in |= mean_hit(soa, q, m, exact_d2(soa, q, m)) << (m - at);
+            return in;
+        }
+        __m256 d2 = d2_ps(_mm256_set1_ps(q->fx), _mm256_set1_ps(q->fy), _mm256_set1_ps(q->fz),
+                          (const float *)soa->x + at, (const float *)soa->y + at,
+                          (const float *)soa->z + at);
+        __m256 m = _mm256_mul_ps(_mm256_set1_ps(0.5f), _mm256_add_ps(_mm256_set1_ps(q->dr2_in),
+                                                                     _mm256_loadu_ps(soa->dir_r2_in + at)));
+        __m256 bm = _mm256_mul_ps(m, m), band = _mm256_set1_ps(soa->mean_band);
+        in = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_sub_ps(bm, band), _CMP_LE_OQ)) & valid;
+        maybe = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(d2, _mm256_add_ps(bm, band), _CMP_LE_OQ)) &
+                valid & ~in;
+        while (maybe) { /* within the band of fl(M)^2: decide in double */
+            unsigned l = (unsigned)__builtin_ctz(maybe);
+            maybe &= maybe - 1;
+            if (mean_hit(soa, q, at + l, exact_d2(soa, q, at + l))) in |= 1u << l;
+        }
+        return in;
+    }
     if (soa->dir_r2) { /* per direction: a pair when either end holds the other */
         unsigned in = 0, maybe = 0;
         if (soa->precision == SPHNB_SOA_DOUBLE) {
@@ -380,6 +415,11 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     const float *dir_r2_in = soa->dir_r2_in, *dir_r2_out = soa->dir_r2_out;
     const __m256 q_dr2_in = _mm256_set1_ps(q->dr2_in), q_dr2_out = _mm256_set1_ps(q->dr2_out);
     const __m256d q_dr2 = _mm256_set1_pd(q->dr2);
+    /* the mean: the query's R and its float, the band, the halves */
+    const __m256 q_Rf = _mm256_set1_ps(q->dr2_in), mean_band = _mm256_set1_ps(soa->mean_band),
+                 half_ps = _mm256_set1_ps(0.5f);
+    const __m256d half_pd = _mm256_set1_pd(0.5);
+    const int strict = soa->dir_strict;
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
     const __m256i lane_index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256i sign = _mm256_set1_epi32(INT32_MIN);
@@ -403,7 +443,39 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 len - k >= 8 ? _mm256_set1_epi32(-1)
                              : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
             __m256i hit, finds, found_by; /* query -> candidate, candidate -> query */
-            if (directed) { /* each end's own bound (soa->dir_r2); `directed` the definition */
+            if (directed == SPHNB_DEFINITION_MEAN) { /* each pair's own bound: M^2 */
+                __m256i in;
+                if (fp32) {
+                    __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
+                    __m256 m = _mm256_mul_ps(half_ps, _mm256_add_ps(q_Rf, _mm256_loadu_ps(dir_r2_in + at)));
+                    __m256 bm = _mm256_mul_ps(m, m);
+                    in = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(
+                                              d2, _mm256_sub_ps(bm, mean_band), _CMP_LE_OQ)), valid);
+                    const __m256i band = _mm256_andnot_si256(in, _mm256_and_si256(_mm256_castps_si256(
+                                             _mm256_cmp_ps(d2, _mm256_add_ps(bm, mean_band), _CMP_LE_OQ)), valid));
+                    unsigned maybe = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band));
+                    if (maybe) { /* within the band of fl(M)^2: decide in double */
+                        unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(in));
+                        while (maybe) {
+                            unsigned l = (unsigned)__builtin_ctz(maybe);
+                            maybe &= maybe - 1;
+                            if (mean_hit(soa, q, at + l, shifted_d2(soa, q, at + l))) mask |= 1u << l;
+                        }
+                        in = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
+                    }
+                } else {
+                    __m256d h2[2];
+                    for (int h = 0; h < 2; h++) {
+                        size_t o = at + 4 * (size_t)h;
+                        __m256d d2 = d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o);
+                        __m256d m = _mm256_mul_pd(half_pd, _mm256_add_pd(q_dr2, _mm256_loadu_pd(dir_r2 + o)));
+                        __m256d bm = _mm256_mul_pd(m, m);
+                        h2[h] = strict ? _mm256_cmp_pd(d2, bm, _CMP_LT_OQ) : _mm256_cmp_pd(d2, bm, _CMP_LE_OQ);
+                    }
+                    in = _mm256_and_si256(pack_masks(h2), valid);
+                }
+                finds = found_by = hit = in;
+            } else if (directed) { /* each end's own bound (soa->dir_r2); `directed` the definition */
                 __m256i in_q, in_k;
                 if (fp32) {
                     __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
@@ -573,6 +645,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     COUNT_EMIT_DIRECTED_VARIANT(0, 0, D) COUNT_EMIT_DIRECTED_VARIANT(0, 1, D)                   \
     COUNT_EMIT_DIRECTED_VARIANT(1, 0, D) COUNT_EMIT_DIRECTED_VARIANT(1, 1, D)
 COUNT_DIRECTED_VARIANTS(1) COUNT_DIRECTED_VARIANTS(2) COUNT_DIRECTED_VARIANTS(3)
+COUNT_DIRECTED_VARIANTS(4)
 /* P: the per-slot pair test (soa->slot_r2) */
 #define COUNT_VARIANTS(P)                                                                       \
     COUNT_VARIANT(0, 0, 0, 0, P) COUNT_VARIANT(0, 0, 0, 1, P) COUNT_VARIANT(0, 0, 1, 0, P)       \
@@ -604,7 +677,7 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
                            sphnb_bitwriter *bits)
 {
     if (soa->dir_r2) { /* no owners; hit masks for the emit's replay */
-        static const count_fn directed[24] = {
+        static const count_fn directed[32] = {
             count_directed_avx2_0001, count_directed_avx2_0011, count_directed_avx2_0101,
             count_directed_avx2_0111, count_directed_avx2_1001, count_directed_avx2_1011,
             count_directed_avx2_1101, count_directed_avx2_1111, count_directed_avx2_0002,
@@ -612,8 +685,11 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
             count_directed_avx2_1002, count_directed_avx2_1012, count_directed_avx2_1102,
             count_directed_avx2_1112, count_directed_avx2_0003, count_directed_avx2_0013,
             count_directed_avx2_0103, count_directed_avx2_0113, count_directed_avx2_1003,
-            count_directed_avx2_1013, count_directed_avx2_1103, count_directed_avx2_1113};
-        /* SPHNB_DEFINITION_GATHER, SCATTER, SYMMETRIC: 1, 2, 3 */
+            count_directed_avx2_1013, count_directed_avx2_1103, count_directed_avx2_1113,
+            count_directed_avx2_0004, count_directed_avx2_0014, count_directed_avx2_0104,
+            count_directed_avx2_0114, count_directed_avx2_1004, count_directed_avx2_1014,
+            count_directed_avx2_1104, count_directed_avx2_1114};
+        /* SPHNB_DEFINITION_GATHER, SCATTER, SYMMETRIC, MEAN: 1, 2, 3, 4 */
         const unsigned d = 8u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
                            (soa->precision == SPHNB_SOA_FLOAT) << 2 | (bits != NULL) << 1;
         if (!soa->qmask) return directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
@@ -661,13 +737,15 @@ static uint32_t count_emit_avx2(const sphnb_soa *soa, const sphnb_query *q,
     const count_emit_fn *table = count_emit_variants;
     unsigned v = (soa->slot_r2 != NULL) << 2 | (soa->precision == SPHNB_SOA_FLOAT) << 1;
     if (soa->dir_r2) { /* per direction, as count_avx2 */
-        static const count_emit_fn directed[12] = {
+        static const count_emit_fn directed[16] = {
             count_emit_directed_avx2_001, count_emit_directed_avx2_011,
             count_emit_directed_avx2_101, count_emit_directed_avx2_111,
             count_emit_directed_avx2_002, count_emit_directed_avx2_012,
             count_emit_directed_avx2_102, count_emit_directed_avx2_112,
             count_emit_directed_avx2_003, count_emit_directed_avx2_013,
-            count_emit_directed_avx2_103, count_emit_directed_avx2_113};
+            count_emit_directed_avx2_103, count_emit_directed_avx2_113,
+            count_emit_directed_avx2_004, count_emit_directed_avx2_014,
+            count_emit_directed_avx2_104, count_emit_directed_avx2_114};
         table = directed;
         v = 4u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
             (soa->precision == SPHNB_SOA_FLOAT) << 1;

@@ -105,6 +105,11 @@ typedef struct sphnb_soa {
     const double *dir_r2;
     const float *dir_r2_in, *dir_r2_out;
     int dir_definition;
+    /* SPHNB_DEFINITION_MEAN: dir_r2 holds each slot's R and dir_r2_in its
+     * float; a pair is within M = 0.5 (R_q + R_k) when d2 <= M * M (strict:
+     * <), in float outside mean_band of fl(M)^2, in double inside it. */
+    float mean_band;
+    int dir_strict;
 } sphnb_soa;
 
 /* The caller's coordinates of slot k, as doubles (exact for both types). */

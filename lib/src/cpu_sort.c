@@ -105,7 +105,12 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
     if (s->dir_r2) { /* per-direction counts (smoothing.c) */
         const double *B = s->in->directed_r2;
         const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
-        for (size_t k = b; k < e; k++) {
+        if (s->soa.dir_definition == SPHNB_DEFINITION_MEAN) /* each R, and its float */
+            for (size_t k = b; k < e; k++) {
+                s->dir_r2[k] = B[s->perm[k]];
+                if (fp32) s->dir_r2_in[k] = s->dir_r2_out[k] = (float)s->dir_r2[k];
+            }
+        for (size_t k = b; k < e && s->soa.dir_definition != SPHNB_DEFINITION_MEAN; k++) {
             const double r2 = B[s->perm[k]];
             s->dir_r2[k] = r2;
             if (fp32) { /* below: within it in float is within it exactly */

@@ -28,12 +28,13 @@
  *               mean, the caller's roles) and keeps those the definition
  *               relates in some direction, each with 4 bits: j in i's
  *               kernel, i in j's (the pair flags) and whether i counts j and
- *               j counts i under the definition. Counts alone under gather,
- *               scatter or symmetric with no roles of the caller's: the
- *               CPU backend counts per direction itself (in->directed_r2,
- *               each particle's exact bound, the band re-decided in its
- *               kernels) and no pair leaves the walk; symmetric pairs in
- *               the order found (exact_pairs) likewise, its kernels then
+ *               j counts i under the definition. Counts alone with no roles
+ *               of the caller's: the CPU backend counts per direction
+ *               itself (in->directed_r2, each particle's exact bound, or
+ *               for the mean its R and the pair's bound M^2 made in the
+ *               kernels; the band re-decided there) and no pair leaves the
+ *               walk; symmetric and mean pairs in the order found
+ *               (exact_pairs) likewise, its kernels then
  *               writing exactly the pairs within either R, which are kept
  *               as they come (result indices, in chunks), not re-decided;
  *   4. write  - counts from the bits (or the levels' own counts); exact
@@ -1058,27 +1059,29 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
-/* Counts alone, every pair active (no roles of the caller's), and a
- * definition of the two kernels, on the CPU backend (or AUTO): the CPU
- * backend counts per direction itself, exactly, and nothing is re-decided
- * here. */
-/* Symmetric pairs in the order found (no lists, flags, images or caller's
- * roles), on the CPU: its kernels emit exactly the pairs within either R
- * and count per direction, as for counts alone, so nothing is re-decided. */
+/* Symmetric or mean pairs in the order found (no lists, flags, images or
+ * caller's roles), on the CPU: its kernels emit exactly the pairs the
+ * definition relates and count them, as for counts alone, so nothing is
+ * re-decided. */
 static int exact_pairs(const layer *L)
 {
     const unsigned what = L->in->what;
     return !L->counts_only && (what & SPHNB_PAIRS) &&
            !(what & (SPHNB_LISTS | SPHNB_SORTED | SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
-           !L->filtered && !L->images && L->definition == SPHNB_DEFINITION_SYMMETRIC &&
+           !L->filtered && !L->images &&
+           (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN) &&
            (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
 }
 
+/* Counts alone, every pair active (no roles of the caller's), any
+ * definition, on the CPU backend (or AUTO): the CPU
+ * backend counts per direction itself, exactly, and nothing is re-decided
+ * here. */
 static int counts_per_direction(const layer *L)
 {
     return L->counts_only && !L->filtered && !L->images &&
            (L->definition == SPHNB_DEFINITION_GATHER || L->definition == SPHNB_DEFINITION_SCATTER ||
-            L->definition == SPHNB_DEFINITION_SYMMETRIC) &&
+            L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN) &&
            (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
 }
 
@@ -1094,11 +1097,12 @@ typedef struct gather_job {
     const uint32_t *kept;
     uint32_t *slot_of;
     double *xyz;
-    double *radius;   /* [total] R, or R2 with `bound` */
+    double *radius;   /* [total] R, or R2 with `bound` (the mean: R) */
     uint32_t *index;  /* [total] the result index, or NULL */
     size_t total;
     double slack;     /* images: each R widened as the reach (add_images), else < 0 */
     int bound;
+    int mean;         /* with `bound`: the mean's bound is the pair's, R goes */
 } gather_job;
 
 static void gather_level(void *arg, int t, int threads)
@@ -1120,7 +1124,7 @@ static void gather_level(void *arg, int t, int threads)
         }
         const double R = slot[s].R;
         if (job->index) job->index[k] = slot[s].index;
-        job->radius[k] = job->bound          ? slot[s].R2
+        job->radius[k] = job->bound          ? (job->mean ? R : slot[s].R2)
                          : job->slack >= 0.0 ? R * (1.0 + 0x1p-40) + job->slack
                                              : R;
     }
@@ -1171,7 +1175,8 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         return st;
     }
     gather_job gather = {L,         b,      m - b,           kept,  slot_of, kept_xyz,
-                         cand_R,    sub_index, (m - b) + finer, slack, directed};
+                         cand_R,    sub_index, (m - b) + finer, slack, directed,
+                         L->definition == SPHNB_DEFINITION_MEAN};
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);
@@ -1204,6 +1209,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.candidate_R = directed ? NULL : cand_R;
     sub.directed_r2 = directed ? cand_R : NULL;
     sub.directed_definition = L->definition;
+    sub.strict = L->strict; /* the mean's bound, decided in the kernels */
     sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
     memcpy(sub.box_hi, in->box_hi, sizeof sub.box_hi);
