@@ -33,13 +33,14 @@
  *               itself (in->directed_r2, each particle's exact bound, or
  *               for the mean its R and the pair's bound M^2 made in the
  *               kernels; the band re-decided there) and no pair leaves the
- *               walk; symmetric and mean pairs in the order found
- *               (exact_pairs) likewise, its kernels then
- *               writing exactly the pairs within either R, which are kept
- *               as they come (result indices, in chunks), not re-decided;
+ *               walk; symmetric and mean pairs and lists (exact_pairs)
+ *               likewise, its kernels then writing exactly the pairs the
+ *               definition relates, which are kept as they come (result
+ *               indices, in chunks), not re-decided;
  *   4. write  - counts from the bits (or the levels' own counts); exact
- *               pairs as the result's array (the one chunk handed over, or
- *               the chunks copied into one); unordered
+ *               pairs in the order found as the result's array (the one
+ *               chunk handed over, or the chunks copied into one), sorted
+ *               or as lists through the rows below; unordered
  *               pairs and flags without SPHNB_SORTED in the order they were
  *               kept; otherwise the kept pairs as rows by their lower index,
  *               each row sorted (a pair found twice, through images, once),
@@ -1059,15 +1060,15 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
-/* Symmetric or mean pairs in the order found (no lists, flags, images or
+/* Symmetric or mean pairs or lists, any order (no flags, images or
  * caller's roles), on the CPU: its kernels emit exactly the pairs the
  * definition relates and count them, as for counts alone, so nothing is
- * re-decided. */
+ * re-decided (sorted pairs and lists then come from the rows, 4). */
 static int exact_pairs(const layer *L)
 {
     const unsigned what = L->in->what;
-    return !L->counts_only && (what & SPHNB_PAIRS) &&
-           !(what & (SPHNB_LISTS | SPHNB_SORTED | SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
+    return !L->counts_only && (what & (SPHNB_PAIRS | SPHNB_LISTS)) &&
+           !(what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
            !L->filtered && !L->images &&
            (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN) &&
            (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
@@ -1439,10 +1440,34 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
     return SPHNB_OK;
 }
 
+/* Exact pairs for the rows (sorted pairs, lists): the chunks as the kept
+ * pairs, each related both ways (symmetric, mean). */
+static sphnb_status exact_to_kept(layer *L)
+{
+    sphnb_context *ctx = L->ctx;
+    pair_chunks *c = &L->exact_kept;
+    kept_pairs *k = &L->kept;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->bits, (size_t)c->total + 1, "pair bits"));
+    if (c->chunks == 1) {
+        k->ij = c->ij[0];
+        c->chunks = 0;
+    } else {
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->ij, 2 * (size_t)c->total + 2, "pairs"));
+        chunk_copy job = {c, k->ij};
+        int threads = c->total >= 65536 ? L->threads : 1;
+        sphnb__parallel(&threads, copy_chunks, &job);
+    }
+    k->count = k->capacity = c->total;
+    for (uint64_t p = 0; p < k->count; p++) k->bits[p] = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
+    return SPHNB_OK;
+}
+
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
-    if (L->exact) return write_exact(L, res, out);
+    if (L->exact && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
+        return write_exact(L, res, out);
+    if (L->exact) FORWARD_IF_ERROR(exact_to_kept(L));
     const int unordered = unordered_pairs(L);
     if (unordered && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
         return write_kept_order(L, res, out);
