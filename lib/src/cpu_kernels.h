@@ -19,7 +19,8 @@
  * sphnb_query, the candidate's in an array beside the positions: with
  * soa->slot_r2 the test is d2 <= max(R_q^2, R_k^2), a superset of the
  * pairs; with soa->dir_r2 count() counts each direction against its own
- * end's bound, exactly.
+ * end's bound (the mean: both against the pair's M^2), exactly, and
+ * count_emit() writes those pairs.
  */
 #ifndef SPHNB_CPU_KERNELS_H
 #define SPHNB_CPU_KERNELS_H

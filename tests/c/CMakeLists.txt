@@ -35,8 +35,10 @@ foreach(t IN LISTS _sphnb_c_tests)
   target_link_libraries(${t} PRIVATE sphnb_test_common)
   target_compile_options(${t} PRIVATE $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
   add_test(NAME c_${t} COMMAND ${t})
+  # room for the ASan / UBSan build (scripts/sanitize.sh), 3-4x slower:
+  # test_smoothing's scalar-kernel variant took 120 s there
   set_tests_properties(c_${t} PROPERTIES
-    TIMEOUT 120
+    TIMEOUT 300
     LABELS "c")
 endforeach()
 
@@ -59,9 +61,9 @@ foreach(t IN ITEMS test_search test_real_data test_sets test_labels test_sink te
     test_smoothing)
   add_test(NAME c_${t}_scalar_kernels COMMAND ${t})
   add_test(NAME c_${t}_double_precision COMMAND ${t})
-  set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 120 LABELS "c"
+  set_tests_properties(c_${t}_scalar_kernels PROPERTIES TIMEOUT 300 LABELS "c"
     ENVIRONMENT "SPHNB_CPU_KERNEL=scalar")
-  set_tests_properties(c_${t}_double_precision PROPERTIES TIMEOUT 120 LABELS "c"
+  set_tests_properties(c_${t}_double_precision PROPERTIES TIMEOUT 300 LABELS "c"
     ENVIRONMENT "SPHNB_CPU_PRECISION=double")
 endforeach()
 
@@ -69,7 +71,7 @@ endforeach()
 # kernels), as it does past the hit-mask budget on dense clusters.
 foreach(t IN ITEMS test_search test_sink test_periodic test_smoothing)
   add_test(NAME c_${t}_no_hit_masks COMMAND ${t})
-  set_tests_properties(c_${t}_no_hit_masks PROPERTIES TIMEOUT 120 LABELS "c"
+  set_tests_properties(c_${t}_no_hit_masks PROPERTIES TIMEOUT 300 LABELS "c"
     ENVIRONMENT "SPHNB_CPU_HIT_MASKS=off")
 endforeach()
 
