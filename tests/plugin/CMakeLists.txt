@@ -125,6 +125,7 @@ foreach(case IN LISTS exit_cases)
     --pvbatch ${SPHNB_PVBATCH} --pvpython ${SPHNB_PVPYTHON} --pvserver ${SPHNB_PVSERVER}
     --paraview ${SPHNB_PARAVIEW})
   set_tests_properties(plugin_exit_${case} PROPERTIES TIMEOUT 300 LABELS plugin
+    RESOURCE_LOCK sphnb_xvfb_displayfd
     SKIP_RETURN_CODE 77)
 endforeach()
 # The GUI with NeighborDefinition: the new properties shown, the particles
@@ -134,6 +135,7 @@ if(SPHNB_PARAVIEW AND SPHNB_XVFB)
     --plugin ${plugin_so} --csv ${PROJECT_SOURCE_DIR}/data/dam_break_10k.csv
     --work ${work}/gui_smoothing --paraview ${SPHNB_PARAVIEW})
   set_tests_properties(plugin_gui_smoothing PROPERTIES TIMEOUT 300 LABELS plugin
+    RESOURCE_LOCK sphnb_xvfb_displayfd
     SKIP_RETURN_CODE 77)
   # The GUI with a periodic box: data/generate.py's periodic lattice, every
   # particle the same count across the faces, lines to image points.
@@ -141,6 +143,7 @@ if(SPHNB_PARAVIEW AND SPHNB_XVFB)
     --plugin ${plugin_so} --generate ${PROJECT_SOURCE_DIR}/data/generate.py
     --work ${work}/gui_periodic --paraview ${SPHNB_PARAVIEW})
   set_tests_properties(plugin_gui_periodic PROPERTIES TIMEOUT 300 LABELS plugin
+    RESOURCE_LOCK sphnb_xvfb_displayfd
     SKIP_RETURN_CODE 77)
 endif()
 

@@ -222,9 +222,22 @@ def start_xvfb(attempts=3):
                 return xvfb, name
         except Exception as e:  # Xlib's connection errors have no common base
             print("Xvfb on %s refused a client (%s); starting another" % (name, e), flush=True)
+        stop_xvfb(xvfb)
+    raise RuntimeError("Xvfb: no display accepted a client after %d starts" % attempts)
+
+
+def stop_xvfb(xvfb):
+    """Stops an Xvfb so that it removes its lock file and socket: one killed
+    outright leaves them, and two servers starting later can both take that
+    display's stale lock (-displayfd), one then losing its socket (a CI run:
+    plugin_gui_periodic's ParaView could not connect to the display its
+    checked Xvfb had reported)."""
+    xvfb.terminate()
+    try:
+        xvfb.wait(timeout=10)
+    except subprocess.TimeoutExpired:
         xvfb.kill()
         xvfb.wait()
-    raise RuntimeError("Xvfb: no display accepted a client after %d starts" % attempts)
 
 
 def mapped_windows(display, word):
@@ -327,8 +340,7 @@ def run_gui(a, work, how):
         return judge(f"GUI closed by {'File > Exit' if how == 'exit' else 'WM_DELETE_WINDOW'}",
                      rc, out, result)
     finally:
-        xvfb.kill()
-        xvfb.wait()
+        stop_xvfb(xvfb)
 
 
 def main():

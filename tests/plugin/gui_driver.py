@@ -150,8 +150,7 @@ def run(name, script, names, work, paraview, timeout):
         if rc != 0:
             problems.append("paraview ended with %s" % rc)
     finally:
-        xvfb.kill()
-        xvfb.wait()
+        x.stop_xvfb(xvfb)
     if not os.path.exists(result):
         problems.append("the GUI script did not finish (see its output above)")
         print(out[-4000:])
