@@ -201,7 +201,8 @@ static WALK_INLINE void cell_candidates(void *visitor, const cpu_search *s, cons
 {
     uint64_t m = s->cell_start[c + 1] - s->cell_start[c], ahead = 0;
     for (int r = 0; r < s->g.half_row_count; r++) ahead += h->end[r] - h->begin[r];
-    for (int w = 0; w < h->wrap_count; w++) ahead += h->wrap_end[w] - h->wrap_begin[w];
+    for (int w = 0; w < h->wrap_count; w++)
+        ahead += s->cell_start[h->wrap_cell_end[w]] - s->cell_start[h->wrap_cell_begin[w]];
     *(uint64_t *)visitor += m * (ahead + (h->own_end - s->cell_start[c + 1])) + m * (m - 1) / 2;
 }
 

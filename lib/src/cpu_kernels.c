@@ -415,9 +415,9 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     const float *dir_r2_in = soa->dir_r2_in, *dir_r2_out = soa->dir_r2_out;
     const __m256 q_dr2_in = _mm256_set1_ps(q->dr2_in), q_dr2_out = _mm256_set1_ps(q->dr2_out);
     const __m256d q_dr2 = _mm256_set1_pd(q->dr2);
-    /* the mean: the query's R and its float, the band, the halves */
-    const __m256 q_Rf = _mm256_set1_ps(q->dr2_in), mean_band = _mm256_set1_ps(soa->mean_band),
-                 half_ps = _mm256_set1_ps(0.5f);
+    /* the mean (q_dr2 / q_dr2_in then hold the query's R and its float):
+     * the band, the halves */
+    const __m256 mean_band = _mm256_set1_ps(soa->mean_band), half_ps = _mm256_set1_ps(0.5f);
     const __m256d half_pd = _mm256_set1_pd(0.5);
     const int strict = soa->dir_strict;
     const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
@@ -447,7 +447,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 __m256i in;
                 if (fp32) {
                     __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
-                    __m256 m = _mm256_mul_ps(half_ps, _mm256_add_ps(q_Rf, _mm256_loadu_ps(dir_r2_in + at)));
+                    __m256 m = _mm256_mul_ps(half_ps, _mm256_add_ps(q_dr2_in, _mm256_loadu_ps(dir_r2_in + at)));
                     __m256 bm = _mm256_mul_ps(m, m);
                     in = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(
                                               d2, _mm256_sub_ps(bm, mean_band), _CMP_LE_OQ)), valid);

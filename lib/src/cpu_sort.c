@@ -105,15 +105,13 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
     if (s->dir_r2) { /* per-direction counts (smoothing.c) */
         const double *B = s->in->directed_r2;
         const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
-        if (s->soa.dir_definition == SPHNB_DEFINITION_MEAN) /* each R, and its float */
-            for (size_t k = b; k < e; k++) {
-                s->dir_r2[k] = B[s->perm[k]];
-                if (fp32) s->dir_r2_in[k] = s->dir_r2_out[k] = (float)s->dir_r2[k];
-            }
-        for (size_t k = b; k < e && s->soa.dir_definition != SPHNB_DEFINITION_MEAN; k++) {
-            const double r2 = B[s->perm[k]];
+        const int mean = s->soa.dir_definition == SPHNB_DEFINITION_MEAN;
+        for (size_t k = b; k < e; k++) {
+            const double r2 = B[s->perm[k]]; /* the mean: each R, and its float */
             s->dir_r2[k] = r2;
-            if (fp32) { /* below: within it in float is within it exactly */
+            if (fp32 && mean) {
+                s->dir_r2_in[k] = s->dir_r2_out[k] = (float)r2;
+            } else if (fp32) { /* below: within it in float is within it exactly */
                 s->dir_r2_in[k] = nextafterf((float)(r2 - s->band), -INFINITY);
                 s->dir_r2_out[k] = float_above(r2 + s->band);
             }

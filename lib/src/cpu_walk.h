@@ -191,10 +191,10 @@ static inline int wrap_keys(const cpu_search *s, size_t cell, uint64_t *key_lo,
     return count;
 }
 
-/* wrap_keys as slot ranges (and their cells, first and past the last),
- * the empty ones left out. */
-static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, size_t *end,
-                            size_t *cell_begin, size_t *cell_end, double (*shift)[3])
+/* wrap_keys as ranges of cells (first and past the last; their slots
+ * cell_start[first] .. cell_start[last]), the empty ones left out. */
+static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *cell_begin,
+                            size_t *cell_end, double (*shift)[3])
 {
     uint64_t lo[MAX_WRAPS], hi[MAX_WRAPS];
     double key_shift[MAX_WRAPS][3];
@@ -203,10 +203,7 @@ static inline int wrap_rows(const cpu_search *s, size_t cell, size_t *begin, siz
         /* a range is at most three cells: its end a few steps after its start */
         size_t first = lower_bound(s->cell_key, s->cells, lo[w]);
         size_t last = advance_to(s->cell_key, s->cells, first, hi[w] + 1);
-        size_t b = s->cell_start[first], e = s->cell_start[last];
-        if (b >= e) continue;
-        begin[count] = b;
-        end[count] = e;
+        if (s->cell_start[first] >= s->cell_start[last]) continue;
         cell_begin[count] = first;
         cell_end[count] = last;
         memcpy(shift[count++], key_shift[w], sizeof key_shift[w]);
@@ -232,7 +229,6 @@ typedef struct half_rows {
      * of one shift together: group g is wraps wrap_group[g] ..
      * wrap_group[g + 1] (a query tests a group in one kernel call) */
     int wrap_count, wrap_groups;
-    size_t wrap_begin[MAX_WRAPS], wrap_end[MAX_WRAPS];
     size_t wrap_cell_begin[MAX_WRAPS], wrap_cell_end[MAX_WRAPS];
     double wrap_shift[MAX_WRAPS][3];
     int wrap_group[MAX_WRAPS + 1];
@@ -251,17 +247,12 @@ static inline void group_wraps(half_rows *h)
             int at = w + 1;
             for (int v = w + 1; v < h->wrap_count; v++) {
                 if (memcmp(h->wrap_shift[v], h->wrap_shift[w], sizeof h->wrap_shift[w])) continue;
-                size_t b = h->wrap_begin[v], e = h->wrap_end[v];
                 size_t cb = h->wrap_cell_begin[v], ce = h->wrap_cell_end[v];
                 for (int u = v; u > at; u--) {
-                    h->wrap_begin[u] = h->wrap_begin[u - 1];
-                    h->wrap_end[u] = h->wrap_end[u - 1];
                     h->wrap_cell_begin[u] = h->wrap_cell_begin[u - 1];
                     h->wrap_cell_end[u] = h->wrap_cell_end[u - 1];
                     memcpy(h->wrap_shift[u], h->wrap_shift[u - 1], sizeof h->wrap_shift[u]);
                 }
-                h->wrap_begin[at] = b;
-                h->wrap_end[at] = e;
                 h->wrap_cell_begin[at] = cb;
                 h->wrap_cell_end[at] = ce;
                 memcpy(h->wrap_shift[at], h->wrap_shift[w], sizeof h->wrap_shift[at]);
@@ -289,9 +280,8 @@ static inline void half_rows_at(const cpu_search *s, size_t cell, half_rows *h)
     h->cell = cell;
     h->roles_known = 0;
     /* grouped by shift only where queries test them (the walk, below) */
-    h->wrap_count = s->g.wraps ? wrap_rows(s, cell, h->wrap_begin, h->wrap_end, h->wrap_cell_begin,
-                                           h->wrap_cell_end, h->wrap_shift)
-                               : 0;
+    h->wrap_count =
+        s->g.wraps ? wrap_rows(s, cell, h->wrap_cell_begin, h->wrap_cell_end, h->wrap_shift) : 0;
     h->wrap_groups = 0;
 }
 
@@ -430,8 +420,8 @@ static inline int wrap_query(const cpu_search *s, const half_rows *h, int g, siz
     const int w = h->wrap_group[g], count = h->wrap_group[g + 1] - w;
     ranges->count = count;
     for (int k = 0; k < count; k++) {
-        ranges->begin[k] = h->wrap_begin[w + k];
-        ranges->end[k] = h->wrap_end[w + k];
+        ranges->begin[k] = s->cell_start[h->wrap_cell_begin[w + k]];
+        ranges->end[k] = s->cell_start[h->wrap_cell_end[w + k]];
     }
     ranges->filter = 0;
     if (s->qmask) {

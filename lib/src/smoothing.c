@@ -162,9 +162,9 @@ typedef struct layer {
     /* counts alone: nothing kept, each thread counts into its own row of
      * thread_counts ([threads][n], by level slot), summed at the end */
     int counts_only;
-    /* symmetric pairs in the order found (exact_pairs): the CPU kernels
-     * decide them exactly and count per direction, the layer keeps them as
-     * they come (no re-decision, no bits) */
+    /* symmetric or mean pairs and lists (exact_pairs): the CPU kernels
+     * decide them exactly and count them, the layer keeps them as they
+     * come in exact_kept (no re-decision, no bits) */
     int exact;
     const uint32_t *sub_index; /* its result index, per sub-search particle */
     uint32_t *thread_counts;
@@ -571,7 +571,7 @@ static DECIDE_INLINE uint64_t decide_range(layer *L, size_t b, size_t e, uint32_
         break;
 
 /* Exact pairs (L->exact): thread t's share of the block as result
- * indices, i < j, into the kept pairs from L->kept.count on. */
+ * indices, i < j, into the last chunk after its pairs so far. */
 static void map_block(void *arg, int t, int threads)
 {
     layer *L = arg;
@@ -637,7 +637,7 @@ static sphnb_status keep_more(layer *L, uint64_t more)
 }
 
 /* Room for `more` exact pairs in the last chunk, or a new chunk, twice
- * the last one's size (the first: a block's). */
+ * the last one's size (the first: 32 pairs a particle, below). */
 static sphnb_status chunk_room(layer *L, uint64_t more)
 {
     pair_chunks *c = &L->exact_kept;
@@ -777,11 +777,7 @@ static inline double *cell_box(cell_boxes *c, uint64_t key)
     if (!c->key[at]) {
         c->key[at] = key + 1;
         c->which[at] = (uint32_t)c->cells;
-        double *b = c->box[c->cells++];
-        for (int k = 0; k < 3; k++) {
-            b[k] = INFINITY;
-            b[3 + k] = -INFINITY;
-        }
+        empty_box(c->box[c->cells++]);
     }
     return c->box[c->which[at]];
 }
@@ -934,11 +930,7 @@ static sphnb_status prune_finer(layer *L, int a, uint32_t **kept, size_t *count)
             const double *x = &L->slot[k].x;
             int64_t v[3];
             for (int c = 0; c < 3; c++) v[c] = prune_coord(x[c], lo[c], inv_w);
-            double *box = cell_box(&cells, prune_key(v));
-            for (int c = 0; c < 3; c++) {
-                box[c] = x[c] < box[c] ? x[c] : box[c];
-                box[3 + c] = x[c] > box[3 + c] ? x[c] : box[3 + c];
-            }
+            grow_box(cell_box(&cells, prune_key(v)), x);
         }
         /* the face test with a margin far beyond the rounding of x - lo */
         prune_job job = {L,    &cells, lo,   inv_w, reach2, L->level_box[a], reach * (1.0 + 0x1p-20),
@@ -1060,30 +1052,33 @@ static sphnb_status add_images(layer *L, int a, uint32_t **slot_of_out, double *
     return SPHNB_OK;
 }
 
-/* Symmetric or mean pairs or lists, any order (no flags, images or
- * caller's roles), on the CPU: its kernels emit exactly the pairs the
- * definition relates and count them, as for counts alone, so nothing is
- * re-decided (sorted pairs and lists then come from the rows, 4). */
-static int exact_pairs(const layer *L)
+/* Whether the CPU kernels can decide the level searches themselves: every
+ * pair active (no roles of the caller's), no images, the CPU backend (or
+ * AUTO, which then takes it). */
+static int kernels_decide(const layer *L)
 {
-    const unsigned what = L->in->what;
-    return !L->counts_only && (what & (SPHNB_PAIRS | SPHNB_LISTS)) &&
-           !(what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
-           !L->filtered && !L->images &&
-           (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN) &&
+    return !L->filtered && !L->images &&
            (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
 }
 
-/* Counts alone, every pair active (no roles of the caller's), any
- * definition, on the CPU backend (or AUTO): the CPU
- * backend counts per direction itself, exactly, and nothing is re-decided
- * here. */
+/* Symmetric or mean pairs or lists, any order (no flags or images): the
+ * CPU kernels emit exactly the pairs the definition relates and count them,
+ * as for counts alone, so nothing is re-decided (sorted pairs and lists
+ * then come from the rows, 4). */
+static int exact_pairs(const layer *L)
+{
+    const unsigned what = L->in->what;
+    return kernels_decide(L) && !L->counts_only && (what & (SPHNB_PAIRS | SPHNB_LISTS)) &&
+           !(what & (SPHNB_PAIR_FLAGS | SPHNB_PAIR_IMAGES)) &&
+           (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN);
+}
+
+/* Counts alone under any definition: the CPU backend counts per direction
+ * itself, exactly, and nothing is re-decided here. */
 static int counts_per_direction(const layer *L)
 {
-    return L->counts_only && !L->filtered && !L->images &&
-           (L->definition == SPHNB_DEFINITION_GATHER || L->definition == SPHNB_DEFINITION_SCATTER ||
-            L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN) &&
-           (!L->ctx->backend || L->ctx->backend == &sphnb__cpu_backend);
+    return kernels_decide(L) && L->counts_only && L->definition >= SPHNB_DEFINITION_GATHER &&
+           L->definition <= SPHNB_DEFINITION_MEAN;
 }
 
 /* A level search's particles: what the backend's pair test takes of each
@@ -1103,7 +1098,7 @@ typedef struct gather_job {
     size_t total;
     double slack;     /* images: each R widened as the reach (add_images), else < 0 */
     int bound;
-    int mean;         /* with `bound`: the mean's bound is the pair's, R goes */
+    int mean;         /* with `bound`, the mean: R (the kernels make M^2 a pair) */
 } gather_job;
 
 static void gather_level(void *arg, int t, int threads)
@@ -1291,9 +1286,8 @@ static void sort_rows(void *arg, int t, int threads)
                         (size_t)(job->offsets[i + 1] - job->offsets[i]));
 }
 
-/* Counts alone: the threads' rows summed, from level slots to the result's
- * numbering. */
-/* The counts by result index from the threads' rows; returns their sum. */
+/* The counts by result index (from level slots) from the threads' rows;
+ * returns their sum. */
 static uint64_t sum_thread_counts(const layer *L, uint32_t *counts)
 {
     const size_t n = L->n;
@@ -1402,6 +1396,23 @@ static void copy_chunks(void *arg, int t, int threads)
     }
 }
 
+/* The exact pairs as one array of 2 * total indices: the one chunk handed
+ * over (the chunks then hold none), or the chunks copied into a new one. */
+static sphnb_status chunks_as_array(layer *L, uint32_t **out)
+{
+    pair_chunks *c = &L->exact_kept;
+    if (c->chunks == 1) {
+        *out = c->ij[0];
+        c->chunks = 0;
+        return SPHNB_OK;
+    }
+    FORWARD_IF_ERROR(SPHNB_ALLOC(L->ctx, *out, 2 * (size_t)c->total + 2, "pairs"));
+    chunk_copy job = {c, *out};
+    int threads = c->total >= 65536 ? L->threads : 1;
+    sphnb__parallel(&threads, copy_chunks, &job);
+    return SPHNB_OK;
+}
+
 static void free_chunks(sphnb_context *ctx, pair_chunks *c)
 {
     for (int k = 0; k < c->chunks; k++) sphnb__free(ctx, c->ij[k]);
@@ -1421,15 +1432,7 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     sum_thread_counts(L, counts);
     sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, c->total, counts, 0, NULL);
-    if (st == SPHNB_OK && c->chunks == 1) {
-        ctx->pairs = c->ij[0];
-        c->chunks = 0;
-    } else if (st == SPHNB_OK) {
-        st = SPHNB_ALLOC(ctx, ctx->pairs, 2 * (size_t)c->total + 2, "pairs");
-        chunk_copy job = {c, ctx->pairs};
-        int threads = c->total >= 65536 ? L->threads : 1;
-        if (st == SPHNB_OK) sphnb__parallel(&threads, copy_chunks, &job);
-    }
+    if (st == SPHNB_OK) st = chunks_as_array(L, &ctx->pairs);
     if (st != SPHNB_OK) {
         sphnb__free(ctx, counts);
         return st;
@@ -1445,19 +1448,11 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
 static sphnb_status exact_to_kept(layer *L)
 {
     sphnb_context *ctx = L->ctx;
-    pair_chunks *c = &L->exact_kept;
+    const pair_chunks *c = &L->exact_kept;
     kept_pairs *k = &L->kept;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->bits, (size_t)c->total + 1, "pair bits"));
-    if (c->chunks == 1) {
-        k->ij = c->ij[0];
-        c->chunks = 0;
-    } else {
-        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->ij, 2 * (size_t)c->total + 2, "pairs"));
-        chunk_copy job = {c, k->ij};
-        int threads = c->total >= 65536 ? L->threads : 1;
-        sphnb__parallel(&threads, copy_chunks, &job);
-    }
     k->count = k->capacity = c->total;
+    FORWARD_IF_ERROR(chunks_as_array(L, &k->ij));
     for (uint64_t p = 0; p < k->count; p++) k->bits[p] = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
     return SPHNB_OK;
 }
