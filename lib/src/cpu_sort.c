@@ -77,6 +77,10 @@ static inline float float_above(double v)
     return f;
 }
 
+/* Slots ahead whose particle is asked for: in sorted order the caller's
+ * positions are read scattered (sphnb__prefetch_point). */
+#define GATHER_AHEAD 16
+
 void sphnb__cpu_gather_positions(void *arg, int t, int threads)
 {
     cpu_search *s = arg;
@@ -107,6 +111,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
         const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
         const int mean = s->soa.dir_definition == SPHNB_DEFINITION_MEAN;
         for (size_t k = b; k < e; k++) {
+            if (k + GATHER_AHEAD < e) __builtin_prefetch(B + s->perm[k + GATHER_AHEAD]);
             const double r2 = B[s->perm[k]]; /* the mean: each R, and its float */
             s->dir_r2[k] = r2;
             if (fp32 && mean) {
@@ -120,6 +125,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
     if (s->soa.precision == SPHNB_SOA_DOUBLE) {
         double *x = s->x, *y = s->y, *z = s->z;
         for (size_t k = b; k < e; k++) {
+            if (k + GATHER_AHEAD < e) sphnb__prefetch_point(s->in, s->perm[k + GATHER_AHEAD]);
             size_t i = s->perm[k];
             x[k] = sphnb__coord(s->in, i, 0);
             y[k] = sphnb__coord(s->in, i, 1);
@@ -129,6 +135,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
         float *x = s->x, *y = s->y, *z = s->z;
         const double *lo = s->in->lo;
         for (size_t k = b; k < e; k++) {
+            if (k + GATHER_AHEAD < e) sphnb__prefetch_point(s->in, s->perm[k + GATHER_AHEAD]);
             size_t i = s->perm[k];
             double dx = sphnb__coord(s->in, i, 0), dy = sphnb__coord(s->in, i, 1),
                    dz = sphnb__coord(s->in, i, 2);

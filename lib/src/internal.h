@@ -132,6 +132,18 @@ static inline double sphnb__coord(const sphnb_search_input *in, size_t i, int ax
     return ((const double *)p)[axis];
 }
 
+/* Asks for particle i's position ahead of its use (a gather in another
+ * order than the caller's, where each read would otherwise miss). */
+static inline void sphnb__prefetch_point(const sphnb_search_input *in, size_t i)
+{
+    if (in->set_count > 1) {
+        const sphnb_set_input *set = &in->sets[sphnb__set_of(in, i)];
+        __builtin_prefetch(set->data + (i - in->set_offset[set - in->sets]) * set->stride);
+    } else {
+        __builtin_prefetch(in->data + i * in->stride);
+    }
+}
+
 /* One axis of the periodic pair test: t = (x_i - x_j) + k L, with the shift
  * of the query's row, or on a free axis the nearest of the three images
  * (the squares and their sum are monotone in |t|, so the nearest image

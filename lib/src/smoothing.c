@@ -355,6 +355,9 @@ static inline void fill_slot(const order_job *job, size_t k)
     }
 }
 
+/* Slots ahead whose particle is asked for (sphnb__prefetch_point). */
+#define PREFETCH_AHEAD 16
+
 /* The slots, in whole runs a thread, with the runs' and the levels' boxes. */
 static void fill_slots(void *arg, int t, int threads)
 {
@@ -370,6 +373,11 @@ static void fill_slots(void *arg, int t, int threads)
         double *run_box = L->run_box[r];
         empty_box(run_box);
         for (size_t k = b; k < e; k++) {
+            if (k + PREFETCH_AHEAD < L->n) { /* the order's reads are scattered */
+                const size_t ahead = job->order[k + PREFETCH_AHEAD];
+                sphnb__prefetch_point(L->in, ahead);
+                __builtin_prefetch(job->R + ahead);
+            }
             fill_slot(job, k);
             while (k >= L->level_start[a + 1]) a++;
             grow_box(run_box, &L->slot[k].x);
