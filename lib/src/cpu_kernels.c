@@ -359,6 +359,26 @@ AVX2 static inline __m256i pack_masks(const __m256d *half)
     return _mm256_castpd_si256(_mm256_permute4x64_pd(_mm256_castps_pd(packed), _MM_SHUFFLE(3, 1, 2, 0)));
 }
 
+/* Lanes of `in` (a pair within one bound, the mean's or symmetric's) with
+ * those of `band` (within the float rounding band of it) decided in double:
+ * the mean against M^2, symmetric against either end's bound. */
+AVX2 static inline __m256i decide_band(const sphnb_soa *soa, const sphnb_query *q, size_t at,
+                                       __m256i in, __m256i band, const int mean)
+{
+    unsigned maybe = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band));
+    if (!maybe) return in;
+    unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(in));
+    while (maybe) {
+        const unsigned l = (unsigned)__builtin_ctz(maybe);
+        maybe &= maybe - 1;
+        const double e = shifted_d2(soa, q, at + l);
+        if (mean ? mean_hit(soa, q, at + l, e) : (e <= q->dr2 || e <= soa->dir_r2[at + l]))
+            mask |= 1u << l;
+    }
+    const __m256i lane_bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    return _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
+}
+
 /* Sum of the eight int32 lanes. */
 AVX2 static inline uint32_t lane_sum(__m256i v)
 {
@@ -453,16 +473,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                                               d2, _mm256_sub_ps(bm, mean_band), _CMP_LE_OQ)), valid);
                     const __m256i band = _mm256_andnot_si256(in, _mm256_and_si256(_mm256_castps_si256(
                                              _mm256_cmp_ps(d2, _mm256_add_ps(bm, mean_band), _CMP_LE_OQ)), valid));
-                    unsigned maybe = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(band));
-                    if (maybe) { /* within the band of fl(M)^2: decide in double */
-                        unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(in));
-                        while (maybe) {
-                            unsigned l = (unsigned)__builtin_ctz(maybe);
-                            maybe &= maybe - 1;
-                            if (mean_hit(soa, q, at + l, shifted_d2(soa, q, at + l))) mask |= 1u << l;
-                        }
-                        in = _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int32_t)mask), lane_bit), lane_bit);
-                    }
+                    in = decide_band(soa, q, at, in, band, 1); /* within the band of fl(M)^2 */
                 } else {
                     __m256d h2[2];
                     for (int h = 0; h < 2; h++) {
@@ -471,6 +482,27 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                         __m256d m = _mm256_mul_pd(half_pd, _mm256_add_pd(q_dr2, _mm256_loadu_pd(dir_r2 + o)));
                         __m256d bm = _mm256_mul_pd(m, m);
                         h2[h] = strict ? _mm256_cmp_pd(d2, bm, _CMP_LT_OQ) : _mm256_cmp_pd(d2, bm, _CMP_LE_OQ);
+                    }
+                    in = _mm256_and_si256(pack_masks(h2), valid);
+                }
+                finds = found_by = hit = in;
+            } else if (directed == SPHNB_DEFINITION_SYMMETRIC) { /* the larger of the two bounds */
+                __m256i in;
+                if (fp32) {
+                    __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
+                    in = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(
+                                              d2, _mm256_max_ps(q_dr2_in, _mm256_loadu_ps(dir_r2_in + at)),
+                                              _CMP_LE_OQ)), valid);
+                    const __m256i band = _mm256_andnot_si256(in, _mm256_and_si256(_mm256_castps_si256(
+                                             _mm256_cmp_ps(d2, _mm256_max_ps(q_dr2_out, _mm256_loadu_ps(dir_r2_out + at)),
+                                                           _CMP_LE_OQ)), valid));
+                    in = decide_band(soa, q, at, in, band, 0);
+                } else {
+                    __m256d h2[2];
+                    for (int h = 0; h < 2; h++) {
+                        size_t o = at + 4 * (size_t)h;
+                        __m256d d2 = d2_pd(qdx, qdy, qdz, dx + o, dy + o, dz + o);
+                        h2[h] = _mm256_cmp_pd(d2, _mm256_max_pd(q_dr2, _mm256_loadu_pd(dir_r2 + o)), _CMP_LE_OQ);
                     }
                     in = _mm256_and_si256(pack_masks(h2), valid);
                 }
