@@ -239,6 +239,7 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
         s->soa.dir_r2_out = s->dir_r2_out;
         s->soa.dir_definition = in->directed_definition;
         s->soa.dir_strict = in->strict;
+        s->soa.dir_member = in->directed_member && in->directed_definition != SPHNB_DEFINITION_MEAN;
         /* the float d2's band (its error near r2, r2 the level's largest
          * R^2, so above every M^2) twice, and fl(M)^2's error with room:
          * within it of fl(M)^2 the pair is decided in double */

@@ -45,7 +45,8 @@ static WALK_INLINE void count_query(void *visitor, const cpu_search *s, const sp
     if (v->low)
         v->low[a - v->base] += low_a; /* the pairs are counted by owner instead */
     else
-        v->pairs += s->qmask ? low_a : found; /* filtered: the active pairs tested */
+        /* filtered: the active pairs tested; per direction: those either end counts */
+        v->pairs += s->qmask || s->soa.dir_r2 ? low_a : found;
 }
 
 DEFINE_WALK(walk_count, walk_no_cell, count_query)

@@ -77,8 +77,8 @@ typedef struct stage_cursor {
     uint32_t *grid_out;  /* pairs in grid order: the next pair's place, else NULL */
 } stage_cursor;
 
-static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uint32_t pa,
-                             size_t j)
+static inline void stage_hit(const cpu_search *s, stage_cursor *c, const sphnb_query *q,
+                             size_t a, uint32_t pa, size_t j)
 {
     uint32_t pj = s->perm[j];
     int a_to_j = 1, j_to_a = 1;
@@ -92,8 +92,12 @@ static inline void stage_hit(const cpu_search *s, stage_cursor *c, size_t a, uin
         if (j_to_a) s->stage_lists[c->lc[j - c->base]++] = pa;
     }
     if (c->grid_out) { /* in the order found: no staging, no sorting */
-        c->grid_out[0] = pa < pj ? pa : pj;
-        c->grid_out[1] = pa < pj ? pj : pa;
+        if (s->soa.dir_member) { /* as count_emit writes it: which kernel holds which */
+            sphnb__member_pair(&s->soa, q, j, c->grid_out);
+        } else {
+            c->grid_out[0] = pa < pj ? pa : pj;
+            c->grid_out[1] = pa < pj ? pj : pa;
+        }
         c->grid_out += 2;
     }
     if (c->pc) {
@@ -133,7 +137,7 @@ static WALK_INLINE void emit_query(void *visitor, const cpu_search *s, const sph
                 while (word) {
                     size_t j = b + (size_t)(off + (uint64_t)__builtin_ctzll(word));
                     word &= word - 1;
-                    stage_hit(s, cur, a, pa, j);
+                    stage_hit(s, cur, q, a, pa, j);
                 }
             }
             v->pos += span;
@@ -142,7 +146,7 @@ static WALK_INLINE void emit_query(void *visitor, const cpu_search *s, const sph
         for (; b < e; b += HIT_BLOCK) {
             size_t len = e - b < HIT_BLOCK ? e - b : HIT_BLOCK;
             size_t found = s->kernels->find(&s->soa, q, b, len, v->hits);
-            for (size_t k = 0; k < found; k++) stage_hit(s, cur, a, pa, b + v->hits[k]);
+            for (size_t k = 0; k < found; k++) stage_hit(s, cur, q, a, pa, b + v->hits[k]);
         }
     }
     if (cur->lc) cur->lc[a - base] = cur->own_l;
@@ -166,7 +170,8 @@ static void emit_chunk(void *arg, int t, int threads)
         for (int w = 0; w < t; w++) first += s->thread_pairs[w];
         v.cur.grid_out = s->pairs + 2 * first;
     }
-    walk_emit(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, !v.stream);
+    /* the query's coordinates: to test again, or for which kernel holds which */
+    walk_emit(s, s->chunk_cell[t], s->chunk_cell[t + 1], &v, !v.stream || s->soa.dir_member);
 }
 
 /* Moves the staged segments of particles [b, e) to their place in the

@@ -121,6 +121,29 @@ static inline void directed_roles(int definition, uint32_t in_q, uint32_t in_k, 
     }
 }
 
+/* The pair of the query (original index a) and b as count_emit() writes
+ * it: (min, max), or with soa->dir_member which kernel holds which. */
+static inline void put_pair(const sphnb_soa *soa, uint32_t a, uint32_t b, uint32_t in_q,
+                            uint32_t in_k, uint32_t *out)
+{
+    if (soa->dir_member && !(in_q && in_k)) {
+        out[0] = in_q ? a : b;
+        out[1] = in_q ? b : a;
+        return;
+    }
+    out[0] = a < b ? a : b;
+    out[1] = (a < b ? b : a) | (soa->dir_member ? SPHNB_MEMBER_BOTH : 0u);
+}
+
+int sphnb__member_pair(const sphnb_soa *soa, const sphnb_query *q, size_t k, uint32_t pair[2])
+{
+    uint32_t in_q, in_k;
+    directed_hits(soa, q, k, &in_q, &in_k);
+    if (!(in_q | in_k)) return 0;
+    put_pair(soa, q->index, soa->perm[k], in_q, in_k, pair);
+    return 1;
+}
+
 static inline int neighbour_scalar(const sphnb_soa *soa, const sphnb_query *q, size_t k)
 {
     if (soa->dir_r2) { /* per direction: a pair when either end holds the other */
@@ -154,16 +177,20 @@ static uint32_t count_scalar_impl(const sphnb_soa *soa, const sphnb_query *q,
             unsigned mask = 0;
             for (size_t m = k; m < k + 4 && m < e; m++) {
                 uint32_t finds, found_by; /* query -> m, m -> query */
+                uint32_t in_q = 0, in_k = 0;
                 if (soa->dir_r2) {
-                    uint32_t in_q, in_k;
                     directed_hits(soa, q, m, &in_q, &in_k);
                     directed_roles(soa->dir_definition, in_q, in_k, &finds, &found_by);
                 } else {
                     finds = found_by = (uint32_t)neighbour_scalar(soa, q, m);
                 }
                 if (test_roles) {
-                    finds &= (q->qmask & soa->cbit[m]) != 0;
-                    found_by &= (soa->qmask[m] & q->cbit) != 0;
+                    const uint32_t q_on = (q->qmask & soa->cbit[m]) != 0,
+                                   k_on = (soa->qmask[m] & q->cbit) != 0;
+                    finds &= q_on;
+                    found_by &= k_on;
+                    in_q &= q_on; /* only the active directions' kernels */
+                    in_k &= k_on;
                 }
                 uint32_t pair = finds | found_by;
                 cnt[m - base] += found_by;
@@ -173,19 +200,18 @@ static uint32_t count_scalar_impl(const sphnb_soa *soa, const sphnb_query *q,
                     uint32_t query_lower = soa->perm[m] > q->index;
                     low[m - base] += pair & (query_lower ^ 1u);
                     mine += pair & query_lower;
-                } else if (soa->qmask) {
-                    mine += pair; /* counts only: the active pairs */
+                } else if (soa->qmask || soa->dir_r2) {
+                    mine += pair; /* counts only: the active pairs (per direction: either way) */
                 }
                 if (out && pair) {
-                    uint32_t pj = soa->perm[m];
-                    *out++ = q->index < pj ? q->index : pj;
-                    *out++ = q->index < pj ? pj : q->index;
+                    put_pair(soa, q->index, soa->perm[m], in_q, in_k, out);
+                    out += 2;
                 }
             }
             if (bits) sphnb__put_bits(bits, mask, 4);
         }
     }
-    if (low || soa->qmask) *low_query += mine;
+    if (low || soa->qmask || soa->dir_r2) *low_query += mine;
     if (pairs) *pairs = out;
     return found;
 }
@@ -415,7 +441,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                                               const int fp32, const int with_low,
                                               const int with_bits, const int filtered,
                                               const int with_emit, const int per_slot,
-                                              const int directed)
+                                              const int directed, const int member)
 {
     uint32_t *out = with_emit ? *pairs : NULL;
     const __m256i query_plain = _mm256_set1_epi32((int32_t)q->index);
@@ -447,6 +473,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     const __m256i query_targets = _mm256_set1_epi32((int32_t)q->qmask);
     const __m256i query_bit = _mm256_set1_epi32((int32_t)q->cbit);
     const __m256i zero = _mm256_setzero_si256();
+    const __m256i member_both = _mm256_set1_epi32((int32_t)SPHNB_MEMBER_BOTH);
     /* The query's own totals stay in vector registers (lanes of -1 per hit). */
     __m256i found = zero, mine = zero;
     sphnb_bitwriter w = {0, 0, 0};
@@ -463,6 +490,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 len - k >= 8 ? _mm256_set1_epi32(-1)
                              : _mm256_cmpgt_epi32(_mm256_set1_epi32((int32_t)(len - k)), lane_index);
             __m256i hit, finds, found_by; /* query -> candidate, candidate -> query */
+            __m256i in_q = zero, in_k = zero; /* which kernel holds which (member) */
             if (directed == SPHNB_DEFINITION_MEAN) { /* each pair's own bound: M^2 */
                 __m256i in;
                 if (fp32) {
@@ -486,7 +514,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                     in = _mm256_and_si256(pack_masks(h2), valid);
                 }
                 finds = found_by = hit = in;
-            } else if (directed == SPHNB_DEFINITION_SYMMETRIC) { /* the larger of the two bounds */
+            } else if (directed == SPHNB_DEFINITION_SYMMETRIC && !member) { /* the larger bound */
                 __m256i in;
                 if (fp32) {
                     __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
@@ -508,7 +536,6 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 }
                 finds = found_by = hit = in;
             } else if (directed) { /* each end's own bound (soa->dir_r2); `directed` the definition */
-                __m256i in_q, in_k;
                 if (fp32) {
                     __m256 d2 = d2_ps(qfx, qfy, qfz, fx + at, fy + at, fz + at);
                     in_q = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps(d2, q_dr2_in, _CMP_LE_OQ)), valid);
@@ -589,8 +616,14 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
             if (test_roles) {
                 __m256i cb = _mm256_loadu_si256((const __m256i *)(cbit + at));
                 __m256i qm = _mm256_loadu_si256((const __m256i *)(qmask + at));
-                finds = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero), finds);
-                found_by = _mm256_andnot_si256(_mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero), found_by);
+                const __m256i q_off = _mm256_cmpeq_epi32(_mm256_and_si256(cb, query_targets), zero),
+                              k_off = _mm256_cmpeq_epi32(_mm256_and_si256(qm, query_bit), zero);
+                finds = _mm256_andnot_si256(q_off, finds);
+                found_by = _mm256_andnot_si256(k_off, found_by);
+                if (member) { /* only the active directions' kernels */
+                    in_q = _mm256_andnot_si256(q_off, in_q);
+                    in_k = _mm256_andnot_si256(k_off, in_k);
+                }
                 hit = _mm256_or_si256(finds, found_by); /* the pair is active */
             }
             if (with_bits)
@@ -606,8 +639,9 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                 _mm256_storeu_si256((__m256i *)(l_at + k),
                                     _mm256_sub_epi32(l, _mm256_andnot_si256(query_lower, hit)));
                 mine = _mm256_add_epi32(mine, _mm256_and_si256(hit, query_lower));
-            } else if (filtered) {
-                mine = _mm256_add_epi32(mine, hit); /* counts only: the active pairs */
+            } else if (filtered || directed) {
+                /* counts only: the active pairs (per direction: those either end counts) */
+                mine = _mm256_add_epi32(mine, hit);
             }
             if (with_emit) {
                 /* The pairs found, in candidate order, without a branch per
@@ -616,10 +650,17 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
                  * paired as (min, max) with the query's, all eight pairs
                  * stored, the cursor moved by the number of hits. */
                 unsigned m = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(hit));
-                __m256i pj = _mm256_permutevar8x32_epi32(
-                    _mm256_loadu_si256((const __m256i *)(perm + at)),
-                    _mm256_loadu_si256((const __m256i *)left_pack[m]));
+                const __m256i pack = _mm256_loadu_si256((const __m256i *)left_pack[m]);
+                __m256i pj = _mm256_loadu_si256((const __m256i *)(perm + at));
                 __m256i lo = _mm256_min_epu32(pj, query_plain), hi = _mm256_max_epu32(pj, query_plain);
+                if (member) { /* (holder, held), or (min, max | BOTH) */
+                    const __m256i both = _mm256_and_si256(in_q, in_k);
+                    lo = _mm256_blendv_epi8(_mm256_blendv_epi8(pj, query_plain, in_q), lo, both);
+                    hi = _mm256_blendv_epi8(_mm256_blendv_epi8(query_plain, pj, in_q),
+                                            _mm256_or_si256(hi, member_both), both);
+                }
+                lo = _mm256_permutevar8x32_epi32(lo, pack);
+                hi = _mm256_permutevar8x32_epi32(hi, pack);
                 __m256i p0 = _mm256_unpacklo_epi32(lo, hi), p1 = _mm256_unpackhi_epi32(lo, hi);
                 _mm256_storeu_si256((__m256i *)out, _mm256_permute2x128_si256(p0, p1, 0x20));
                 _mm256_storeu_si256((__m256i *)(out + 8), _mm256_permute2x128_si256(p0, p1, 0x31));
@@ -629,7 +670,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     }
     if (with_emit) *pairs = out;
     if (with_bits) *bits = w;
-    if (with_low || filtered) *low_query += (uint32_t)-lane_sum(mine);
+    if (with_low || filtered || directed) *low_query += (uint32_t)-lane_sum(mine);
     return (uint32_t)-lane_sum(found);
 }
 
@@ -639,7 +680,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
         uint32_t *cnt, uint32_t *low, uint32_t *low_query, sphnb_bitwriter *bits)              \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, low, low_query, bits, NULL, F, L, B, M,   \
-                          0, P, 0);                                                            \
+                          0, P, 0, 0);                                                         \
     }
 #define COUNT_EMIT_VARIANT(F, M, P)                                                            \
     AVX2 static uint32_t count_emit_avx2_##F##M##P(                                           \
@@ -647,7 +688,7 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
         uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
-                          1, P, 0);                                                            \
+                          1, P, 0, 0);                                                         \
     }
 /* Counts per direction (soa->dir_r2) under definition D: no owners, masks
  * or pairs. */
@@ -658,17 +699,21 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     {                                                                                          \
         (void)low;                                                                             \
         return count_impl(soa, q, ranges, base, cnt, NULL, low_query, bits, NULL, F, 0, B, M,  \
-                          0, 0, D);                                                            \
+                          0, 0, D, 0);                                                         \
     }
-/* ... and writing the pairs either end counts (smoothing.c's exact pairs). */
-#define COUNT_EMIT_DIRECTED_VARIANT(F, M, D)                                                   \
-    AVX2 static uint32_t count_emit_directed_avx2_##F##M##D(                                  \
+/* ... and writing the pairs either end counts (smoothing.c's exact pairs):
+ * as (min, max), or (KIND member) which kernel holds which (soa->dir_member;
+ * not the mean). */
+#define COUNT_EMIT_PER_DIRECTION(KIND, F, M, D, MEMBER)                                       \
+    AVX2 static uint32_t count_emit_##KIND##_avx2_##F##M##D(                                  \
         const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges, size_t base,   \
         uint32_t *cnt, uint32_t *low_query, uint32_t **pairs)                                  \
     {                                                                                          \
         return count_impl(soa, q, ranges, base, cnt, NULL, low_query, NULL, pairs, F, 0, 0, M, \
-                          1, 0, D);                                                            \
+                          1, 0, D, MEMBER);                                                    \
     }
+#define COUNT_EMIT_DIRECTED_VARIANT(F, M, D) COUNT_EMIT_PER_DIRECTION(directed, F, M, D, 0)
+#define COUNT_EMIT_MEMBER_VARIANT(F, M, D) COUNT_EMIT_PER_DIRECTION(member, F, M, D, 1)
 #define COUNT_DIRECTED_VARIANTS(D)                                                              \
     COUNT_DIRECTED_VARIANT(0, 0, 0, D) COUNT_DIRECTED_VARIANT(0, 0, 1, D)                       \
     COUNT_DIRECTED_VARIANT(0, 1, 0, D) COUNT_DIRECTED_VARIANT(0, 1, 1, D)                       \
@@ -676,8 +721,12 @@ AVX2 static ALWAYS_INLINE uint32_t count_impl(const sphnb_soa *soa, const sphnb_
     COUNT_DIRECTED_VARIANT(1, 1, 0, D) COUNT_DIRECTED_VARIANT(1, 1, 1, D)                       \
     COUNT_EMIT_DIRECTED_VARIANT(0, 0, D) COUNT_EMIT_DIRECTED_VARIANT(0, 1, D)                   \
     COUNT_EMIT_DIRECTED_VARIANT(1, 0, D) COUNT_EMIT_DIRECTED_VARIANT(1, 1, D)
+#define COUNT_EMIT_MEMBER_VARIANTS(D)                                                           \
+    COUNT_EMIT_MEMBER_VARIANT(0, 0, D) COUNT_EMIT_MEMBER_VARIANT(0, 1, D)                       \
+    COUNT_EMIT_MEMBER_VARIANT(1, 0, D) COUNT_EMIT_MEMBER_VARIANT(1, 1, D)
 COUNT_DIRECTED_VARIANTS(1) COUNT_DIRECTED_VARIANTS(2) COUNT_DIRECTED_VARIANTS(3)
 COUNT_DIRECTED_VARIANTS(4)
+COUNT_EMIT_MEMBER_VARIANTS(1) COUNT_EMIT_MEMBER_VARIANTS(2) COUNT_EMIT_MEMBER_VARIANTS(3)
 /* P: the per-slot pair test (soa->slot_r2) */
 #define COUNT_VARIANTS(P)                                                                       \
     COUNT_VARIANT(0, 0, 0, 0, P) COUNT_VARIANT(0, 0, 0, 1, P) COUNT_VARIANT(0, 0, 1, 0, P)       \
@@ -722,13 +771,11 @@ static uint32_t count_avx2(const sphnb_soa *soa, const sphnb_query *q, const sph
             count_directed_avx2_0114, count_directed_avx2_1004, count_directed_avx2_1014,
             count_directed_avx2_1104, count_directed_avx2_1114};
         /* SPHNB_DEFINITION_GATHER, SCATTER, SYMMETRIC, MEAN: 1, 2, 3, 4 */
-        const unsigned d = 8u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
+        unsigned d = 8u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
                            (soa->precision == SPHNB_SOA_FLOAT) << 2 | (bits != NULL) << 1;
-        if (!soa->qmask) return directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
-        if (ranges->filter) return directed[d | 1u](soa, q, ranges, base, cnt, NULL, low_query, bits);
-        uint32_t found = directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
-        *low_query += found; /* the active pairs: as below, counted as the query's finds */
-        return found;
+        /* the kernels add the pairs either end counts to *low_query */
+        if (soa->qmask && ranges->filter) d |= 1u;
+        return directed[d](soa, q, ranges, base, cnt, NULL, low_query, bits);
     }
     unsigned v = (soa->slot_r2 != NULL) << 4 | (soa->precision == SPHNB_SOA_FLOAT) << 3 |
                  (low != NULL) << 2 | (bits != NULL) << 1;
@@ -778,14 +825,23 @@ static uint32_t count_emit_avx2(const sphnb_soa *soa, const sphnb_query *q,
             count_emit_directed_avx2_103, count_emit_directed_avx2_113,
             count_emit_directed_avx2_004, count_emit_directed_avx2_014,
             count_emit_directed_avx2_104, count_emit_directed_avx2_114};
-        table = directed;
+        /* which kernel holds which: gather, scatter, symmetric (not the mean) */
+        static const count_emit_fn member[16] = {
+            count_emit_member_avx2_001, count_emit_member_avx2_011,
+            count_emit_member_avx2_101, count_emit_member_avx2_111,
+            count_emit_member_avx2_002, count_emit_member_avx2_012,
+            count_emit_member_avx2_102, count_emit_member_avx2_112,
+            count_emit_member_avx2_003, count_emit_member_avx2_013,
+            count_emit_member_avx2_103, count_emit_member_avx2_113,
+            NULL, NULL, NULL, NULL};
+        table = soa->dir_member ? member : directed;
         v = 4u * (unsigned)(soa->dir_definition - SPHNB_DEFINITION_GATHER) |
             (soa->precision == SPHNB_SOA_FLOAT) << 1;
     }
     if (!soa->qmask) return table[v](soa, q, ranges, base, cnt, low_query, pairs);
     if (ranges->filter) return table[v | 1u](soa, q, ranges, base, cnt, low_query, pairs);
     uint32_t found = table[v](soa, q, ranges, base, cnt, low_query, pairs);
-    *low_query += found;
+    if (!soa->dir_r2) *low_query += found; /* per direction: the kernel added them */
     return found;
 }
 

@@ -111,6 +111,9 @@ typedef struct sphnb_soa {
      * <), in float outside mean_band of fl(M)^2, in double inside it. */
     float mean_band;
     int dir_strict;
+    /* count_emit() writes which kernel holds which (in->directed_member;
+     * not the mean) */
+    int dir_member;
 } sphnb_soa;
 
 /* The caller's coordinates of slot k, as doubles (exact for both types). */
@@ -206,6 +209,11 @@ const sphnb_kernels *sphnb__cpu_kernels(void);
 /* The portable variant, whatever the processor (periodic searches in double
  * precision or with free axes: only it applies image shifts to doubles). */
 const sphnb_kernels *sphnb__cpu_scalar_kernels(void);
+
+/* Which kernel holds which of the query and slot k (soa->dir_r2), exactly:
+ * the pair as count_emit() writes it with soa->dir_member, or 0 when
+ * neither holds the other (pair[0], pair[1] then unset). */
+int sphnb__member_pair(const sphnb_soa *soa, const sphnb_query *q, size_t k, uint32_t pair[2]);
 
 /* Fills q for the particle in sorted slot `slot`. */
 void sphnb__make_query(const sphnb_soa *soa, size_t slot, sphnb_query *q);

@@ -99,7 +99,16 @@ typedef struct sphnb_search_input {
      * such searches there); no pairs or lists are asked for with it. */
     const double *directed_r2;
     int directed_definition;
+    /* With directed_r2 and pairs (smoothing.c's kernel pairs, fewer than
+     * 2^31 particles): each pair either kernel holds written as which
+     * kernel holds which, (i, j) when j is in i's kernel only, (j, i) when
+     * i is in j's only, (min, max | SPHNB_MEMBER_BOTH) when each is in the
+     * other's; else every pair as (min, max). */
+    int directed_member;
 } sphnb_search_input;
+
+/* The second index of a kernel pair in both kernels (directed_member). */
+#define SPHNB_MEMBER_BOTH 0x80000000u
 
 /* The set that particle i belongs to. */
 static inline int sphnb__set_of(const sphnb_search_input *in, size_t i)

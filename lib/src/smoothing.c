@@ -166,6 +166,10 @@ typedef struct layer {
      * decide them exactly and count them, the layer keeps them as they
      * come in exact_kept (no re-decision, no bits) */
     int exact;
+    /* gather and scatter pairs and lists, and pair flags (member_pairs):
+     * exact too, the kernels writing which kernel holds which
+     * (in->directed_member), kept with the bits they make (exact_to_kept) */
+    int member;
     const uint32_t *sub_index; /* its result index, per sub-search particle */
     uint32_t *thread_counts;
     int directed;     /* some level was counted per direction by the CPU backend */
@@ -588,6 +592,20 @@ static void map_block(void *arg, int t, int threads)
     const uint32_t *index = L->sub_index, *block = L->block;
     const pair_chunks *c = &L->exact_kept;
     uint32_t *out = c->ij[c->chunks - 1] + 2 * (c->count[c->chunks - 1] + b);
+    if (L->member) { /* (holder, held) kept as it is; both ways: (min, max | BOTH) */
+        for (size_t k = b; k < e; k++) {
+            const uint32_t second = block[2 * k + 1], both = second & SPHNB_MEMBER_BOTH;
+            uint32_t i = index[block[2 * k]], j = index[second & ~SPHNB_MEMBER_BOTH];
+            if (both && i > j) {
+                const uint32_t swap = i;
+                i = j;
+                j = swap;
+            }
+            out[2 * (k - b)] = i;
+            out[2 * (k - b) + 1] = j | both;
+        }
+        return;
+    }
     for (size_t k = b; k < e; k++) {
         const uint32_t i = index[block[2 * k]], j = index[block[2 * k + 1]];
         out[2 * (k - b)] = i < j ? i : j;
@@ -1081,6 +1099,20 @@ static int exact_pairs(const layer *L)
            (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN);
 }
 
+/* Gather or scatter pairs or lists, or symmetric pair flags, without
+ * images (fewer than 2^31 particles, SPHNB_MEMBER_BOTH's bit): the kernels
+ * write which kernel holds which of each pair, exactly, so nothing is
+ * re-decided; the bits of the rows (4) are made from that. */
+static int member_pairs(const layer *L)
+{
+    const unsigned what = L->in->what;
+    const int definition = L->definition;
+    return kernels_decide(L) && !L->counts_only && (what & (SPHNB_PAIRS | SPHNB_LISTS)) &&
+           !(what & SPHNB_PAIR_IMAGES) && L->n < (size_t)SPHNB_MEMBER_BOTH &&
+           (definition == SPHNB_DEFINITION_GATHER || definition == SPHNB_DEFINITION_SCATTER ||
+            (definition == SPHNB_DEFINITION_SYMMETRIC && (what & SPHNB_PAIR_FLAGS)));
+}
+
 /* Counts alone under any definition: the CPU backend counts per direction
  * itself, exactly, and nothing is re-decided here. */
 static int counts_per_direction(const layer *L)
@@ -1213,6 +1245,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     sub.candidate_R = directed ? NULL : cand_R;
     sub.directed_r2 = directed ? cand_R : NULL;
     sub.directed_definition = L->definition;
+    sub.directed_member = L->member;
     sub.strict = L->strict; /* the mean's bound, decided in the kernels */
     sub.periodic = L->images ? 0u : in->periodic; /* else the images stand for the box */
     memcpy(sub.box_lo, in->box_lo, sizeof sub.box_lo);
@@ -1451,8 +1484,52 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
     return SPHNB_OK;
 }
 
-/* Exact pairs for the rows (sorted pairs, lists): the chunks as the kept
- * pairs, each related both ways (symmetric, mean). */
+/* The kernels' pairs of which kernel holds which (L->member) as kept pairs
+ * (i < j) with the bits decide() makes: the flags, and who counts whom
+ * under the definition. */
+typedef struct member_job {
+    kept_pairs *k;
+    int definition;
+} member_job;
+
+static void member_bits(void *arg, int t, int threads)
+{
+    const member_job *job = arg;
+    kept_pairs *k = job->k;
+    size_t b, e;
+    sphnb__split((size_t)k->count, threads, t, &b, &e);
+    for (size_t p = b; p < e; p++) {
+        uint32_t i = k->ij[2 * p], j = k->ij[2 * p + 1];
+        unsigned flags;
+        if (j & SPHNB_MEMBER_BOTH) {
+            j &= ~SPHNB_MEMBER_BOTH;
+            flags = SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J;
+        } else if (i < j) { /* j in i's kernel */
+            flags = SPHNB_PAIR_J_IN_I;
+        } else {
+            const uint32_t swap = i;
+            i = j;
+            j = swap;
+            flags = SPHNB_PAIR_I_IN_J;
+        }
+        unsigned counts; /* as decide(): gather counts the own kernel's, scatter the other's */
+        if (job->definition == SPHNB_DEFINITION_SYMMETRIC)
+            counts = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
+        else if (job->definition == SPHNB_DEFINITION_SCATTER)
+            counts = (flags & SPHNB_PAIR_I_IN_J ? BIT_I_COUNTS_J : 0u) |
+                     (flags & SPHNB_PAIR_J_IN_I ? BIT_J_COUNTS_I : 0u);
+        else
+            counts = (flags & SPHNB_PAIR_J_IN_I ? BIT_I_COUNTS_J : 0u) |
+                     (flags & SPHNB_PAIR_I_IN_J ? BIT_J_COUNTS_I : 0u);
+        k->ij[2 * p] = i;
+        k->ij[2 * p + 1] = j;
+        k->bits[p] = (uint16_t)(flags | counts | IMAGE_NONE << 8);
+    }
+}
+
+/* Exact pairs for the rows (sorted pairs, lists, flags): the chunks as the
+ * kept pairs, with their bits: symmetric and mean, related both ways; which
+ * kernel holds which (L->member), by member_bits. */
 static sphnb_status exact_to_kept(layer *L)
 {
     sphnb_context *ctx = L->ctx;
@@ -1461,14 +1538,20 @@ static sphnb_status exact_to_kept(layer *L)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, k->bits, (size_t)c->total + 1, "pair bits"));
     k->count = k->capacity = c->total;
     FORWARD_IF_ERROR(chunks_as_array(L, &k->ij));
-    for (uint64_t p = 0; p < k->count; p++) k->bits[p] = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
+    if (!L->member) {
+        for (uint64_t p = 0; p < k->count; p++) k->bits[p] = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
+        return SPHNB_OK;
+    }
+    member_job job = {k, L->definition};
+    int threads = k->count < 65536 ? 1 : L->threads;
+    sphnb__parallel(&threads, member_bits, &job);
     return SPHNB_OK;
 }
 
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
-    if (L->exact && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
+    if (L->exact && !L->member && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
         return write_exact(L, res, out);
     if (L->exact) FORWARD_IF_ERROR(exact_to_kept(L));
     const int unordered = unordered_pairs(L);
@@ -1860,7 +1943,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     const int reuse = skin && skin_covers(L, ctx->h_skin, R, &D);
     if (!skin && !fresh_counts) sphnb__h_skin_release(ctx);
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
-    L->exact = st == SPHNB_OK && !skin && exact_pairs(L);
+    L->member = st == SPHNB_OK && !skin && member_pairs(L);
+    L->exact = st == SPHNB_OK && !skin && (exact_pairs(L) || L->member);
     if (st == SPHNB_OK && (L->counts_only || L->exact)) {
         st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
         if (st == SPHNB_OK)
