@@ -1527,6 +1527,148 @@ static void member_bits(void *arg, int t, int threads)
     }
 }
 
+/* Exact pairs (L->exact) as sorted lists, without rows: each list's length
+ * is the count the kernels counted; a thread fills the lists of its own
+ * share of the particles (reading every pair, writing only its own), sorts
+ * them, then writes its particles' pairs: (i, j) for every j in list i
+ * (gather, scatter: the ordered pairs, by i then j) or for every j > i
+ * (symmetric, mean: the unordered pairs, sorted). Pair flags, which the
+ * lists do not hold, take the rows (exact_to_kept). */
+typedef struct lists_job {
+    const layer *L;
+    const uint64_t *offsets; /* [n + 1] */
+    uint32_t *lists;
+    uint64_t *cursor;        /* [n] */
+    uint32_t *scratch;       /* [threads][longest] for the sort */
+    size_t longest;          /* the longest list */
+    uint32_t *pairs;         /* the result's, or NULL */
+    uint64_t *pair_offsets;  /* unordered: [n + 1] where row i's pairs start */
+    int unordered;
+    int step;                /* 0: fill and sort (and count row i's pairs), 1: write the pairs */
+    int overflow;            /* a list longer than its count: an inconsistency, reported */
+} lists_job;
+
+/* Who of a pair gets whom: (a, b) each in the other's list, or, which
+ * kernel holds which (L->member), a gets b when b is in a's kernel under
+ * gather, b gets a under scatter, both ways under symmetric or both kernels. */
+static inline void pair_ends(const layer *L, const uint32_t *ij, uint32_t *a, uint32_t *b,
+                             int *a_gets, int *b_gets)
+{
+    *a = ij[0];
+    *b = ij[1] & ~SPHNB_MEMBER_BOTH;
+    if (!L->member || (ij[1] & SPHNB_MEMBER_BOTH) || L->definition == SPHNB_DEFINITION_SYMMETRIC) {
+        *a_gets = *b_gets = 1;
+        return;
+    }
+    *a_gets = L->definition == SPHNB_DEFINITION_GATHER;
+    *b_gets = !*a_gets;
+}
+
+static void fill_lists(void *arg, int t, int threads)
+{
+    lists_job *job = arg;
+    const layer *L = job->L;
+    const pair_chunks *c = &L->exact_kept;
+    size_t lo, hi;
+    sphnb__split(L->n, threads, t, &lo, &hi);
+    const uint64_t *offsets = job->offsets;
+    if (job->step == 1) {
+        for (size_t i = lo; i < hi; i++) {
+            const uint32_t *list = job->lists + offsets[i];
+            size_t m = (size_t)(offsets[i + 1] - offsets[i]), from = 0;
+            while (job->unordered && from < m && list[from] < i) from++;
+            uint32_t *dst = job->pairs + 2 * (job->unordered ? job->pair_offsets[i] : offsets[i]);
+            sphnb__put_pair_row(dst, (uint32_t)i, list + from, m - from);
+        }
+        return;
+    }
+    uint64_t *cursor = job->cursor;
+    for (size_t i = lo; i < hi; i++) cursor[i] = offsets[i];
+    for (int k = 0; k < c->chunks; k++)
+        for (uint64_t p = 0; p < c->count[k]; p++) {
+            uint32_t a, b;
+            int a_gets, b_gets;
+            pair_ends(L, c->ij[k] + 2 * p, &a, &b, &a_gets, &b_gets);
+            if (a_gets && a >= lo && a < hi) {
+                if (cursor[a] == offsets[a + 1]) __atomic_store_n(&job->overflow, 1, __ATOMIC_RELAXED);
+                else job->lists[cursor[a]++] = b;
+            }
+            if (b_gets && b >= lo && b < hi) {
+                if (cursor[b] == offsets[b + 1]) __atomic_store_n(&job->overflow, 1, __ATOMIC_RELAXED);
+                else job->lists[cursor[b]++] = a;
+            }
+        }
+    uint32_t *scratch = job->scratch + (size_t)t * job->longest;
+    for (size_t i = lo; i < hi; i++)
+        sphnb__sort_u32(job->lists + offsets[i], (size_t)(offsets[i + 1] - offsets[i]), scratch);
+    for (size_t i = lo; job->pair_offsets && i < hi; i++) { /* row i: its list's j > i */
+        const uint32_t *list = job->lists + offsets[i];
+        size_t m = (size_t)(offsets[i + 1] - offsets[i]), from = 0;
+        while (from < m && list[from] < i) from++;
+        job->pair_offsets[i] = m - from;
+    }
+}
+
+static sphnb_status write_exact_lists(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const unsigned what = L->in->what;
+    const size_t n = L->n;
+    const int unordered = unordered_pairs(L);
+    uint32_t *counts = NULL, *lists = NULL, *scratch = NULL;
+    uint64_t *offsets = NULL, *cursor = NULL, *pair_offsets = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, counts, n, "counts");
+    if (st != SPHNB_OK) return st;
+    const uint64_t entries = sum_thread_counts(L, counts);
+    size_t longest = 1;
+    for (size_t i = 0; i < n; i++) longest = counts[i] > longest ? counts[i] : longest;
+    int threads = n < 65536 ? 1 : L->threads;
+    const uint64_t pair_total = unordered ? L->exact_kept.total : entries;
+    st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
+    const int own_lists = !(what & SPHNB_LISTS); /* lists only to write the pairs from */
+    if (st == SPHNB_OK && own_lists) st = SPHNB_ALLOC(ctx, offsets, n + 1, "list offsets");
+    if (st == SPHNB_OK && own_lists) st = SPHNB_ALLOC(ctx, lists, entries + 1, "neighbour lists");
+    if (st == SPHNB_OK && own_lists) sphnb__prefix_sum(counts, n, offsets);
+    if (st == SPHNB_OK && !own_lists) {
+        offsets = ctx->list_offsets;
+        lists = ctx->list_indices;
+    }
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, cursor, n + 1, "list cursors");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, scratch, (size_t)threads * longest, "list sort");
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && unordered)
+        st = SPHNB_ALLOC(ctx, pair_offsets, n + 1, "pair rows");
+    if (st == SPHNB_OK) {
+        lists_job job = {L,       offsets,    lists,        cursor,    scratch, longest,
+                         ctx->pairs, pair_offsets, unordered, 0,       0};
+        sphnb__parallel(&threads, fill_lists, &job);
+        if (job.overflow)
+            st = sphnb__fail(ctx, SPHNB_ERR_BACKEND_FAILURE,
+                             "internal error: the kernels' pairs and counts of a search with "
+                             "smoothing lengths disagree");
+        if (st == SPHNB_OK && (what & SPHNB_PAIRS)) {
+            if (pair_offsets) sphnb__prefix_sum_in_place(pair_offsets, n);
+            job.step = 1;
+            sphnb__parallel(&threads, fill_lists, &job);
+        }
+    }
+    sphnb__free(ctx, cursor);
+    sphnb__free(ctx, scratch);
+    sphnb__free(ctx, pair_offsets);
+    if (own_lists) {
+        sphnb__free(ctx, offsets);
+        sphnb__free(ctx, lists);
+    }
+    free_chunks(ctx, &L->exact_kept);
+    if (st != SPHNB_OK) {
+        sphnb__free(ctx, counts);
+        return st;
+    }
+    res->n = n;
+    st = sphnb__finish_counts(ctx, res, counts, what);
+    res->pair_count = pair_total;
+    return st;
+}
+
 /* Exact pairs for the rows (sorted pairs, lists, flags): the chunks as the
  * kept pairs, with their bits: symmetric and mean, related both ways; which
  * kernel holds which (L->member), by member_bits. */
@@ -1553,6 +1695,8 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
     if (L->counts_only) return write_counts(L, res, out);
     if (L->exact && !L->member && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
         return write_exact(L, res, out);
+    if (L->exact && !(L->in->what & SPHNB_PAIR_FLAGS)) /* sorted, lists, ordered pairs */
+        return write_exact_lists(L, res, out);
     if (L->exact) FORWARD_IF_ERROR(exact_to_kept(L));
     const int unordered = unordered_pairs(L);
     if (unordered && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
