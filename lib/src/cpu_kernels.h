@@ -179,7 +179,8 @@ typedef struct sphnb_kernels {
      * and the masks when either does, and only in the ranges marked in
      * ranges->filter (the others are all active). With soa->qmask and no
      * `low`, *low_query += the number of active pairs tested (the pair count
-     * of a counts-only search, without per-candidate owner counts). cnt and
+     * of a counts-only search, without per-candidate owner counts); with
+     * soa->dir_r2, the pairs either end counts (those count_emit writes). cnt and
      * low may be rewritten up to 7 entries past a range with unchanged
      * values: callers pad them. */
     uint32_t (*count)(const sphnb_soa *soa, const sphnb_query *q, const sphnb_ranges *ranges,
@@ -187,7 +188,8 @@ typedef struct sphnb_kernels {
                       sphnb_bitwriter *bits);
     /* count() without owner counts or masks that also writes every pair it
      * finds (active in either direction), as (min, max) of the two original
-     * indices, candidates in order, at *pairs, and moves *pairs past them:
+     * indices (soa->dir_member: which kernel holds which, see
+     * in->directed_member), candidates in order, at *pairs, and moves *pairs past them:
      * the search and its output in one pass (grid order). It may write up
      * to SPHNB_EMIT_SLACK pairs past the last one, and reads perm in whole
      * groups of 8 past a range (callers pad both). */

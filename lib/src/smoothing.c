@@ -36,11 +36,16 @@
  *               walk; symmetric and mean pairs and lists (exact_pairs)
  *               likewise, its kernels then writing exactly the pairs the
  *               definition relates, which are kept as they come (result
- *               indices, in chunks), not re-decided;
+ *               indices, in chunks), not re-decided; gather and scatter
+ *               pairs and lists, and pair flags (member_pairs), too, the
+ *               kernels writing which kernel holds which of each pair;
  *   4. write  - counts from the bits (or the levels' own counts); exact
  *               pairs in the order found as the result's array (the one
- *               chunk handed over, or the chunks copied into one), sorted
- *               or as lists through the rows below; unordered
+ *               chunk handed over, or the chunks copied into one); exact
+ *               pairs sorted, as lists or ordered, from lists as long as
+ *               the kernels' counts, each filled and sorted by the thread
+ *               of its particle (write_exact_lists), with flags through
+ *               the rows below; unordered
  *               pairs and flags without SPHNB_SORTED in the order they were
  *               kept; otherwise the kept pairs as rows by their lower index,
  *               each row sorted (a pair found twice, through images, once),
