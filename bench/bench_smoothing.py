@@ -11,7 +11,9 @@ float32 step beyond), the hard case for exactness. In fresh processes,
 interleaved REPEAT times so that machine load hits all alike:
   sphnb gather / symmetric   sphnb-search --smoothing-length (counts; and
                              symmetric with --pairs, in the order found and
-                             sorted), the search's own time;
+                             sorted; gather with --pairs, its ordered pairs
+                             by i then j, which are its lists), the search's
+                             own time;
   sphnb fixed r              --radius r with r chosen (bisection) so that the
                              mean count equals gather's / symmetric's: the
                              fixed-radius search at the same mean neighbours
@@ -125,6 +127,8 @@ def main():
         js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32"), "--order", "sorted"])
         add("sphnb symmetric (counts + sorted pairs)", js["seconds"], wall)
         pairs_sym = js["pairs"]
+        js, wall = smoothing("gather", extra=["--pairs", w("pairs.u32")])
+        add("sphnb gather (counts + ordered pairs by i then j: the lists)", js["seconds"], wall)
         js, wall = smoothing("symmetric", hfile="hc.f32")
         add("sphnb constant h (symmetric)", js["seconds"], wall)
         js, wall = sphnb(["--radius", repr(rc)])
@@ -192,6 +196,10 @@ def main():
               "- the same for symmetric counts + pairs in the order found: %.2fx"
               % ratio("sphnb symmetric (counts + pairs in the order found, the default)",
                       "sphnb fixed r, symmetric's mean count (counts + pairs)"),
+              "- TreeNSearch per-point radii gather (its lists) / sphnb gather with its lists as "
+              "ordered pairs: %.2fx"
+              % ratio("TreeNSearch per-point radii, gather",
+                      "sphnb gather (counts + ordered pairs by i then j: the lists)"),
               "- periodic box / open: gather counts %.2fx, symmetric counts + pairs %.2fx"
               % (ratio("sphnb gather (counts), periodic box", "sphnb gather (counts)"),
                  ratio("sphnb symmetric (counts + pairs), periodic box",
