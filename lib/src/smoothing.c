@@ -1560,7 +1560,7 @@ typedef struct lists_job {
     uint64_t *pair_offsets;  /* unordered: [n + 1] where row i's pairs start */
     int unordered;
     int step;                /* 0: fill and sort (and count row i's pairs), 1: write the pairs */
-    int overflow;            /* a list longer than its count: an inconsistency, reported */
+    int overflow;            /* a list longer or shorter than its count: an inconsistency, reported */
 } lists_job;
 
 /* Who of a pair gets whom: (a, b) each in the other's list, or, which
@@ -1613,6 +1613,8 @@ static void fill_lists(void *arg, int t, int threads)
                 else job->lists[cursor[b]++] = a;
             }
         }
+    for (size_t i = lo; i < hi; i++) /* and none shorter: no entry left unwritten */
+        if (cursor[i] != offsets[i + 1]) __atomic_store_n(&job->overflow, 1, __ATOMIC_RELAXED);
     uint32_t *scratch = job->scratch + (size_t)t * job->longest;
     for (size_t i = lo; i < hi; i++)
         sphnb__sort_u32(job->lists + offsets[i], (size_t)(offsets[i + 1] - offsets[i]), scratch);
