@@ -286,6 +286,8 @@ static const unsigned output_modes[] = {
     /* symmetric: the pairs the CPU kernels decide themselves (exact_pairs) */
     SPHNB_COUNTS | SPHNB_PAIRS,
     SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_LISTS | SPHNB_SORTED,
+    /* sorted pairs without lists: the lists writer's own lists (write_exact_lists) */
+    SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED,
     SPHNB_PAIRS | SPHNB_PAIR_FLAGS | SPHNB_SORTED,
     SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_PAIR_FLAGS,
     SPHNB_LISTS,
