@@ -179,6 +179,10 @@ typedef struct layer {
     uint32_t *thread_counts;
     int directed;     /* some level was counted per direction by the CPU backend */
     uint64_t related; /* pairs the definition relates, kept or not */
+    /* the phases summed over the levels' searches (each backend search
+     * times its own): grid with each level's prune and gather, sort,
+     * count, emit with the layer's writing of the output */
+    double phase_sum[SPHNB_PHASE_COUNT_OF];
     sphnb_status status;
 } layer;
 
@@ -197,31 +201,65 @@ static void particle_name(const sphnb_search_input *in, size_t i, char *name, si
     }
 }
 
+/* R_i = K h_i for each thread's share, with its largest R and its first
+ * bad h (the whole search then names the first of all). */
+typedef struct radii_job {
+    const layer *L;
+    double *R;
+    double largest[1024];
+    size_t first_bad[1024]; /* SIZE_MAX: none */
+} radii_job;
+
+static void radii_share(void *arg, int t, int threads)
+{
+    radii_job *job = arg;
+    const sphnb_search_input *in = job->L->in;
+    size_t b, e;
+    sphnb__split(job->L->n, threads, t, &b, &e);
+    double largest = 0.0;
+    job->first_bad[t] = SIZE_MAX;
+    for (size_t i = b; i < e; i++) {
+        double r = in->radius;
+        if (in->h_data) {
+            const double h = sphnb__h_value(in->h_data, in->h_type, in->h_stride, i);
+            r = in->support * h;
+            if (!(h > 0.0) || !isfinite(h) || !isfinite(r)) {
+                job->first_bad[t] = i;
+                break;
+            }
+        }
+        job->R[i] = r;
+        largest = r > largest ? r : largest;
+    }
+    job->largest[t] = largest;
+}
+
 static sphnb_status make_radii(layer *L, double *R, double *Rmax)
 {
     const sphnb_search_input *in = L->in;
+    radii_job *job;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(L->ctx, job, 1, "kernel radii"));
+    job->L = L;
+    job->R = R;
+    int threads = L->n < 65536 ? 1 : L->threads;
+    sphnb__parallel(&threads, radii_share, job);
     double largest = 0.0;
-    for (size_t i = 0; i < L->n; i++) {
-        double r;
-        if (in->h_data) {
-            double h = sphnb__h_value(in->h_data, in->h_type, in->h_stride, i);
-            r = in->support * h;
-            if (!(h > 0.0) || !isfinite(h) || !isfinite(r)) {
-                char name[64];
-                particle_name(in, i, name, sizeof name);
-                if (isfinite(h) && h > 0.0)
-                    return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
-                                       "%s = %.17g times the support %.17g overflows a double",
-                                       name, h, in->support);
-                return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
-                                   "%s is %.17g; a smoothing length must be finite and > 0",
-                                   name, h);
-            }
-        } else {
-            r = in->radius;
-        }
-        R[i] = r;
-        largest = r > largest ? r : largest;
+    size_t bad = SIZE_MAX;
+    for (int t = 0; t < threads; t++) {
+        largest = job->largest[t] > largest ? job->largest[t] : largest;
+        bad = job->first_bad[t] < bad ? job->first_bad[t] : bad;
+    }
+    sphnb__free(L->ctx, job);
+    if (bad != SIZE_MAX) {
+        const double h = sphnb__h_value(in->h_data, in->h_type, in->h_stride, bad);
+        char name[64];
+        particle_name(in, bad, name, sizeof name);
+        if (isfinite(h) && h > 0.0)
+            return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
+                               "%s = %.17g times the support %.17g overflows a double", name, h,
+                               in->support);
+        return sphnb__fail(L->ctx, SPHNB_ERR_INVALID_RADIUS,
+                           "%s is %.17g; a smoothing length must be finite and > 0", name, h);
     }
     *Rmax = largest;
     return SPHNB_OK;
@@ -1191,6 +1229,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     double *kept_xyz = NULL;
     size_t kept_count = 0;
     double lo[3], hi[3], radius = L->level_cap[a], slack = -1.0;
+    const double t_prune = sphnb__now();
     memcpy(lo, L->reach_lo[a], sizeof lo);
     memcpy(hi, L->reach_hi[a], sizeof hi);
     if (L->images) /* no pruning in a box: the finer ones and the images */
@@ -1231,6 +1270,7 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     int threads = gather.total < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, gather_level, &gather);
     sphnb__free(L->ctx, kept);
+    L->phase_sum[SPHNB_PHASE_GRID] += sphnb__now() - t_prune;
     sphnb_search_input sub;
     memset(&sub, 0, sizeof sub);
     sub.set_count = finer ? 2 : 1;
@@ -1272,7 +1312,10 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
     L->sub_slot = slot_of;
     L->sub_index = sub_index;
     sphnb_writer candidates = {take_candidates, L, 0};
+    for (int p = SPHNB_PHASE_GRID; p < SPHNB_PHASE_COUNT_OF; p++) res->phase_seconds[p] = 0.0;
     st = sphnb__backend_search(L->ctx, &sub, res, &candidates, ops, reason);
+    for (int p = SPHNB_PHASE_GRID; p < SPHNB_PHASE_COUNT_OF; p++)
+        L->phase_sum[p] += res->phase_seconds[p];
     if (st == SPHNB_ERR_ABORTED && L->status != SPHNB_OK) st = L->status;
     /* backends that do not stream leave their pairs in an array */
     if (st == SPHNB_OK && !candidates.streamed && L->ctx->pairs && take_candidates(
@@ -2129,7 +2172,9 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     }
     if (st == SPHNB_OK && skin) {
         const sphnb_h_skin *k = ctx->h_skin;
+        const double t_decide = sphnb__now();
         st = decide_kept(L, k);
+        L->phase_sum[SPHNB_PHASE_COUNT] += sphnb__now() - t_decide;
         dimensions = k->dimensions;
         res->cell_size = k->cell_size;
         *ops = k->backend;
@@ -2147,7 +2192,11 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     sphnb__free(ctx, L->block_bits);
     if (st == SPHNB_OK) {
         double cell_size = res->cell_size;
+        const double t_write = sphnb__now();
         st = write_output(L, res, out);
+        L->phase_sum[SPHNB_PHASE_EMIT] += sphnb__now() - t_write;
+        for (int p = SPHNB_PHASE_GRID; p < SPHNB_PHASE_COUNT_OF; p++)
+            res->phase_seconds[p] = L->phase_sum[p];
         res->dimensions = dimensions;
         res->cell_size = cell_size;
         res->threads = L->threads;

@@ -189,7 +189,11 @@ enum {
 };
 
 /** Phases of a search, reported to the progress callback and timed in
- *  sphnb_result::phase_seconds. */
+ *  sphnb_result::phase_seconds. With smoothing lengths (levels of R) each
+ *  phase is summed over the levels' searches: validate also orders the
+ *  particles by level, grid also picks and gathers each level's particles,
+ *  count also decides the pairs a skin kept, and emit also writes the
+ *  layer's output. */
 typedef enum sphnb_phase {
     SPHNB_PHASE_VALIDATE = 0, /**< check positions, find bounds */
     SPHNB_PHASE_GRID = 1,     /**< cell key per particle */
