@@ -21,6 +21,7 @@ set(sphnb_sources
   src/cpu_emit.c
   src/cpu_kernels.c
   src/output.c
+  src/sort_small.c
   src/writer.c
   src/skin.c
   src/smoothing.c)

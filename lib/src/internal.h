@@ -398,6 +398,10 @@ uint64_t sphnb__prefix_sum_in_place(uint64_t *v, size_t n);
 /* Sorts v[0..m) ascending; `scratch` holds m values. Fast on short arrays
  * and on arrays made of a few ascending runs. */
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch);
+/* Sorts v[0..m) ascending by a sorting network where AVX2 runs and m <=
+ * SPHNB_SORT_SMALL_MAX (sort_small.c); returns 0, v untouched, otherwise. */
+#define SPHNB_SORT_SMALL_MAX 64
+int sphnb__sort_small_u32(uint32_t *v, size_t m);
 /* Sorts v[0..m) ascending (smoothing.c; short rows by insertion). */
 void sphnb__sort_u64(uint64_t *v, size_t m);
 

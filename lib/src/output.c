@@ -97,6 +97,7 @@ static void radix_sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
 void sphnb__sort_u32(uint32_t *v, size_t m, uint32_t *scratch)
 {
     /* Neighbour segments are short (tens) in fluid, long in dense clusters. */
+    if (m > 4 && m <= SPHNB_SORT_SMALL_MAX && sphnb__sort_small_u32(v, m)) return;
     if (m <= 48)
         insertion_sort(v, m);
     else
