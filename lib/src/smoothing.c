@@ -206,7 +206,7 @@ static void particle_name(const sphnb_search_input *in, size_t i, char *name, si
 typedef struct radii_job {
     const layer *L;
     double *R;
-    double largest[1024];
+    double largest[1024], smallest[1024];
     size_t first_bad[1024]; /* SIZE_MAX: none */
 } radii_job;
 
@@ -216,7 +216,7 @@ static void radii_share(void *arg, int t, int threads)
     const sphnb_search_input *in = job->L->in;
     size_t b, e;
     sphnb__split(job->L->n, threads, t, &b, &e);
-    double largest = 0.0;
+    double largest = 0.0, smallest = INFINITY;
     job->first_bad[t] = SIZE_MAX;
     for (size_t i = b; i < e; i++) {
         double r = in->radius;
@@ -230,11 +230,13 @@ static void radii_share(void *arg, int t, int threads)
         }
         job->R[i] = r;
         largest = r > largest ? r : largest;
+        smallest = r < smallest ? r : smallest;
     }
     job->largest[t] = largest;
+    job->smallest[t] = smallest;
 }
 
-static sphnb_status make_radii(layer *L, double *R, double *Rmax)
+static sphnb_status make_radii(layer *L, double *R, double *Rmax, double *Rmin)
 {
     const sphnb_search_input *in = L->in;
     radii_job *job;
@@ -243,10 +245,11 @@ static sphnb_status make_radii(layer *L, double *R, double *Rmax)
     job->R = R;
     int threads = L->n < 65536 ? 1 : L->threads;
     sphnb__parallel(&threads, radii_share, job);
-    double largest = 0.0;
+    double largest = 0.0, smallest = INFINITY;
     size_t bad = SIZE_MAX;
     for (int t = 0; t < threads; t++) {
         largest = job->largest[t] > largest ? job->largest[t] : largest;
+        smallest = job->smallest[t] < smallest ? job->smallest[t] : smallest;
         bad = job->first_bad[t] < bad ? job->first_bad[t] : bad;
     }
     sphnb__free(L->ctx, job);
@@ -262,6 +265,7 @@ static sphnb_status make_radii(layer *L, double *R, double *Rmax)
                            "%s is %.17g; a smoothing length must be finite and > 0", name, h);
     }
     *Rmax = largest;
+    *Rmin = smallest;
     return SPHNB_OK;
 }
 
@@ -433,7 +437,7 @@ static void fill_slots(void *arg, int t, int threads)
     }
 }
 
-static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
+static sphnb_status order_by_level(layer *L, const double *R, double Rmax, double Rmin)
 {
     sphnb_context *ctx = L->ctx;
     const sphnb_search_input *in = L->in;
@@ -441,21 +445,27 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     uint64_t *key = NULL, *key_scratch = NULL;
     uint32_t *order = NULL, *order_scratch = NULL;
     order_job *job = NULL;
-    sphnb_status st = SPHNB_ALLOC(ctx, key, n, "level keys");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, key_scratch, n, "level keys");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order, n, "level order");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, order_scratch, n, "level order");
+    double bound[MAX_LEVELS + 1];
+    level_bounds(Rmax, bound);
+    /* Every R in level 0 (R varies less than LEVEL_RATIO): one search, no
+     * finer particles to prune, and the level's search sorts by cell
+     * anyway, so the slots keep the caller's order (read in sequence, no
+     * keys, no sort: this step cost about the fixed radius's count) */
+    const int one_level = Rmin > bound[1];
+    sphnb_status st = SPHNB_ALLOC(ctx, order, n, "level order");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, job, 1, "level order");
+    if (st == SPHNB_OK && !one_level) st = SPHNB_ALLOC(ctx, key, n, "level keys");
+    if (st == SPHNB_OK && !one_level) st = SPHNB_ALLOC(ctx, key_scratch, n, "level keys");
+    if (st == SPHNB_OK && !one_level) st = SPHNB_ALLOC(ctx, order_scratch, n, "level order");
     if (st != SPHNB_OK) {
         sphnb__free(ctx, key);
         sphnb__free(ctx, key_scratch);
         sphnb__free(ctx, order);
         sphnb__free(ctx, order_scratch);
+        sphnb__free(ctx, job);
         return st;
     }
     double scale[3];
-    double bound[MAX_LEVELS + 1];
-    level_bounds(Rmax, bound);
     for (int a = 0; a < 3; a++) {
         double extent = in->hi[a] - in->lo[a];
         scale[a] = extent > 0.0 && isfinite(extent) ? (double)MORTON_MAX / extent : 0.0;
@@ -467,21 +477,26 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax)
     job->key = key;
     job->order = order;
     int threads = n < 65536 ? 1 : L->threads;
-    sphnb__parallel(&threads, level_keys, job);
     size_t count[MAX_LEVELS] = {0};
-    for (int a = 0; a < MAX_LEVELS; a++) {
-        L->level_cap[a] = 0.0;
-        for (int t = 0; t < threads; t++) {
-            count[a] += job->count[t][a];
-            if (job->cap[t][a] > L->level_cap[a]) L->level_cap[a] = job->cap[t][a];
-        }
+    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
+    if (one_level) {
+        for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
+        count[0] = n;
+        L->level_cap[0] = Rmax;
+    } else {
+        sphnb__parallel(&threads, level_keys, job);
+        for (int a = 0; a < MAX_LEVELS; a++)
+            for (int t = 0; t < threads; t++) {
+                count[a] += job->count[t][a];
+                if (job->cap[t][a] > L->level_cap[a]) L->level_cap[a] = job->cap[t][a];
+            }
+        int levels_bits = 0;
+        while ((1 << levels_bits) < MAX_LEVELS) levels_bits++;
+        sphnb__radix_sort(&key, &order, &key_scratch, &order_scratch, n,
+                          MORTON_BITS + levels_bits, L->threads);
     }
     L->level_start[0] = 0;
     for (int a = 0; a < MAX_LEVELS; a++) L->level_start[a + 1] = L->level_start[a] + count[a];
-    int levels_bits = 0;
-    while ((1 << levels_bits) < MAX_LEVELS) levels_bits++;
-    sphnb__radix_sort(&key, &order, &key_scratch, &order_scratch, n, MORTON_BITS + levels_bits,
-                      L->threads);
     sphnb__free(ctx, key);
     sphnb__free(ctx, key_scratch);
     sphnb__free(ctx, order_scratch);
@@ -2109,11 +2124,11 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     L->images = in->periodic && in->periodic_images;
     memcpy(L->box_len, in->box_len, sizeof L->box_len);
     L->threads = ctx->threads > 1024 ? 1024 : ctx->threads;
-    double *R = NULL, Rmax = 0.0;
+    double *R = NULL, Rmax = 0.0, Rmin = 0.0;
     const double start = sphnb__now();
     sphnb_status st = sphnb__progress(ctx, SPHNB_PHASE_VALIDATE, 0.0);
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, R, in->n, "kernel radii");
-    if (st == SPHNB_OK) st = make_radii(L, R, &Rmax);
+    if (st == SPHNB_OK) st = make_radii(L, R, &Rmax, &Rmin);
     for (int a = 0; st == SPHNB_OK && a < 3; a++)
         if ((in->periodic >> a & 1u) && !(2.0 * Rmax <= in->box_len[a]))
             st = sphnb__fail(ctx, SPHNB_ERR_INVALID_RADIUS,
@@ -2133,7 +2148,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         return SPHNB_OK;
     }
     if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
-    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax);
+    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax, Rmin);
     /* through images a pair can be found twice: the rows drop the second */
     L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
     /* the skin: kept pairs that cover this search, or new ones to keep.

@@ -391,6 +391,23 @@ static void test_lattice_ties(void **state)
     h_data_free(&d);
 }
 
+/* h varying less than the ratio of the levels (1.6): every particle in one
+ * level, the slots in the caller's order (no level order is made), in a
+ * cloud whose order is random in space. */
+static void test_one_level(void **state)
+{
+    h_data d;
+    h_data_init(&d, 800);
+    rng g = {17};
+    for (size_t i = 0; i < d.n; i++) {
+        for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
+        d.h[i] = 0.06 * pow(1.5, rng_uniform(&g));
+    }
+    h_data_floats(&d);
+    check_all(*state, &d, 1.0, "one level");
+    h_data_free(&d);
+}
+
 /* One huge h among tiny ones: its count is everyone, the others' few. */
 static void test_one_huge_h(void **state)
 {
@@ -521,12 +538,18 @@ static void test_sets_and_masks(void **state)
     uint8_t *mask = malloc(d.n);
     for (size_t i = 0; i < d.n; i++) {
         for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
-        d.h[i] = 0.03 * pow(10.0, rng_uniform(&g));
+        d.h[i] = rng_uniform(&g);
         set_of[i] = i < n0 ? 0 : 1;
         mask[i] = (uint8_t)(i % 7 == 0 ? SPHNB_MASK_QUERY : i % 11 == 0 ? SPHNB_MASK_CANDIDATE : 3);
     }
     const uint8_t table[4] = {1, 1, 1, 0}; /* set 1 with itself off */
-    for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++) {
+    double *u = malloc(d.n * sizeof *u);
+    memcpy(u, d.h, d.n * sizeof *u);
+    /* h over 10x (levels), then over 1.5x (one level) */
+    for (int k = 0; k < 2 * SPHNB_DEFINITION_MEAN; k++) {
+        const int def = SPHNB_DEFINITION_GATHER + k % SPHNB_DEFINITION_MEAN;
+        for (size_t i = 0; i < d.n; i++)
+            d.h[i] = k >= SPHNB_DEFINITION_MEAN ? 0.06 * pow(1.5, u[i]) : 0.03 * pow(10.0, u[i]);
         h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, 0, 0, {0, 0, 0}, set_of, 2, table, mask};
         h_ref ref;
         h_ref_make(&c, &ref);
@@ -545,6 +568,7 @@ static void test_sets_and_masks(void **state)
         h_ref_free(&ref);
     }
     assert_int_equal(sphnb_set_smoothing_lengths(ctx, NULL, SPHNB_FLOAT64, 0, 1.0, 0), SPHNB_OK);
+    free(u);
     free(set_of);
     free(mask);
     h_data_free(&d);
@@ -1043,6 +1067,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_h_varying_100x),
         cmocka_unit_test(test_lattice_ties),
+        cmocka_unit_test(test_one_level),
         cmocka_unit_test(test_one_huge_h),
         cmocka_unit_test(test_h_from_kth_neighbour),
         cmocka_unit_test(test_constant_h_is_fixed_radius),
