@@ -15,7 +15,8 @@
  *               candidates, found cell by cell, touch nearby memory),
  *               positions gathered in that order as doubles (exact),
  *               with the boxes of each level and of each run of PRUNE_RUN
- *               slots (3b tests the runs' boxes, found once);
+ *               slots (3b tests the runs' boxes, found once); every R in
+ *               one level: the caller's order, no keys and no sort;
  *   3. find   - for each level a, from the largest R: one fixed-radius
  *               search at the level's largest R over the particles of levels
  *               a, a + 1, ... (the finer ones in reach, 3b) as two sets,
