@@ -35,14 +35,21 @@ def main():
     a = ap.parse_args()
     cmd = [a.program, a.module, a.late, a.mode]
     timeout = a.timeout or (240 if a.valgrind else 30)
+    env = dict(os.environ)
     if a.valgrind:
+        # Mesa's disk shader cache compresses llvmpipe's compiled shaders,
+        # padding and all, on a thread of its own: on a cold cache (a fresh
+        # machine, as CI's) memcheck reports those uninitialised bytes in
+        # swrast_dri and libzstd, whatever sphnb does. Without the cache the
+        # run is the same on every machine and what is left is sphnb's.
+        env["MESA_SHADER_CACHE_DISABLE"] = "true"
         supp = os.path.join(os.path.dirname(os.path.abspath(__file__)), "valgrind.supp")
         cmd = [a.valgrind, "-q", "--error-exitcode=99", "--leak-check=no",
                "--suppressions=" + supp,
                "--child-silent-after-fork=yes"] + cmd
     for run in range(a.runs):
         try:
-            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
         except subprocess.TimeoutExpired as e:
             out = (e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) \
                 else (e.stdout or "")
