@@ -28,7 +28,12 @@ interleaved REPEAT times so that machine load hits all alike:
                              --radii, its first run(): a fresh search, lists),
                              gather and --symmetric, and at the fixed r;
   cKDTree                    query_ball_point(r=R, return_length=True), once
-                             (build + query), exact gather counts of its own.
+                             (build + query), exact gather counts of its own;
+  uniform cloud              the same number of points uniform in the unit
+                             cube (numpy, seed 14), h from the 32nd neighbour
+                             (about 2.5x: two levels) and h within 1.3x (one
+                             level): gather counts against the fixed radius
+                             at the same mean count, as for the blobs.
 Counts are compared with sphnb's (the library is checked against a brute force
 in tests/c/test_smoothing.c). --write replaces the smoothing section of
 BENCHMARKS.md.
@@ -97,6 +102,31 @@ def main():
             m = sphnb(["--radius", repr(mid)])[0]["mean_count"]
             lo, hi = (mid, hi) if m < target else (lo, mid)
         fixed_r[d] = (lo * hi) ** 0.5
+    # the uniform cloud: h from the 32nd neighbour, and h within 1.3x
+    u = np.random.default_rng(14).random((a.n, 3)).astype("<f4")
+    u.tofile(w("u.f32"))
+    ud, _ = cKDTree(u.astype(np.float64)).query(u.astype(np.float64), k=33, workers=a.threads)
+    uh = ud[:, 32].astype("<f4")
+    uh.tofile(w("uh.f32"))
+    un = (np.median(uh) * (1.0 + 0.3 * np.random.default_rng(15).random(a.n))).astype("<f4")
+    un.tofile(w("un.f32"))
+
+    def uniform(extra, out="cu.u32"):
+        return run([cli, "--threads", t, "--counts", w(out)] + extra + [w("u.f32")])
+
+    def uniform_h(hfile):
+        return uniform(["--smoothing-length", w(hfile), "--support", "1", "--definition",
+                        "gather"], out="cu_%s.u32" % hfile)
+
+    uniform_r = {}
+    for hfile, hv in (("uh.f32", uh), ("un.f32", un)):
+        target = uniform_h(hfile)[0]["mean_count"]
+        lo, hi = float(np.min(hv)), float(np.max(hv))
+        for _ in range(18):
+            mid = (lo * hi) ** 0.5
+            m = uniform(["--radius", repr(mid)])[0]["mean_count"]
+            lo, hi = (mid, hi) if m < target else (lo, mid)
+        uniform_r[hfile] = (lo * hi) ** 0.5
     rc = float(hc[0])
     lo3, hi3 = p.min(axis=0) - 1e-6, p.max(axis=0) + 1e-6
     box = ["--box", ",".join("%.9g,%.9g" % (lo3[k], hi3[k]) for k in range(3)),
@@ -133,6 +163,12 @@ def main():
         add("sphnb constant h (symmetric)", js["seconds"], wall)
         js, wall = sphnb(["--radius", repr(rc)])
         add("sphnb --radius K h (same)", js["seconds"], wall)
+        for hfile, what in (("uh.f32", "h from the 32nd neighbour"), ("un.f32", "h within 1.3x")):
+            js, wall = uniform_h(hfile)
+            add("sphnb gather (counts), uniform cloud, %s" % what, js["seconds"], wall)
+            js, wall = uniform(["--radius", repr(uniform_r[hfile])])
+            add("sphnb fixed r, uniform cloud, the same mean count as %s" % what, js["seconds"],
+                wall)
         if have_tns:
             for d, flag in (("gather", []), ("symmetric", ["--symmetric"])):
                 js, wall = run([tns, "--radii", w("h.f32"), "--threads", t, "--repeat", "1",
@@ -196,6 +232,14 @@ def main():
               "- the same for symmetric counts + pairs in the order found: %.2fx"
               % ratio("sphnb symmetric (counts + pairs in the order found, the default)",
                       "sphnb fixed r, symmetric's mean count (counts + pairs)"),
+              "- the same for gather counts on the uniform cloud: h from the 32nd neighbour "
+              "(%.4g .. %.4g, %.1fx) %.2fx, h within 1.3x (one level) %.2fx"
+              % (float(uh.min()), float(uh.max()), float(uh.max() / uh.min()),
+                 ratio("sphnb gather (counts), uniform cloud, h from the 32nd neighbour",
+                       "sphnb fixed r, uniform cloud, the same mean count as h from the 32nd "
+                       "neighbour"),
+                 ratio("sphnb gather (counts), uniform cloud, h within 1.3x",
+                       "sphnb fixed r, uniform cloud, the same mean count as h within 1.3x")),
               "- TreeNSearch per-point radii gather (its lists) / sphnb gather with its lists as "
               "ordered pairs: %.2fx"
               % ratio("TreeNSearch per-point radii, gather",
