@@ -147,6 +147,7 @@ typedef struct layer {
     slot_data *slot;
     int filtered;
     size_t level_start[MAX_LEVELS + 1];
+    int caller_order; /* one level: slot k is particle k (order_by_level) */
     double level_cap[MAX_LEVELS]; /* largest R of each level */
     double reach_lo[MAX_LEVELS][3], reach_hi[MAX_LEVELS][3]; /* box of levels a, a + 1, ... */
     double level_box[MAX_LEVELS][6]; /* box of level a alone: lo x, y, z, hi x, y, z */
@@ -480,6 +481,7 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax, doubl
     int threads = n < 65536 ? 1 : L->threads;
     size_t count[MAX_LEVELS] = {0};
     for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
+    L->caller_order = one_level;
     if (one_level) {
         for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
         count[0] = n;
@@ -1301,13 +1303,21 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         sub.sets[s].stride = gathered ? 3 * sizeof(double) : sizeof(slot_data);
         sub.set_offset[s + 1] = sub.set_offset[s] + count;
     }
+    if (L->caller_order && sub.set_count == 1 && in->set_count == 1) {
+        /* the slots are the caller's particles in the caller's order: the
+         * caller's own positions (a float32 frame is then sorted as 12
+         * bytes a particle, not as 24 of doubles), the same values */
+        sub.sets[0].data = in->sets[0].data;
+        sub.sets[0].type = in->sets[0].type;
+        sub.sets[0].stride = in->sets[0].stride;
+    }
     /* level a with itself and the rest, the rest not with itself */
     sub.active_row[0] = sub.set_count == 2 ? 3u : 1u;
     sub.active_row[1] = 1u;
     sub.filtered = sub.set_count == 2;
     sub.data = sub.sets[0].data;
     sub.n = (m - b) + finer;
-    sub.type = SPHNB_FLOAT64;
+    sub.type = sub.sets[0].type;
     sub.stride = sub.sets[0].stride;
     sub.radius = radius;
     sub.r2 = sub.radius * sub.radius;
