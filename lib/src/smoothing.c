@@ -43,6 +43,9 @@
  *   4. write  - counts from the bits (or the levels' own counts); exact
  *               pairs in the order found as the result's array (the one
  *               chunk handed over, or the chunks copied into one); exact
+ *               unordered pairs sorted, without lists, written into the
+ *               result's array as rows by their lower index, each row's
+ *               thread filling and sorting it (write_exact_rows); exact
  *               pairs sorted, as lists or ordered, from lists as long as
  *               the kernels' counts, each filled and sorted by the thread
  *               of its particle (write_exact_lists), with flags through
@@ -1695,6 +1698,22 @@ static void fill_lists(void *arg, int t, int threads)
     }
 }
 
+/* The end of the exact writers: the chunks freed, the counts handed to the
+ * result (or freed on failure) and the pair count set. */
+static sphnb_status finish_exact(layer *L, sphnb_result *res, uint32_t *counts,
+                                 uint64_t pair_total, sphnb_status st)
+{
+    free_chunks(L->ctx, &L->exact_kept);
+    if (st != SPHNB_OK) {
+        sphnb__free(L->ctx, counts);
+        return st;
+    }
+    res->n = L->n;
+    st = sphnb__finish_counts(L->ctx, res, counts, L->in->what);
+    res->pair_count = pair_total;
+    return st;
+}
+
 static sphnb_status write_exact_lists(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
@@ -1744,15 +1763,102 @@ static sphnb_status write_exact_lists(layer *L, sphnb_result *res, sphnb_writer 
         sphnb__free(ctx, offsets);
         sphnb__free(ctx, lists);
     }
-    free_chunks(ctx, &L->exact_kept);
-    if (st != SPHNB_OK) {
-        sphnb__free(ctx, counts);
-        return st;
+    return finish_exact(L, res, counts, pair_total, st);
+}
+
+/* Sorted unordered pairs without lists (symmetric and mean): rows by the
+ * lower index hold each pair once, half the entries of the lists, which
+ * hold each pair twice. Each thread owns a range of rows: step 0 counts its
+ * rows' pairs; step 1 writes each pair (i, j) of its rows straight into the
+ * result's array at the row's place, then sorts each row by j (its j's
+ * gathered into the thread's scratch and written back). */
+typedef struct pair_rows_job {
+    const layer *L;
+    uint64_t *offsets;  /* [n + 1] row i's count, then where row i starts */
+    uint64_t *cursor;   /* [n] */
+    uint32_t *scratch;  /* [threads][longest] */
+    size_t longest;     /* the longest row */
+    uint32_t *pairs;    /* the result's */
+    int step;
+} pair_rows_job;
+
+static void fill_pair_rows(void *arg, int t, int threads)
+{
+    pair_rows_job *job = arg;
+    const layer *L = job->L;
+    const pair_chunks *c = &L->exact_kept;
+    size_t lo, hi;
+    sphnb__split(L->n, threads, t, &lo, &hi);
+    uint64_t *offsets = job->offsets, *cursor = job->cursor;
+    if (job->step == 0) {
+        for (size_t i = lo; i < hi; i++) offsets[i] = 0;
+        for (int k = 0; k < c->chunks; k++)
+            for (uint64_t p = 0; p < c->count[k]; p++) {
+                const uint32_t i = c->ij[k][2 * p]; /* the lower index (map_block) */
+                if (i >= lo && i < hi) offsets[i]++;
+            }
+        return;
     }
-    res->n = n;
-    st = sphnb__finish_counts(ctx, res, counts, what);
-    res->pair_count = pair_total;
-    return st;
+    for (size_t i = lo; i < hi; i++) cursor[i] = offsets[i];
+    uint32_t *pairs = job->pairs;
+    for (int k = 0; k < c->chunks; k++)
+        for (uint64_t p = 0; p < c->count[k]; p++) {
+            const uint32_t i = c->ij[k][2 * p];
+            if (i >= lo && i < hi) {
+                const uint64_t at = cursor[i]++;
+                pairs[2 * at] = i;
+                pairs[2 * at + 1] = c->ij[k][2 * p + 1];
+            }
+        }
+    uint32_t *js = job->scratch + (size_t)t * job->longest;
+    uint32_t *sort_scratch = js + job->longest / 2;
+    for (size_t i = lo; i < hi; i++) {
+        const size_t m = (size_t)(offsets[i + 1] - offsets[i]);
+        if (m < 2) continue;
+        uint32_t *row = pairs + 2 * offsets[i];
+        for (size_t q = 0; q < m; q++) js[q] = row[2 * q + 1];
+        sphnb__sort_u32(js, m, sort_scratch);
+        for (size_t q = 0; q < m; q++) row[2 * q + 1] = js[q];
+    }
+}
+
+static sphnb_status write_exact_rows(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const unsigned what = L->in->what;
+    const size_t n = L->n;
+    uint32_t *counts = NULL, *scratch = NULL;
+    uint64_t *offsets = NULL, *cursor = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, counts, n, "counts");
+    if (st != SPHNB_OK) return st;
+    (void)sum_thread_counts(L, counts);
+    const uint64_t pair_total = L->exact_kept.total;
+    int threads = n < 65536 ? 1 : L->threads;
+    st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, offsets, n + 1, "pair rows");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, cursor, n + 1, "pair rows");
+    pair_rows_job job = {L, offsets, cursor, NULL, 0, ctx->pairs, 0};
+    if (st == SPHNB_OK) {
+        sphnb__parallel(&threads, fill_pair_rows, &job);
+        size_t longest = 1;
+        for (size_t i = 0; i < n; i++) longest = offsets[i] > longest ? (size_t)offsets[i] : longest;
+        if (sphnb__prefix_sum_in_place(offsets, n) != pair_total)
+            st = sphnb__fail(ctx, SPHNB_ERR_BACKEND_FAILURE,
+                             "internal error: the rows of a search with smoothing lengths do "
+                             "not hold its pairs");
+        job.longest = 2 * longest; /* a row's j's, then the sort's scratch */
+        if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, scratch, (size_t)threads * job.longest, "row sort");
+    }
+    if (st == SPHNB_OK) {
+        job.scratch = scratch;
+        job.pairs = ctx->pairs;
+        job.step = 1;
+        sphnb__parallel(&threads, fill_pair_rows, &job);
+    }
+    sphnb__free(ctx, cursor);
+    sphnb__free(ctx, scratch);
+    sphnb__free(ctx, offsets);
+    return finish_exact(L, res, counts, pair_total, st);
 }
 
 /* Exact pairs for the rows (sorted pairs, lists, flags): the chunks as the
@@ -1781,6 +1887,9 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
     if (L->counts_only) return write_counts(L, res, out);
     if (L->exact && !L->member && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
         return write_exact(L, res, out);
+    if (L->exact && !L->member && (L->in->what & SPHNB_PAIRS) &&
+        !(L->in->what & (SPHNB_PAIR_FLAGS | SPHNB_LISTS)))
+        return write_exact_rows(L, res, out); /* sorted unordered pairs */
     if (L->exact && !(L->in->what & SPHNB_PAIR_FLAGS)) /* sorted, lists, ordered pairs */
         return write_exact_lists(L, res, out);
     if (L->exact) FORWARD_IF_ERROR(exact_to_kept(L));
