@@ -79,11 +79,14 @@ add_executable(fuzz_search_driver fuzz_driver.c fuzz_search.c)
 target_link_libraries(fuzz_search_driver PRIVATE sphnb_stress_common)
 target_compile_options(fuzz_search_driver PRIVATE $<$<C_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
 set(SPHNB_FUZZ_SECONDS 20 CACHE STRING "Seconds of random mutation in ctest stress_fuzz")
+# the run's own seconds plus room for the corpus, the last input and a loaded
+# machine (a fixed 300 s timed out `scripts/fuzz.sh 300`)
+math(EXPR _sphnb_fuzz_timeout "${SPHNB_FUZZ_SECONDS} + 280")
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings)
 add_test(NAME stress_fuzz
   COMMAND fuzz_search_driver --seconds ${SPHNB_FUZZ_SECONDS}
     --save ${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
-set_tests_properties(stress_fuzz PROPERTIES TIMEOUT 300 LABELS "stress;fuzz")
+set_tests_properties(stress_fuzz PROPERTIES TIMEOUT ${_sphnb_fuzz_timeout} LABELS "stress;fuzz")
 # libFuzzer when the compiler is clang (scripts/fuzz.sh configures such a build).
 if(CMAKE_C_COMPILER_ID STREQUAL "Clang" AND SPHNB_LIBFUZZER)
   add_executable(fuzz_search_libfuzzer fuzz_search.c)
@@ -95,7 +98,7 @@ if(CMAKE_C_COMPILER_ID STREQUAL "Clang" AND SPHNB_LIBFUZZER)
     COMMAND fuzz_search_libfuzzer -max_total_time=${SPHNB_FUZZ_SECONDS} -rss_limit_mb=4096
       -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/fuzz_findings/
       ${CMAKE_CURRENT_BINARY_DIR}/libfuzzer_corpus ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
-  set_tests_properties(stress_libfuzzer PROPERTIES TIMEOUT 300 LABELS "stress;fuzz")
+  set_tests_properties(stress_libfuzzer PROPERTIES TIMEOUT ${_sphnb_fuzz_timeout} LABELS "stress;fuzz")
 endif()
 
 # ---- sphnb-search: empty, truncated, malformed files; radii; mutations ----
