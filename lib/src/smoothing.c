@@ -45,7 +45,9 @@
  *               chunk handed over, or the chunks copied into one); exact
  *               unordered pairs sorted, without lists, written into the
  *               result's array as rows by their lower index, each row's
- *               thread filling and sorting it (write_exact_rows); exact
+ *               thread filling and sorting it (write_exact_rows); pair
+ *               flags in the order found from the kernels' pairs, each
+ *               thread its share (write_member_order); exact
  *               pairs sorted, as lists or ordered, from lists as long as
  *               the kernels' counts, each filled and sorted by the thread
  *               of its particle (write_exact_lists), with flags through
@@ -1499,17 +1501,13 @@ static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *
     return st;
 }
 
-/* The chunks copied into one array, in parallel (each thread its share of
- * the pairs, across chunk ends). */
-typedef struct chunk_copy {
-    const pair_chunks *c;
-    uint32_t *to;
-} chunk_copy;
-
-static void copy_chunks(void *arg, int t, int threads)
+/* Thread t's share of the chunks' pairs, across chunk ends: span(arg, the
+ * span's pairs, the index of its first pair in the whole, its length) for
+ * each piece of it in one chunk. */
+static void chunk_share(const pair_chunks *c, int t, int threads,
+                        void (*span)(void *arg, const uint32_t *ij, uint64_t first, uint64_t m),
+                        void *arg)
 {
-    const chunk_copy *job = arg;
-    const pair_chunks *c = job->c;
     size_t from, to;
     sphnb__split((size_t)c->total, threads, t, &from, &to);
     uint64_t start = 0; /* of chunk k in the whole */
@@ -1517,11 +1515,29 @@ static void copy_chunks(void *arg, int t, int threads)
         const uint64_t end = start + c->count[k];
         if (from < end) {
             const uint64_t m = (to < end ? to : end) - from;
-            memcpy(job->to + 2 * from, c->ij[k] + 2 * (from - start), 2 * m * sizeof(uint32_t));
+            span(arg, c->ij[k] + 2 * (from - start), from, m);
             from += m;
         }
         start = end;
     }
+}
+
+/* The chunks copied into one array, in parallel. */
+typedef struct chunk_copy {
+    const pair_chunks *c;
+    uint32_t *to;
+} chunk_copy;
+
+static void copy_span(void *arg, const uint32_t *ij, uint64_t first, uint64_t m)
+{
+    const chunk_copy *job = arg;
+    memcpy(job->to + 2 * first, ij, 2 * m * sizeof(uint32_t));
+}
+
+static void copy_chunks(void *arg, int t, int threads)
+{
+    const chunk_copy *job = arg;
+    chunk_share(job->c, t, threads, copy_span, arg);
 }
 
 /* The exact pairs as one array of 2 * total indices: the one chunk handed
@@ -1882,6 +1898,60 @@ static sphnb_status exact_to_kept(layer *L)
     return SPHNB_OK;
 }
 
+/* Pair flags in the order found, without lists (what the plugin asks for):
+ * each of the kernels' pairs, (holder, held) or both ways (min, max | BOTH),
+ * becomes (i < j) with its flags straight in the result's arrays, each
+ * thread its share across the chunks; the counts are the kernels'. The
+ * rows' way (exact_to_kept, then write_kept_order) copied every pair twice
+ * and counted and wrote them on one thread. */
+typedef struct member_out {
+    const pair_chunks *c;
+    uint32_t *pairs;
+    uint8_t *flags;
+} member_out;
+
+static void member_span(void *arg, const uint32_t *ij, uint64_t first, uint64_t m)
+{
+    const member_out *job = arg;
+    uint32_t *pairs = job->pairs + 2 * first;
+    uint8_t *flags = job->flags ? job->flags + first : NULL;
+    for (uint64_t p = 0; p < m; p++) {
+        const uint32_t holder = ij[2 * p], held = ij[2 * p + 1] & ~SPHNB_MEMBER_BOTH;
+        const int both = (ij[2 * p + 1] & SPHNB_MEMBER_BOTH) != 0, lower = holder < held;
+        pairs[2 * p] = lower ? holder : held;
+        pairs[2 * p + 1] = lower ? held : holder;
+        if (flags)
+            flags[p] = (uint8_t)(both ? SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J
+                                      : lower ? SPHNB_PAIR_J_IN_I : SPHNB_PAIR_I_IN_J);
+    }
+}
+
+static void write_member_share(void *arg, int t, int threads)
+{
+    const member_out *job = arg;
+    chunk_share(job->c, t, threads, member_span, arg);
+}
+
+static sphnb_status write_member_order(layer *L, sphnb_result *res, sphnb_writer *out)
+{
+    sphnb_context *ctx = L->ctx;
+    const unsigned what = L->in->what;
+    const size_t n = L->n;
+    uint32_t *counts;
+    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
+    (void)sum_thread_counts(L, counts);
+    const uint64_t pair_total = L->exact_kept.total;
+    sphnb_status st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS))
+        st = SPHNB_ALLOC(ctx, ctx->pair_flags, (size_t)pair_total + 1, "pair flags");
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS)) {
+        member_out job = {&L->exact_kept, ctx->pairs, ctx->pair_flags};
+        int threads = pair_total >= 65536 ? L->threads : 1;
+        sphnb__parallel(&threads, write_member_share, &job);
+    }
+    return finish_exact(L, res, counts, pair_total, st);
+}
+
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
@@ -1892,6 +1962,9 @@ static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
         return write_exact_rows(L, res, out); /* sorted unordered pairs */
     if (L->exact && !(L->in->what & SPHNB_PAIR_FLAGS)) /* sorted, lists, ordered pairs */
         return write_exact_lists(L, res, out);
+    if (L->member && (L->in->what & SPHNB_PAIR_FLAGS) &&
+        !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
+        return write_member_order(L, res, out); /* the plugin's request */
     if (L->exact) FORWARD_IF_ERROR(exact_to_kept(L));
     const int unordered = unordered_pairs(L);
     if (unordered && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)) && !L->images)
