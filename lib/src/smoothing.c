@@ -1899,37 +1899,32 @@ static sphnb_status exact_to_kept(layer *L)
 }
 
 /* Pair flags in the order found, without lists (what the plugin asks for):
- * each of the kernels' pairs, (holder, held) or both ways (min, max | BOTH),
- * becomes (i < j) with its flags straight in the result's arrays, each
- * thread its share across the chunks; the counts are the kernels'. The
- * rows' way (exact_to_kept, then write_kept_order) copied every pair twice
- * and counted and wrote them on one thread. */
+ * the kernels' pairs as one array (the one chunk handed over, as
+ * write_exact does), each (holder, held) or both ways (min, max | BOTH)
+ * made (i < j) in place with its flags, each thread its share; the counts
+ * are the kernels'. The rows' way (exact_to_kept, then write_kept_order)
+ * copied every pair twice and counted and wrote them on one thread. */
 typedef struct member_out {
-    const pair_chunks *c;
     uint32_t *pairs;
     uint8_t *flags;
+    uint64_t total;
 } member_out;
 
-static void member_span(void *arg, const uint32_t *ij, uint64_t first, uint64_t m)
+static void member_share(void *arg, int t, int threads)
 {
     const member_out *job = arg;
-    uint32_t *pairs = job->pairs + 2 * first;
-    uint8_t *flags = job->flags ? job->flags + first : NULL;
-    for (uint64_t p = 0; p < m; p++) {
+    size_t from, to;
+    sphnb__split((size_t)job->total, threads, t, &from, &to);
+    uint32_t *ij = job->pairs;
+    for (size_t p = from; p < to; p++) {
         const uint32_t holder = ij[2 * p], held = ij[2 * p + 1] & ~SPHNB_MEMBER_BOTH;
         const int both = (ij[2 * p + 1] & SPHNB_MEMBER_BOTH) != 0, lower = holder < held;
-        pairs[2 * p] = lower ? holder : held;
-        pairs[2 * p + 1] = lower ? held : holder;
-        if (flags)
-            flags[p] = (uint8_t)(both ? SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J
-                                      : lower ? SPHNB_PAIR_J_IN_I : SPHNB_PAIR_I_IN_J);
+        ij[2 * p] = lower ? holder : held;
+        ij[2 * p + 1] = lower ? held : holder;
+        if (job->flags)
+            job->flags[p] = (uint8_t)(both ? SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J
+                                           : lower ? SPHNB_PAIR_J_IN_I : SPHNB_PAIR_I_IN_J);
     }
-}
-
-static void write_member_share(void *arg, int t, int threads)
-{
-    const member_out *job = arg;
-    chunk_share(job->c, t, threads, member_span, arg);
 }
 
 static sphnb_status write_member_order(layer *L, sphnb_result *res, sphnb_writer *out)
@@ -1941,13 +1936,14 @@ static sphnb_status write_member_order(layer *L, sphnb_result *res, sphnb_writer
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     (void)sum_thread_counts(L, counts);
     const uint64_t pair_total = L->exact_kept.total;
-    sphnb_status st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 1, NULL);
+    sphnb_status st = sphnb__writer_open(ctx, out, what, n, pair_total, counts, 0, NULL);
+    if (st == SPHNB_OK && (what & SPHNB_PAIRS)) st = chunks_as_array(L, &ctx->pairs);
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS))
         st = SPHNB_ALLOC(ctx, ctx->pair_flags, (size_t)pair_total + 1, "pair flags");
     if (st == SPHNB_OK && (what & SPHNB_PAIRS)) {
-        member_out job = {&L->exact_kept, ctx->pairs, ctx->pair_flags};
+        member_out job = {ctx->pairs, ctx->pair_flags, pair_total};
         int threads = pair_total >= 65536 ? L->threads : 1;
-        sphnb__parallel(&threads, write_member_share, &job);
+        sphnb__parallel(&threads, member_share, &job);
     }
     return finish_exact(L, res, counts, pair_total, st);
 }
