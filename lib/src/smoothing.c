@@ -1466,34 +1466,72 @@ static int unordered_pairs(const layer *L)
  * no images: each pair kept once), as the fixed radius gives them in grid
  * order: deterministic for every thread count (blocks of the level
  * searches' grid-order parts, each compacted in order), without the rows. */
+/* Each thread's share of the kept pairs: first its own row of counts (as
+ * the bits say who counts whom), then the pairs' flags and images. */
+typedef struct kept_order_job {
+    const kept_pairs *k;
+    size_t n;
+    uint32_t *thread_counts; /* [threads][n] */
+    uint8_t *flags, *images;
+    int step;
+} kept_order_job;
+
+static void kept_order_share(void *arg, int t, int threads)
+{
+    const kept_order_job *job = arg;
+    const kept_pairs *k = job->k;
+    size_t b, e;
+    sphnb__split((size_t)k->count, threads, t, &b, &e);
+    if (job->step == 0) {
+        uint32_t *counts = job->thread_counts + (size_t)t * job->n;
+        memset(counts, 0, job->n * sizeof *counts);
+        for (size_t p = b; p < e; p++) {
+            counts[k->ij[2 * p]] += (k->bits[p] & BIT_I_COUNTS_J) != 0;
+            counts[k->ij[2 * p + 1]] += (k->bits[p] & BIT_J_COUNTS_I) != 0;
+        }
+        return;
+    }
+    for (size_t p = b; job->flags && p < e; p++) job->flags[p] = (uint8_t)(k->bits[p] & 3u);
+    for (size_t p = b; job->images && p < e; p++) job->images[p] = (uint8_t)(k->bits[p] >> 8);
+}
+
 static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
     const unsigned what = L->in->what;
     const size_t n = L->n;
-    const kept_pairs *k = &L->kept;
-    uint32_t *counts;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
-    memset(counts, 0, n * sizeof *counts);
-    for (uint64_t p = 0; p < k->count; p++) {
-        counts[k->ij[2 * p]] += (k->bits[p] & BIT_I_COUNTS_J) != 0;
-        counts[k->ij[2 * p + 1]] += (k->bits[p] & BIT_J_COUNTS_I) != 0;
+    kept_pairs *k = &L->kept;
+    int threads = k->count < 65536 ? 1 : L->threads;
+    uint32_t *counts = NULL, *thread_counts = NULL;
+    sphnb_status st = SPHNB_ALLOC(ctx, counts, n, "counts");
+    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, thread_counts, (size_t)threads * n, "counts");
+    kept_order_job job = {k, n, thread_counts, NULL, NULL, 0};
+    if (st == SPHNB_OK) { /* the counts first: the writer sizes the lists by them */
+        sphnb__parallel(&threads, kept_order_share, &job);
+        for (size_t i = 0; i < n; i++) {
+            uint32_t c = 0;
+            for (int t = 0; t < threads; t++) c += thread_counts[(size_t)t * n + i];
+            counts[i] = c;
+        }
+        st = sphnb__writer_open(ctx, out, what, n, k->count, counts, 0, NULL);
     }
-    sphnb_status st = sphnb__writer_open(ctx, out, what, n, k->count, counts, 1, NULL);
+    sphnb__free(ctx, thread_counts);
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_FLAGS))
-        st = SPHNB_ALLOC(ctx, ctx->pair_flags, k->count, "pair flags");
+        st = SPHNB_ALLOC(ctx, ctx->pair_flags, (size_t)k->count + 1, "pair flags");
     if (st == SPHNB_OK && (what & SPHNB_PAIRS) && (what & SPHNB_PAIR_IMAGES))
-        st = SPHNB_ALLOC(ctx, ctx->pair_images, k->count, "pair images");
+        st = SPHNB_ALLOC(ctx, ctx->pair_images, (size_t)k->count + 1, "pair images");
     if (st != SPHNB_OK) {
         sphnb__free(ctx, counts);
         return st;
     }
     if (what & SPHNB_PAIRS) {
-        if (k->count) memcpy(ctx->pairs, k->ij, 2 * k->count * sizeof *k->ij);
-        for (uint64_t p = 0; ctx->pair_flags && p < k->count; p++)
-            ctx->pair_flags[p] = (uint8_t)(k->bits[p] & 3u);
-        for (uint64_t p = 0; ctx->pair_images && p < k->count; p++)
-            ctx->pair_images[p] = (uint8_t)(k->bits[p] >> 8);
+        job.flags = ctx->pair_flags;
+        job.images = ctx->pair_images;
+        job.step = 1;
+        sphnb__parallel(&threads, kept_order_share, &job);
+        /* the kept array (i < j, in the order kept) is the result's pairs */
+        ctx->pairs = k->ij;
+        k->ij = NULL;
     }
     res->n = n;
     st = sphnb__finish_counts(ctx, res, counts, what);
