@@ -75,6 +75,12 @@ foreach(t IN ITEMS test_search test_sink test_periodic test_smoothing)
     ENVIRONMENT "SPHNB_CPU_HIT_MASKS=off")
 endforeach()
 
+# test_smoothing is the longest (120k particles through two thread counts,
+# every definition, brute forces): its scalar-kernel variant took 187 s in
+# the ASan build of an idle CI machine and ran past 300 s on a loaded one
+set_tests_properties(c_test_smoothing c_test_smoothing_scalar_kernels
+  c_test_smoothing_double_precision c_test_smoothing_no_hit_masks PROPERTIES TIMEOUT 600)
+
 # SPHNB_CPU_BAND=off would make the float test inexact: a library built
 # without SPHNB_INEXACT_SWITCHES ignores it, and stays exact.
 if(NOT SPHNB_INEXACT_SWITCHES)
