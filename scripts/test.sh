@@ -13,4 +13,11 @@ scripts/sanitize.sh
 scripts/valgrind.sh "$build"
 scripts/fuzz.sh 20
 cd "$build"
-ctest --output-on-failure -j"$(nproc)"
+# ctest lists the skipped tests (real frames absent, no MPI) after its
+# summary: the summary line is repeated last, so the run ends with its count
+log=$(mktemp)
+status=0
+ctest --output-on-failure -j"$(nproc)" 2>&1 | tee "$log" || status=$?
+grep -E "tests passed, [0-9]+ tests? failed out of [0-9]+" "$log" | tail -1
+rm -f "$log"
+exit $status
