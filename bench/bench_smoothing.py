@@ -84,24 +84,26 @@ def main():
     hc.tofile(w("hc.f32"))
     R = h.astype(np.float64)
 
-    def sphnb(extra, out="c.u32"):
-        js, wall = run([cli, "--threads", t, "--counts", w(out)] + extra + [w("p.f32")])
+    def sphnb(extra, out="c.u32", points="p.f32"):
+        js, wall = run([cli, "--threads", t, "--counts", w(out)] + extra + [w(points)])
         return js, wall
 
     def smoothing(definition, hfile="h.f32", extra=()):
         return sphnb(["--smoothing-length", w(hfile), "--support", "1", "--definition", definition]
                      + list(extra), out="c_%s.u32" % definition)
 
-    # fixed radii with the same mean count as gather / symmetric
-    means = {d: smoothing(d)[0]["mean_count"] for d in ("gather", "symmetric")}
-    fixed_r = {}
-    for d, target in means.items():
-        lo, hi = float(np.min(R)), float(np.max(R))
+    def same_mean_radius(target, radii, points="p.f32"):
+        """The fixed radius (bisection) whose mean count is target's."""
+        lo, hi = float(np.min(radii)), float(np.max(radii))
         for _ in range(18):
             mid = (lo * hi) ** 0.5
-            m = sphnb(["--radius", repr(mid)])[0]["mean_count"]
+            m = sphnb(["--radius", repr(mid)], points=points)[0]["mean_count"]
             lo, hi = (mid, hi) if m < target else (lo, mid)
-        fixed_r[d] = (lo * hi) ** 0.5
+        return (lo * hi) ** 0.5
+
+    # fixed radii with the same mean count as gather / symmetric
+    means = {d: smoothing(d)[0]["mean_count"] for d in ("gather", "symmetric")}
+    fixed_r = {d: same_mean_radius(target, R) for d, target in means.items()}
     # the uniform cloud: h from the 32nd neighbour, and h within 1.3x
     u = np.random.default_rng(14).random((a.n, 3)).astype("<f4")
     u.tofile(w("u.f32"))
@@ -112,21 +114,14 @@ def main():
     un.tofile(w("un.f32"))
 
     def uniform(extra, out="cu.u32"):
-        return run([cli, "--threads", t, "--counts", w(out)] + extra + [w("u.f32")])
+        return sphnb(extra, out=out, points="u.f32")
 
     def uniform_h(hfile):
         return uniform(["--smoothing-length", w(hfile), "--support", "1", "--definition",
                         "gather"], out="cu_%s.u32" % hfile)
 
-    uniform_r = {}
-    for hfile, hv in (("uh.f32", uh), ("un.f32", un)):
-        target = uniform_h(hfile)[0]["mean_count"]
-        lo, hi = float(np.min(hv)), float(np.max(hv))
-        for _ in range(18):
-            mid = (lo * hi) ** 0.5
-            m = uniform(["--radius", repr(mid)])[0]["mean_count"]
-            lo, hi = (mid, hi) if m < target else (lo, mid)
-        uniform_r[hfile] = (lo * hi) ** 0.5
+    uniform_r = {hfile: same_mean_radius(uniform_h(hfile)[0]["mean_count"], hv, points="u.f32")
+                 for hfile, hv in (("uh.f32", uh), ("un.f32", un))}
     rc = float(hc[0])
     lo3, hi3 = p.min(axis=0) - 1e-6, p.max(axis=0) + 1e-6
     box = ["--box", ",".join("%.9g,%.9g" % (lo3[k], hi3[k]) for k in range(3)),

@@ -1462,10 +1462,6 @@ static int unordered_pairs(const layer *L)
            L->definition == SPHNB_DEFINITION_FIXED;
 }
 
-/* Unordered pairs in the order they were kept (no SPHNB_SORTED, no lists,
- * no images: each pair kept once), as the fixed radius gives them in grid
- * order: deterministic for every thread count (blocks of the level
- * searches' grid-order parts, each compacted in order), without the rows. */
 /* Each thread's share of the kept pairs: first its own row of counts (as
  * the bits say who counts whom), then the pairs' flags and images. */
 typedef struct kept_order_job {
@@ -1495,6 +1491,10 @@ static void kept_order_share(void *arg, int t, int threads)
     for (size_t p = b; job->images && p < e; p++) job->images[p] = (uint8_t)(k->bits[p] >> 8);
 }
 
+/* Unordered pairs in the order they were kept (no SPHNB_SORTED, no lists,
+ * no images: each pair kept once), as the fixed radius gives them in grid
+ * order: deterministic for every thread count (blocks of the level
+ * searches' grid-order parts, each compacted in order), without the rows. */
 static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
@@ -1539,13 +1539,17 @@ static sphnb_status write_kept_order(layer *L, sphnb_result *res, sphnb_writer *
     return st;
 }
 
-/* Thread t's share of the chunks' pairs, across chunk ends: span(arg, the
- * span's pairs, the index of its first pair in the whole, its length) for
- * each piece of it in one chunk. */
-static void chunk_share(const pair_chunks *c, int t, int threads,
-                        void (*span)(void *arg, const uint32_t *ij, uint64_t first, uint64_t m),
-                        void *arg)
+/* The chunks copied into one array, in parallel (each thread its share of
+ * the pairs, across chunk ends). */
+typedef struct chunk_copy {
+    const pair_chunks *c;
+    uint32_t *to;
+} chunk_copy;
+
+static void copy_chunks(void *arg, int t, int threads)
 {
+    const chunk_copy *job = arg;
+    const pair_chunks *c = job->c;
     size_t from, to;
     sphnb__split((size_t)c->total, threads, t, &from, &to);
     uint64_t start = 0; /* of chunk k in the whole */
@@ -1553,29 +1557,11 @@ static void chunk_share(const pair_chunks *c, int t, int threads,
         const uint64_t end = start + c->count[k];
         if (from < end) {
             const uint64_t m = (to < end ? to : end) - from;
-            span(arg, c->ij[k] + 2 * (from - start), from, m);
+            memcpy(job->to + 2 * from, c->ij[k] + 2 * (from - start), 2 * m * sizeof(uint32_t));
             from += m;
         }
         start = end;
     }
-}
-
-/* The chunks copied into one array, in parallel. */
-typedef struct chunk_copy {
-    const pair_chunks *c;
-    uint32_t *to;
-} chunk_copy;
-
-static void copy_span(void *arg, const uint32_t *ij, uint64_t first, uint64_t m)
-{
-    const chunk_copy *job = arg;
-    memcpy(job->to + 2 * first, ij, 2 * m * sizeof(uint32_t));
-}
-
-static void copy_chunks(void *arg, int t, int threads)
-{
-    const chunk_copy *job = arg;
-    chunk_share(job->c, t, threads, copy_span, arg);
 }
 
 /* The exact pairs as one array of 2 * total indices: the one chunk handed
@@ -1605,6 +1591,22 @@ static void free_chunks(sphnb_context *ctx, pair_chunks *c)
 /* Exact pairs (L->exact): the counts the kernels counted, and the kept
  * pairs in the order kept, as the result's array: the one chunk handed
  * over, or the chunks copied into one. */
+/* The end of the exact writers: the chunks freed, the counts handed to the
+ * result (or freed on failure) and the pair count set. */
+static sphnb_status finish_exact(layer *L, sphnb_result *res, uint32_t *counts,
+                                 uint64_t pair_total, sphnb_status st)
+{
+    free_chunks(L->ctx, &L->exact_kept);
+    if (st != SPHNB_OK) {
+        sphnb__free(L->ctx, counts);
+        return st;
+    }
+    res->n = L->n;
+    st = sphnb__finish_counts(L->ctx, res, counts, L->in->what);
+    res->pair_count = pair_total;
+    return st;
+}
+
 static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
@@ -1615,14 +1617,19 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
     sum_thread_counts(L, counts);
     sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, c->total, counts, 0, NULL);
     if (st == SPHNB_OK) st = chunks_as_array(L, &ctx->pairs);
-    if (st != SPHNB_OK) {
-        sphnb__free(ctx, counts);
-        return st;
-    }
-    res->n = n;
-    FORWARD_IF_ERROR(sphnb__finish_counts(ctx, res, counts, L->in->what));
-    res->pair_count = c->total;
-    return SPHNB_OK;
+    return finish_exact(L, res, counts, c->total, st);
+}
+
+/* A pair as the member kernels write it, (holder, held) or both ways
+ * (min, max | SPHNB_MEMBER_BOTH), as (i < j) and its SPHNB_PAIR_* flags. */
+static inline unsigned member_ends(uint32_t holder, uint32_t second, uint32_t *i, uint32_t *j)
+{
+    const uint32_t held = second & ~SPHNB_MEMBER_BOTH;
+    const int lower = holder < held;
+    *i = lower ? holder : held;
+    *j = lower ? held : holder;
+    if (second & SPHNB_MEMBER_BOTH) return SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J;
+    return lower ? SPHNB_PAIR_J_IN_I : SPHNB_PAIR_I_IN_J; /* held in holder's kernel */
 }
 
 /* The kernels' pairs of which kernel holds which (L->member) as kept pairs
@@ -1640,19 +1647,8 @@ static void member_bits(void *arg, int t, int threads)
     size_t b, e;
     sphnb__split((size_t)k->count, threads, t, &b, &e);
     for (size_t p = b; p < e; p++) {
-        uint32_t i = k->ij[2 * p], j = k->ij[2 * p + 1];
-        unsigned flags;
-        if (j & SPHNB_MEMBER_BOTH) {
-            j &= ~SPHNB_MEMBER_BOTH;
-            flags = SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J;
-        } else if (i < j) { /* j in i's kernel */
-            flags = SPHNB_PAIR_J_IN_I;
-        } else {
-            const uint32_t swap = i;
-            i = j;
-            j = swap;
-            flags = SPHNB_PAIR_I_IN_J;
-        }
+        uint32_t i, j;
+        const unsigned flags = member_ends(k->ij[2 * p], k->ij[2 * p + 1], &i, &j);
         unsigned counts; /* as decide(): gather counts the own kernel's, scatter the other's */
         if (job->definition == SPHNB_DEFINITION_SYMMETRIC)
             counts = BIT_I_COUNTS_J | BIT_J_COUNTS_I;
@@ -1750,22 +1746,6 @@ static void fill_lists(void *arg, int t, int threads)
         while (from < m && list[from] < i) from++;
         job->pair_offsets[i] = m - from;
     }
-}
-
-/* The end of the exact writers: the chunks freed, the counts handed to the
- * result (or freed on failure) and the pair count set. */
-static sphnb_status finish_exact(layer *L, sphnb_result *res, uint32_t *counts,
-                                 uint64_t pair_total, sphnb_status st)
-{
-    free_chunks(L->ctx, &L->exact_kept);
-    if (st != SPHNB_OK) {
-        sphnb__free(L->ctx, counts);
-        return st;
-    }
-    res->n = L->n;
-    st = sphnb__finish_counts(L->ctx, res, counts, L->in->what);
-    res->pair_count = pair_total;
-    return st;
 }
 
 static sphnb_status write_exact_lists(layer *L, sphnb_result *res, sphnb_writer *out)
@@ -1955,13 +1935,8 @@ static void member_share(void *arg, int t, int threads)
     sphnb__split((size_t)job->total, threads, t, &from, &to);
     uint32_t *ij = job->pairs;
     for (size_t p = from; p < to; p++) {
-        const uint32_t holder = ij[2 * p], held = ij[2 * p + 1] & ~SPHNB_MEMBER_BOTH;
-        const int both = (ij[2 * p + 1] & SPHNB_MEMBER_BOTH) != 0, lower = holder < held;
-        ij[2 * p] = lower ? holder : held;
-        ij[2 * p + 1] = lower ? held : holder;
-        if (job->flags)
-            job->flags[p] = (uint8_t)(both ? SPHNB_PAIR_J_IN_I | SPHNB_PAIR_I_IN_J
-                                           : lower ? SPHNB_PAIR_J_IN_I : SPHNB_PAIR_I_IN_J);
+        const unsigned flags = member_ends(ij[2 * p], ij[2 * p + 1], &ij[2 * p], &ij[2 * p + 1]);
+        if (job->flags) job->flags[p] = (uint8_t)flags;
     }
 }
 

@@ -15,13 +15,13 @@
  *             8 and more pair whole registers; 1, 2 and 4 pair lanes of one
  *             register through a lane permute;
  *   store   - the first m slots back.
- * Without AVX2 (or with SPHNB_CPU_KERNEL=scalar, as the kernels) it
- * returns 0 and the caller sorts as before.
+ * Where the CPU backend's kernels are not AVX2 (no AVX2, or
+ * SPHNB_CPU_KERNEL=scalar) it returns 0 and the caller sorts as before.
  */
+#include "cpu_kernels.h"
 #include "internal.h"
 
 #include <pthread.h>
-#include <stdlib.h>
 #include <string.h>
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
@@ -92,15 +92,12 @@ AVX2 static void sort_avx2(uint32_t *v, size_t m)
     memcpy(v, slots, m * sizeof *v);
 }
 
+/* AVX2 where the CPU backend's kernels are (its choice, SPHNB_CPU_KERNEL
+ * included), made once: a search sorts many short lists. */
 static int use_avx2;
 static pthread_once_t use_avx2_once = PTHREAD_ONCE_INIT;
 
-static void decide_avx2(void)
-{
-    const char *force = getenv("SPHNB_CPU_KERNEL");
-    __builtin_cpu_init();
-    use_avx2 = !(force && strcmp(force, "scalar") == 0) && __builtin_cpu_supports("avx2");
-}
+static void decide_avx2(void) { use_avx2 = strcmp(sphnb__cpu_kernels()->name, "avx2") == 0; }
 
 int sphnb__sort_small_u32(uint32_t *v, size_t m)
 {
