@@ -16,7 +16,10 @@
  *               positions gathered in that order as doubles (exact),
  *               with the boxes of each level and of each run of PRUNE_RUN
  *               slots (3b tests the runs' boxes, found once); every R in
- *               one level: the caller's order, no keys and no sort;
+ *               one level: the caller's order, no keys and no sort, and
+ *               where the CPU kernels decide the output themselves (one
+ *               point set, no skin) no slots either: the search reads the
+ *               caller's positions and the radii;
  *   3. find   - for each level a, from the largest R: one fixed-radius
  *               search at the level's largest R over the particles of levels
  *               a, a + 1, ... (the finer ones in reach, 3b) as two sets,
@@ -150,6 +153,11 @@ typedef struct layer {
     /* per level slot (phase 2), what the re-decision reads of a particle in
      * one place: a candidate pair costs two cache lines, not eight */
     slot_data *slot;
+    /* one point set whose counts or pairs the CPU kernels decide
+     * themselves, no skin: with one level no slots are made (slot k is
+     * particle k, its R is slotless_R[k]) */
+    int slotless_ok;
+    const double *slotless_R;
     int filtered;
     size_t level_start[MAX_LEVELS + 1];
     int caller_order; /* one level: slot k is particle k (order_by_level) */
@@ -172,7 +180,9 @@ typedef struct layer {
     kept_pairs kept;
     pair_chunks exact_kept; /* L->exact */
     /* counts alone: nothing kept, each thread counts into its own row of
-     * thread_counts ([threads][n], by level slot), summed at the end */
+     * thread_counts ([count_rows][n], by level slot), summed at the end:
+     * one row a thread where the layer re-decides the counts, else the
+     * one row the levels' counts are added to */
     int counts_only;
     /* symmetric or mean pairs and lists (exact_pairs): the CPU kernels
      * decide them exactly and count them, the layer keeps them as they
@@ -184,6 +194,7 @@ typedef struct layer {
     int member;
     const uint32_t *sub_index; /* its result index, per sub-search particle */
     uint32_t *thread_counts;
+    int count_rows;
     int directed;     /* some level was counted per direction by the CPU backend */
     uint64_t related; /* pairs the definition relates, kept or not */
     /* the phases summed over the levels' searches (each backend search
@@ -459,6 +470,22 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax, doubl
      * anyway, so the slots keep the caller's order (read in sequence, no
      * keys, no sort: this step cost about the fixed radius's count) */
     const int one_level = Rmin > bound[1];
+    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
+    if (one_level && L->slotless_ok) {
+        /* nothing reads a slot: the search reads the caller's positions
+         * and the radii, and the counts come in the caller's order (on 1M
+         * points the slots' fill took about a fifth of such a search) */
+        L->slotless_R = R;
+        L->caller_order = 1;
+        L->level_cap[0] = Rmax;
+        L->level_start[0] = 0;
+        for (int a = 1; a <= MAX_LEVELS; a++) L->level_start[a] = n;
+        for (int c = 0; c < 3; c++) {
+            L->level_box[0][c] = L->reach_lo[0][c] = in->lo[c];
+            L->level_box[0][3 + c] = L->reach_hi[0][c] = in->hi[c];
+        }
+        return SPHNB_OK;
+    }
     sphnb_status st = SPHNB_ALLOC(ctx, order, n, "level order");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, job, 1, "level order");
     if (st == SPHNB_OK && !one_level) st = SPHNB_ALLOC(ctx, key, n, "level keys");
@@ -485,7 +512,6 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax, doubl
     job->order = order;
     int threads = n < 65536 ? 1 : L->threads;
     size_t count[MAX_LEVELS] = {0};
-    for (int a = 0; a < MAX_LEVELS; a++) L->level_cap[a] = 0.0;
     L->caller_order = one_level;
     if (one_level) {
         for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
@@ -508,7 +534,6 @@ static sphnb_status order_by_level(layer *L, const double *R, double Rmax, doubl
     sphnb__free(ctx, key);
     sphnb__free(ctx, key_scratch);
     sphnb__free(ctx, order_scratch);
-    L->filtered = in->filtered;
     st = SPHNB_ALLOC(ctx, L->slot, n + 1, "particles by level");
     if (st == SPHNB_OK)
         st = SPHNB_ALLOC(ctx, L->run_box, (n + PRUNE_RUN - 1) / PRUNE_RUN + 1, "boxes of runs");
@@ -1234,6 +1259,12 @@ static void gather_level(void *arg, int t, int threads)
         } else if (job->slot_of) {
             s = job->slot_of[k];
         }
+        if (!slot) { /* slotless: decided in the kernels, the caller's order */
+            const double R = job->L->slotless_R[s];
+            if (job->index) job->index[k] = (uint32_t)s;
+            job->radius[k] = job->mean ? R : strict_bound(R * R, job->L->strict);
+            continue;
+        }
         const double R = slot[s].R;
         if (job->index) job->index[k] = slot[s].index;
         job->radius[k] = job->bound          ? (job->mean ? R : slot[s].R2)
@@ -1301,8 +1332,9 @@ static sphnb_status find_level(layer *L, int a, sphnb_result *res, const sphnb_b
         size_t count = s ? finer : m - b;
         /* positions read in place from the slots, or the gathered ones */
         const int gathered = s == 1 && slot_of;
-        sub.sets[s].data = gathered ? (const char *)kept_xyz
-                                    : (const char *)&L->slot[s == 0 ? b : m].x;
+        sub.sets[s].data = gathered  ? (const char *)kept_xyz
+                           : L->slot ? (const char *)&L->slot[s == 0 ? b : m].x
+                                     : NULL; /* slotless: the caller's, below */
         sub.sets[s].n = count;
         sub.sets[s].type = SPHNB_FLOAT64;
         sub.sets[s].stride = gathered ? 3 * sizeof(double) : sizeof(slot_data);
@@ -1424,8 +1456,8 @@ static uint64_t sum_thread_counts(const layer *L, uint32_t *counts)
     uint64_t sum = 0;
     for (size_t k = 0; k < n; k++) {
         uint32_t c = L->thread_counts[k];
-        for (int t = 1; t < L->threads; t++) c += L->thread_counts[(size_t)t * n + k];
-        counts[L->slot[k].index] = c;
+        for (int t = 1; t < L->count_rows; t++) c += L->thread_counts[(size_t)t * n + k];
+        counts[L->slot ? L->slot[k].index : k] = c;
         sum += c;
     }
     return sum;
@@ -2350,9 +2382,13 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         return SPHNB_OK;
     }
     if (st == SPHNB_OK) st = sphnb__validate(ctx, in);
-    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax, Rmin);
     /* through images a pair can be found twice: the rows drop the second */
     L->counts_only = !(in->what & (SPHNB_PAIRS | SPHNB_LISTS)) && !L->images;
+    L->filtered = in->filtered;
+    L->slotless_ok = in->set_count == 1 &&
+                     (counts_per_direction(L) ||
+                      (!(ctx->config.skin > 0.0) && (exact_pairs(L) || member_pairs(L))));
+    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax, Rmin);
     /* the skin: kept pairs that cover this search, or new ones to keep.
      * Counts the CPU kernels count per direction are faster searched
      * afresh than decided from kept pairs (bench_skin --h-ratio 3: the
@@ -2367,9 +2403,12 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     L->member = st == SPHNB_OK && !skin && member_pairs(L);
     L->exact = st == SPHNB_OK && !skin && (exact_pairs(L) || L->member);
     if (st == SPHNB_OK && (L->counts_only || L->exact)) {
-        st = SPHNB_ALLOC(ctx, L->thread_counts, (size_t)L->threads * in->n, "thread counts");
-        if (st == SPHNB_OK)
-            memset(L->thread_counts, 0, (size_t)L->threads * in->n * sizeof *L->thread_counts);
+        /* the kernels' counts (counts per direction, exact pairs) are added
+         * up level by level into one row; re-decided ones a row a thread */
+        L->count_rows = fresh_counts || L->exact ? 1 : L->threads;
+        const size_t entries = (size_t)L->count_rows * in->n;
+        st = SPHNB_ALLOC(ctx, L->thread_counts, entries, "thread counts");
+        if (st == SPHNB_OK) memset(L->thread_counts, 0, entries * sizeof *L->thread_counts);
     }
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
     if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");

@@ -370,17 +370,23 @@ static void test_h_varying_100x(void **state)
 
 /* A unit lattice with two h levels whose R fall exactly on lattice
  * distances: inclusive and strict differ on every tie. */
+/* A side^3 lattice of spacing 1 in d (made here). */
+static void lattice(h_data *d, int side)
+{
+    h_data_init(d, (size_t)side * side * side);
+    size_t k = 0;
+    for (int x = 0; x < side; x++)
+        for (int y = 0; y < side; y++)
+            for (int z = 0; z < side; z++, k++)
+                d->xyz[3 * k] = x, d->xyz[3 * k + 1] = y, d->xyz[3 * k + 2] = z;
+}
+
 static void test_lattice_ties(void **state)
 {
     h_data d;
-    h_data_init(&d, 8 * 8 * 8);
-    size_t k = 0;
-    for (int x = 0; x < 8; x++)
-        for (int y = 0; y < 8; y++)
-            for (int z = 0; z < 8; z++, k++) {
-                d.xyz[3 * k] = x, d.xyz[3 * k + 1] = y, d.xyz[3 * k + 2] = z;
-                d.h[k] = (x + y + z) % 2 ? 1.0 : 2.0; /* R = 1 or 2, K = 1 */
-            }
+    lattice(&d, 8);
+    for (size_t k = 0; k < d.n; k++) /* R = 1 or 2, K = 1 */
+        d.h[k] = (int)(d.xyz[3 * k] + d.xyz[3 * k + 1] + d.xyz[3 * k + 2]) % 2 ? 1.0 : 2.0;
     h_data_floats(&d);
     check_all(*state, &d, 1.0, "lattice ties");
     /* R = sqrt(2) * 1.5 / 1.5 ... a support that makes R hit sqrt 2 and sqrt 3 */
@@ -405,6 +411,18 @@ static void test_one_level(void **state)
     }
     h_data_floats(&d);
     check_all(*state, &d, 1.0, "one level");
+    h_data_free(&d);
+    /* ties at one level: a lattice with R = 1 or 1.5 (within 1.6x), so
+     * that R = 1 falls exactly on the nearest lattice distance (and the
+     * mean of two R = 1 too), and with R = 1 or the float nearest sqrt 2 */
+    lattice(&d, 6);
+    for (size_t k = 0; k < d.n; k++)
+        d.h[k] = (int)(d.xyz[3 * k] + 2 * d.xyz[3 * k + 1] + d.xyz[3 * k + 2]) % 3 ? 1.0 : 1.5;
+    h_data_floats(&d);
+    check_all(*state, &d, 1.0, "lattice ties at one level");
+    for (size_t i = 0; i < d.n; i++) d.h32[i] = d.h[i] == 1.0 ? 1.0f : (float)sqrt(2.0);
+    for (size_t i = 0; i < d.n; i++) d.h[i] = d.h32[i];
+    check_all(*state, &d, 1.0, "lattice ties at one level, 1 and sqrt 2");
     h_data_free(&d);
 }
 
