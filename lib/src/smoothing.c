@@ -45,7 +45,9 @@
  *               kernels writing which kernel holds which of each pair;
  *   4. write  - counts from the bits (or the levels' own counts); exact
  *               pairs in the order found as the result's array (the one
- *               chunk handed over, or the chunks copied into one); exact
+ *               chunk handed over, or the chunks copied into one), or, to
+ *               a pair sink, each block as the levels find it (none kept:
+ *               the CLI's pairs file); exact
  *               unordered pairs sorted, without lists, written into the
  *               result's array as rows by their lower index, each row's
  *               thread filling and sorting it (write_exact_rows); pair
@@ -193,6 +195,11 @@ typedef struct layer {
      * (in->directed_member), kept with the bits they make (exact_to_kept) */
     int member;
     const uint32_t *sub_index; /* its result index, per sub-search particle */
+    /* exact pairs in the order found, no lists, a pair sink: each block of
+     * pairs goes to the caller's sink as it comes (mapped in place), and
+     * none is kept */
+    int stream;
+    sphnb_writer *out;
     uint32_t *thread_counts;
     int count_rows;
     int directed;     /* some level was counted per direction by the CPU backend */
@@ -682,7 +689,9 @@ static void map_block(void *arg, int t, int threads)
     sphnb__split(L->block_count, threads, t, &b, &e);
     const uint32_t *index = L->sub_index, *block = L->block;
     const pair_chunks *c = &L->exact_kept;
-    uint32_t *out = c->ij[c->chunks - 1] + 2 * (c->count[c->chunks - 1] + b);
+    /* streamed: in place (pair k read, then written, by this thread) */
+    uint32_t *out = L->stream ? L->block + 2 * b
+                              : c->ij[c->chunks - 1] + 2 * (c->count[c->chunks - 1] + b);
     if (L->member) { /* (holder, held) kept as it is; both ways: (min, max | BOTH) */
         for (size_t k = b; k < e; k++) {
             const uint32_t second = block[2 * k + 1], both = second & SPHNB_MEMBER_BOTH;
@@ -790,11 +799,14 @@ static sphnb_status chunk_room(layer *L, uint64_t more)
 static sphnb_status flush_block(layer *L)
 {
     if (!L->block_count) return SPHNB_OK;
-    if (L->exact) { /* every pair kept: mapped straight into the keep */
-        FORWARD_IF_ERROR(chunk_room(L, L->block_count));
+    if (L->exact) { /* every pair kept: mapped straight into the keep, or streamed */
+        if (!L->stream) FORWARD_IF_ERROR(chunk_room(L, L->block_count));
         int threads = L->block_count >= 65536 ? L->threads : 1;
         sphnb__parallel(&threads, map_block, L);
-        L->exact_kept.count[L->exact_kept.chunks - 1] += L->block_count;
+        if (L->stream)
+            FORWARD_IF_ERROR(sphnb__writer_sink(L->ctx, L->out, L->block, L->block_count));
+        else
+            L->exact_kept.count[L->exact_kept.chunks - 1] += L->block_count;
         L->exact_kept.total += L->block_count;
         L->block_count = 0;
         return SPHNB_OK;
@@ -1648,7 +1660,7 @@ static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, counts, n, "counts"));
     sum_thread_counts(L, counts);
     sphnb_status st = sphnb__writer_open(ctx, out, L->in->what, n, c->total, counts, 0, NULL);
-    if (st == SPHNB_OK) st = chunks_as_array(L, &ctx->pairs);
+    if (st == SPHNB_OK && !L->stream) st = chunks_as_array(L, &ctx->pairs);
     return finish_exact(L, res, counts, c->total, st);
 }
 
@@ -2402,6 +2414,9 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     res->phase_seconds[SPHNB_PHASE_VALIDATE] = sphnb__now() - start;
     L->member = st == SPHNB_OK && !skin && member_pairs(L);
     L->exact = st == SPHNB_OK && !skin && (exact_pairs(L) || L->member);
+    L->out = out;
+    L->stream = L->exact && !L->member && sphnb__writer_sinks(out, in->what) &&
+                !(in->what & (SPHNB_SORTED | SPHNB_LISTS));
     if (st == SPHNB_OK && (L->counts_only || L->exact)) {
         /* the kernels' counts (counts per direction, exact pairs) are added
          * up level by level into one row; re-decided ones a row a thread */

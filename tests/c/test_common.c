@@ -416,3 +416,21 @@ sphnb_context *make_context(int threads, counting_allocator *ca)
     assert_non_null(ctx);
     return ctx;
 }
+
+int sink_stop_at_second(const uint32_t *pairs, size_t count, void *user)
+{
+    (void)pairs;
+    (void)count;
+    return ++*(int *)user >= 2;
+}
+
+void expect_sunk_pairs(const uint32_t *pairs, size_t count, const sphnb_result *array,
+                       const sphnb_result *sunk, size_t n)
+{
+    assert_int_equal(count, array->pair_count);
+    assert_int_equal(sunk->pair_count, array->pair_count);
+    assert_null(sunk->pairs);
+    if (count) assert_memory_equal(pairs, array->pairs, 2 * count * sizeof *pairs);
+    if (array->counts && sunk->counts)
+        assert_memory_equal(sunk->counts, array->counts, n * sizeof *array->counts);
+}

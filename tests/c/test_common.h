@@ -129,4 +129,16 @@ sphnb_allocator counting_allocator_get(counting_allocator *ca);
  * cannot. */
 sphnb_context *make_context(int threads, counting_allocator *ca);
 
+/* ---- pair sinks ---- */
+
+/* A pair sink that asks to stop at its second block; user: an int counting
+ * its calls. */
+int sink_stop_at_second(const uint32_t *pairs, size_t count, void *user);
+
+/* The `count` pairs a sink collected are `array`'s pairs, and `sunk` (the
+ * search that gave them to the sink) has array's pair count and, when both
+ * hold counts, its counts (n of them); fails the test otherwise. */
+void expect_sunk_pairs(const uint32_t *pairs, size_t count, const sphnb_result *array,
+                       const sphnb_result *sunk, size_t n);
+
 #endif

@@ -355,13 +355,6 @@ static void allocation_failures(void **state)
     free(start);
 }
 
-static int stop_at_second(const uint32_t *pairs, size_t count, void *user)
-{
-    (void)pairs;
-    (void)count;
-    return ++*(int *)user >= 2;
-}
-
 /* Re-tested pairs go to a pair sink in parts (several rounds of threads),
  * plain and with sets: the blocks, joined, are the array; a sink that stops
  * ends the search with SPHNB_ERR_ABORTED, and the context goes on. */
@@ -393,13 +386,10 @@ static void sink_in_parts(void **state)
         assert_int_equal(sphnb_search_sets(fresh, set, sets, table, r,
                                            SPHNB_COUNTS | SPHNB_PAIRS | SPHNB_SORTED, &a),
                          SPHNB_OK);
-        assert_int_equal(c.count, a->pair_count);
-        assert_int_equal(res->pair_count, a->pair_count);
-        assert_memory_equal(c.pairs, a->pairs, 2 * c.count * sizeof *c.pairs);
-        assert_memory_equal(res->counts, a->counts, n * sizeof *a->counts);
+        expect_sunk_pairs(c.pairs, c.count, a, res, n);
         free(c.pairs);
         int calls = 0;
-        assert_int_equal(sphnb_set_pair_sink(ctx, stop_at_second, &calls), SPHNB_OK);
+        assert_int_equal(sphnb_set_pair_sink(ctx, sink_stop_at_second, &calls), SPHNB_OK);
         assert_int_equal(sphnb_search_sets(ctx, set, sets, table, r, SPHNB_PAIRS | SPHNB_SORTED, &res), SPHNB_ERR_ABORTED);
         assert_int_equal(calls, 2);
         assert_int_equal(sphnb_set_pair_sink(ctx, NULL, NULL), SPHNB_OK);

@@ -930,8 +930,23 @@ static void test_sink_and_threads(void **state)
         assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_PAIRS, &b), SPHNB_OK);
         assert_int_equal(s.count, a->pair_count);
         assert_memory_equal(s.pairs, a->pairs, 2 * s.count * sizeof *s.pairs);
-        assert_int_equal(sphnb_set_pair_sink(two, NULL, NULL), SPHNB_OK);
         free(s.pairs);
+        /* with counts (symmetric and mean pairs stream as the levels find
+         * them: more than one block here) */
+        assert_int_equal(sphnb_search(one, &pos, 0.0, SPHNB_COUNTS | SPHNB_PAIRS, &a), SPHNB_OK);
+        s = (sink_copy){NULL, 0};
+        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_COUNTS | SPHNB_PAIRS, &b), SPHNB_OK);
+        assert_true(a->pair_count > ((uint64_t)1 << 20));
+        expect_sunk_pairs(s.pairs, s.count, a, b, n);
+        free(s.pairs);
+        /* a sink that stops the search: aborted, said so */
+        int calls = 0;
+        assert_int_equal(sphnb_set_pair_sink(two, sink_stop_at_second, &calls), SPHNB_OK);
+        assert_int_equal(sphnb_search(two, &pos, 0.0, SPHNB_COUNTS | SPHNB_PAIRS, &b),
+                         SPHNB_ERR_ABORTED);
+        assert_non_null(strstr(sphnb_last_error(two), "pair sink"));
+        assert_int_equal(calls, 2);
+        assert_int_equal(sphnb_set_pair_sink(two, NULL, NULL), SPHNB_OK);
     }
     sphnb_destroy(one);
     sphnb_destroy(two);
