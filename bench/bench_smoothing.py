@@ -133,18 +133,25 @@ def main():
         if wall is not None:
             rows[name]["wall"].append(wall)
 
+    def both(k, first, second):
+        """Two runs compared in a ratio, one after the other, in turns first
+        on even repeats and second first on odd ones (a run can pay for
+        the one before it: page cache, memory compaction)."""
+        for run_one in ((first, second) if k % 2 == 0 else (second, first)):
+            name, (js, wall) = run_one()
+            add(name, js["seconds"], wall)
+
     exact = {}
     for k in range(a.repeat):
         for d in ("gather", "symmetric"):
-            js, wall = smoothing(d)
-            add("sphnb %s (counts)" % d, js["seconds"], wall)
+            both(k, lambda: ("sphnb %s (counts)" % d, smoothing(d)),
+                 lambda: ("sphnb fixed r, %s's mean count" % d,
+                          sphnb(["--radius", repr(fixed_r[d])])))
             exact[d] = np.fromfile(w("c_%s.u32" % d), "<u4")
-            js, wall = sphnb(["--radius", repr(fixed_r[d])])
-            add("sphnb fixed r, %s's mean count" % d, js["seconds"], wall)
-        js, wall = smoothing("symmetric", extra=["--pairs", w("pairs.u32")])
-        add("sphnb symmetric (counts + pairs in the order found, the default)", js["seconds"], wall)
-        js, wall = sphnb(["--radius", repr(fixed_r["symmetric"]), "--pairs", w("pairs.u32")])
-        add("sphnb fixed r, symmetric's mean count (counts + pairs)", js["seconds"], wall)
+        both(k, lambda: ("sphnb symmetric (counts + pairs in the order found, the default)",
+                         smoothing("symmetric", extra=["--pairs", w("pairs.u32")])),
+             lambda: ("sphnb fixed r, symmetric's mean count (counts + pairs)",
+                      sphnb(["--radius", repr(fixed_r["symmetric"]), "--pairs", w("pairs.u32")])))
         js, wall = smoothing("gather", extra=box)
         add("sphnb gather (counts), periodic box", js["seconds"], wall)
         js, wall = smoothing("symmetric", extra=box + ["--pairs", w("pairs.u32")])
@@ -154,16 +161,12 @@ def main():
         pairs_sym = js["pairs"]
         js, wall = smoothing("gather", extra=["--pairs", w("pairs.u32")])
         add("sphnb gather (counts + ordered pairs by i then j: the lists)", js["seconds"], wall)
-        js, wall = smoothing("symmetric", hfile="hc.f32")
-        add("sphnb constant h (symmetric)", js["seconds"], wall)
-        js, wall = sphnb(["--radius", repr(rc)])
-        add("sphnb --radius K h (same)", js["seconds"], wall)
+        both(k, lambda: ("sphnb constant h (symmetric)", smoothing("symmetric", hfile="hc.f32")),
+             lambda: ("sphnb --radius K h (same)", sphnb(["--radius", repr(rc)])))
         for hfile, what in (("uh.f32", "h from the 32nd neighbour"), ("un.f32", "h within 1.3x")):
-            js, wall = uniform_h(hfile)
-            add("sphnb gather (counts), uniform cloud, %s" % what, js["seconds"], wall)
-            js, wall = uniform(["--radius", repr(uniform_r[hfile])])
-            add("sphnb fixed r, uniform cloud, the same mean count as %s" % what, js["seconds"],
-                wall)
+            both(k, lambda: ("sphnb gather (counts), uniform cloud, %s" % what, uniform_h(hfile)),
+                 lambda: ("sphnb fixed r, uniform cloud, the same mean count as %s" % what,
+                          uniform(["--radius", repr(uniform_r[hfile])])))
         if have_tns:
             for d, flag in (("gather", []), ("symmetric", ["--symmetric"])):
                 js, wall = run([tns, "--radii", w("h.f32"), "--threads", t, "--repeat", "1",
@@ -195,13 +198,22 @@ def main():
     def ratio(x, y):
         return med[x] / med[y] if x in med and y in med and med[y] > 0 else float("nan")
 
+    def paired(x, y):
+        """ratio() and, as the machine is shared, the range of the ratios of
+        each repeat's two runs (run one after the other)."""
+        per = [u / v for u, v in zip(rows.get(x, {"s": []})["s"], rows.get(y, {"s": []})["s"])
+               if v > 0]
+        if len(per) < 2:
+            return "%.2fx" % ratio(x, y)
+        return "%.2fx (%.2f-%.2fx in the repeats)" % (ratio(x, y), min(per), max(per))
+
     lines = [BEGIN, "",
              "### Per-particle smoothing lengths (issue 14)", "",
              "`python3 bench/bench_smoothing.py --n %d --repeat %d --threads %s` (this machine, %s "
              "cores, shared). Set: blobs, h = distance to the 32nd nearest neighbour as float32 "
              "(%.4g .. %.4g, %.0fx), K = 1; gather mean %.2f, symmetric mean %.2f neighbours, %d "
              "symmetric pairs. Fixed radii with the same mean count: %.6g (gather), %.6g "
-             "(symmetric). Medians of %d interleaved fresh processes; sphnb's time is the search "
+             "(symmetric). Medians of %d interleaved fresh processes (each ratio's two runs one after the other, in turns which first); sphnb's time is the search "
              "its JSON reports, TreeNSearch's its first `run()` (a fresh search, as sphnb's)."
              % (a.n, a.repeat, t, os.cpu_count(), float(R.min()), float(R.max()),
                 float(R.max() / R.min()), means["gather"], means["symmetric"], pairs_sym,
@@ -220,21 +232,21 @@ def main():
               "- TreeNSearch per-point radii / sphnb: gather %.2fx, symmetric %.2fx (goal >= 5x)"
               % (ratio("TreeNSearch per-point radii, gather", "sphnb gather (counts)"),
                  ratio("TreeNSearch per-point radii, symmetric", "sphnb symmetric (counts)")),
-              "- sphnb with h / sphnb fixed r at the same mean count: gather %.2fx, symmetric %.2fx "
+              "- sphnb with h / sphnb fixed r at the same mean count: gather %s, symmetric %s "
               "(goal <= 1.5x)"
-              % (ratio("sphnb gather (counts)", "sphnb fixed r, gather's mean count"),
-                 ratio("sphnb symmetric (counts)", "sphnb fixed r, symmetric's mean count")),
-              "- the same for symmetric counts + pairs in the order found: %.2fx"
-              % ratio("sphnb symmetric (counts + pairs in the order found, the default)",
-                      "sphnb fixed r, symmetric's mean count (counts + pairs)"),
+              % (paired("sphnb gather (counts)", "sphnb fixed r, gather's mean count"),
+                 paired("sphnb symmetric (counts)", "sphnb fixed r, symmetric's mean count")),
+              "- the same for symmetric counts + pairs in the order found: %s"
+              % paired("sphnb symmetric (counts + pairs in the order found, the default)",
+                       "sphnb fixed r, symmetric's mean count (counts + pairs)"),
               "- the same for gather counts on the uniform cloud: h from the 32nd neighbour "
-              "(%.4g .. %.4g, %.1fx) %.2fx, h within 1.3x (one level) %.2fx"
+              "(%.4g .. %.4g, %.1fx) %s, h within 1.3x (one level) %s"
               % (float(uh.min()), float(uh.max()), float(uh.max() / uh.min()),
-                 ratio("sphnb gather (counts), uniform cloud, h from the 32nd neighbour",
-                       "sphnb fixed r, uniform cloud, the same mean count as h from the 32nd "
-                       "neighbour"),
-                 ratio("sphnb gather (counts), uniform cloud, h within 1.3x",
-                       "sphnb fixed r, uniform cloud, the same mean count as h within 1.3x")),
+                 paired("sphnb gather (counts), uniform cloud, h from the 32nd neighbour",
+                        "sphnb fixed r, uniform cloud, the same mean count as h from the 32nd "
+                        "neighbour"),
+                 paired("sphnb gather (counts), uniform cloud, h within 1.3x",
+                        "sphnb fixed r, uniform cloud, the same mean count as h within 1.3x")),
               "- TreeNSearch per-point radii gather (its lists) / sphnb gather with its lists as "
               "ordered pairs: %.2fx"
               % ratio("TreeNSearch per-point radii, gather",
@@ -243,8 +255,8 @@ def main():
               % (ratio("sphnb gather (counts), periodic box", "sphnb gather (counts)"),
                  ratio("sphnb symmetric (counts + pairs), periodic box",
                        "sphnb symmetric (counts + pairs in the order found, the default)")),
-              "- sphnb constant h / sphnb --radius K h: %.2fx (goal: no slower)"
-              % ratio("sphnb constant h (symmetric)", "sphnb --radius K h (same)"),
+              "- sphnb constant h / sphnb --radius K h: %s (goal: no slower)"
+              % paired("sphnb constant h (symmetric)", "sphnb --radius K h (same)"),
               "- cKDTree gather / sphnb gather: %.2fx"
               % ratio("cKDTree query_ball_point, gather (build + query)", "sphnb gather (counts)"),
               "", END]
