@@ -929,10 +929,19 @@ static inline const double *find_box(const cell_boxes *c, uint64_t key)
     return NULL;
 }
 
-/* The cell coordinate of x on axis c, from 1 (so that one below stays >= 0). */
+/* The cell coordinate of x on axis c, from 1 (so that one below stays >= 0).
+ * Clamped to the key's field: the level's particles and the finer ones lie
+ * in its reach box, whose cells fit (prune_finer checks), but a run's box
+ * may be a superset's with slots of a coarser level far outside it (a run
+ * that starts before the level); a clamped corner still bounds the run's
+ * particles in the box, and a cast of a double beyond int64_t would be
+ * undefined. */
 static inline int64_t prune_coord(double x, double lo, double inv_w)
 {
-    return (int64_t)((x - lo) * inv_w) + 1;
+    double q = (x - lo) * inv_w;
+    const double top = (double)((1 << PRUNE_CELL_BITS) - 3);
+    q = q > 0.0 ? (q < top ? q : top) : 0.0;
+    return (int64_t)q + 1;
 }
 
 static inline uint64_t prune_key(const int64_t v[3])
