@@ -1221,6 +1221,13 @@ static int exact_pairs(const layer *L)
            (L->definition == SPHNB_DEFINITION_SYMMETRIC || L->definition == SPHNB_DEFINITION_MEAN);
 }
 
+/* Exact symmetric or mean pairs in the order found (no lists, not
+ * sorted): written by write_exact, or streamed to a pair sink. */
+static int exact_in_order(const layer *L)
+{
+    return L->exact && !L->member && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS));
+}
+
 /* Gather or scatter pairs or lists, or symmetric pair flags, without
  * images (fewer than 2^31 particles, SPHNB_MEMBER_BOTH's bit): the kernels
  * write which kernel holds which of each pair, exactly, so nothing is
@@ -1641,9 +1648,6 @@ static void free_chunks(sphnb_context *ctx, pair_chunks *c)
     c->total = 0;
 }
 
-/* Exact pairs (L->exact): the counts the kernels counted, and the kept
- * pairs in the order kept, as the result's array: the one chunk handed
- * over, or the chunks copied into one. */
 /* The end of the exact writers: the chunks freed, the counts handed to the
  * result (or freed on failure) and the pair count set. */
 static sphnb_status finish_exact(layer *L, sphnb_result *res, uint32_t *counts,
@@ -1660,6 +1664,10 @@ static sphnb_status finish_exact(layer *L, sphnb_result *res, uint32_t *counts,
     return st;
 }
 
+/* Exact pairs in the order found (exact_in_order): the counts the kernels
+ * counted, and the kept pairs in the order kept, as the result's array (the
+ * one chunk handed over, or the chunks copied into one), or already handed
+ * to the pair sink block by block (L->stream). */
 static sphnb_status write_exact(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     sphnb_context *ctx = L->ctx;
@@ -2017,8 +2025,7 @@ static sphnb_status write_member_order(layer *L, sphnb_result *res, sphnb_writer
 static sphnb_status write_output(layer *L, sphnb_result *res, sphnb_writer *out)
 {
     if (L->counts_only) return write_counts(L, res, out);
-    if (L->exact && !L->member && !(L->in->what & (SPHNB_SORTED | SPHNB_LISTS)))
-        return write_exact(L, res, out);
+    if (exact_in_order(L)) return write_exact(L, res, out);
     if (L->exact && !L->member && (L->in->what & SPHNB_PAIRS) &&
         !(L->in->what & (SPHNB_PAIR_FLAGS | SPHNB_LISTS)))
         return write_exact_rows(L, res, out); /* sorted unordered pairs */
@@ -2424,8 +2431,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     L->member = st == SPHNB_OK && !skin && member_pairs(L);
     L->exact = st == SPHNB_OK && !skin && (exact_pairs(L) || L->member);
     L->out = out;
-    L->stream = L->exact && !L->member && sphnb__writer_sinks(out, in->what) &&
-                !(in->what & (SPHNB_SORTED | SPHNB_LISTS));
+    L->stream = exact_in_order(L) && sphnb__writer_sinks(out, in->what);
     if (st == SPHNB_OK && (L->counts_only || L->exact)) {
         /* the kernels' counts (counts per direction, exact pairs) are added
          * up level by level into one row; re-decided ones a row a thread */
