@@ -20,6 +20,7 @@ set(sphnb_sources
   src/cpu_count.c
   src/cpu_emit.c
   src/cpu_kernels.c
+  src/cpu_nested.c
   src/output.c
   src/sort_small.c
   src/writer.c

@@ -124,9 +124,8 @@ static void free_search(cpu_search *s, int64_t **coords)
     for (int a = 0; a < 3; a++) sphnb__free(ctx, coords[a]);
 }
 
-/* n entries of `size` bytes and 8 more, zeroed, for the SIMD kernels. */
-static sphnb_status alloc_padded(sphnb_context *ctx, void **p, size_t n, size_t size,
-                                 const char *what)
+sphnb_status sphnb__cpu_alloc_padded(sphnb_context *ctx, void **p, size_t n, size_t size,
+                                     const char *what)
 {
     FORWARD_IF_ERROR(sphnb__alloc_or_fail(ctx, p, n + 8, size, what));
     memset((char *)*p + n * size, 0, 8 * size);
@@ -216,23 +215,23 @@ static sphnb_status run_search(cpu_search *s, sphnb_result *res, int64_t **coord
     /* per-slot arrays beside the positions, padded by 8 as they are */
     const int fp32 = s->soa.precision == SPHNB_SOA_FLOAT;
     if (s->in->filtered) {
-        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->qmask, s->n, sizeof *s->qmask, "query roles"));
-        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->cbit, s->n, sizeof *s->cbit, "candidate roles"));
+        FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->qmask, s->n, sizeof *s->qmask, "query roles"));
+        FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->cbit, s->n, sizeof *s->cbit, "candidate roles"));
         s->soa.qmask = s->qmask;
         s->soa.cbit = s->cbit;
     }
     if (in->candidate_R) {
-        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->slot_r2, s->n, sizeof(double), "kernel radii"));
+        FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->slot_r2, s->n, sizeof(double), "kernel radii"));
         if (fp32)
-            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->slot_r2_out, s->n, sizeof(float), "kernel radii"));
+            FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->slot_r2_out, s->n, sizeof(float), "kernel radii"));
         s->soa.slot_r2 = s->slot_r2;
         s->soa.slot_r2_out = s->slot_r2_out;
     }
     if (in->directed_r2) { /* per-direction counts */
-        FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2, s->n, sizeof(double), "kernel bounds"));
+        FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->dir_r2, s->n, sizeof(double), "kernel bounds"));
         if (fp32) {
-            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2_in, s->n, sizeof(float), "kernel bounds"));
-            FORWARD_IF_ERROR(alloc_padded(ctx, (void **)&s->dir_r2_out, s->n, sizeof(float), "kernel bounds"));
+            FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->dir_r2_in, s->n, sizeof(float), "kernel bounds"));
+            FORWARD_IF_ERROR(sphnb__cpu_alloc_padded(ctx, (void **)&s->dir_r2_out, s->n, sizeof(float), "kernel bounds"));
         }
         s->soa.dir_r2 = s->dir_r2;
         s->soa.dir_r2_in = s->dir_r2_in;

@@ -21,6 +21,8 @@
 #include "internal.h"
 #include "cpu_kernels.h"
 
+#include <string.h>
+
 #define MAX_ROWS 9
 
 /* Slots of one part of a streamed search (a round hands T parts out). */
@@ -160,6 +162,11 @@ typedef struct key_job {
 
 /* ---- phases, in the order cpu_backend.c runs them ---- */
 
+/* n entries of `size` bytes and 8 more, the 8 zeroed, for the SIMD kernels
+ * (cpu_backend.c). */
+sphnb_status sphnb__cpu_alloc_padded(sphnb_context *ctx, void **p, size_t n, size_t size,
+                                     const char *what);
+
 /* cpu_grid.c: chooses the cell size and key layout (and compresses axes of
  * huge domains), fills `job`; then compute_keys (a parallel job on `job`)
  * writes keys and the identity order. */
@@ -168,6 +175,21 @@ void sphnb__cpu_compute_keys(void *job, int t, int threads);
 
 /* cpu_sort.c */
 void sphnb__cpu_choose_precision(cpu_search *s);
+/* The float test's rounding band of r2 for pairs within about r, positions
+ * of extent M (wraps: moved by image shifts), and that extent of a search. */
+double sphnb__cpu_float_band(double M, double r, double r2, int wraps);
+double sphnb__cpu_extent(const sphnb_search_input *in);
+/* A float above v (0 < v < FLT_MAX): the next one after fl32(v), by its
+ * bits, without a libm call per particle. */
+static inline float sphnb__float_above(double v)
+{
+    float f = (float)v;
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    u++;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
 void sphnb__cpu_gather_positions(void *s, int t, int threads);
 sphnb_status sphnb__cpu_find_cells(cpu_search *s);
 

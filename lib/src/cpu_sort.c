@@ -27,22 +27,33 @@
  * that it is > r2; in between, the kernel decides in double. Floats are
  * used while B stays under 1% of r2 (extent up to ~2000 r) and r2 is well
  * inside float range; otherwise the kernels test doubles directly. */
-void sphnb__cpu_choose_precision(cpu_search *s)
+double sphnb__cpu_float_band(double M, double r, double r2, int wraps)
 {
-    const sphnb_search_input *in = s->in;
-    double r = in->radius, M = 0.0;
+    /* A row across a periodic face is tested with the query moved by its
+     * image shift in float, fl32(fl32(x - lo) + fl32(k L)), up to 2M from lo:
+     * off by at most 4 M 2^-24, which the doubled ex covers. */
+    double ex = (wraps ? 4.0 : 2.0) * M * 0x1p-24;
+    double rp = r * 1.01 + 2.0 * ex;
+    double e = 2.0 * ex + rp * 0x1p-24;
+    double per_axis = (2.0 * rp + e) * e + (rp + e) * (rp + e) * 0x1p-24;
+    return 2.0 * (3.0 * per_axis + 3.0 * rp * rp * 0x1p-23 + r2 * 0x1p-40);
+}
+
+double sphnb__cpu_extent(const sphnb_search_input *in)
+{
+    double M = 0.0;
     for (int a = 0; a < 3; a++) {
         M = fmax(M, in->hi[a] - in->lo[a]);
         if (in->periodic >> a & 1u) M = fmax(M, in->box_len[a]);
     }
-    /* A row across a periodic face is tested with the query moved by its
-     * image shift in float, fl32(fl32(x - lo) + fl32(k L)), up to 2M from lo:
-     * off by at most 4 M 2^-24, which the doubled ex covers. */
-    double ex = (s->g.wraps ? 4.0 : 2.0) * M * 0x1p-24;
-    double rp = r * 1.01 + 2.0 * ex;
-    double e = 2.0 * ex + rp * 0x1p-24;
-    double per_axis = (2.0 * rp + e) * e + (rp + e) * (rp + e) * 0x1p-24;
-    double band = 2.0 * (3.0 * per_axis + 3.0 * rp * rp * 0x1p-23 + s->r2 * 0x1p-40);
+    return M;
+}
+
+void sphnb__cpu_choose_precision(cpu_search *s)
+{
+    const sphnb_search_input *in = s->in;
+    const double M = sphnb__cpu_extent(in);
+    double band = sphnb__cpu_float_band(M, in->radius, s->r2, s->g.wraps);
     s->soa.r2 = s->r2;
     s->soa.precision = SPHNB_SOA_DOUBLE;
     /* SPHNB_CPU_PRECISION=double: test in double throughout (tests compare). */
@@ -63,18 +74,6 @@ void sphnb__cpu_choose_precision(cpu_search *s)
     const char *band_env = getenv("SPHNB_CPU_BAND");
     if (band_env && strcmp(band_env, "off") == 0) s->soa.r2_in = s->soa.r2_out = (float)s->r2;
 #endif
-}
-
-/* A float above v (0 < v < FLT_MAX): the next one after fl32(v), by its
- * bits, without a libm call per particle. */
-static inline float float_above(double v)
-{
-    float f = (float)v;
-    uint32_t u;
-    memcpy(&u, &f, sizeof u);
-    u++;
-    memcpy(&f, &u, sizeof f);
-    return f;
 }
 
 /* Slots ahead whose particle is asked for: in sorted order the caller's
@@ -103,7 +102,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
         for (size_t k = b; k < e; k++) {
             const double r = R[s->perm[k]], r2 = r * r;
             s->slot_r2[k] = r2;
-            if (fp32) s->slot_r2_out[k] = float_above(r2 + s->band);
+            if (fp32) s->slot_r2_out[k] = sphnb__float_above(r2 + s->band);
         }
     }
     if (s->dir_r2) { /* per-direction counts (smoothing.c) */
@@ -118,7 +117,7 @@ void sphnb__cpu_gather_positions(void *arg, int t, int threads)
                 s->dir_r2_in[k] = s->dir_r2_out[k] = (float)r2;
             } else if (fp32) { /* below: within it in float is within it exactly */
                 s->dir_r2_in[k] = nextafterf((float)(r2 - s->band), -INFINITY);
-                s->dir_r2_out[k] = float_above(r2 + s->band);
+                s->dir_r2_out[k] = sphnb__float_above(r2 + s->band);
             }
         }
     }

@@ -36,9 +36,11 @@
  * Per-particle smoothing lengths (smoothing.c) walk one level's grid at a
  * time, its largest R the cell size; the pair test with each particle's R
  * (d2 <= max(R_i^2, R_j^2)) is the kernels' (soa->slot_r2), so neither the
- * walk nor the visitors or the writer change for it. What is left for the
- * walk (BENCHMARKS.md): one grid per level that the finer levels' particles
- * search across levels, instead of each level's search gridding them again.
+ * walk nor the visitors or the writer change for it. Counts alone over
+ * several levels go instead through cpu_nested.c: one sort into nested
+ * levels of cells, each particle's own level's cells queried across the
+ * finer levels, with these kernels; pairs and lists still come from the
+ * level searches here.
  */
 #ifndef SPHNB_CPU_WALK_H
 #define SPHNB_CPU_WALK_H

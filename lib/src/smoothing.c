@@ -64,6 +64,13 @@
  *               definitions), flags and lists from the rows in the canonical
  *               order, through the writer.
  *
+ * Counts alone that the CPU kernels count per direction (no roles, no
+ * periodic box), with R spread a factor 2 or more, skip phases 2 and 3:
+ * cpu_nested.c sorts every particle once into nested levels of cells and
+ * queries the cells of each particle's own level across the finer levels,
+ * counting into one row by index (1.2-1.3x faster on the 1M blobs than
+ * the level searches, which grid the finer particles in reach again).
+ *
  * The skin (sphnb_config::skin = s > 0; not through images): a search that
  * keeps runs phase 3 with every R times 1 + s and the symmetric definition,
  * and keeps those pairs (ctx->h_skin, with point sets or masks those active
@@ -2416,7 +2423,11 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     L->slotless_ok = in->set_count == 1 &&
                      (counts_per_direction(L) ||
                       (!(ctx->config.skin > 0.0) && (exact_pairs(L) || member_pairs(L))));
-    if (st == SPHNB_OK) st = order_by_level(L, R, Rmax, Rmin);
+    /* counts per direction over R spread a factor 2 or more: every level
+     * in one sort (cpu_nested.c), no slots, no level searches */
+    const int nested = st == SPHNB_OK && counts_per_direction(L) &&
+                       sphnb__cpu_nested_applies(in, Rmax, Rmin);
+    if (st == SPHNB_OK && !nested) st = order_by_level(L, R, Rmax, Rmin);
     /* the skin: kept pairs that cover this search, or new ones to keep.
      * Counts the CPU kernels count per direction are faster searched
      * afresh than decided from kept pairs (bench_skin --h-ratio 3: the
@@ -2440,9 +2451,17 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         st = SPHNB_ALLOC(ctx, L->thread_counts, entries, "thread counts");
         if (st == SPHNB_OK) memset(L->thread_counts, 0, entries * sizeof *L->thread_counts);
     }
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
-    if (st == SPHNB_OK) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");
     int dimensions = 0;
+    if (st == SPHNB_OK && nested) {
+        st = sphnb__cpu_nested_counts(ctx, in, R, Rmax, Rmin, L->thread_counts, &L->related,
+                                      L->phase_sum);
+        L->directed = 1;
+        *ops = &sphnb__cpu_backend;
+        for (int a = 0; a < 3; a++) dimensions += in->hi[a] > in->lo[a];
+        res->cell_size = Rmax;
+    }
+    if (st == SPHNB_OK && !nested) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
+    if (st == SPHNB_OK && !nested) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");
     res->skin_reused = 0;
     res->skin_displacement = 0.0;
     res->skin_candidates = 0;
@@ -2468,7 +2487,7 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
         res->skin_displacement = D;
         res->skin_candidates = k->count;
     }
-    for (int a = 0; st == SPHNB_OK && !skin && a < MAX_LEVELS; a++) {
+    for (int a = 0; st == SPHNB_OK && !skin && !nested && a < MAX_LEVELS; a++) {
         if (L->level_start[a] == L->level_start[a + 1]) continue;
         st = find_level(L, a, res, ops, reason);
         if (res->dimensions > dimensions) dimensions = res->dimensions;
@@ -2490,6 +2509,8 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
                                 : "smoothing lengths, skin: pairs within (1 + skin) R kept")
                   : in->h_data ? (L->images ? "smoothing lengths in a periodic box: levels of R, "
                                             "images near the faces, candidates re-decided"
+                                  : nested ? "smoothing lengths: nested levels of R in one sort, "
+                                             "counted per direction in the CPU kernels"
                                   : L->directed ? "smoothing lengths: levels of R, counted per "
                                                   "direction in the CPU kernels"
                                                 : "smoothing lengths: levels of R, candidates re-decided")

@@ -1070,6 +1070,58 @@ static void test_glsl_backend(void **state)
     h_data_free(&d);
 }
 
+/* Counts alone over R spread a factor 2 or more take the nested levels
+ * (cpu_nested.c): every definition, inclusive and strict, both types,
+ * against the brute force, with 3 threads (their rows and shares of cells);
+ * a clustered cloud with h over 100x, the same in a plane (z = 0), and h
+ * over 10^6 (more levels than the key holds: the finest takes the rest). */
+static void test_nested_levels(void **state)
+{
+    (void)state;
+    sphnb_context *ctx = make_context(3, NULL);
+    const double spans[3] = {100.0, 100.0, 1e6};
+    for (int k = 0; k < 3; k++) {
+        h_data d;
+        h_data_init(&d, 6000);
+        rng g = {91 + (uint64_t)k};
+        for (size_t i = 0; i < d.n; i++) {
+            const double s = i % 4 ? 1.0 : 0.1; /* a dense core in a wide cloud */
+            for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = s * rng_gauss(&g);
+            if (k == 1) d.xyz[3 * i + 2] = 0.0;
+            d.h[i] = (k == 2 ? 1e-4 : 0.02) * s * pow(spans[k], rng_uniform(&g));
+        }
+        h_data_floats(&d);
+        for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++)
+            for (int strict = 0; strict <= 1; strict++) {
+                h_case c = {d.xyz, d.n, d.h, 1.0, 0.0, def, strict, 0, {0, 0, 0},
+                            NULL, 0, NULL, NULL};
+                h_ref ref;
+                h_ref_make(&c, &ref);
+                for (int f32 = 0; f32 <= 1; f32++) {
+                    char label[120];
+                    snprintf(label, sizeof label, "nested levels, case %d, definition %d, strict %d, %s",
+                             k, def, strict, f32 ? "float32" : "float64");
+                    sphnb_positions pos = {f32 ? (const void *)d.xyz32 : (const void *)d.xyz, d.n,
+                                           f32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, 0};
+                    assert_int_equal(sphnb_set_smoothing_lengths(
+                                         ctx, f32 ? (const void *)d.h32 : (const void *)d.h,
+                                         f32 ? SPHNB_FLOAT32 : SPHNB_FLOAT64, 0, 1.0, def),
+                                     SPHNB_OK);
+                    sphnb_set_strict(ctx, strict);
+                    const sphnb_result *res;
+                    assert_int_equal(sphnb_search(ctx, &pos, 0.0, SPHNB_COUNTS, &res), SPHNB_OK);
+                    if (!strstr(res->backend_reason, "nested"))
+                        print_error("%s: not the nested levels (%s)\n", label, res->backend_reason);
+                    assert_non_null(strstr(res->backend_reason, "nested"));
+                    assert_int_equal(check_h(res, &ref, &c, SPHNB_COUNTS, label), 0);
+                }
+                h_ref_free(&ref);
+            }
+        h_data_free(&d);
+    }
+    sphnb_destroy(ctx);
+}
+
 /* R * R (or r * r) overflowing: every pair whose d2 overflows too is a
  * neighbour, however far apart (found by the fuzz target: the level search,
  * two sets, missed them; so did any point-set search at such a radius). */
@@ -1112,6 +1164,7 @@ int main(void)
         cmocka_unit_test(test_sink_and_threads),
         cmocka_unit_test(test_bad_h),
         cmocka_unit_test(test_overflowing_radii),
+        cmocka_unit_test(test_nested_levels),
         cmocka_unit_test(test_glsl_backend),
     };
     return cmocka_run_group_tests(tests, group_setup, group_teardown);
