@@ -69,6 +69,7 @@ typedef struct nested_level {
     uint32_t *hash_cell;
     uint64_t hash_mask;
     double edge;         /* c_a */
+    double band;         /* the float band of R = c_a (cpu_sort.c) */
     sphnb_soa soa;       /* the mean's band is the level's */
 } nested_level;
 
@@ -134,16 +135,34 @@ static uint64_t hash_of(uint64_t code)
     return code;
 }
 
-/* The level of a particle of radius R: the finest a with c_a >= R (1 + 2^-21). */
+/* The level of a particle of radius R: the finest a with c_a >= R (1 + 2^-21)
+ * (R is a normal double: the exponents' difference is within 1 of it). */
 static int level_of_R(const nested *N, double R)
 {
-    int e;
-    frexp(N->C0 / R, &e); /* C0 / R in [2^(e-1), 2^e) */
-    int a = e - 1;
+    uint64_t bits_C0, bits_R;
+    memcpy(&bits_C0, &N->C0, sizeof bits_C0);
+    memcpy(&bits_R, &R, sizeof bits_R);
+    int a = (int)(bits_C0 >> 52) - (int)(bits_R >> 52);
     if (a > N->levels - 1) a = N->levels - 1;
     if (a < 0) a = 0;
-    while (a > 0 && ldexp(N->C0, -a) < R * (1.0 + 0x1p-21)) a--;
+    const double wide = R * (1.0 + 0x1p-21);
+    while (a + 1 < N->levels && N->level[a + 1].edge >= wide) a++;
+    while (a > 0 && N->level[a].edge < wide) a--;
     return a;
+}
+
+/* Particle i's coordinates as doubles (one set: read in place). */
+static inline void read_xyz(const sphnb_search_input *in, size_t i, double xyz[3])
+{
+    if (in->set_count == 1 && in->type == SPHNB_FLOAT32) {
+        const float *p = (const float *)(in->data + i * in->stride);
+        xyz[0] = p[0], xyz[1] = p[1], xyz[2] = p[2];
+    } else if (in->set_count == 1) {
+        const double *p = (const double *)(in->data + i * in->stride);
+        xyz[0] = p[0], xyz[1] = p[1], xyz[2] = p[2];
+    } else {
+        for (int axis = 0; axis < 3; axis++) xyz[axis] = sphnb__coord(in, i, axis);
+    }
 }
 
 /* ---- 1. levels: keys ---- */
@@ -154,13 +173,18 @@ static void make_keys(void *arg, int t, int threads)
     const sphnb_search_input *in = N->in;
     const int F = N->levels - 1;
     const uint64_t top = ((uint64_t)1 << AXIS_BITS) - 1;
+    /* a product for the quotient: off by an ulp or two, far below the
+     * cells' margin */
+    const double inv_edge = 1.0 / N->finest_edge;
     size_t b, e;
     sphnb__split(N->n, threads, t, &b, &e);
     for (size_t i = b; i < e; i++) {
         const int a = level_of_R(N, N->R[i]);
+        double xyz[3];
+        read_xyz(in, i, xyz);
         uint64_t c[3];
         for (int axis = 0; axis < 3; axis++) {
-            const double u = (sphnb__coord(in, i, axis) - in->lo[axis]) / N->finest_edge;
+            const double u = (xyz[axis] - in->lo[axis]) * inv_edge;
             c[axis] = u >= (double)top ? top : (uint64_t)u;
         }
         const int below = 3 * (F - a);
@@ -194,12 +218,17 @@ static void gather_sorted(void *arg, int t, int threads)
         if (fp32 && mean) {
             N->dir_r2_in[k] = N->dir_r2_out[k] = (float)bound;
         } else if (fp32) {
-            const double band = sphnb__cpu_float_band(N->extent, R, R * R, 0);
+            /* the level's band (its R within a factor 2 of the edge), or
+             * below the finest level's half edge each one's own */
+            const nested_level *V = &N->level[N->level_of[k]];
+            const double band =
+                R >= 0.5 * V->edge ? V->band : sphnb__cpu_float_band(N->extent, R, R * R, 0);
             N->dir_r2_in[k] = nextafterf((float)(bound - band), -INFINITY);
             N->dir_r2_out[k] = sphnb__float_above(bound + band);
         }
-        const double x = sphnb__coord(in, i, 0), y = sphnb__coord(in, i, 1),
-                     z = sphnb__coord(in, i, 2);
+        double xyz[3];
+        read_xyz(in, i, xyz);
+        const double x = xyz[0], y = xyz[1], z = xyz[2];
         if (!fp32) {
             ((double *)N->x)[k] = x;
             ((double *)N->y)[k] = y;
@@ -223,42 +252,26 @@ static void gather_sorted(void *arg, int t, int threads)
 
 /* ---- 3. cells of each level ---- */
 
-typedef struct cells_job {
-    nested *N;
-    sphnb_status status[NESTED_LEVELS];
-} cells_job;
-
-static sphnb_status find_level_cells(nested *N, int a)
+/* The cells of level a: counted (count_only), or written with their hash
+ * (the arrays allocated between: the context's allocator is not for
+ * several threads at once). */
+static void level_cells(nested *N, int a, int count_only)
 {
     nested_level *V = &N->level[a];
     const int shift = LEVEL_BITS + 3 * (N->levels - 1 - a);
-    size_t cells = 0;
+    size_t c = 0;
     uint64_t last = NO_CODE;
     for (size_t k = 0; k < N->n; k++) {
-        if (N->level_of[k] < a) continue; /* coarser: in no cell of level a */
-        const uint64_t code = N->keys[k] >> shift;
-        cells += code != last;
-        last = code;
-    }
-    V->cells = cells;
-    uint64_t capacity = 1;
-    while (capacity < 2 * (uint64_t)cells + 2) capacity <<= 1;
-    V->hash_mask = capacity - 1;
-    FORWARD_IF_ERROR(SPHNB_ALLOC(N->ctx, V->cell, cells + 1, "nested cells"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(N->ctx, V->hash_code, capacity, "nested cell hash"));
-    FORWARD_IF_ERROR(SPHNB_ALLOC(N->ctx, V->hash_cell, capacity, "nested cell hash"));
-    memset(V->hash_code, 0xff, capacity * sizeof *V->hash_code);
-    size_t c = 0;
-    last = NO_CODE;
-    for (size_t k = 0; k < N->n; k++) {
         const int level = N->level_of[k];
-        if (level < a) continue;
+        if (level < a) continue; /* coarser: in no cell of level a */
         const uint64_t code = N->keys[k] >> shift;
         if (code != last) {
-            V->cell[c] = (nested_cell){code, (uint32_t)k, (uint32_t)k, (uint32_t)k, 0.0};
+            if (!count_only)
+                V->cell[c] = (nested_cell){code, (uint32_t)k, (uint32_t)k, (uint32_t)k, 0.0};
             c++;
             last = code;
         }
+        if (count_only) continue;
         nested_cell *cell = &V->cell[c - 1];
         cell->end = (uint32_t)k + 1;
         if (level == a) { /* the level's own particles come first in a cell */
@@ -266,19 +279,28 @@ static sphnb_status find_level_cells(nested *N, int a)
             if (N->slot_R[k] > cell->max_R) cell->max_R = N->slot_R[k];
         }
     }
-    for (size_t q = 0; q < cells; q++) {
+    if (count_only) {
+        V->cells = c;
+        return;
+    }
+    memset(V->hash_code, 0xff, (V->hash_mask + 1) * sizeof *V->hash_code);
+    for (size_t q = 0; q < c; q++) {
         uint64_t h = hash_of(V->cell[q].code) & V->hash_mask;
         while (V->hash_code[h] != NO_CODE) h = (h + 1) & V->hash_mask;
         V->hash_code[h] = V->cell[q].code;
         V->hash_cell[h] = (uint32_t)q;
     }
-    return SPHNB_OK;
 }
+
+typedef struct cells_job {
+    nested *N;
+    int count_only;
+} cells_job;
 
 static void find_cells(void *arg, int t, int threads)
 {
     cells_job *job = arg;
-    for (int a = t; a < job->N->levels; a += threads) job->status[a] = find_level_cells(job->N, a);
+    for (int a = t; a < job->N->levels; a += threads) level_cells(job->N, a, job->count_only);
 }
 
 static const nested_cell *lookup(const nested_level *V, uint64_t code)
@@ -543,21 +565,28 @@ static sphnb_status run_nested(nested *N, uint32_t *counts, uint64_t *pairs, dou
     phase[SPHNB_PHASE_SORT] += t2 - t1;
 
     FORWARD_IF_ERROR(sphnb__progress(ctx, SPHNB_PHASE_COUNT, 0.0));
-    cells_job cells;
-    memset(&cells, 0, sizeof cells);
-    cells.N = N;
     for (int a = 0; a <= F; a++) {
         nested_level *V = &N->level[a];
-        V->edge = ldexp(N->C0, -a);
         V->soa = *soa;
         /* the mean's M is at most c_a: the float d2's band at that scale
          * twice, and fl(M)^2's error with room (as cpu_backend.c) */
-        const double band = sphnb__cpu_float_band(N->extent, V->edge, V->edge * V->edge, 0);
-        V->soa.mean_band = (float)(2.0 * band + V->edge * V->edge * 0x1p-18);
+        V->soa.mean_band = (float)(2.0 * V->band + V->edge * V->edge * 0x1p-18);
     }
+    cells_job cells = {N, 1};
     used = N->levels < N->threads ? N->levels : N->threads;
     sphnb__parallel(&used, find_cells, &cells);
-    for (int a = 0; a <= F; a++) FORWARD_IF_ERROR(cells.status[a]);
+    for (int a = 0; a <= F; a++) {
+        nested_level *V = &N->level[a];
+        uint64_t capacity = 1;
+        while (capacity < 2 * (uint64_t)V->cells + 2) capacity <<= 1;
+        V->hash_mask = capacity - 1;
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, V->cell, V->cells + 1, "nested cells"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, V->hash_code, capacity, "nested cell hash"));
+        FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, V->hash_cell, capacity, "nested cell hash"));
+    }
+    cells.count_only = 0;
+    used = N->levels < N->threads ? N->levels : N->threads;
+    sphnb__parallel(&used, find_cells, &cells);
     size_t work = 0;
     for (int a = 0; a <= F; a++)
         for (size_t c = 0; c < N->level[a].cells; c++)
@@ -608,6 +637,11 @@ sphnb_status sphnb__cpu_nested_counts(sphnb_context *ctx, const sphnb_search_inp
         F++;
     N->levels = F + 1;
     N->finest_edge = ldexp(N->C0, -F);
+    for (int a = 0; a <= F; a++) {
+        N->level[a].edge = ldexp(N->C0, -a);
+        N->level[a].band = sphnb__cpu_float_band(N->extent, N->level[a].edge,
+                                                 N->level[a].edge * N->level[a].edge, 0);
+    }
     sphnb_status st = run_nested(N, counts, pairs, phase);
     free_nested(N);
     sphnb__free(ctx, N);
