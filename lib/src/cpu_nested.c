@@ -428,6 +428,45 @@ static void sum_rows(void *arg, int t, int threads)
 
 /* ---- the search ---- */
 
+#define SCALE_STEPS 64
+#define SCALE_SAMPLES 65536
+
+/* C0 / Rmax in [1, 2): the levels' edges are C0 2^-a, and a particle's
+ * cells cost about (c / R)^3 in candidates, c / R = 2^frac(log2(C0 / R))
+ * in [1, 2). The scale with the least sum over a sample of the R (every
+ * n / SCALE_SAMPLES-th, so the same for every run): a frame whose R cluster
+ * (a uniform cloud's h within 2.6x) gets edges just above its R, not up to
+ * twice them (the uniform 1M cloud: 0.31 of the sum, counting 0.195 ->
+ * 0.179 s). */
+static double choose_scale(const double *R, size_t n, double Rmax)
+{
+    double histogram[SCALE_STEPS] = {0};
+    const size_t step = n > SCALE_SAMPLES ? n / SCALE_SAMPLES : 1;
+    for (size_t i = 0; i < n; i += step) {
+        const double f = log2(Rmax / R[i]);
+        int bin = (int)((f - floor(f)) * SCALE_STEPS);
+        histogram[bin < 0 ? 0 : bin >= SCALE_STEPS ? SCALE_STEPS - 1 : bin] += 1.0;
+    }
+    int best = 0;
+    double best_cost = INFINITY, unscaled = 0.0;
+    for (int k = 0; k < SCALE_STEPS; k++) {
+        double cost = 0.0;
+        for (int b = 0; b < SCALE_STEPS; b++) {
+            const int f = (k + b) % SCALE_STEPS; /* frac(s + f_i), in steps */
+            cost += histogram[b] * exp2(3.0 * (f + 0.5) / SCALE_STEPS);
+        }
+        if (k == 0) unscaled = cost;
+        if (cost < best_cost) {
+            best_cost = cost;
+            best = k;
+        }
+    }
+    /* only where it pays clearly: the sum leaves out the finer particles
+     * each cell also holds, which a broad spread of R (the 1M blobs: 0.93
+     * of the sum at the best scale, 1.05x slower counting) makes matter */
+    return best_cost < 0.7 * unscaled ? exp2((double)best / SCALE_STEPS) : 1.0;
+}
+
 int sphnb__cpu_nested_applies(const sphnb_search_input *in, double Rmax, double Rmin)
 {
     if (in->periodic || in->filtered || in->n < 2 || !(Rmax >= 2.0 * Rmin)) return 0;
@@ -614,7 +653,8 @@ static sphnb_status run_nested(nested *N, uint32_t *counts, uint64_t *pairs, dou
 
 sphnb_status sphnb__cpu_nested_counts(sphnb_context *ctx, const sphnb_search_input *in,
                                       const double *R, double Rmax, double Rmin,
-                                      uint32_t *counts, uint64_t *pairs, double *phase)
+                                      uint32_t *counts, uint64_t *pairs, double *phase,
+                                      double *cell_size)
 {
     nested *N;
     FORWARD_IF_ERROR(SPHNB_ALLOC(ctx, N, 1, "nested search"));
@@ -629,13 +669,14 @@ sphnb_status sphnb__cpu_nested_counts(sphnb_context *ctx, const sphnb_search_inp
     while (N->threads > 1 && (double)N->threads * (double)(N->n + 8) * 4.0 > 256e6) N->threads--;
     N->kernels = sphnb__cpu_kernels();
     N->extent = sphnb__cpu_extent(in);
-    N->C0 = Rmax * (1.0 + 0x1p-20);
+    N->C0 = Rmax * choose_scale(R, N->n, Rmax) * (1.0 + 0x1p-20);
     N->Rmin = Rmin;
     int F = 0;
     while (F + 1 < NESTED_LEVELS && ldexp(N->C0, -(F + 1)) >= Rmin &&
            N->extent / ldexp(N->C0, -(F + 1)) < (double)(((uint64_t)1 << AXIS_BITS) - 2))
         F++;
     N->levels = F + 1;
+    *cell_size = N->C0;
     N->finest_edge = ldexp(N->C0, -F);
     for (int a = 0; a <= F; a++) {
         N->level[a].edge = ldexp(N->C0, -a);

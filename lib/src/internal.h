@@ -372,13 +372,14 @@ static inline size_t sphnb__lower_bound_u64(const uint64_t *keys, size_t n, uint
 /* cpu_nested.c: counts per direction for per-particle kernel radii R
  * (in's numbering; in->definition, in->strict), every level in one sort:
  * counts by index, *pairs the pairs either end counts, the phases' seconds
- * added to phase[]. _applies: whether the frame suits it (no periodic box,
+ * added to phase[], *cell_size the edge of the coarsest level's cells. _applies: whether the frame suits it (no periodic box,
  * no roles, R over at least a factor 2, the largest R's cells at most 2^20
  * an axis). */
 int sphnb__cpu_nested_applies(const sphnb_search_input *in, double Rmax, double Rmin);
 sphnb_status sphnb__cpu_nested_counts(sphnb_context *ctx, const sphnb_search_input *in,
                                       const double *R, double Rmax, double Rmin,
-                                      uint32_t *counts, uint64_t *pairs, double *phase);
+                                      uint32_t *counts, uint64_t *pairs, double *phase,
+                                      double *cell_size);
 
 /* ---- Radix sort (radix_sort.c) ---- */
 

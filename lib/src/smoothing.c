@@ -2454,11 +2454,10 @@ sphnb_status sphnb__smoothing_search(sphnb_context *ctx, sphnb_search_input *in,
     int dimensions = 0;
     if (st == SPHNB_OK && nested) {
         st = sphnb__cpu_nested_counts(ctx, in, R, Rmax, Rmin, L->thread_counts, &L->related,
-                                      L->phase_sum);
+                                      L->phase_sum, &res->cell_size);
         L->directed = 1;
         *ops = &sphnb__cpu_backend;
         for (int a = 0; a < 3; a++) dimensions += in->hi[a] > in->lo[a];
-        res->cell_size = Rmax;
     }
     if (st == SPHNB_OK && !nested) st = SPHNB_ALLOC(ctx, L->block, 2 * BLOCK_PAIRS, "candidate block");
     if (st == SPHNB_OK && !nested) st = SPHNB_ALLOC(ctx, L->block_bits, BLOCK_PAIRS, "candidate bits");

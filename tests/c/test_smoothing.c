@@ -1073,14 +1073,16 @@ static void test_glsl_backend(void **state)
 /* Counts alone over R spread a factor 2 or more take the nested levels
  * (cpu_nested.c): every definition, inclusive and strict, both types,
  * against the brute force, with 3 threads (their rows and shares of cells);
- * a clustered cloud with h over 100x, the same in a plane (z = 0), and h
- * over 10^6 (more levels than the key holds: the finest takes the rest). */
+ * a clustered cloud with h over 100x, the same in a plane (z = 0), h over
+ * 10^6 (more levels than the key holds: the finest takes the rest), and a
+ * uniform cube with h bunched about a value within 2.6x (the levels' edges
+ * scaled to them, choose_scale). */
 static void test_nested_levels(void **state)
 {
     (void)state;
     sphnb_context *ctx = make_context(3, NULL);
-    const double spans[3] = {100.0, 100.0, 1e6};
-    for (int k = 0; k < 3; k++) {
+    const double spans[4] = {100.0, 100.0, 1e6, 2.6};
+    for (int k = 0; k < 4; k++) {
         h_data d;
         h_data_init(&d, 6000);
         rng g = {91 + (uint64_t)k};
@@ -1089,7 +1091,14 @@ static void test_nested_levels(void **state)
             for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = s * rng_gauss(&g);
             if (k == 1) d.xyz[3 * i + 2] = 0.0;
             d.h[i] = (k == 2 ? 1e-4 : 0.02) * s * pow(spans[k], rng_uniform(&g));
+            if (k == 3) { /* a uniform cube, h bunched about 0.03 within 2.6x */
+                for (int a = 0; a < 3; a++) d.xyz[3 * i + a] = rng_uniform(&g);
+                const double h = 0.03 * (1.0 + 0.15 * rng_gauss(&g));
+                d.h[i] = i == 0 ? 0.02 * spans[k] : h < 0.02 ? 0.02 : h > 0.052 ? 0.052 : h;
+            }
         }
+        double largest = 0.0;
+        for (size_t i = 0; i < d.n; i++) largest = d.h[i] > largest ? d.h[i] : largest;
         h_data_floats(&d);
         for (int def = SPHNB_DEFINITION_GATHER; def <= SPHNB_DEFINITION_MEAN; def++)
             for (int strict = 0; strict <= 1; strict++) {
@@ -1114,6 +1123,8 @@ static void test_nested_levels(void **state)
                         print_error("%s: not the nested levels (%s)\n", label, res->backend_reason);
                     assert_non_null(strstr(res->backend_reason, "nested"));
                     assert_int_equal(check_h(res, &ref, &c, SPHNB_COUNTS, label), 0);
+                    /* R bunched: the levels' edges scaled to just above them */
+                    if (k == 3) assert_true(res->cell_size > 1.01 * (double)(float)largest);
                 }
                 h_ref_free(&ref);
             }

@@ -373,7 +373,9 @@ typedef struct sphnb_result {
      *  0 when all particles coincide). */
     int dimensions;
     /** Edge length of the grid cells used (>= radius; radius / 2 where the
-     *  GLSL backend uses a 5-cell stencil). */
+     *  GLSL backend uses a 5-cell stencil; with smoothing lengths, the cells
+     *  of one level of R: for counts alone over nested levels the coarsest,
+     *  >= the largest R). */
     double cell_size;
     /** Statistics of the GLSL backend (zeros when another backend ran):
      *  see sphnb_glsl_stats. Never NULL in a result; valid as the result. */
