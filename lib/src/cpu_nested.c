@@ -315,11 +315,17 @@ static const nested_cell *lookup(const nested_level *V, uint64_t code)
 
 /* ---- 4. count ---- */
 
-typedef struct neighbour {
-    const nested_cell *cell;
-    int order;     /* 0: lower code, 1: higher, 2: the query's own cell */
-    int face[3];   /* per axis: 0 the same cell, 1 below, 2 above */
-} neighbour;
+/* A neighbour cell's candidates for the queries of a cell: slots [begin,
+ * end) (the finer particles; with its own level's, those of a higher
+ * code), the largest R among those of its own level in it (0: none), and
+ * per axis which of the own cell's faces it lies beyond (0 none, 1 below,
+ * 2 above). */
+typedef struct neighbours {
+    uint32_t begin[26], end[26];
+    double own_R[26];
+    int face[3][26];
+    int count;
+} neighbours;
 
 static void count_cell(nested *N, int a, const nested_cell *own, uint32_t *row, uint64_t *pairs)
 {
@@ -327,22 +333,30 @@ static void count_cell(nested *N, int a, const nested_cell *own, uint32_t *row, 
     const double edge = V->edge;
     const uint64_t c[3] = {compact_bits(own->code), compact_bits(own->code >> 1),
                            compact_bits(own->code >> 2)};
-    neighbour nb[27];
-    int count = 0;
+    neighbours nb;
+    nb.count = 0;
     for (int dz = -1; dz <= 1; dz++)
         for (int dy = -1; dy <= 1; dy++)
             for (int dx = -1; dx <= 1; dx++) {
-                if ((dx < 0 && c[0] == 0) || (dy < 0 && c[1] == 0) || (dz < 0 && c[2] == 0))
+                if ((dx < 0 && c[0] == 0) || (dy < 0 && c[1] == 0) || (dz < 0 && c[2] == 0) ||
+                    (dx == 0 && dy == 0 && dz == 0))
                     continue;
                 const uint64_t code = morton(c[0] + (uint64_t)(int64_t)dx,
                                              c[1] + (uint64_t)(int64_t)dy,
                                              c[2] + (uint64_t)(int64_t)dz);
-                const nested_cell *cell = code == own->code ? own : lookup(V, code);
+                const nested_cell *cell = lookup(V, code);
                 if (!cell) continue;
-                nb[count] = (neighbour){cell, code == own->code ? 2 : code > own->code,
-                                        {dx < 0 ? 1 : 2 * (dx > 0), dy < 0 ? 1 : 2 * (dy > 0),
-                                         dz < 0 ? 1 : 2 * (dz > 0)}};
-                count++;
+                /* each same-level pair once: from the lower code */
+                const int with_own = code > own->code && cell->own_end > cell->begin;
+                const uint32_t b = code > own->code ? cell->begin : cell->own_end;
+                if (b >= cell->end) continue;
+                const int k = nb.count++;
+                nb.begin[k] = b;
+                nb.end[k] = cell->end;
+                nb.own_R[k] = with_own ? cell->max_R : 0.0;
+                nb.face[0][k] = dx < 0 ? 1 : 2 * (dx > 0);
+                nb.face[1][k] = dy < 0 ? 1 : 2 * (dy > 0);
+                nb.face[2][k] = dz < 0 ? 1 : 2 * (dz > 0);
             }
     const sphnb_search_input *in = N->in;
     /* the own cell's box relative to lo; the box test's rounding (cell
@@ -364,25 +378,24 @@ static void count_cell(nested *N, int a, const nested_cell *own, uint32_t *row, 
             face2[axis][2] = above > 0.0 ? above * above : 0.0;
         }
         const double Ri = N->slot_R[i];
+        /* the own cell: its level's particles after i, and the finer ones */
         sphnb_ranges ranges;
-        ranges.count = 0;
+        ranges.begin[0] = i + 1;
+        ranges.end[0] = own->end;
+        int count = i + 1 < own->end;
         ranges.filter = 0;
-        for (int r = 0; r < count; r++) {
-            const nested_cell *cell = nb[r].cell;
-            /* finer ones: R_j < R_i; the level's own: up to its largest R */
-            const uint32_t b = nb[r].order == 2 ? i + 1 : nb[r].order ? cell->begin : cell->own_end;
-            if (b >= cell->end) continue;
-            if (nb[r].order != 2) {
-                const double reach =
-                    (b < cell->own_end && cell->max_R > Ri ? cell->max_R : Ri) + slack;
-                const double d2 = face2[0][nb[r].face[0]] + face2[1][nb[r].face[1]] +
-                                  face2[2][nb[r].face[2]];
-                if (d2 > reach * reach) continue;
-            }
-            ranges.begin[ranges.count] = b;
-            ranges.end[ranges.count] = cell->end;
-            ranges.count++;
+        /* a neighbour within reach of the pairs it can hold (finer ones:
+         * R_j < R_i; its own level's: up to their largest R), without a
+         * branch: its range is written, and kept when in reach */
+        for (int r = 0; r < nb.count; r++) {
+            const double reach = (Ri > nb.own_R[r] ? Ri : nb.own_R[r]) + slack;
+            const double d2 = face2[0][nb.face[0][r]] + face2[1][nb.face[1][r]] +
+                              face2[2][nb.face[2][r]];
+            ranges.begin[count] = nb.begin[r];
+            ranges.end[count] = nb.end[r];
+            count += d2 <= reach * reach;
         }
+        ranges.count = count;
         uint32_t low_query = 0;
         row[i] += N->kernels->count(&V->soa, &q, &ranges, 0, row, NULL, &low_query, NULL);
         *pairs += low_query;

@@ -1084,7 +1084,7 @@ static void test_nested_levels(void **state)
     const double spans[4] = {100.0, 100.0, 1e6, 2.6};
     for (int k = 0; k < 4; k++) {
         h_data d;
-        h_data_init(&d, 6000);
+        h_data_init(&d, 4200); /* above 4096: the search takes its threads */
         rng g = {91 + (uint64_t)k};
         for (size_t i = 0; i < d.n; i++) {
             const double s = i % 4 ? 1.0 : 0.1; /* a dense core in a wide cloud */
