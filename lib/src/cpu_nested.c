@@ -6,7 +6,8 @@
  * per level that grids the finer particles in reach again.
  *
  * Phases:
- *   1. levels - cells of edge c_a = C0 2^-a (C0 just above the largest R),
+ *   1. levels - cells of edge c_a = C0 2^-a (C0 1 to 2 times the largest R,
+ *               scaled to the frame's R: choose_scale),
  *               level a the particles with R in (c_a / 2, c_a] (the finest
  *               level F also every smaller R), so c_a >= R: within R a
  *               particle's neighbours lie in its own or an adjacent cell of
@@ -19,8 +20,8 @@
  *               cleared code is the same sort just before it (their level is
  *               lower), so the run holds exactly the levels a, a + 1, ...;
  *               positions and each particle's bound gathered in that order
- *               (float with a band, as cpu_sort.c, the band from each
- *               particle's own R);
+ *               (float with a band, as cpu_sort.c, the band of its level's
+ *               edge, or below half the finest edge its own R's);
  *   3. cells  - per level, its cells in key order (first slot, end of its
  *               own level's particles, end) and a hash of their codes;
  *   4. count  - each cell of level a holding particles of level a, its 27
@@ -36,7 +37,7 @@
  * (the mean M is at most the larger R). With i the end of the coarser level
  * a (or either, same level), that max is at most c_a / (1 + 2^-21), so the
  * other end lies in i's level-a cell or an adjacent one (cell coordinates
- * from one rounding of (x - lo) / c_F, off by far less than that margin),
+ * from (x - lo) times 1 / c_F, off by far less than that margin),
  * and its level is a or finer, so it is in that cell's run. The pair is
  * tested once: from the coarser end, or for one level from the lower code
  * (the lower slot in one cell); the kernels decide both directions exactly.
